@@ -1,0 +1,521 @@
+//! The channels, on iceoryx2 shared memory, and typed ends for each side.
+//!
+//! | service              | pattern                     | sides                         |
+//! |----------------------|-----------------------------|-------------------------------|
+//! | `<instance>/state`       | publish-subscribe, latest value (buffer 1, history 1) | hubod → many |
+//! | `<instance>/state/event` | event: one notification per state frame | hubod → many |
+//! | `<instance>/ref`         | publish-subscribe, several publishers, masked frames | clients → hubod |
+//! | `<instance>/cmd`         | request-response, one reply per request | clients → hubod |
+//!
+//! hubod creates every service; clients only open them, so "the service does not exist" means
+//! "no hubod runs on this instance" and is reported as [`IpcError::NoDaemon`]. Each service
+//! carries the attribute `hubo.wire_version`; a client of another version is refused with
+//! [`IpcError::WireMismatch`] instead of reading garbage.
+
+use core::time::Duration;
+
+use iceoryx2::node::NodeState;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use iceoryx2::service::attribute::AttributeVerifier;
+
+use crate::wire::{
+    CommandReply, CommandRequest, Header, RefFrame, StateFrame, WIRE_VERSION, WireMismatch,
+};
+
+/// The iceoryx2 service flavour every hubo-rs channel uses (inter-process shared memory).
+pub type Transport = iceoryx2::service::ipc::Service;
+
+/// Environment variable that selects the instance when no `--instance` is given.
+pub const INSTANCE_ENV: &str = "HUBO_INSTANCE";
+/// Default instance name.
+pub const DEFAULT_INSTANCE: &str = "hubo";
+/// Most reference publishers hubod accepts at once.
+pub const MAX_REF_PUBLISHERS: usize = 16;
+/// Frames hubod's reference subscriber keeps per publisher between two cycles (newest win).
+pub const REF_BUFFER_PER_PUBLISHER: usize = 4;
+/// Most state subscribers at once.
+pub const MAX_STATE_SUBSCRIBERS: usize = 32;
+/// Most command clients at once.
+pub const MAX_COMMAND_CLIENTS: usize = 16;
+
+const WIRE_VERSION_KEY: &str = "hubo.wire_version";
+
+/// Errors of setting up or using a channel.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum IpcError {
+    /// Nothing serves this instance.
+    #[error(
+        "no hubod is running on instance '{instance}' (service '{service}' does not exist); \
+         start it with `hubod` (or pick another instance with --instance / HUBO_INSTANCE)"
+    )]
+    NoDaemon {
+        /// The instance asked for.
+        instance: String,
+        /// The service that is missing.
+        service: String,
+    },
+    /// The service exists but speaks another wire format.
+    #[error(
+        "service '{service}' speaks another wire format than this program (wire version {WIRE_VERSION}); \
+         rebuild hubod and its clients from the same source"
+    )]
+    WireMismatch {
+        /// The service.
+        service: String,
+    },
+    /// A frame from a peer with another wire version.
+    #[error("{0}")]
+    Frame(#[from] WireMismatch),
+    /// The process may not open the shared memory.
+    #[error(
+        "permission denied opening '{service}': hubod's shared memory belongs to another user; \
+         run as the user hubod runs as"
+    )]
+    PermissionDenied {
+        /// The service.
+        service: String,
+    },
+    /// An invalid instance name.
+    #[error("invalid instance name '{0}': use 1-32 letters, digits, '_' or '-'")]
+    BadInstance(String),
+    /// Any other iceoryx2 failure.
+    #[error("{what}: {detail}")]
+    Transport {
+        /// What was being done.
+        what: &'static str,
+        /// iceoryx2's error.
+        detail: String,
+    },
+    /// No reply within the timeout.
+    #[error("no reply from hubod within {0:?}")]
+    Timeout(Duration),
+}
+
+fn transport(what: &'static str) -> impl FnOnce(&dyn core::fmt::Debug) -> IpcError {
+    move |e| IpcError::Transport { what, detail: format!("{e:?}") }
+}
+
+/// CLOCK_MONOTONIC now, ns. The daemon's stamps use the same clock, so ages can be compared.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid out-pointer; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Which hubod a program talks to. Every service name starts with the instance name, so two
+/// daemons with different instances never see each other.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Instance(String);
+
+impl Instance {
+    /// A validated instance name.
+    pub fn new(name: &str) -> Result<Self, IpcError> {
+        let ok = !name.is_empty()
+            && name.len() <= 32
+            && name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+        if ok { Ok(Self(name.to_owned())) } else { Err(IpcError::BadInstance(name.to_owned())) }
+    }
+
+    /// `name` if given, else `$HUBO_INSTANCE`, else `hubo`.
+    pub fn resolve(name: Option<&str>) -> Result<Self, IpcError> {
+        match name {
+            Some(n) => Self::new(n),
+            None => match std::env::var(INSTANCE_ENV) {
+                Ok(n) if !n.is_empty() => Self::new(&n),
+                _ => Self::new(DEFAULT_INSTANCE),
+            },
+        }
+    }
+
+    /// The instance name.
+    pub fn name(&self) -> &str {
+        &self.0
+    }
+
+    /// Full name of one of this instance's services.
+    pub fn service(&self, suffix: &str) -> String {
+        format!("{}/{suffix}", self.0)
+    }
+}
+
+/// One process's connection to iceoryx2, for one instance.
+pub struct Endpoint {
+    node: Node<Transport>,
+    instance: Instance,
+}
+
+impl Endpoint {
+    /// Joins the shared-memory world as a node called `<instance>/<role>`. iceoryx2's own signal
+    /// handlers are disabled: programs handle SIGINT/SIGTERM themselves.
+    pub fn new(instance: &Instance, role: &str) -> Result<Self, IpcError> {
+        let name = instance.service(role);
+        let node = NodeBuilder::new()
+            .name(&name.as_str().try_into().map_err(|e| transport("node name")(&e))?)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Transport>()
+            .map_err(|e| match e {
+                iceoryx2::node::NodeCreationFailure::InsufficientPermissions => {
+                    IpcError::PermissionDenied { service: name.clone() }
+                }
+                e => transport("creating iceoryx2 node")(&e),
+            })?;
+        Ok(Self { node, instance: instance.clone() })
+    }
+
+    /// The instance.
+    pub fn instance(&self) -> &Instance {
+        &self.instance
+    }
+
+    /// Removes what dead processes left in shared memory (a daemon killed with SIGKILL, say).
+    /// Returns how many dead nodes were cleaned.
+    pub fn clean_dead_nodes(&self) -> usize {
+        let mut cleaned = 0;
+        let _ = Node::<Transport>::list(Config::global_config(), |state| {
+            if let NodeState::Dead(dead) = state {
+                if dead.try_remove_stale_resources().is_ok() {
+                    cleaned += 1;
+                }
+            }
+            CallbackProgression::Continue
+        });
+        cleaned
+    }
+
+    fn service_name(&self, suffix: &str) -> Result<(String, ServiceName), IpcError> {
+        let full = self.instance.service(suffix);
+        let name = full.as_str().try_into().map_err(|e| transport("service name")(&e))?;
+        Ok((full, name))
+    }
+
+    fn open_error(&self, service: String, e: &dyn core::fmt::Debug) -> IpcError {
+        // iceoryx2's open errors are one enum per pattern; their variant names say the same.
+        let text = format!("{e:?}");
+        if text.contains("DoesNotExist") {
+            IpcError::NoDaemon { instance: self.instance.name().to_owned(), service }
+        } else if text.contains("IncompatibleTypes") || text.contains("IncompatibleAttributes") {
+            IpcError::WireMismatch { service }
+        } else if text.contains("InsufficientPermissions") {
+            IpcError::PermissionDenied { service }
+        } else {
+            IpcError::Transport { what: "opening service", detail: format!("{service}: {text}") }
+        }
+    }
+
+    fn version_req() -> AttributeVerifier {
+        AttributeVerifier::new()
+            .require(&WIRE_VERSION_KEY.try_into().unwrap(), &WIRE_VERSION.to_string().as_str().try_into().unwrap())
+            .expect("one attribute fits")
+    }
+
+    // ----- daemon side ---------------------------------------------------------------------
+
+    /// hubod's end of `<instance>/state`: publishes a frame and wakes waiting readers.
+    pub fn state_publisher(&self) -> Result<StatePublisher, IpcError> {
+        let (full, name) = self.service_name("state")?;
+        let ps = self
+            .node
+            .service_builder(&name)
+            .publish_subscribe::<StateFrame>()
+            .subscriber_max_buffer_size(1)
+            .history_size(1)
+            .enable_safe_overflow(true)
+            .max_publishers(1)
+            .max_subscribers(MAX_STATE_SUBSCRIBERS)
+            .open_or_create_with_attributes(&Self::version_req())
+            .map_err(|e| self.open_error(full.clone(), &e))?;
+        let publisher = ps.publisher_builder().create().map_err(|e| transport("state publisher")(&e))?;
+        let (full_ev, ev_name) = self.service_name("state/event")?;
+        let ev = self
+            .node
+            .service_builder(&ev_name)
+            .event()
+            .max_listeners(MAX_STATE_SUBSCRIBERS)
+            .open_or_create_with_attributes(&Self::version_req())
+            .map_err(|e| self.open_error(full_ev, &e))?;
+        let notifier = ev.notifier_builder().create().map_err(|e| transport("state notifier")(&e))?;
+        Ok(StatePublisher { publisher, notifier, _ps: ps, _ev: ev })
+    }
+
+    /// hubod's end of `<instance>/ref`: receives masked frames from every client.
+    pub fn ref_receiver(&self) -> Result<RefReceiver, IpcError> {
+        let (full, name) = self.service_name("ref")?;
+        let ps = self
+            .node
+            .service_builder(&name)
+            .publish_subscribe::<RefFrame>()
+            .subscriber_max_buffer_size(REF_BUFFER_PER_PUBLISHER)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .max_publishers(MAX_REF_PUBLISHERS)
+            .max_subscribers(2)
+            .open_or_create_with_attributes(&Self::version_req())
+            .map_err(|e| self.open_error(full, &e))?;
+        let subscriber = ps
+            .subscriber_builder()
+            .buffer_size(REF_BUFFER_PER_PUBLISHER)
+            .create()
+            .map_err(|e| transport("ref subscriber")(&e))?;
+        Ok(RefReceiver { subscriber, _ps: ps })
+    }
+
+    /// hubod's end of `<instance>/cmd`.
+    pub fn command_server(&self) -> Result<CommandServer, IpcError> {
+        let (full, name) = self.service_name("cmd")?;
+        let rr = self
+            .node
+            .service_builder(&name)
+            .request_response::<CommandRequest, CommandReply>()
+            .max_servers(1)
+            .max_clients(MAX_COMMAND_CLIENTS)
+            .max_active_requests_per_client(2)
+            .open_or_create_with_attributes(&Self::version_req())
+            .map_err(|e| self.open_error(full, &e))?;
+        let server = rr.server_builder().create().map_err(|e| transport("command server")(&e))?;
+        Ok(CommandServer { server, _rr: rr })
+    }
+
+    // ----- client side ---------------------------------------------------------------------
+
+    /// A reader of `<instance>/state`.
+    pub fn state_reader(&self) -> Result<StateReader, IpcError> {
+        let (full, name) = self.service_name("state")?;
+        let ps = self
+            .node
+            .service_builder(&name)
+            .publish_subscribe::<StateFrame>()
+            .open_with_attributes(&Self::version_req())
+            .map_err(|e| self.open_error(full, &e))?;
+        let subscriber = ps.subscriber_builder().buffer_size(1).create().map_err(|e| transport("state subscriber")(&e))?;
+        let (full_ev, ev_name) = self.service_name("state/event")?;
+        let ev = self
+            .node
+            .service_builder(&ev_name)
+            .event()
+            .open_with_attributes(&Self::version_req())
+            .map_err(|e| self.open_error(full_ev, &e))?;
+        let listener = ev.listener_builder().create().map_err(|e| transport("state listener")(&e))?;
+        Ok(StateReader { subscriber, listener, _ps: ps, _ev: ev })
+    }
+
+    /// A sender on `<instance>/ref`.
+    pub fn ref_sender(&self) -> Result<RefSender, IpcError> {
+        let (full, name) = self.service_name("ref")?;
+        let ps = self
+            .node
+            .service_builder(&name)
+            .publish_subscribe::<RefFrame>()
+            .open_with_attributes(&Self::version_req())
+            .map_err(|e| self.open_error(full, &e))?;
+        let publisher = ps
+            .publisher_builder()
+            .create()
+            .map_err(|e| transport("ref publisher (too many clients?)")(&e))?;
+        Ok(RefSender { publisher, seq: 0, _ps: ps })
+    }
+
+    /// A client of `<instance>/cmd`.
+    pub fn command_client(&self) -> Result<CommandClient, IpcError> {
+        let (full, name) = self.service_name("cmd")?;
+        let rr = self
+            .node
+            .service_builder(&name)
+            .request_response::<CommandRequest, CommandReply>()
+            .open_with_attributes(&Self::version_req())
+            .map_err(|e| self.open_error(full, &e))?;
+        let client = rr.client_builder().create().map_err(|e| transport("command client")(&e))?;
+        Ok(CommandClient { client, next_id: 1, _rr: rr })
+    }
+}
+
+/// Failure to hand a frame to shared memory. `Copy` and allocation-free: it is made on the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("shared-memory send failed")]
+pub struct SendFailed;
+
+type PsFactory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Transport, T, ()>;
+type EvFactory = iceoryx2::service::port_factory::event::PortFactory<Transport>;
+type RrFactory = iceoryx2::service::port_factory::request_response::PortFactory<
+    Transport,
+    CommandRequest,
+    (),
+    CommandReply,
+    (),
+>;
+
+/// hubod's end of the state channel.
+pub struct StatePublisher {
+    publisher: iceoryx2::port::publisher::Publisher<Transport, StateFrame, ()>,
+    notifier: iceoryx2::port::notifier::Notifier<Transport>,
+    _ps: PsFactory<StateFrame>,
+    _ev: EvFactory,
+}
+
+impl StatePublisher {
+    /// Publishes `frame` as the latest state and wakes every waiting reader. Real-time safe:
+    /// copies into a preallocated shared-memory slot.
+    pub fn publish(&self, frame: &StateFrame) -> Result<(), SendFailed> {
+        let sample = self.publisher.loan_uninit().map_err(|_| SendFailed)?;
+        sample.write_payload(*frame).send().map_err(|_| SendFailed)?;
+        self.notifier.notify().map_err(|_| SendFailed)?;
+        Ok(())
+    }
+
+    /// Connects subscribers that appeared since the last publish (so history reaches them).
+    pub fn update_connections(&self) {
+        let _ = self.publisher.update_connections();
+    }
+}
+
+/// Identity of a reference sender, as hubod tells them apart.
+pub type SourceId = iceoryx2::identifiers::UniquePublisherId;
+
+/// hubod's end of the reference channel.
+pub struct RefReceiver {
+    subscriber: iceoryx2::port::subscriber::Subscriber<Transport, RefFrame, ()>,
+    _ps: PsFactory<RefFrame>,
+}
+
+impl RefReceiver {
+    /// Hands every waiting frame, oldest first, to `f` with the identity of its sender; at most
+    /// `limit` frames (the loop's work stays bounded). Returns how many were handed.
+    pub fn drain(&self, limit: usize, mut f: impl FnMut(SourceId, &RefFrame)) -> usize {
+        let mut n = 0;
+        while n < limit {
+            match self.subscriber.receive() {
+                Ok(Some(sample)) => {
+                    f(sample.origin(), sample.payload());
+                    n += 1;
+                }
+                _ => break,
+            }
+        }
+        n
+    }
+}
+
+/// hubod's end of the command channel.
+pub struct CommandServer {
+    server: iceoryx2::port::server::Server<Transport, CommandRequest, (), CommandReply, ()>,
+    _rr: RrFactory,
+}
+
+impl CommandServer {
+    /// Answers at most `limit` waiting requests with `handle`. Returns how many were answered.
+    pub fn serve(&self, limit: usize, mut handle: impl FnMut(&CommandRequest) -> CommandReply) -> usize {
+        let mut n = 0;
+        while n < limit {
+            match self.server.receive() {
+                Ok(Some(active)) => {
+                    let reply = handle(active.payload());
+                    if let Ok(r) = active.loan_uninit() {
+                        let _ = r.write_payload(reply).send();
+                    }
+                    n += 1;
+                }
+                _ => break,
+            }
+        }
+        n
+    }
+}
+
+/// A reader of the state channel.
+pub struct StateReader {
+    subscriber: iceoryx2::port::subscriber::Subscriber<Transport, StateFrame, ()>,
+    listener: iceoryx2::port::listener::Listener<Transport>,
+    _ps: PsFactory<StateFrame>,
+    _ev: EvFactory,
+}
+
+impl StateReader {
+    /// The newest frame that arrived since the last call, without waiting.
+    pub fn latest(&self) -> Result<Option<StateFrame>, IpcError> {
+        let mut newest = None;
+        while let Some(sample) = self.subscriber.receive().map_err(|e| transport("receiving state")(&e))? {
+            newest = Some(*sample.payload());
+        }
+        if let Some(f) = &newest {
+            f.header.check()?;
+        }
+        Ok(newest)
+    }
+
+    /// Sleeps until hubod publishes a new frame or `timeout` passes; returns the newest frame.
+    pub fn wait(&self, timeout: Duration) -> Result<Option<StateFrame>, IpcError> {
+        if let Some(f) = self.latest()? {
+            return Ok(Some(f));
+        }
+        self.listener.timed_wait(|_| {}, timeout).map_err(|e| transport("waiting for state")(&e))?;
+        self.latest()
+    }
+
+    /// The listener, for programs that sleep in their own iceoryx2 WaitSet.
+    pub fn listener(&self) -> &iceoryx2::port::listener::Listener<Transport> {
+        &self.listener
+    }
+
+    /// Drains pending wake-up events (after a WaitSet woke the program).
+    pub fn drain_events(&self) {
+        let _ = self.listener.try_wait(|_| {});
+    }
+}
+
+/// A client's sender of reference frames.
+pub struct RefSender {
+    publisher: iceoryx2::port::publisher::Publisher<Transport, RefFrame, ()>,
+    seq: u64,
+    _ps: PsFactory<RefFrame>,
+}
+
+impl RefSender {
+    /// Sends one frame; the header (version, sequence, time) is filled in here.
+    pub fn send(&mut self, frame: &RefFrame) -> Result<(), IpcError> {
+        self.seq += 1;
+        let mut f = *frame;
+        f.header = Header::new(self.seq, monotonic_ns());
+        self.send_raw(&f)
+    }
+
+    /// Sends a frame exactly as given, header included. For tests of hubod's validation.
+    pub fn send_raw(&mut self, frame: &RefFrame) -> Result<(), IpcError> {
+        let _ = self.publisher.update_connections();
+        let sample = self.publisher.loan_uninit().map_err(|e| transport("loaning ref sample")(&e))?;
+        sample.write_payload(*frame).send().map_err(|e| transport("sending ref")(&e))?;
+        Ok(())
+    }
+}
+
+/// A client of the command channel.
+pub struct CommandClient {
+    client: iceoryx2::port::client::Client<Transport, CommandRequest, (), CommandReply, ()>,
+    next_id: u64,
+    _rr: RrFactory,
+}
+
+impl CommandClient {
+    /// Sends `request` (its id and header are filled in) and waits for hubod's reply.
+    pub fn call(&mut self, mut request: CommandRequest, timeout: Duration) -> Result<CommandReply, IpcError> {
+        request.id = self.next_id;
+        request.header = Header::new(self.next_id, monotonic_ns());
+        self.next_id += 1;
+        let pending = self.client.send_copy(request).map_err(|e| transport("sending command")(&e))?;
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            if let Some(reply) = pending.receive().map_err(|e| transport("receiving reply")(&e))? {
+                let reply = *reply.payload();
+                reply.header.check()?;
+                if reply.id == request.id {
+                    return Ok(reply);
+                }
+            }
+            if std::time::Instant::now() >= deadline {
+                return Err(IpcError::Timeout(timeout));
+            }
+            // Replies come at the loop rate (≤ 10 ms); polling at 1 ms costs nothing here.
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+}

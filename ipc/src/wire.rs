@@ -1,0 +1,565 @@
+//! Wire types: what crosses shared memory between hubod and its peers.
+//!
+//! Contract for every type here: `#[repr(C)]`, plain old data (no pointers, no heap), fixed size,
+//! the same layout in every process built from the same source. Each frame starts with a
+//! [`Header`] whose `magic` and `version` a receiver checks before trusting anything else; bump
+//! [`WIRE_VERSION`] on any change to a type in this file.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+pub use crate::slots::NUM_SLOTS;
+
+/// `"HUBO"` in ASCII; a frame without it was not written by a hubo-rs peer.
+pub const WIRE_MAGIC: u32 = 0x4855_424F;
+/// Version of the types in this file. Peers with another version are refused.
+pub const WIRE_VERSION: u32 = 1;
+
+/// Start of every frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+pub struct Header {
+    /// Always [`WIRE_MAGIC`].
+    pub magic: u32,
+    /// The sender's [`WIRE_VERSION`].
+    pub version: u32,
+    /// Sender's sequence number, +1 per frame.
+    pub seq: u64,
+    /// Sender's CLOCK_MONOTONIC when the frame was written, ns.
+    pub stamp_ns: u64,
+}
+
+impl Header {
+    /// A header of this build's version.
+    pub fn new(seq: u64, stamp_ns: u64) -> Self {
+        Self { magic: WIRE_MAGIC, version: WIRE_VERSION, seq, stamp_ns }
+    }
+
+    /// Whether the frame was written by a peer with this build's wire format.
+    pub fn check(&self) -> Result<(), WireMismatch> {
+        if self.magic != WIRE_MAGIC || self.version != WIRE_VERSION {
+            return Err(WireMismatch { magic: self.magic, version: self.version });
+        }
+        Ok(())
+    }
+}
+
+/// A frame from a peer with another wire format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "peer speaks wire version {version} (magic {magic:#010x}), this program speaks version {WIRE_VERSION}: \
+     rebuild hubod and its clients from the same source"
+)]
+pub struct WireMismatch {
+    /// The magic the frame carried.
+    pub magic: u32,
+    /// The version the frame carried.
+    pub version: u32,
+}
+
+// ---------------------------------------------------------------------------------------------
+// References: clients -> hubod
+// ---------------------------------------------------------------------------------------------
+
+/// How hubod turns a joint's goal into the command it sends.
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RefMode {
+    /// Hubo-ACH's first-order reference filter (time constant in hubod's config, default 0.2 s).
+    #[default]
+    Filter = 0,
+    /// The goal is the command (still clamped and slew-limited by the safety layer).
+    Direct = 1,
+}
+
+impl RefMode {
+    /// The mode of a wire byte, `None` if it is not one.
+    pub fn from_wire(b: u8) -> Option<Self> {
+        match b {
+            0 => Some(Self::Filter),
+            1 => Some(Self::Direct),
+            _ => None,
+        }
+    }
+
+    /// Lower-case name, as the CLI spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Filter => "filter",
+            Self::Direct => "direct",
+        }
+    }
+}
+
+/// Whether a reference is held until replaced or must be refreshed.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RefKind {
+    /// A set-point: hubod moves to it and holds it until another reference replaces it
+    /// (`hubo pose`, Hubo-ACH's behaviour).
+    #[default]
+    Setpoint = 0,
+    /// Part of a stream: if the sender sends nothing for longer than hubod's `ref_timeout_s`, hubod
+    /// holds the joints it drove at their last safe command and flags them stale.
+    Stream = 1,
+}
+
+/// A joint reference from one client. Only the slots whose bit is set in `mask` are read; the
+/// others belong to other clients and are left as they are.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+pub struct RefFrame {
+    /// Version check and sequence.
+    pub header: Header,
+    /// Bit `i` set: slot `i` carries a reference. Bits 42..63 must be zero.
+    pub mask: u64,
+    /// [`RefKind`] as u32.
+    pub kind: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// [`RefMode`] per slot, as u8.
+    pub mode: [u8; NUM_SLOTS],
+    /// Padding to 8-byte alignment, zero.
+    pub pad: [u8; 6],
+    /// Goal per slot: rad for revolute joints.
+    pub value: [f64; NUM_SLOTS],
+}
+
+impl RefFrame {
+    /// An empty frame (no slot set) of this build's version.
+    pub fn empty(kind: RefKind) -> Self {
+        Self {
+            header: Header::new(0, 0),
+            mask: 0,
+            kind: kind as u32,
+            reserved: 0,
+            mode: [RefMode::Filter as u8; NUM_SLOTS],
+            pad: [0; 6],
+            value: [0.0; NUM_SLOTS],
+        }
+    }
+
+    /// Sets one slot's goal and mode.
+    pub fn set(&mut self, slot: usize, value: f64, mode: RefMode) {
+        assert!(slot < NUM_SLOTS, "slot {slot} out of range 0..{NUM_SLOTS}");
+        self.mask |= 1 << slot;
+        self.value[slot] = value;
+        self.mode[slot] = mode as u8;
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// State: hubod -> everyone
+// ---------------------------------------------------------------------------------------------
+
+/// Bits of [`JointState::flags`].
+pub mod joint_flags {
+    /// The joint exists on this robot variant and is driven.
+    pub const ACTIVE: u32 = 1 << 0;
+    /// The last accepted reference was outside the position limits and was clamped.
+    pub const CLAMPED: u32 = 1 << 1;
+    /// This cycle's command was limited to the joint's velocity limit.
+    pub const SLEW_LIMITED: u32 = 1 << 2;
+    /// The stream that drove this joint went silent: holding the last safe command.
+    pub const STALE_HOLD: u32 = 1 << 3;
+    /// E-stop: holding the position measured when it was pressed.
+    pub const ESTOP_HOLD: u32 = 1 << 4;
+    /// The backend reports a fault on this joint.
+    pub const FAULT: u32 = 1 << 5;
+    /// Mode of the last accepted reference is direct (clear: filter).
+    pub const DIRECT: u32 = 1 << 6;
+}
+
+/// One joint in a state frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct JointState {
+    /// The goal: the last accepted (and clamped) reference, rad.
+    pub goal: f64,
+    /// The command sent to the backend this cycle, rad.
+    pub command: f64,
+    /// Measured position, rad.
+    pub position: f64,
+    /// Measured velocity, rad/s.
+    pub velocity: f64,
+    /// Lower position limit hubod enforces, rad.
+    pub lower: f64,
+    /// Upper position limit hubod enforces, rad.
+    pub upper: f64,
+    /// Velocity limit hubod enforces, rad/s.
+    pub max_velocity: f64,
+    /// [`joint_flags`] bits.
+    pub flags: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+/// Why hubod refused (part of) an input; indexes [`StateFrame::rejections`].
+#[repr(usize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rejection {
+    /// A reference value was NaN.
+    NotANumber = 0,
+    /// A reference value was +Inf or -Inf.
+    Infinite,
+    /// A reference was outside the position limits (it was clamped, not dropped).
+    OutsideLimits,
+    /// A frame's mask named a slot >= 42 (the whole frame was dropped).
+    BadSlot,
+    /// A frame named an unknown mode (that joint was dropped).
+    BadMode,
+    /// A frame had another wire version or magic (the whole frame was dropped).
+    WrongVersion,
+    /// A reference named a joint this robot variant does not have (dropped).
+    InactiveJoint,
+    /// A reference arrived during e-stop (dropped).
+    EStopActive,
+    /// A stream went silent; its joints were held.
+    StaleSource,
+    /// More reference sources than hubod tracks at once (the frame was dropped).
+    TooManySources,
+    /// A frame had an unknown kind (the whole frame was dropped).
+    BadKind,
+    /// A command request was malformed or refused.
+    BadCommand,
+}
+
+impl Rejection {
+    /// Every reason, in index order.
+    pub const ALL: [Rejection; 12] = [
+        Self::NotANumber,
+        Self::Infinite,
+        Self::OutsideLimits,
+        Self::BadSlot,
+        Self::BadMode,
+        Self::WrongVersion,
+        Self::InactiveJoint,
+        Self::EStopActive,
+        Self::StaleSource,
+        Self::TooManySources,
+        Self::BadKind,
+        Self::BadCommand,
+    ];
+
+    /// snake_case name, as `--json` spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::NotANumber => "not_a_number",
+            Self::Infinite => "infinite",
+            Self::OutsideLimits => "outside_limits",
+            Self::BadSlot => "bad_slot",
+            Self::BadMode => "bad_mode",
+            Self::WrongVersion => "wrong_version",
+            Self::InactiveJoint => "inactive_joint",
+            Self::EStopActive => "estop_active",
+            Self::StaleSource => "stale_source",
+            Self::TooManySources => "too_many_sources",
+            Self::BadKind => "bad_kind",
+            Self::BadCommand => "bad_command",
+        }
+    }
+}
+
+/// Number of rejection counters in a state frame (room to grow without a version bump).
+pub const NUM_REJECTION_COUNTERS: usize = 16;
+
+/// Bits of [`StateFrame::daemon_flags`].
+pub mod daemon_flags {
+    /// The loop is running.
+    pub const RUNNING: u32 = 1 << 0;
+    /// The daemon is stopping: this is its last frame.
+    pub const STOPPING: u32 = 1 << 1;
+    /// E-stop is engaged.
+    pub const ESTOP: u32 = 1 << 2;
+    /// The loop thread runs under SCHED_FIFO.
+    pub const SCHED_FIFO: u32 = 1 << 3;
+    /// Memory is locked (mlockall).
+    pub const MEMORY_LOCKED: u32 = 1 << 4;
+    /// /dev/cpu_dma_latency is held at 0.
+    pub const DMA_LATENCY: u32 = 1 << 5;
+    /// The backend reported an error this cycle.
+    pub const BACKEND_ERROR: u32 = 1 << 6;
+    /// Lock-step clock: robot time advances one period per cycle, without sleeping.
+    pub const LOCKSTEP: u32 = 1 << 7;
+}
+
+/// What the loop measured about itself in one cycle.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+pub struct LoopTiming {
+    /// Configured period, ns.
+    pub period_ns: u64,
+    /// Wake-up time minus the deadline it slept to, ns (negative only with lock-step clock, 0).
+    pub wake_latency_ns: i64,
+    /// Time in `backend.read`, ns.
+    pub read_ns: u64,
+    /// Time merging refs, safety and filter, ns.
+    pub update_ns: u64,
+    /// Time in `backend.write`, ns.
+    pub write_ns: u64,
+    /// Time from this cycle's wake-up to the previous one's, ns (0 on the first cycle).
+    pub cycle_period_ns: u64,
+    /// Cycles whose work ended after the next deadline, since start.
+    pub overruns: u64,
+    /// Deadlines skipped because of overruns, since start.
+    pub missed_deadlines: u64,
+    /// Log records dropped because the log queue was full, since start.
+    pub log_dropped: u64,
+}
+
+/// A force/torque sensor reading (6 axes, sensor frame). Hubo's boards give Mx, My, Fz only.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct FtState {
+    /// 1 if the backend measures this sensor; 0 means the values are meaningless (zero).
+    pub available: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Force x, y, z, N.
+    pub force: [f64; 3],
+    /// Torque x, y, z, N·m.
+    pub torque: [f64; 3],
+}
+
+/// An IMU or tilt-sensor reading (sensor frame).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct ImuState {
+    /// 1 if the backend measures this sensor; 0 means the values are meaningless (zero).
+    pub available: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Proper acceleration, m/s².
+    pub accel: [f64; 3],
+    /// Angular rate, rad/s.
+    pub gyro: [f64; 3],
+}
+
+/// FT sensor slots, in Hubo-ACH's order.
+pub const FT_NAMES: [&str; 4] = ["RHFT", "LHFT", "RFFT", "LFFT"];
+/// IMU slots, in Hubo-ACH's order (two foot tilt sensors, then the body IMU).
+pub const IMU_NAMES: [&str; 3] = ["TILT_R", "TILT_L", "IMU"];
+
+/// Backend kinds, as [`StateFrame::backend`] carries them.
+pub mod backend_kind {
+    /// No physics: joints follow commands at their velocity limits.
+    pub const KINEMATIC: u32 = 1;
+    /// Physics simulator.
+    pub const SIM: u32 = 2;
+    /// Hubo boards on CAN.
+    pub const CAN: u32 = 3;
+
+    /// Name of a kind.
+    pub fn name(kind: u32) -> &'static str {
+        match kind {
+            KINEMATIC => "kinematic",
+            SIM => "sim",
+            CAN => "can",
+            _ => "unknown",
+        }
+    }
+}
+
+/// The whole robot and loop, once per cycle.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+pub struct StateFrame {
+    /// Version check, cycle number (`seq`), CLOCK_MONOTONIC at publish (`stamp_ns`).
+    pub header: Header,
+    /// Robot time, ns: monotonic time for hardware and real-time simulation, simulated time in
+    /// lock-step.
+    pub robot_time_ns: u64,
+    /// [`daemon_flags`] bits.
+    pub daemon_flags: u32,
+    /// [`backend_kind`] of the backend.
+    pub backend: u32,
+    /// Loop figures of this cycle.
+    pub timing: LoopTiming,
+    /// Counts of refused input since start, by [`Rejection`] index.
+    pub rejections: [u64; NUM_REJECTION_COUNTERS],
+    /// Reference filter time constant in use, s.
+    pub filter_tau_s: f64,
+    /// Per slot, in [`crate::slots::JOINT_NAMES`] order.
+    pub joints: [JointState; NUM_SLOTS],
+    /// FT sensors, in [`FT_NAMES`] order.
+    pub ft: [FtState; 4],
+    /// IMUs, in [`IMU_NAMES`] order.
+    pub imu: [ImuState; 3],
+}
+
+impl StateFrame {
+    /// An all-zero frame of this build's version.
+    pub fn zeroed() -> Self {
+        Self {
+            header: Header::new(0, 0),
+            robot_time_ns: 0,
+            daemon_flags: 0,
+            backend: 0,
+            timing: LoopTiming::default(),
+            rejections: [0; NUM_REJECTION_COUNTERS],
+            filter_tau_s: 0.0,
+            joints: [JointState::default(); NUM_SLOTS],
+            ft: [FtState::default(); 4],
+            imu: [ImuState::default(); 3],
+        }
+    }
+
+    /// The rejection counter of one reason.
+    pub fn rejected(&self, why: Rejection) -> u64 {
+        self.rejections[why as usize]
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Commands: clients -> hubod, one reply each
+// ---------------------------------------------------------------------------------------------
+
+/// Command codes of [`CommandRequest::code`].
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CommandCode {
+    /// Hold the measured position; refuse references until release.
+    EStop = 1,
+    /// Leave e-stop; joints keep holding until a new reference arrives.
+    Release = 2,
+}
+
+impl CommandCode {
+    /// The code of a wire value.
+    pub fn from_wire(v: u32) -> Option<Self> {
+        match v {
+            1 => Some(Self::EStop),
+            2 => Some(Self::Release),
+            _ => None,
+        }
+    }
+}
+
+/// Joint index meaning "all joints" in a command.
+pub const ALL_JOINTS: i32 = -1;
+
+/// A command to hubod.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+pub struct CommandRequest {
+    /// Version check.
+    pub header: Header,
+    /// Client-chosen id, echoed in the reply.
+    pub id: u64,
+    /// [`CommandCode`] as u32.
+    pub code: u32,
+    /// Slot the command is about, or [`ALL_JOINTS`].
+    pub joint: i32,
+    /// Command-specific arguments.
+    pub args: [f64; 4],
+}
+
+impl CommandRequest {
+    /// A request of this build's version.
+    pub fn new(id: u64, code: CommandCode, joint: i32) -> Self {
+        Self { header: Header::new(id, 0), id, code: code as u32, joint, args: [0.0; 4] }
+    }
+}
+
+/// Outcome of a command.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CommandStatus {
+    /// Done.
+    Ok = 0,
+    /// Understood, but refused now; the message says why.
+    Refused = 1,
+    /// Malformed request (unknown code, bad joint, wrong version); the message says what.
+    Invalid = 2,
+}
+
+/// Capacity of a reply message, bytes of UTF-8.
+pub const REPLY_MESSAGE_LEN: usize = 120;
+
+/// hubod's answer to one [`CommandRequest`].
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+pub struct CommandReply {
+    /// Version check.
+    pub header: Header,
+    /// The request's id.
+    pub id: u64,
+    /// [`CommandStatus`] as u32.
+    pub status: u32,
+    /// Length of `message` in bytes.
+    pub message_len: u32,
+    /// Why (UTF-8, not NUL-terminated).
+    pub message: [u8; REPLY_MESSAGE_LEN],
+}
+
+impl CommandReply {
+    /// A reply; `message` is cut to [`REPLY_MESSAGE_LEN`] bytes at a character boundary.
+    pub fn new(id: u64, status: CommandStatus, message: &str) -> Self {
+        let mut buf = [0u8; REPLY_MESSAGE_LEN];
+        let mut len = message.len().min(REPLY_MESSAGE_LEN);
+        while !message.is_char_boundary(len) {
+            len -= 1;
+        }
+        buf[..len].copy_from_slice(&message.as_bytes()[..len]);
+        Self { header: Header::new(id, 0), id, status: status as u32, message_len: len as u32, message: buf }
+    }
+
+    /// The message text (empty if it is not valid UTF-8).
+    pub fn message(&self) -> &str {
+        let len = (self.message_len as usize).min(REPLY_MESSAGE_LEN);
+        core::str::from_utf8(&self.message[..len]).unwrap_or("")
+    }
+
+    /// The status, `None` if the value is unknown.
+    pub fn status(&self) -> Option<CommandStatus> {
+        match self.status {
+            0 => Some(CommandStatus::Ok),
+            1 => Some(CommandStatus::Refused),
+            2 => Some(CommandStatus::Invalid),
+            _ => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_are_fixed_and_aligned() {
+        assert_eq!(core::mem::size_of::<Header>(), 24);
+        assert_eq!(core::mem::size_of::<RefFrame>() % 8, 0);
+        assert_eq!(core::mem::size_of::<StateFrame>() % 8, 0);
+        assert_eq!(core::mem::size_of::<JointState>(), 64);
+        assert_eq!(core::mem::offset_of!(RefFrame, value) % 8, 0);
+    }
+
+    #[test]
+    fn header_check_refuses_other_versions() {
+        assert!(Header::new(1, 2).check().is_ok());
+        let mut h = Header::new(1, 2);
+        h.version = WIRE_VERSION + 1;
+        let e = h.check().unwrap_err();
+        assert!(e.to_string().contains("wire version 2"), "{e}");
+        h = Header::new(1, 2);
+        h.magic = 0;
+        assert!(h.check().is_err());
+    }
+
+    #[test]
+    fn reply_message_is_cut_at_char_boundary() {
+        let long = "é".repeat(100);
+        let r = CommandReply::new(7, CommandStatus::Refused, &long);
+        assert!(r.message().len() <= REPLY_MESSAGE_LEN);
+        assert!(r.message().chars().all(|c| c == 'é'));
+        assert_eq!(r.status(), Some(CommandStatus::Refused));
+    }
+
+    #[test]
+    fn ref_frame_set_marks_mask() {
+        let mut f = RefFrame::empty(RefKind::Setpoint);
+        f.set(14, -1.5, RefMode::Direct);
+        assert_eq!(f.mask, 1 << 14);
+        assert_eq!(f.mode[14], RefMode::Direct as u8);
+        assert_eq!(f.value[14], -1.5);
+    }
+}

@@ -1,0 +1,232 @@
+//! The joint table: per slot, whether the variant has the joint and its limits.
+
+use std::path::Path;
+
+use hubo_ipc::slots::{JOINT_NAMES, NUM_SLOTS, slot_of};
+use serde::Deserialize;
+use toml::Spanned;
+
+/// The limits hubod enforces for one joint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointLimits {
+    /// Lowest position, rad.
+    pub lower: f64,
+    /// Highest position, rad.
+    pub upper: f64,
+    /// Highest speed, rad/s.
+    pub velocity: f64,
+    /// Highest torque, N·m.
+    pub torque: f64,
+}
+
+impl JointLimits {
+    /// `x` moved inside `[lower, upper]`.
+    pub fn clamp(&self, x: f64) -> f64 {
+        x.clamp(self.lower, self.upper)
+    }
+
+    /// Whether `x` is inside `[lower, upper]`.
+    pub fn contains(&self, x: f64) -> bool {
+        (self.lower..=self.upper).contains(&x)
+    }
+}
+
+/// A robot variant's joints, indexed by slot. `None` = the variant does not have that joint.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointTable {
+    variant: String,
+    joints: [Option<JointLimits>; NUM_SLOTS],
+}
+
+/// A joint table file that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ModelError {
+    /// The file could not be read.
+    #[error("{file}: {message}")]
+    Io {
+        /// The file.
+        file: String,
+        /// What went wrong.
+        message: String,
+    },
+    /// The file is not valid TOML or does not have the expected shape.
+    #[error("{file}:{line}: {message}")]
+    Syntax {
+        /// The file.
+        file: String,
+        /// 1-based line.
+        line: usize,
+        /// The parser's message (it names the key).
+        message: String,
+    },
+    /// A value is out of range or inconsistent.
+    #[error("{file}:{line}: joint '{joint}', field '{field}': {message}")]
+    Field {
+        /// The file.
+        file: String,
+        /// 1-based line of the joint's entry.
+        line: usize,
+        /// The joint's name as written.
+        joint: String,
+        /// The field.
+        field: &'static str,
+        /// What is wrong, with the value and the limit.
+        message: String,
+    },
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileRepr {
+    variant: String,
+    joint: Vec<Spanned<JointRepr>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JointRepr {
+    name: String,
+    lower: f64,
+    upper: f64,
+    velocity: f64,
+    torque: f64,
+    /// Where the figures come from; documentation only.
+    #[allow(dead_code)]
+    source: Option<String>,
+}
+
+const DRCHUBO: &str = include_str!("../data/drchubo.toml");
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1
+}
+
+impl JointTable {
+    /// The table shipped for DRC-Hubo (`model/data/drchubo.toml`, built into the binary).
+    pub fn drchubo() -> Self {
+        Self::parse(DRCHUBO, "model/data/drchubo.toml").expect("the shipped drchubo table is valid")
+    }
+
+    /// Loads a table from a file.
+    pub fn load(path: &Path) -> Result<Self, ModelError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ModelError::Io { file: file.clone(), message: e.to_string() })?;
+        Self::parse(&text, &file)
+    }
+
+    /// Parses a table; `file` names it in errors.
+    pub fn parse(text: &str, file: &str) -> Result<Self, ModelError> {
+        let repr: FileRepr = toml::from_str(text).map_err(|e| ModelError::Syntax {
+            file: file.to_owned(),
+            line: e.span().map_or(0, |s| line_of(text, s.start)),
+            message: e.message().to_owned(),
+        })?;
+        let mut joints = [None; NUM_SLOTS];
+        for entry in &repr.joint {
+            let line = line_of(text, entry.span().start);
+            let j = entry.get_ref();
+            let err = |field: &'static str, message: String| ModelError::Field {
+                file: file.to_owned(),
+                line,
+                joint: j.name.clone(),
+                field,
+                message,
+            };
+            // Canonical names only: a data file should say exactly which slot it means.
+            let slot = slot_of(&j.name)
+                .filter(|s| JOINT_NAMES[*s].eq_ignore_ascii_case(j.name.trim()))
+                .ok_or_else(|| err("name", format!("'{}' is not a Hubo-ACH joint name", j.name)))?;
+            if joints[slot].is_some() {
+                return Err(err("name", format!("'{}' is listed twice", j.name)));
+            }
+            for (field, v) in [("lower", j.lower), ("upper", j.upper), ("velocity", j.velocity), ("torque", j.torque)] {
+                if !v.is_finite() {
+                    return Err(err(field, format!("{v} is not a finite number")));
+                }
+            }
+            if j.lower >= j.upper {
+                return Err(err("upper", format!("{} must be greater than lower ({})", j.upper, j.lower)));
+            }
+            if j.lower < -2.0 * std::f64::consts::PI || j.upper > 2.0 * std::f64::consts::PI {
+                return Err(err("lower", format!("[{}, {}] exceeds one turn either way (±6.283 rad)", j.lower, j.upper)));
+            }
+            if j.velocity <= 0.0 {
+                return Err(err("velocity", format!("{} must be > 0 rad/s", j.velocity)));
+            }
+            if j.torque <= 0.0 {
+                return Err(err("torque", format!("{} must be > 0 N·m", j.torque)));
+            }
+            joints[slot] = Some(JointLimits { lower: j.lower, upper: j.upper, velocity: j.velocity, torque: j.torque });
+        }
+        Ok(Self { variant: repr.variant, joints })
+    }
+
+    /// The variant's name (`drchubo`, ...).
+    pub fn variant(&self) -> &str {
+        &self.variant
+    }
+
+    /// The limits of a slot, `None` if the variant does not have that joint.
+    pub fn limits(&self, slot: usize) -> Option<&JointLimits> {
+        self.joints.get(slot).and_then(Option::as_ref)
+    }
+
+    /// Per slot, `Some(limits)` for the variant's joints.
+    pub fn slots(&self) -> &[Option<JointLimits>; NUM_SLOTS] {
+        &self.joints
+    }
+
+    /// Number of joints the variant drives.
+    pub fn active_count(&self) -> usize {
+        self.joints.iter().filter(|j| j.is_some()).count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_table_loads() {
+        let t = JointTable::drchubo();
+        assert_eq!(t.variant(), "drchubo");
+        assert_eq!(t.active_count(), 34);
+        let leb = t.limits(slot_of("LEB").unwrap()).unwrap();
+        assert_eq!((leb.lower, leb.upper), (-2.66, 0.35));
+        assert!(t.limits(18).is_none() && t.limits(25).is_none());
+        assert!(t.limits(slot_of("RF3").unwrap()).is_none());
+    }
+
+    fn one(body: &str) -> String {
+        format!("variant = \"x\"\n\n[[joint]]\n{body}\n")
+    }
+
+    #[test]
+    fn bad_files_name_line_and_field() {
+        let e = JointTable::parse(&one("name = \"REB\"\nlower = 1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0"), "f.toml").unwrap_err();
+        assert_eq!(e.to_string(), "f.toml:3: joint 'REB', field 'upper': 0.5 must be greater than lower (1)");
+
+        let e = JointTable::parse(&one("name = \"RBE\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0"), "f.toml").unwrap_err();
+        assert!(e.to_string().contains("field 'name'"), "{e}");
+
+        let e = JointTable::parse(&one("name = \"REB\"\nlower = -1.0\nupper = 0.5\nvelocity = -1.0\ntorque = 1.0"), "f.toml").unwrap_err();
+        assert!(e.to_string().contains("field 'velocity': -1 must be > 0"), "{e}");
+
+        let e = JointTable::parse(&one("name = \"REB\"\nlower = -1.0\nupper = \"high\"\nvelocity = 1.0\ntorque = 1.0"), "f.toml").unwrap_err();
+        match &e {
+            ModelError::Syntax { line, message, .. } => {
+                assert_eq!(*line, 6, "{e}");
+                assert!(message.contains("invalid type"), "{e}");
+            }
+            _ => panic!("{e}"),
+        }
+
+        let e = JointTable::parse(&one("name = \"REB\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0\nspeed = 3"), "f.toml").unwrap_err();
+        assert!(e.to_string().contains("speed"), "{e}");
+
+        let text = format!("{}\n[[joint]]\nname = \"REB\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0\n",
+            one("name = \"REB\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0"));
+        let e = JointTable::parse(&text, "f.toml").unwrap_err();
+        assert!(e.to_string().contains("listed twice"), "{e}");
+    }
+}
