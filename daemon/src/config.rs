@@ -1,0 +1,242 @@
+//! hubod's configuration: a TOML file, then command-line flags on top.
+//!
+//! Every key is documented in `daemon/hubod.example.toml` (the file `hubod --print-config` prints
+//! for the defaults). Unknown keys, wrong types and out-of-range values are refused with the key's
+//! name, the value and the limit.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// Which backend hubod drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum BackendChoice {
+    /// No physics: joints follow commands at their velocity limits.
+    Kinematic,
+}
+
+/// How the loop keeps time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum ClockMode {
+    /// Sleep to absolute deadlines on CLOCK_MONOTONIC.
+    Realtime,
+    /// No sleeping: each cycle advances robot time by one period, as fast as the CPU allows.
+    Lockstep,
+}
+
+/// The whole configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Instance name: prefix of every service.
+    pub instance: String,
+    /// Loop period, s.
+    pub period_s: f64,
+    /// Backend.
+    pub backend: BackendChoice,
+    /// Joint table file; empty = the built-in DRC-Hubo table.
+    pub limits_file: String,
+    /// Clock mode.
+    pub clock: ClockMode,
+    /// Reference filter.
+    pub filter: FilterConfig,
+    /// Safety layer.
+    pub safety: SafetyConfig,
+    /// Real-time set-up.
+    pub realtime: RealtimeConfig,
+}
+
+/// `[filter]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FilterConfig {
+    /// Time constant of the first-order reference filter, s.
+    pub time_constant_s: f64,
+}
+
+/// `[safety]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyConfig {
+    /// A streaming reference source silent for longer than this is held, s.
+    pub ref_timeout_s: f64,
+}
+
+/// `[realtime]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RealtimeConfig {
+    /// Run the loop thread under SCHED_FIFO.
+    pub sched_fifo: bool,
+    /// SCHED_FIFO priority, 1-99.
+    pub priority: i32,
+    /// mlockall(MCL_CURRENT | MCL_FUTURE).
+    pub lock_memory: bool,
+    /// Hold /dev/cpu_dma_latency at 0 while running.
+    pub cpu_dma_latency: bool,
+    /// Exit instead of warning when any of the above is not permitted.
+    pub required: bool,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            instance: hubo_ipc::channels::DEFAULT_INSTANCE.to_owned(),
+            period_s: 0.01,
+            backend: BackendChoice::Kinematic,
+            limits_file: String::new(),
+            clock: ClockMode::Realtime,
+            filter: FilterConfig::default(),
+            safety: SafetyConfig::default(),
+            realtime: RealtimeConfig::default(),
+        }
+    }
+}
+
+impl Default for FilterConfig {
+    fn default() -> Self {
+        Self { time_constant_s: 0.2 }
+    }
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        Self { ref_timeout_s: 0.5 }
+    }
+}
+
+impl Default for RealtimeConfig {
+    fn default() -> Self {
+        Self { sched_fifo: true, priority: 49, lock_memory: true, cpu_dma_latency: true, required: false }
+    }
+}
+
+/// A configuration that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{file}: {message}")]
+    Io {
+        /// The file.
+        file: String,
+        /// Why.
+        message: String,
+    },
+    /// Not TOML, an unknown key or a wrong type.
+    #[error("{file}:{line}: {key}: {message}")]
+    Parse {
+        /// The file.
+        file: String,
+        /// 1-based line.
+        line: usize,
+        /// The key, as far as it can be told.
+        key: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// A value out of range.
+    #[error("{key} = {value}: {limit}")]
+    Range {
+        /// Dotted key, e.g. `filter.time_constant_s`.
+        key: &'static str,
+        /// The value given.
+        value: String,
+        /// The limit it breaks.
+        limit: &'static str,
+    },
+}
+
+impl Config {
+    /// Reads and checks a file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io { file: file.clone(), message: e.to_string() })?;
+        Self::parse(&text, &file)
+    }
+
+    /// Parses and checks TOML text; `file` names it in errors.
+    pub fn parse(text: &str, file: &str) -> Result<Self, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| {
+            let offset = e.span().map_or(0, |s| s.start);
+            let line = text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1;
+            ConfigError::Parse { file: file.to_owned(), line, key: key_near(text, offset, e.message()), message: e.message().to_owned() }
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Checks ranges (also after flags changed values).
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        fn range(key: &'static str, v: f64, lo: f64, hi: f64, limit: &'static str) -> Result<(), ConfigError> {
+            if v.is_finite() && v >= lo && v <= hi { Ok(()) } else { Err(ConfigError::Range { key, value: v.to_string(), limit }) }
+        }
+        range("period_s", self.period_s, 0.0005, 1.0, "must be between 0.0005 and 1.0 s")?;
+        range("filter.time_constant_s", self.filter.time_constant_s, 1e-4, 60.0, "must be between 0.0001 and 60 s")?;
+        range("safety.ref_timeout_s", self.safety.ref_timeout_s, 0.001, 3600.0, "must be between 0.001 and 3600 s")?;
+        if !(1..=99).contains(&self.realtime.priority) {
+            return Err(ConfigError::Range { key: "realtime.priority", value: self.realtime.priority.to_string(), limit: "must be 1-99" });
+        }
+        hubo_ipc::Instance::new(&self.instance)
+            .map_err(|_| ConfigError::Range { key: "instance", value: self.instance.clone(), limit: "must be 1-32 letters, digits, '_' or '-'" })?;
+        Ok(())
+    }
+
+    /// The joint table file, if one is set.
+    pub fn limits_path(&self) -> Option<PathBuf> {
+        (!self.limits_file.is_empty()).then(|| PathBuf::from(&self.limits_file))
+    }
+}
+
+/// The key an error is about: named in the message (unknown field `x`), or the key on the line.
+fn key_near(text: &str, offset: usize, message: &str) -> String {
+    if let Some(rest) = message.strip_prefix("unknown field `") {
+        if let Some(end) = rest.find('`') {
+            return rest[..end].to_owned();
+        }
+    }
+    let start = text[..offset.min(text.len())].rfind('\n').map_or(0, |i| i + 1);
+    let line = text[start..].lines().next().unwrap_or("");
+    line.split('=').next().unwrap_or("").trim().trim_matches(['[', ']']).to_owned()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn example_file_is_the_defaults() {
+        let text = include_str!("../hubod.example.toml");
+        assert_eq!(Config::parse(text, "hubod.example.toml").unwrap(), Config::default());
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let e = Config::parse("perod_s = 0.01\n", "c.toml").unwrap_err();
+        assert!(matches!(&e, ConfigError::Parse { key, line: 1, .. } if key == "perod_s"), "{e}");
+        let e = Config::parse("[filter]\ntau = 0.1\n", "c.toml").unwrap_err();
+        assert!(matches!(&e, ConfigError::Parse { key, line: 2, .. } if key == "tau"), "{e}");
+    }
+
+    #[test]
+    fn wrong_type_is_named() {
+        let e = Config::parse("backend = \"kinematic\"\nperiod_s = \"fast\"\n", "c.toml").unwrap_err();
+        assert!(matches!(&e, ConfigError::Parse { key, line: 2, .. } if key == "period_s"), "{e}");
+        assert!(e.to_string().contains("period_s"), "{e}");
+        let e = Config::parse("backend = \"warp\"\n", "c.toml").unwrap_err();
+        assert!(e.to_string().contains("backend"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_names_key_value_and_limit() {
+        let e = Config::parse("period_s = -0.01\n", "c.toml").unwrap_err();
+        assert_eq!(e.to_string(), "period_s = -0.01: must be between 0.0005 and 1.0 s");
+        let e = Config::parse("[filter]\ntime_constant_s = 0\n", "c.toml").unwrap_err();
+        assert!(e.to_string().starts_with("filter.time_constant_s = 0"), "{e}");
+        let e = Config::parse("[realtime]\npriority = 120\n", "c.toml").unwrap_err();
+        assert!(e.to_string().starts_with("realtime.priority = 120"), "{e}");
+        let e = Config::parse("instance = \"a b\"\n", "c.toml").unwrap_err();
+        assert!(e.to_string().starts_with("instance = a b"), "{e}");
+    }
+}

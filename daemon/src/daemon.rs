@@ -1,0 +1,314 @@
+//! The loop: wait for the deadline → backend.read → take the newest refs and commands → update →
+//! backend.write → publish state. Everything it needs is allocated in [`Daemon::new`]; the cycle
+//! allocates nothing (a test counts it), blocks on nothing but the deadline, and shares no lock
+//! with a client.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result};
+use hubo_drivers::{Backend, Command, Measured};
+use hubo_ipc::channels::{CommandServer, Endpoint, Instance, RefReceiver, SourceId, StatePublisher};
+use hubo_ipc::wire::{
+    CommandCode, CommandReply, CommandRequest, CommandStatus, Header, LoopTiming, NUM_SLOTS, Rejection,
+    StateFrame, daemon_flags, joint_flags,
+};
+use hubo_model::JointTable;
+
+use crate::config::{ClockMode, Config};
+use crate::control::{ControlSettings, Controller};
+use crate::logq::{LogQueue, LogRecord};
+use crate::timing::{Schedule, monotonic_ns, sleep_until};
+
+/// Most reference frames taken per cycle (bounded work: 16 publishers × 4 buffered).
+const MAX_REFS_PER_CYCLE: usize = 64;
+/// Most commands answered per cycle.
+const MAX_COMMANDS_PER_CYCLE: usize = 8;
+
+/// hubod: the loop and everything it owns.
+pub struct Daemon {
+    // Ports first: they must drop before the node in `endpoint`.
+    state: StatePublisher,
+    refs: RefReceiver,
+    commands: CommandServer,
+    endpoint: Endpoint,
+    backend: Box<dyn Backend>,
+    ctl: Controller<SourceId>,
+    measured: Measured,
+    command: Command,
+    frame: StateFrame,
+    log: LogQueue,
+    period_ns: u64,
+    clock: ClockMode,
+    /// SCHED_FIFO, MEMORY_LOCKED, DMA_LATENCY, LOCKSTEP bits set at start-up.
+    static_flags: u32,
+    seq: u64,
+    robot_time_ns: u64,
+    last_wake_ns: u64,
+    backend_error: bool,
+}
+
+impl Daemon {
+    /// Sets everything up: cleans what a crashed daemon left, opens the channels, starts the
+    /// backend, and takes command = measured position.
+    pub fn new(cfg: &Config, table: JointTable, mut backend: Box<dyn Backend>, log: LogQueue) -> Result<Self> {
+        let instance = Instance::new(&cfg.instance)?;
+        let endpoint = Endpoint::new(&instance, "hubod")?;
+        let cleaned = endpoint.clean_dead_nodes();
+        if cleaned > 0 {
+            tracing::info!("removed shared-memory resources of {cleaned} dead process(es)");
+        }
+        let state = endpoint.state_publisher().map_err(|e| match e {
+            hubo_ipc::IpcError::Transport { what: "state publisher", .. } => anyhow::anyhow!(
+                "another hubod is already running on instance '{}' (stop it, or use --instance)",
+                instance.name()
+            ),
+            e => e.into(),
+        })?;
+        let refs = endpoint.ref_receiver()?;
+        let commands = endpoint.command_server()?;
+
+        let mut measured = Measured::default();
+        backend.start(&mut measured).context("starting the backend")?;
+        for (slot, lim) in table.slots().iter().enumerate() {
+            if let Some(l) = lim {
+                if !l.contains(measured.position[slot]) {
+                    tracing::warn!(
+                        joint = hubo_ipc::JOINT_NAMES[slot],
+                        "measured position {:.4} is outside the limits [{}, {}]; commanding the nearest limit",
+                        measured.position[slot], l.lower, l.upper
+                    );
+                }
+            }
+        }
+        let settings = ControlSettings {
+            filter_tau_s: cfg.filter.time_constant_s,
+            ref_timeout_ns: (cfg.safety.ref_timeout_s * 1e9) as u64,
+        };
+        let ctl = Controller::new(&table, settings, &measured.position);
+        let mut command = Command::default();
+        for (slot, lim) in table.slots().iter().enumerate() {
+            command.active[slot] = lim.is_some();
+        }
+        command.position = *ctl.command();
+
+        let mut frame = StateFrame::zeroed();
+        frame.backend = backend.kind();
+        frame.filter_tau_s = cfg.filter.time_constant_s;
+        for (slot, lim) in table.slots().iter().enumerate() {
+            if let Some(l) = lim {
+                let j = &mut frame.joints[slot];
+                j.lower = l.lower;
+                j.upper = l.upper;
+                j.max_velocity = l.velocity;
+            }
+        }
+        let static_flags = if cfg.clock == ClockMode::Lockstep { daemon_flags::LOCKSTEP } else { 0 };
+        Ok(Self {
+            state,
+            refs,
+            commands,
+            endpoint,
+            backend,
+            ctl,
+            measured,
+            command,
+            frame,
+            log,
+            period_ns: (cfg.period_s * 1e9).round() as u64,
+            clock: cfg.clock,
+            static_flags,
+            seq: 0,
+            robot_time_ns: 0,
+            last_wake_ns: 0,
+            backend_error: false,
+        })
+    }
+
+    /// Records what the real-time set-up achieved (shown in every state frame).
+    pub fn set_realtime_flags(&mut self, sched_fifo: bool, memory_locked: bool, dma_latency: bool) {
+        let mut f = self.static_flags & daemon_flags::LOCKSTEP;
+        if sched_fifo {
+            f |= daemon_flags::SCHED_FIFO;
+        }
+        if memory_locked {
+            f |= daemon_flags::MEMORY_LOCKED;
+        }
+        if dma_latency {
+            f |= daemon_flags::DMA_LATENCY;
+        }
+        self.static_flags = f;
+    }
+
+    /// The instance served.
+    pub fn instance(&self) -> &Instance {
+        self.endpoint.instance()
+    }
+
+    /// Runs cycles until `stop` is set (or `max_cycles` ran), then publishes a last frame marked
+    /// STOPPING. Allocation-free.
+    pub fn run(&mut self, stop: &AtomicBool, max_cycles: Option<u64>) {
+        let start = monotonic_ns();
+        let mut schedule = Schedule::new(self.period_ns, start);
+        self.last_wake_ns = start;
+        let mut cycles = 0u64;
+        while !stop.load(Ordering::Relaxed) && max_cycles.is_none_or(|m| cycles < m) {
+            let (wake, latency, dt_ns) = match self.clock {
+                ClockMode::Realtime => {
+                    let deadline = schedule.deadline();
+                    sleep_until(deadline);
+                    let wake = monotonic_ns();
+                    let dt = wake - self.last_wake_ns;
+                    (wake, wake as i64 - deadline as i64, dt)
+                }
+                ClockMode::Lockstep => (monotonic_ns(), 0, self.period_ns),
+            };
+            let cycle_period = if cycles == 0 { 0 } else { wake - self.last_wake_ns };
+            self.last_wake_ns = wake;
+            self.robot_time_ns += dt_ns;
+            self.cycle(wake, latency, cycle_period, dt_ns, &schedule);
+            if self.clock == ClockMode::Realtime {
+                let skipped = schedule.advance(monotonic_ns());
+                if skipped > 0 && is_power_of_two(schedule.overruns) {
+                    self.log.push(LogRecord::Overrun { seq: self.seq, skipped });
+                }
+            }
+            cycles += 1;
+        }
+        self.frame.daemon_flags = (self.frame.daemon_flags & !daemon_flags::RUNNING) | daemon_flags::STOPPING;
+        self.frame.header = Header::new(self.seq + 1, monotonic_ns());
+        let _ = self.state.publish(&self.frame);
+    }
+
+    /// One cycle's work, after waking at `wake_ns`.
+    fn cycle(&mut self, wake_ns: u64, latency_ns: i64, cycle_period_ns: u64, dt_ns: u64, schedule: &Schedule) {
+        self.seq += 1;
+        // Slew limits use at most two periods: after a stall the command still moves gently.
+        let dt = (dt_ns.min(2 * self.period_ns)) as f64 * 1e-9;
+
+        let t0 = monotonic_ns();
+        self.backend_error = false;
+        if let Err(error) = self.backend.read(dt, &mut self.measured) {
+            self.backend_error = true;
+            self.log.push(LogRecord::Backend { op: "read", error });
+        }
+        let t1 = monotonic_ns();
+
+        let before = *self.ctl.rejections();
+        let ctl = &mut self.ctl;
+        self.refs.drain(MAX_REFS_PER_CYCLE, |id, frame| {
+            ctl.accept(id, t1, frame);
+        });
+        let measured = &self.measured.position;
+        let log = &self.log;
+        self.commands.serve(MAX_COMMANDS_PER_CYCLE, |req| handle_command(ctl, log, measured, req));
+        self.ctl.update(t1, dt);
+        self.command.position = *self.ctl.command();
+        for why in Rejection::ALL {
+            let (was, now) = (before[why as usize], self.ctl.rejections()[why as usize]);
+            if first_crossing(was, now) {
+                self.log.push(LogRecord::Rejected { why, total: now });
+            }
+        }
+        let t2 = monotonic_ns();
+
+        if let Err(error) = self.backend.write(&self.command) {
+            self.backend_error = true;
+            self.log.push(LogRecord::Backend { op: "write", error });
+        }
+        let t3 = monotonic_ns();
+
+        self.fill_frame(
+            LoopTiming {
+                period_ns: self.period_ns,
+                wake_latency_ns: latency_ns,
+                read_ns: t1 - t0,
+                update_ns: t2 - t1,
+                write_ns: t3 - t2,
+                cycle_period_ns,
+                overruns: schedule.overruns,
+                missed_deadlines: schedule.missed,
+                log_dropped: self.log.dropped(),
+            },
+            wake_ns,
+        );
+        if self.state.publish(&self.frame).is_err() {
+            self.log.push(LogRecord::PublishFailed { seq: self.seq });
+        }
+        // Late-joining readers get the history sample.
+        if self.seq % 16 == 0 {
+            self.state.update_connections();
+        }
+    }
+
+    fn fill_frame(&mut self, timing: LoopTiming, _wake_ns: u64) {
+        let f = &mut self.frame;
+        f.header = Header::new(self.seq, monotonic_ns());
+        f.robot_time_ns = self.robot_time_ns;
+        f.timing = timing;
+        f.rejections = *self.ctl.rejections();
+        f.daemon_flags = daemon_flags::RUNNING | self.static_flags;
+        if self.ctl.estopped() {
+            f.daemon_flags |= daemon_flags::ESTOP;
+        }
+        if self.backend_error {
+            f.daemon_flags |= daemon_flags::BACKEND_ERROR;
+        }
+        let goal = self.ctl.goal();
+        let cmd = self.ctl.command();
+        let flags = self.ctl.flags();
+        for slot in 0..NUM_SLOTS {
+            let j = &mut f.joints[slot];
+            j.goal = goal[slot];
+            j.command = cmd[slot];
+            j.position = self.measured.position[slot];
+            j.velocity = self.measured.velocity[slot];
+            j.flags = flags[slot] | if self.measured.fault[slot] { joint_flags::FAULT } else { 0 };
+        }
+        f.ft = self.measured.ft;
+        f.imu = self.measured.imu;
+    }
+
+    /// Stops the backend. The channels are released when the daemon is dropped.
+    pub fn shutdown(mut self) -> Result<()> {
+        self.backend.stop().context("stopping the backend")?;
+        Ok(())
+    }
+}
+
+fn handle_command(ctl: &mut Controller<SourceId>, log: &LogQueue, measured: &[f64; NUM_SLOTS], req: &CommandRequest) -> CommandReply {
+    if req.header.check().is_err() {
+        ctl.count(Rejection::WrongVersion);
+        return CommandReply::new(req.id, CommandStatus::Invalid, "wrong wire version: rebuild the client from hubod's source");
+    }
+    match CommandCode::from_wire(req.code) {
+        Some(CommandCode::EStop) => {
+            let already = ctl.estopped();
+            ctl.estop(measured);
+            if !already {
+                log.push(LogRecord::EStop { engaged: true });
+            }
+            CommandReply::new(req.id, CommandStatus::Ok, "e-stop engaged: holding position; references are refused until release")
+        }
+        Some(CommandCode::Release) => {
+            if ctl.release() {
+                log.push(LogRecord::EStop { engaged: false });
+                CommandReply::new(req.id, CommandStatus::Ok, "e-stop released: joints hold until a new reference arrives")
+            } else {
+                CommandReply::new(req.id, CommandStatus::Ok, "e-stop was not engaged; nothing to release")
+            }
+        }
+        None => {
+            ctl.count(Rejection::BadCommand);
+            CommandReply::new(req.id, CommandStatus::Invalid, "unknown command code")
+        }
+    }
+}
+
+fn is_power_of_two(n: u64) -> bool {
+    n != 0 && n & (n - 1) == 0
+}
+
+/// Whether a counter going from `was` to `now` passed a power of two (log at 1, 2, 4, 8, ...).
+fn first_crossing(was: u64, now: u64) -> bool {
+    now > was && (64 - now.leading_zeros()) > (64 - was.leading_zeros())
+}

@@ -1,0 +1,19 @@
+//! hubod, the hubo-rs daemon: one 100 Hz loop between a backend (kinematic, simulator or CAN)
+//! and the iceoryx2 channels that clients use.
+//!
+//! - [`control`]: pure control core (reference merge, safety, filter)
+//! - [`daemon`]: the loop and its channels
+//! - [`config`]: the TOML configuration
+//! - [`timing`], [`rt`], [`logq`]: deadlines, real-time set-up, logging off the loop
+
+#![warn(missing_docs)]
+
+pub mod config;
+pub mod control;
+pub mod daemon;
+pub mod logq;
+pub mod rt;
+pub mod timing;
+
+pub use config::Config;
+pub use daemon::Daemon;

@@ -1,0 +1,209 @@
+//! `hubod`: see `hubod --help`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use hubo_drivers::{Backend, KinematicBackend};
+use hubo_model::JointTable;
+use hubod::config::{BackendChoice, ClockMode, Config};
+use hubod::logq::LogQueue;
+use hubod::{Daemon, rt};
+
+const AFTER_HELP: &str = "\
+CONFIGURATION
+  Settings come from the TOML file given with --config (every key is optional; unknown keys are
+  refused by name), then from the flags above, which override the file. `hubod --print-config`
+  prints the effective configuration; daemon/hubod.example.toml documents every key:
+
+    instance              service prefix (default \"hubo\"; also HUBO_INSTANCE)
+    period_s              loop period, s (default 0.01 = 100 Hz; 0.005 = Hubo-ACH's 200 Hz)
+    backend               \"kinematic\"
+    limits_file           joint table TOML (default: built-in DRC-Hubo table)
+    clock                 \"realtime\" (sleep to deadlines) or \"lockstep\" (no sleeping)
+    [filter]   time_constant_s   reference filter time constant, s (default 0.2)
+    [safety]   ref_timeout_s     a silent stream is held after this, s (default 0.5)
+    [realtime] sched_fifo, priority (49), lock_memory, cpu_dma_latency, required (false)
+
+CHANNELS (iceoryx2)
+  <instance>/state  (+ /state/event)  latest state, one frame per cycle
+  <instance>/ref                      masked joint references from clients
+  <instance>/cmd                      commands (estop, release), one reply each
+
+SIGNALS
+  SIGINT / SIGTERM stop the loop at a cycle boundary; the last state frame is marked STOPPING and
+  the shared memory is released.
+
+EXAMPLES
+  hubod                                   kinematic robot, 100 Hz
+  hubod --period 0.005 --filter-tau 0.1   200 Hz, faster filter
+  hubod --config /etc/hubo/hubod.toml";
+
+/// The hubo-rs daemon: runs the robot's soft-real-time loop and serves its state, references and
+/// commands over iceoryx2 shared memory.
+#[derive(Parser, Debug)]
+#[command(name = "hubod", version, after_long_help = AFTER_HELP, after_help = "Run `hubod --help` for the configuration keys, channels and examples.")]
+struct Args {
+    /// TOML configuration file.
+    #[arg(long, short = 'c', value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Instance name (prefix of every service) [config: instance].
+    #[arg(long, env = "HUBO_INSTANCE")]
+    instance: Option<String>,
+    /// Loop period in seconds [config: period_s].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    period: Option<f64>,
+    /// Backend [config: backend].
+    #[arg(long, value_enum)]
+    backend: Option<BackendChoice>,
+    /// Joint table file [config: limits_file].
+    #[arg(long, value_name = "FILE")]
+    limits: Option<PathBuf>,
+    /// Clock mode [config: clock].
+    #[arg(long, value_enum)]
+    clock: Option<ClockMode>,
+    /// Reference filter time constant, s [config: filter.time_constant_s].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    filter_tau: Option<f64>,
+    /// Hold a silent stream's joints after this many seconds [config: safety.ref_timeout_s].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    ref_timeout: Option<f64>,
+    /// Skip all real-time set-up (SCHED_FIFO, mlockall, cpu_dma_latency).
+    #[arg(long)]
+    no_rt: bool,
+    /// Stop after this many cycles (tests, benchmarks).
+    #[arg(long, value_name = "N")]
+    cycles: Option<u64>,
+    /// Print the effective configuration as TOML and exit.
+    #[arg(long)]
+    print_config: bool,
+}
+
+fn effective_config(args: &Args) -> Result<Config> {
+    let mut cfg = match &args.config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    if let Some(v) = &args.instance {
+        cfg.instance = v.clone();
+    }
+    if let Some(v) = args.period {
+        cfg.period_s = v;
+    }
+    if let Some(v) = args.backend {
+        cfg.backend = v;
+    }
+    if let Some(v) = &args.limits {
+        cfg.limits_file = v.display().to_string();
+    }
+    if let Some(v) = args.clock {
+        cfg.clock = v;
+    }
+    if let Some(v) = args.filter_tau {
+        cfg.filter.time_constant_s = v;
+    }
+    if let Some(v) = args.ref_timeout {
+        cfg.safety.ref_timeout_s = v;
+    }
+    if args.no_rt {
+        cfg.realtime.sched_fifo = false;
+        cfg.realtime.lock_memory = false;
+        cfg.realtime.cpu_dma_latency = false;
+    }
+    // Flags are checked by the same rules as the file ("--period -1" names period_s).
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+fn run(args: Args) -> Result<()> {
+    let cfg = effective_config(&args)?;
+    if args.print_config {
+        print!("{}", toml::to_string(&cfg)?);
+        return Ok(());
+    }
+    let table = match cfg.limits_path() {
+        Some(p) => JointTable::load(&p)?,
+        None => JointTable::drchubo(),
+    };
+    let backend: Box<dyn Backend> = match cfg.backend {
+        BackendChoice::Kinematic => Box::new(KinematicBackend::new(&table)),
+    };
+
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).context("installing the SIGINT/SIGTERM handler")?;
+    }
+
+    let rt_state = rt::setup_process(&cfg.realtime);
+    let log = LogQueue::new(1024);
+    let log_stop = Arc::new(AtomicBool::new(false));
+    let log_thread = log.spawn_drain(log_stop.clone());
+
+    // The loop runs on its own thread so that SCHED_FIFO applies to it alone. iceoryx2 ports are
+    // single-threaded, so the daemon is built, run and dropped on that thread.
+    let mut warnings = rt_state.warnings.clone();
+    let (locked, dma) = (rt_state.memory_locked, rt_state.dma_latency());
+    let loop_thread = std::thread::Builder::new()
+        .name("hubod-loop".into())
+        .stack_size(4 << 20)
+        .spawn({
+            let stop = stop.clone();
+            let log = log.clone();
+            move || -> Result<()> {
+                let fifo = match rt::setup_loop_thread(&cfg.realtime) {
+                    Ok(()) => cfg.realtime.sched_fifo,
+                    Err(w) => {
+                        warnings.push(w);
+                        false
+                    }
+                };
+                for w in &warnings {
+                    tracing::warn!("{w}");
+                }
+                if cfg.realtime.required && !warnings.is_empty() {
+                    anyhow::bail!("real-time set-up incomplete and realtime.required = true");
+                }
+                let mut daemon = Daemon::new(&cfg, table.clone(), backend, log)?;
+                rt::prefault_stack(1 << 20);
+                daemon.set_realtime_flags(fifo, locked, dma);
+                tracing::info!(
+                    instance = daemon.instance().name(),
+                    "hubod running: {}, {} joints, {:?} backend, {:.0} Hz, {:?} clock, SCHED_FIFO {}",
+                    table.variant(),
+                    table.active_count(),
+                    cfg.backend,
+                    1.0 / cfg.period_s,
+                    cfg.clock,
+                    if fifo { "on" } else { "off" }
+                );
+                daemon.run(&stop, args.cycles);
+                daemon.shutdown()
+            }
+        })?;
+    let outcome = loop_thread.join().map_err(|_| anyhow::anyhow!("the loop thread panicked"))?;
+    log_stop.store(true, Ordering::Relaxed);
+    let _ = log_thread.join();
+    drop(rt_state);
+    if outcome.is_ok() {
+        tracing::info!("hubod stopped");
+    }
+    outcome
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("HUBO_LOG").unwrap_or_else(|_| "info".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("hubod: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

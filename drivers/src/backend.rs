@@ -1,0 +1,82 @@
+use hubo_ipc::wire::{FtState, ImuState, NUM_SLOTS};
+
+/// What a backend measured, filled in place each cycle (preallocated by hubod).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measured {
+    /// Joint positions, rad.
+    pub position: [f64; NUM_SLOTS],
+    /// Joint velocities, rad/s.
+    pub velocity: [f64; NUM_SLOTS],
+    /// Per joint: the backend reports a fault (no reply, board error, ...).
+    pub fault: [bool; NUM_SLOTS],
+    /// FT sensors; `available == 0` for sensors the backend cannot measure.
+    pub ft: [FtState; 4],
+    /// IMUs; `available == 0` for sensors the backend cannot measure.
+    pub imu: [ImuState; 3],
+}
+
+impl Default for Measured {
+    fn default() -> Self {
+        Self {
+            position: [0.0; NUM_SLOTS],
+            velocity: [0.0; NUM_SLOTS],
+            fault: [false; NUM_SLOTS],
+            ft: [FtState::default(); 4],
+            imu: [ImuState::default(); 3],
+        }
+    }
+}
+
+/// What hubod sends to the backend each cycle. Every `position` of an `active` slot is finite,
+/// inside the joint's limits and at most one velocity-limit step from the previous command:
+/// the safety layer guarantees it before `write` is called.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// Commanded joint positions, rad.
+    pub position: [f64; NUM_SLOTS],
+    /// Slots the backend should drive.
+    pub active: [bool; NUM_SLOTS],
+}
+
+impl Default for Command {
+    fn default() -> Self {
+        Self { position: [0.0; NUM_SLOTS], active: [false; NUM_SLOTS] }
+    }
+}
+
+/// A backend failure. `Copy` and allocation-free, because it is made inside the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum BackendError {
+    /// `read`/`write` before `start`, or after `stop`.
+    #[error("backend is not started")]
+    NotStarted,
+    /// A device could not be opened or went away.
+    #[error("device {0} is unavailable")]
+    DeviceUnavailable(&'static str),
+    /// A command reached the backend that the safety layer should have stopped.
+    #[error("refused a non-finite command for slot {slot}")]
+    InvalidCommand {
+        /// The slot.
+        slot: u8,
+    },
+}
+
+/// A robot, real or simulated, as hubod drives it.
+pub trait Backend: Send {
+    /// Which kind of backend this is (`hubo_ipc::wire::backend_kind`).
+    fn kind(&self) -> u32;
+
+    /// Not real-time. Opens devices and fills `out` with the first measurement, so that hubod can
+    /// start with command = measured position (the hardware's start-up order).
+    fn start(&mut self, out: &mut Measured) -> Result<(), BackendError>;
+
+    /// Real-time: no allocation, no blocking beyond bounded device timeouts. Measures the robot
+    /// `dt` seconds of robot time after the previous read.
+    fn read(&mut self, dt: f64, out: &mut Measured) -> Result<(), BackendError>;
+
+    /// Real-time: no allocation, no blocking beyond bounded device timeouts.
+    fn write(&mut self, cmd: &Command) -> Result<(), BackendError>;
+
+    /// Not real-time. Leaves the robot safe and closes devices.
+    fn stop(&mut self) -> Result<(), BackendError>;
+}
