@@ -150,6 +150,10 @@ impl Endpoint {
     /// Joins the shared-memory world as a node called `<instance>/<role>`. iceoryx2's own signal
     /// handlers are disabled: programs handle SIGINT/SIGTERM themselves.
     pub fn new(instance: &Instance, role: &str) -> Result<Self, IpcError> {
+        // iceoryx2 logs to stderr itself; our errors say the same in words. IOX2_LOG_LEVEL=Debug
+        // brings its messages back.
+        static QUIET: std::sync::Once = std::sync::Once::new();
+        QUIET.call_once(|| iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Fatal));
         let name = instance.service(role);
         let node = NodeBuilder::new()
             .name(&name.as_str().try_into().map_err(|e| transport("node name")(&e))?)

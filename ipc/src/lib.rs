@@ -21,7 +21,7 @@ pub mod channels;
 pub mod slots;
 pub mod wire;
 
-mod pose;
+pub mod pose;
 
 pub use channels::{
     CommandClient, CommandServer, Endpoint, Instance, IpcError, RefReceiver, RefSender, SendFailed,

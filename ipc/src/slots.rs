@@ -57,7 +57,7 @@ pub fn closest_names(typo: &str, max: usize) -> Vec<&'static str> {
         .copied()
         .filter(|n| *n != UNUSED)
         .chain(ALIASES.iter().map(|(a, _)| *a))
-        .map(|n| (strsim::levenshtein(&typo, n), n))
+        .map(|n| (strsim::damerau_levenshtein(&typo, n), n))
         .collect();
     scored.sort();
     let best = scored.first().map_or(0, |(d, _)| *d);

@@ -1,0 +1,7 @@
+//! One module per subcommand.
+
+pub mod bench;
+pub mod cmd;
+pub mod demo;
+pub mod pose;
+pub mod read;

@@ -1,0 +1,7 @@
+//! Libraries of the `hubo` command line: connecting with clear errors, showing state, statistics.
+
+#![warn(missing_docs)]
+
+pub mod connect;
+pub mod show;
+pub mod stats;

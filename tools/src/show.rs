@@ -1,0 +1,145 @@
+//! A state frame as a table for people and as JSON for scripts.
+
+use std::fmt::Write;
+
+use hubo_ipc::wire::{
+    FT_NAMES, IMU_NAMES, JointState, Rejection, StateFrame, backend_kind, daemon_flags, joint_flags,
+};
+use hubo_ipc::{JOINT_NAMES, slots::UNUSED};
+use serde_json::{Value, json};
+
+/// Names of the set bits of a joint's flags.
+pub fn joint_flag_names(flags: u32) -> Vec<&'static str> {
+    const NAMES: [(u32, &str); 7] = [
+        (joint_flags::ACTIVE, "active"),
+        (joint_flags::CLAMPED, "clamped"),
+        (joint_flags::SLEW_LIMITED, "slew_limited"),
+        (joint_flags::STALE_HOLD, "stale_hold"),
+        (joint_flags::ESTOP_HOLD, "estop_hold"),
+        (joint_flags::FAULT, "fault"),
+        (joint_flags::DIRECT, "direct"),
+    ];
+    NAMES.iter().filter(|(b, _)| flags & b != 0).map(|(_, n)| *n).collect()
+}
+
+/// Names of the set bits of the daemon's flags.
+pub fn daemon_flag_names(flags: u32) -> Vec<&'static str> {
+    const NAMES: [(u32, &str); 8] = [
+        (daemon_flags::RUNNING, "running"),
+        (daemon_flags::STOPPING, "stopping"),
+        (daemon_flags::ESTOP, "estop"),
+        (daemon_flags::SCHED_FIFO, "sched_fifo"),
+        (daemon_flags::MEMORY_LOCKED, "memory_locked"),
+        (daemon_flags::DMA_LATENCY, "dma_latency"),
+        (daemon_flags::BACKEND_ERROR, "backend_error"),
+        (daemon_flags::LOCKSTEP, "lockstep"),
+    ];
+    NAMES.iter().filter(|(b, _)| flags & b != 0).map(|(_, n)| *n).collect()
+}
+
+fn is_shown(j: &JointState, slot: usize, all: bool) -> bool {
+    JOINT_NAMES[slot] != UNUSED && (all || j.flags & joint_flags::ACTIVE != 0)
+}
+
+/// The frame as JSON (joints the robot does not have are left out unless `all`).
+pub fn json(f: &StateFrame, instance: &str, all: bool) -> Value {
+    let joints: Vec<Value> = f
+        .joints
+        .iter()
+        .enumerate()
+        .filter(|(slot, j)| is_shown(j, *slot, all))
+        .map(|(slot, j)| {
+            json!({"name": JOINT_NAMES[slot], "slot": slot, "goal": j.goal, "command": j.command,
+                "position": j.position, "velocity": j.velocity, "lower": j.lower, "upper": j.upper,
+                "max_velocity": j.max_velocity, "flags": joint_flag_names(j.flags)})
+        })
+        .collect();
+    let rejections: serde_json::Map<String, Value> =
+        Rejection::ALL.iter().map(|r| (r.name().to_owned(), json!(f.rejected(*r)))).collect();
+    let ft: Vec<Value> = f
+        .ft
+        .iter()
+        .zip(FT_NAMES)
+        .map(|(s, n)| json!({"name": n, "available": s.available != 0, "force": s.force, "torque": s.torque}))
+        .collect();
+    let imu: Vec<Value> = f
+        .imu
+        .iter()
+        .zip(IMU_NAMES)
+        .map(|(s, n)| json!({"name": n, "available": s.available != 0, "accel": s.accel, "gyro": s.gyro}))
+        .collect();
+    let t = &f.timing;
+    json!({
+        "instance": instance,
+        "seq": f.header.seq,
+        "stamp_ns": f.header.stamp_ns,
+        "robot_time_s": f.robot_time_ns as f64 * 1e-9,
+        "backend": backend_kind::name(f.backend),
+        "daemon_flags": daemon_flag_names(f.daemon_flags),
+        "filter_tau_s": f.filter_tau_s,
+        "timing": {"period_ns": t.period_ns, "wake_latency_ns": t.wake_latency_ns, "read_ns": t.read_ns,
+            "update_ns": t.update_ns, "write_ns": t.write_ns, "cycle_period_ns": t.cycle_period_ns,
+            "overruns": t.overruns, "missed_deadlines": t.missed_deadlines, "log_dropped": t.log_dropped},
+        "rejections": rejections,
+        "joints": joints,
+        "ft": ft,
+        "imu": imu,
+    })
+}
+
+/// The frame as a table.
+pub fn table(f: &StateFrame, instance: &str, all: bool) -> String {
+    let mut s = String::new();
+    let t = &f.timing;
+    let _ = writeln!(
+        s,
+        "hubod '{instance}'  backend {}  cycle {}  robot time {:.2} s  [{}]",
+        backend_kind::name(f.backend),
+        f.header.seq,
+        f.robot_time_ns as f64 * 1e-9,
+        daemon_flag_names(f.daemon_flags).join(" ")
+    );
+    let _ = writeln!(
+        s,
+        "loop  period {:.1} ms  wake-up {:.0} µs  read {:.0} µs  update {:.0} µs  write {:.0} µs  overruns {}  missed {}",
+        t.period_ns as f64 * 1e-6,
+        t.wake_latency_ns as f64 * 1e-3,
+        t.read_ns as f64 * 1e-3,
+        t.update_ns as f64 * 1e-3,
+        t.write_ns as f64 * 1e-3,
+        t.overruns,
+        t.missed_deadlines
+    );
+    let refused: Vec<String> = Rejection::ALL
+        .iter()
+        .filter(|r| f.rejected(**r) > 0)
+        .map(|r| format!("{} {}", r.name(), f.rejected(*r)))
+        .collect();
+    let _ = writeln!(s, "refused  {}", if refused.is_empty() { "none".to_owned() } else { refused.join(", ") });
+    let avail: Vec<&str> = FT_NAMES
+        .iter()
+        .zip(&f.ft)
+        .filter(|(_, x)| x.available != 0)
+        .map(|(n, _)| *n)
+        .chain(IMU_NAMES.iter().zip(&f.imu).filter(|(_, x)| x.available != 0).map(|(n, _)| *n))
+        .collect();
+    let _ = writeln!(s, "sensors  {}", if avail.is_empty() { "none available (FT, IMU)".to_owned() } else { avail.join(" ") });
+    let _ = writeln!(s, "{:<5} {:>9} {:>9} {:>9} {:>9}  flags", "joint", "goal", "command", "position", "velocity");
+    for (slot, j) in f.joints.iter().enumerate() {
+        if !is_shown(j, slot, all) {
+            continue;
+        }
+        let flags: Vec<&str> = joint_flag_names(j.flags).into_iter().filter(|n| *n != "active").collect();
+        let _ = writeln!(
+            s,
+            "{:<5} {:>9.4} {:>9.4} {:>9.4} {:>9.4}  {}",
+            JOINT_NAMES[slot],
+            j.goal,
+            j.command,
+            j.position,
+            j.velocity,
+            if j.flags & joint_flags::ACTIVE == 0 { "inactive".to_owned() } else { flags.join(" ") }
+        );
+    }
+    s
+}
