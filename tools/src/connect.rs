@@ -34,7 +34,8 @@ impl Client {
                 Ok(f)
             }
             None => bail!(
-                "hubod on instance '{}' publishes no state (no frame within {timeout:?}): is it running?",
+                "no hubod is running on instance '{}' (its channels exist, but no state came within {timeout:?}); \
+                 start it with `hubod`",
                 self.endpoint.instance().name()
             ),
         }

@@ -1,0 +1,321 @@
+//! End-to-end tests of issue 2: hubod, hubo and helper processes over real iceoryx2 shared memory.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use hubo_ipc::slot_of;
+use hubo_ipc::wire::{Rejection, StateFrame, joint_flags};
+use hubo_tests::{Daemon, Peer, Reader, bin, hubo, unique_instance};
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+/// No cycle's own work (read + update + write) took as long as a period: whatever delays the
+/// loop sees come from waking up late (the hypervisor here), not from blocking on a client.
+fn assert_work_within_period(frames: &[StateFrame]) {
+    for f in frames {
+        let t = &f.timing;
+        let work = t.read_ns + t.update_ns + t.write_ns;
+        assert!(work < t.period_ns, "cycle {} worked {work} ns, period {} ns", f.header.seq, t.period_ns);
+    }
+}
+
+#[test]
+fn pose_wait_then_read_json_shows_joints_at_targets() {
+    let inst = unique_instance("pose");
+    let _d = Daemon::start(&inst, &[]);
+    let out = hubo(&inst, &["pose", "REP=-1.2", "lep=-0.8", "WST=0.3", "--wait", "--tolerance", "0.005", "--timeout", "20"]);
+    assert!(out.status.success(), "pose failed: {}", text(&out.stderr));
+    let out = hubo(&inst, &["read", "--json"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("read --json is JSON");
+    let joint = |name: &str| v["joints"].as_array().unwrap().iter().find(|j| j["name"] == name).cloned().unwrap();
+    for (name, target) in [("REB", -1.2), ("LEB", -0.8), ("WST", 0.3)] {
+        let j = joint(name);
+        assert_eq!(j["goal"].as_f64().unwrap(), target, "{name}");
+        let p = j["position"].as_f64().unwrap();
+        assert!((p - target).abs() <= 0.005, "{name} at {p}, target {target}");
+    }
+    assert_eq!(v["backend"], "kinematic");
+    // The kinematic backend cannot measure FT or IMU: they are marked unavailable, not faked.
+    assert!(v["ft"].as_array().unwrap().iter().all(|s| s["available"] == false));
+    assert!(v["imu"].as_array().unwrap().iter().all(|s| s["available"] == false));
+}
+
+#[test]
+fn pose_errors_name_the_problem_and_move_nothing() {
+    let inst = unique_instance("poseerr");
+    let _d = Daemon::start(&inst, &[]);
+    let out = hubo(&inst, &["pose", "RBE=-1.0"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert!(err.contains("unknown joint 'RBE'") && err.contains("REB"), "{err}");
+    let out = hubo(&inst, &["pose", "REB=-3.0"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert!(err.contains("REB = -3 is outside its limits [-2.66, 0.35]"), "{err}");
+    let out = hubo(&inst, &["pose", "RF4=0.1"]);
+    assert!(text(&out.stderr).contains("not driven"), "{}", text(&out.stderr));
+    let f = Reader::connect(&inst).unwrap().next(Duration::from_secs(2)).unwrap();
+    assert_eq!(f.joints[slot_of("REB").unwrap()].goal, 0.0, "a refused pose moved a joint");
+    // --wait that cannot finish in time reports the remaining error.
+    let out = hubo(&inst, &["pose", "REB=-2.5", "--mode", "direct", "--wait", "--timeout", "0.1"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out.stderr).contains("REB: position"), "{}", text(&out.stderr));
+}
+
+#[test]
+fn no_daemon_gives_a_clear_message() {
+    let inst = unique_instance("none");
+    for args in [&["read"][..], &["pose", "REB=-1"], &["cmd", "estop"]] {
+        let out = hubo(&inst, args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = text(&out.stderr);
+        assert!(err.contains(&format!("no hubod is running on instance '{inst}'")), "{args:?}: {err}");
+        assert!(!err.contains("panicked") && !err.contains("[W]") && !err.contains("[E]"), "{err}");
+    }
+}
+
+#[test]
+fn two_clients_with_disjoint_masks_do_not_overwrite_each_other() {
+    let inst = unique_instance("masks");
+    let _d = Daemon::start(&inst, &[]);
+    let reader = Reader::connect(&inst).unwrap();
+    let mut a = Peer::start(&["--instance", &inst, "stream", "--joint", "REB", "--center", "-1.0", "--amplitude", "0.3", "--freq", "1", "--rate", "200", "--duration", "4"]);
+    let mut b = Peer::start(&["--instance", &inst, "stream", "--joint", "LEB", "--center", "-0.5", "--rate", "200", "--duration", "4"]);
+    std::thread::sleep(Duration::from_millis(700));
+    let frames = reader.collect(Duration::from_secs(2));
+    assert!(frames.len() > 100, "only {} frames", frames.len());
+    let (reb, leb) = (slot_of("REB").unwrap(), slot_of("LEB").unwrap());
+    let mut reb_goals: Vec<f64> = Vec::new();
+    for f in &frames {
+        assert_eq!(f.joints[leb].goal, -0.5, "client A overwrote LEB in cycle {}", f.header.seq);
+        let g = f.joints[reb].goal;
+        assert!((-1.3 - 1e-9..=-0.7 + 1e-9).contains(&g), "client B overwrote REB: {g}");
+        reb_goals.push(g);
+    }
+    let spread = reb_goals.iter().cloned().fold(f64::MIN, f64::max) - reb_goals.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(spread > 0.2, "client A's stream did not come through (spread {spread})");
+    assert!(a.wait() && b.wait());
+}
+
+#[test]
+fn killed_client_leaves_daemon_running_and_joints_holding() {
+    let inst = unique_instance("kill");
+    let mut d = Daemon::start(&inst, &["--ref-timeout", "0.3"]);
+    let reader = Reader::connect(&inst).unwrap();
+    let reb = slot_of("REB").unwrap();
+    let mut peer = Peer::start(&["--instance", &inst, "stream", "--joint", "REB", "--center", "-1.0", "--amplitude", "0.5", "--freq", "1", "--rate", "100"]);
+    let before = reader.collect(Duration::from_millis(1500));
+    assert!(before.iter().any(|f| f.joints[reb].goal != 0.0), "stream never arrived");
+    peer.0.kill().unwrap(); // SIGKILL mid-stream
+    peer.0.wait().unwrap();
+    let after = reader.collect(Duration::from_secs(2));
+    assert!(d.alive(), "hubod died when a client was killed:\n{}", d.log());
+    assert!(after.len() > 100, "state stopped coming: {} frames in 2 s", after.len());
+    assert!(after.windows(2).all(|w| w[1].header.seq > w[0].header.seq));
+    assert_work_within_period(&before);
+    assert_work_within_period(&after);
+    let last = after.last().unwrap();
+    assert!(last.joints[reb].flags & joint_flags::STALE_HOLD != 0, "stale stream not flagged");
+    assert_eq!(last.rejected(Rejection::StaleSource), 1);
+    // Once held, the command does not move.
+    let held: Vec<f64> = after.iter().filter(|f| f.joints[reb].flags & joint_flags::STALE_HOLD != 0).map(|f| f.joints[reb].command).collect();
+    assert!(held.len() > 50);
+    assert!(held.iter().all(|c| *c == held[0]), "held command moved");
+    let j = &last.joints[reb];
+    assert!(j.lower <= held[0] && held[0] <= j.upper);
+}
+
+#[test]
+fn rogue_publisher_never_moves_a_joint_unsafely_and_every_refusal_is_counted() {
+    let inst = unique_instance("rogue");
+    let _d = Daemon::start(&inst, &[]);
+    let reader = Reader::connect(&inst).unwrap();
+    let mut rogue = Peer::start(&["--instance", &inst, "rogue", "--duration", "3"]);
+    let frames = reader.collect(Duration::from_millis(3300));
+    assert!(rogue.wait(), "rogue peer failed");
+    assert!(frames.len() > 150, "{} frames", frames.len());
+    let mut checked = 0;
+    for w in frames.windows(2) {
+        for (slot, (j0, j1)) in w[0].joints.iter().zip(w[1].joints.iter()).enumerate() {
+            if j1.flags & joint_flags::ACTIVE == 0 {
+                continue;
+            }
+            assert!(j1.command.is_finite() && j1.lower <= j1.command && j1.command <= j1.upper, "slot {slot}: command {} outside limits", j1.command);
+            assert!(j1.goal.is_finite() && j1.lower <= j1.goal && j1.goal <= j1.upper, "slot {slot}: goal {}", j1.goal);
+            if w[1].header.seq == w[0].header.seq + 1 {
+                // hubod slew-limits over at most two periods of robot time.
+                let dt = ((w[1].robot_time_ns - w[0].robot_time_ns).min(2 * w[1].timing.period_ns)) as f64 * 1e-9;
+                let jump = (j1.command - j0.command).abs();
+                assert!(jump <= j1.max_velocity * dt + 1e-9, "slot {slot} jumped {jump} rad in {dt} s");
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 1000, "too few consecutive frames checked: {checked}");
+    let last = frames.last().unwrap();
+    let reb = slot_of("REB").unwrap();
+    assert!(frames.iter().any(|f| f.joints[reb].flags & joint_flags::SLEW_LIMITED != 0), "valid jumps were not slew-limited");
+    for why in [
+        Rejection::NotANumber,
+        Rejection::Infinite,
+        Rejection::OutsideLimits,
+        Rejection::BadSlot,
+        Rejection::BadMode,
+        Rejection::InactiveJoint,
+        Rejection::BadKind,
+        Rejection::WrongVersion,
+    ] {
+        assert!(last.rejected(why) > 0, "{} not counted: {:?}", why.name(), last.rejections);
+    }
+    // The JSON output names the counters.
+    let out = hubo(&inst, &["read", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["rejections"]["not_a_number"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn restarted_after_sigkill_daemon_starts_cleanly_and_watch_reconnects() {
+    let inst = unique_instance("restart");
+    let mut d1 = Daemon::start(&inst, &[]);
+    let mut watch = Command::new(bin("hubo"))
+        .args(["--instance", &inst, "read", "--watch", "--json", "--interval", "0.05"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let (tx, rx) = mpsc::channel::<u64>();
+    let stdout = watch.stdout.take().unwrap();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines() {
+            let Ok(line) = line else { break };
+            if let Ok(v) = serde_json::from_str::<serde_json::Value>(&line) {
+                if tx.send(v["seq"].as_u64().unwrap_or(0)).is_err() {
+                    break;
+                }
+            }
+        }
+    });
+    // Let the first daemon run a while so its sequence numbers are well above a fresh start's.
+    let mut last_seq = 0;
+    let t = Instant::now();
+    while t.elapsed() < Duration::from_secs(3) {
+        if let Ok(s) = rx.recv_timeout(Duration::from_secs(5)) {
+            last_seq = s;
+        }
+    }
+    assert!(last_seq > 150, "watch did not show the first daemon (last seq {last_seq})");
+    d1.kill9();
+    let mut d2 = Daemon::start(&inst, &[]);
+    assert!(d2.alive());
+    // Frames of the new daemon start again from 1.
+    let deadline = Instant::now() + Duration::from_secs(15);
+    let mut reconnected = false;
+    while Instant::now() < deadline {
+        if let Ok(s) = rx.recv_timeout(Duration::from_millis(200)) {
+            if s < last_seq / 2 {
+                reconnected = true;
+                break;
+            }
+        }
+    }
+    let _ = watch.kill();
+    let _ = watch.wait();
+    assert!(reconnected, "hubo read --watch did not reconnect to the restarted daemon");
+    // The restarted daemon works: it takes a pose.
+    let out = hubo(&inst, &["pose", "REB=-0.5", "--wait", "--timeout", "20"]);
+    assert!(out.status.success(), "{}\n{}", text(&out.stderr), d2.log());
+    assert_eq!(d2.terminate(), Some(0), "clean stop failed:\n{}", d2.log());
+}
+
+#[test]
+fn sigterm_stops_cleanly_and_marks_the_last_frame() {
+    let inst = unique_instance("term");
+    let mut d = Daemon::start(&inst, &[]);
+    let reader = Reader::connect(&inst).unwrap();
+    assert_eq!(d.terminate(), Some(0), "{}", d.log());
+    let mut saw_stopping = false;
+    while let Some(f) = reader.next(Duration::from_millis(300)) {
+        if f.daemon_flags & hubo_ipc::wire::daemon_flags::STOPPING != 0 {
+            saw_stopping = true;
+            break;
+        }
+    }
+    assert!(saw_stopping, "last frame was not marked STOPPING");
+    let out = hubo(&inst, &["read"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert!(err.contains("stopped") || err.contains("no hubod is running") || err.contains("not running"), "{err}");
+}
+
+#[test]
+fn estop_holds_and_refuses_until_release() {
+    let inst = unique_instance("estop");
+    let _d = Daemon::start(&inst, &[]);
+    let reb = slot_of("REB").unwrap();
+    assert!(hubo(&inst, &["pose", "REB=-2.0"]).status.success());
+    std::thread::sleep(Duration::from_millis(300));
+    let out = hubo(&inst, &["cmd", "estop"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).contains("e-stop engaged"));
+    let reader = Reader::connect(&inst).unwrap();
+    let frames = reader.collect(Duration::from_millis(500));
+    let held = frames.last().unwrap().joints[reb].command;
+    assert!(held < -0.1 && held > -2.0, "{held}");
+    assert!(frames.last().unwrap().joints[reb].flags & joint_flags::ESTOP_HOLD != 0);
+    let out = hubo(&inst, &["pose", "REB=0.0"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("e-stop"), "{}", text(&out.stderr));
+    let frames = reader.collect(Duration::from_millis(300));
+    assert!(frames.iter().all(|f| f.joints[reb].command == held), "joint moved during e-stop");
+    assert!(frames.last().unwrap().rejected(Rejection::EStopActive) > 0);
+    assert!(hubo(&inst, &["cmd", "release"]).status.success());
+    let out = hubo(&inst, &["pose", "REB=0.0", "--wait", "--timeout", "20"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+}
+
+#[test]
+fn config_errors_name_the_key() {
+    let dir = std::env::temp_dir().join(format!("hubo-cfg-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (body, key) in [
+        ("perod_s = 0.01\n", "perod_s"),
+        ("period_s = \"fast\"\n", "period_s"),
+        ("period_s = -0.01\n", "period_s"),
+        ("[safety]\nref_timeout = 1\n", "ref_timeout"),
+    ] {
+        let path = dir.join("hubod.toml");
+        std::fs::write(&path, body).unwrap();
+        let out = Command::new(bin("hubod")).args(["--no-rt", "--instance", &unique_instance("cfg"), "--config"]).arg(&path).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{body}");
+        let err = text(&out.stderr);
+        assert!(err.contains(key), "{body}: {err}");
+    }
+    let out = Command::new(bin("hubod")).args(["--no-rt", "--period", "-1"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("period_s = -1: must be between"), "{}", text(&out.stderr));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn client_of_another_wire_version_is_refused_clearly() {
+    use iceoryx2::prelude::*;
+    use iceoryx2::service::attribute::AttributeVerifier;
+    let inst = unique_instance("ver");
+    // A "daemon" of another wire version: same service, version attribute 999.
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let verifier = AttributeVerifier::new().require(&"hubo.wire_version".try_into().unwrap(), &"999".try_into().unwrap()).unwrap();
+    let _svc = node
+        .service_builder(&format!("{inst}/state").as_str().try_into().unwrap())
+        .publish_subscribe::<StateFrame>()
+        .open_or_create_with_attributes(&verifier)
+        .unwrap();
+    let out = hubo(&inst, &["read"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert!(err.contains("speaks another wire format") && err.contains("rebuild"), "{err}");
+}
