@@ -7,16 +7,18 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result};
 use hubo_drivers::{Backend, Command, Measured};
-use hubo_ipc::channels::{CommandServer, Endpoint, Instance, RefReceiver, SourceId, StatePublisher};
+use hubo_ipc::channels::{Endpoint, Instance, RefReceiver, SourceId};
 use hubo_ipc::wire::{
     CommandCode, CommandReply, CommandRequest, CommandStatus, Header, LoopTiming, NUM_SLOTS, Rejection,
     StateFrame, daemon_flags, joint_flags,
 };
 use hubo_model::JointTable;
 
+use crate::commands::{self, CommandInbox, CommandRelay};
 use crate::config::{ClockMode, Config};
 use crate::control::{ControlSettings, Controller};
 use crate::logq::{LogQueue, LogRecord};
+use crate::publish::{self, StateOutbox, StatePublisherThread};
 use crate::timing::{Schedule, monotonic_ns, sleep_until};
 
 /// Most reference frames taken per cycle (bounded work: 16 publishers × 4 buffered).
@@ -27,10 +29,13 @@ const MAX_COMMANDS_PER_CYCLE: usize = 8;
 /// hubod: the loop and everything it owns.
 pub struct Daemon {
     // Ports first: they must drop before the node in `endpoint`.
-    state: StatePublisher,
     refs: RefReceiver,
-    commands: CommandServer,
+    commands: CommandInbox,
     endpoint: Endpoint,
+    state: StateOutbox,
+    _relay: CommandRelay,
+    // Dropped last: publishes what is still queued (the STOPPING frame) before it exits.
+    _publisher: StatePublisherThread,
     backend: Box<dyn Backend>,
     ctl: Controller<SourceId>,
     measured: Measured,
@@ -57,15 +62,9 @@ impl Daemon {
         if cleaned > 0 {
             tracing::info!("removed shared-memory resources of {cleaned} dead process(es)");
         }
-        let state = endpoint.state_publisher().map_err(|e| match e {
-            hubo_ipc::IpcError::Transport { what: "state publisher", .. } => anyhow::anyhow!(
-                "another hubod is already running on instance '{}' (stop it, or use --instance)",
-                instance.name()
-            ),
-            e => e.into(),
-        })?;
+        let (publisher, state) = publish::start(&instance)?;
         let refs = endpoint.ref_receiver()?;
-        let commands = endpoint.command_server()?;
+        let (relay, commands) = commands::start(&instance)?;
 
         let mut measured = Measured::default();
         backend.start(&mut measured).context("starting the backend")?;
@@ -108,6 +107,8 @@ impl Daemon {
             refs,
             commands,
             endpoint,
+            _relay: relay,
+            _publisher: publisher,
             backend,
             ctl,
             measured,
@@ -176,7 +177,7 @@ impl Daemon {
         }
         self.frame.daemon_flags = (self.frame.daemon_flags & !daemon_flags::RUNNING) | daemon_flags::STOPPING;
         self.frame.header = Header::new(self.seq + 1, monotonic_ns());
-        let _ = self.state.publish(&self.frame);
+        self.state.send(&self.frame);
     }
 
     /// One cycle's work, after waking at `wake_ns`.
@@ -228,16 +229,11 @@ impl Daemon {
                 overruns: schedule.overruns,
                 missed_deadlines: schedule.missed,
                 log_dropped: self.log.dropped(),
+                state_dropped: self.state.dropped(),
             },
             wake_ns,
         );
-        if self.state.publish(&self.frame).is_err() {
-            self.log.push(LogRecord::PublishFailed { seq: self.seq });
-        }
-        // Late-joining readers get the history sample.
-        if self.seq % 16 == 0 {
-            self.state.update_connections();
-        }
+        self.state.send(&self.frame);
     }
 
     fn fill_frame(&mut self, timing: LoopTiming, _wake_ns: u64) {

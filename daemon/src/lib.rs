@@ -8,10 +8,12 @@
 
 #![warn(missing_docs)]
 
+pub mod commands;
 pub mod config;
 pub mod control;
 pub mod daemon;
 pub mod logq;
+pub mod publish;
 pub mod rt;
 pub mod timing;
 

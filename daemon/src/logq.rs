@@ -39,11 +39,6 @@ pub enum LogRecord {
         /// true = engaged.
         engaged: bool,
     },
-    /// Publishing state failed.
-    PublishFailed {
-        /// Cycle number.
-        seq: u64,
-    },
 }
 
 /// The loop's end of the log queue.
@@ -80,7 +75,6 @@ impl LogQueue {
                 LogRecord::Rejected { why, total } => tracing::warn!(reason = why.name(), total, "refused input: {} (total {total})", why.name()),
                 LogRecord::EStop { engaged: true } => tracing::warn!("e-stop engaged: holding position, references refused"),
                 LogRecord::EStop { engaged: false } => tracing::info!("e-stop released"),
-                LogRecord::PublishFailed { seq } => tracing::error!(cycle = seq, "publishing state failed"),
             }
         }
     }

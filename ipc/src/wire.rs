@@ -304,6 +304,8 @@ pub struct LoopTiming {
     pub missed_deadlines: u64,
     /// Log records dropped because the log queue was full, since start.
     pub log_dropped: u64,
+    /// State frames replaced before hubod's publisher thread published them, since start.
+    pub state_dropped: u64,
 }
 
 /// A force/torque sensor reading (6 axes, sensor frame). Hubo's boards give Mx, My, Fz only.

@@ -150,7 +150,6 @@ fn run_config(exe: &std::path::Path, transport: &str, reader: &str, samples: u64
         next += period_ns;
         frame.header = Header::new(seq, monotonic_ns());
         if let Some(p) = &publisher {
-            p.update_connections();
             p.publish(&frame).map_err(|_| anyhow::anyhow!("publish failed"))?;
         }
         if let Some(s) = &mut stream {

@@ -1,0 +1,111 @@
+//! The loop allocates nothing: a counting global allocator over 1000+ cycles of the real loop,
+//! with the real iceoryx2 channels, while a client streams references (good and bad) and sends
+//! e-stop / release commands through the command relay.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
+
+use hubo_drivers::KinematicBackend;
+use hubo_ipc::wire::{ALL_JOINTS, CommandCode, CommandRequest, RefFrame, RefKind, RefMode};
+use hubo_ipc::{Endpoint, Instance, slot_of};
+use hubo_model::JointTable;
+use hubod::config::{ClockMode, Config};
+use hubod::logq::LogQueue;
+use hubod::Daemon;
+
+struct Counting;
+
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+fn note() {
+    if COUNTING.with(Cell::get) {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+// SAFETY: forwards to the system allocator; counting has no effect on the memory returned.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        note();
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn loop_allocates_nothing_over_1000_cycles() {
+    let instance = format!("tnoalloc{}", std::process::id());
+    let cfg = Config { instance: instance.clone(), period_s: 0.001, clock: ClockMode::Realtime, ..Config::default() };
+    let table = JointTable::drchubo();
+    let log = LogQueue::new(1024);
+    let mut daemon = Daemon::new(&cfg, table.clone(), Box::new(KinematicBackend::new(&table)), log.clone()).unwrap();
+
+    // A client in another thread: streams references (some of them bad, so that the refusal and
+    // logging paths run too), a set-point, and e-stop / release commands.
+    let stop = Arc::new(AtomicBool::new(false));
+    let sent = Arc::new(AtomicU64::new(0));
+    let client = {
+        let (stop, sent, instance) = (stop.clone(), sent.clone(), instance.clone());
+        std::thread::spawn(move || {
+            let ep = Endpoint::new(&Instance::new(&instance).unwrap(), "client").unwrap();
+            let mut tx = ep.ref_sender().unwrap();
+            let mut cmd = ep.command_client().unwrap();
+            let reb = slot_of("REB").unwrap();
+            let mut i = 0u64;
+            while !stop.load(Ordering::Relaxed) {
+                let mut f = RefFrame::empty(if i % 2 == 0 { RefKind::Stream } else { RefKind::Setpoint });
+                let v = match i % 5 {
+                    0 => f64::NAN,
+                    1 => 1e9,
+                    _ => -1.0 + 0.5 * (i as f64 * 0.01).sin(),
+                };
+                f.set(reb, v, RefMode::Direct);
+                tx.send(&f).unwrap();
+                if i % 100 == 50 {
+                    let code = if (i / 100) % 2 == 0 { CommandCode::EStop } else { CommandCode::Release };
+                    cmd.call(CommandRequest::new(0, code, ALL_JOINTS), Duration::from_secs(2)).unwrap();
+                }
+                sent.fetch_add(1, Ordering::Relaxed);
+                i += 1;
+                std::thread::sleep(Duration::from_micros(500));
+            }
+        })
+    };
+    // Let the client connect, and run a few cycles so lazy one-time set-up happens before counting.
+    std::thread::sleep(Duration::from_millis(200));
+    let never = AtomicBool::new(false);
+    daemon.run(&never, Some(50));
+    log.drain();
+
+    ALLOCATIONS.store(0, Ordering::Relaxed);
+    COUNTING.with(|c| c.set(true));
+    daemon.run(&never, Some(1500));
+    COUNTING.with(|c| c.set(false));
+    let allocations = ALLOCATIONS.load(Ordering::Relaxed);
+
+    stop.store(true, Ordering::Relaxed);
+    client.join().unwrap();
+    log.drain();
+    assert!(sent.load(Ordering::Relaxed) > 1000, "the client barely sent anything");
+    assert_eq!(allocations, 0, "the loop allocated {allocations} times in 1500 cycles");
+}
