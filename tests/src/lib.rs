@@ -40,12 +40,12 @@ pub struct Daemon {
 }
 
 impl Daemon {
-    /// Starts hubod on `instance` (without real-time set-up, so tests do not need root) and waits
-    /// until it publishes state.
+    /// Starts hubod on `instance` and waits until it publishes state. hubod takes SCHED_FIFO and
+    /// locks memory where permitted (root in CI) and only warns where not, so tests need no root.
     pub fn start(instance: &str, extra: &[&str]) -> Self {
         let log = std::env::temp_dir().join(format!("{instance}-{}.log", std::process::id()));
         let child = Command::new(bin("hubod"))
-            .args(["--instance", instance, "--no-rt"])
+            .args(["--instance", instance])
             .args(extra)
             .stdout(Stdio::null())
             .stderr(std::fs::File::create(&log).expect("log file"))

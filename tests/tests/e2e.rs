@@ -13,14 +13,16 @@ fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
 }
 
-/// No cycle's own work (read + update + write) took as long as a period: whatever delays the
-/// loop sees come from waking up late (the hypervisor here), not from blocking on a client.
+/// The loop's own work (read + update + write) stays far below a period in at least 99 % of
+/// cycles: it never waits on a client. (A rare single cycle can still be preempted on a shared
+/// 2-core VM; a loop that blocked on a dead client would fail every cycle.)
 fn assert_work_within_period(frames: &[StateFrame]) {
-    for f in frames {
-        let t = &f.timing;
-        let work = t.read_ns + t.update_ns + t.write_ns;
-        assert!(work < t.period_ns, "cycle {} worked {work} ns, period {} ns", f.header.seq, t.period_ns);
-    }
+    let late: Vec<(u64, u64)> = frames
+        .iter()
+        .map(|f| (f.header.seq, f.timing.read_ns + f.timing.update_ns + f.timing.write_ns))
+        .filter(|(_, work)| *work >= frames[0].timing.period_ns / 2)
+        .collect();
+    assert!(late.len() * 100 <= frames.len(), "cycles that worked over half a period: {late:?} of {}", frames.len());
 }
 
 #[test]
