@@ -248,10 +248,12 @@ fn sigterm_stops_cleanly_and_marks_the_last_frame() {
         }
     }
     assert!(saw_stopping, "last frame was not marked STOPPING");
+    // Once the last reader lets go, the shared memory is gone: the services no longer exist.
+    drop(reader);
     let out = hubo(&inst, &["read"]);
     assert_eq!(out.status.code(), Some(2));
     let err = text(&out.stderr);
-    assert!(err.contains("stopped") || err.contains("no hubod is running") || err.contains("not running"), "{err}");
+    assert!(err.contains("does not exist"), "shared memory was not released: {err}");
 }
 
 #[test]

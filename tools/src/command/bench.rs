@@ -254,6 +254,7 @@ fn peer(transport: &str, reader: &str, samples: u64, target: &str) -> Result<Exi
 fn loop_bench(instance: &Instance, duration: f64, as_json: bool) -> Result<ExitCode> {
     let client = Client::connect(instance, "bench-loop")?;
     let first = client.current(Duration::from_secs(1))?;
+    let baseline = spawn_baseline_sleeper(first.timing.period_ns, duration);
     let (mut lat, mut period) = (Vec::new(), Vec::new());
     let mut seq = first.header.seq;
     let mut gaps = 0u64;
@@ -281,6 +282,8 @@ fn loop_bench(instance: &Instance, duration: f64, as_json: bool) -> Result<ExitC
         eprintln!();
     }
     let frames = lat.len();
+    let (mut base, base_fifo) = baseline.join().map_err(|_| anyhow::anyhow!("baseline thread panicked"))?;
+    let base_s = Summary::of(&mut base).context("no baseline samples")?;
     let lat_s = Summary::of(&mut lat).context("no frames")?;
     let per_s = Summary::of(&mut period).context("no frames")?;
     let overruns = last.timing.overruns - first.timing.overruns;
@@ -288,16 +291,44 @@ fn loop_bench(instance: &Instance, duration: f64, as_json: bool) -> Result<ExitC
     let flags = hubo_tools::show::daemon_flag_names(last.daemon_flags);
     let v = json!({"instance": instance.name(), "duration_s": duration, "period_ns": last.timing.period_ns,
         "cycles": frames, "frames_missed_by_reader": gaps, "overruns": overruns, "missed_deadlines": missed,
-        "daemon_flags": flags, "wake_latency_us": lat_s.json(), "cycle_period_us": per_s.json()});
+        "daemon_flags": flags, "wake_latency_us": lat_s.json(), "cycle_period_us": per_s.json(),
+        "baseline": {"what": "bare clock_nanosleep loop in this process, same period, same run", "sched_fifo": base_fifo,
+            "wake_latency_us": base_s.json()}});
     if as_json {
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         println!("hubod '{}' at {:.0} Hz for {duration} s: {frames} cycles, {overruns} overruns, {missed} missed deadlines, {gaps} frames missed by this reader [{}]",
             instance.name(), 1e9 / last.timing.period_ns as f64, flags.join(" "));
-        println!("{:<16} {:>9} {:>9} {:>9} {:>9} {:>9}", "µs", "p50", "p99", "p99.9", "max", "mean");
-        for (name, s) in [("wake-up latency", lat_s), ("cycle period", per_s)] {
-            println!("{:<16} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}", name, s.p50, s.p99, s.p999, s.max, s.mean);
+        println!("{:<44} {:>9} {:>9} {:>9} {:>9} {:>9}", "µs", "p50", "p99", "p99.9", "max", "mean");
+        let base_name = if base_fifo { "baseline: bare sleep loop, same run, FIFO 49" } else { "baseline: bare sleep loop, same run, OTHER" };
+        for (name, s) in [("hubod wake-up latency", lat_s), ("hubod cycle period", per_s), (base_name, base_s)] {
+            println!("{:<44} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}", name, s.p50, s.p99, s.p999, s.max, s.mean);
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// A bare absolute-deadline sleep loop at `period_ns` for `duration` s, SCHED_FIFO 49 if
+/// permitted (as hubod's loop): the machine's own wake-up latency, measured beside hubod's.
+fn spawn_baseline_sleeper(period_ns: u64, duration: f64) -> std::thread::JoinHandle<(Vec<f64>, bool)> {
+    std::thread::spawn(move || {
+        let param = libc::sched_param { sched_priority: 49 };
+        // SAFETY: plain syscall on the calling thread.
+        let fifo = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) } == 0;
+        let n = (duration * 1e9 / period_ns.max(1) as f64) as usize;
+        let mut lat = Vec::with_capacity(n + 1);
+        let mut next = monotonic_ns() + period_ns;
+        for _ in 0..n {
+            let ts = libc::timespec { tv_sec: (next / 1_000_000_000) as libc::time_t, tv_nsec: (next % 1_000_000_000) as libc::c_long };
+            // SAFETY: valid timespec, absolute time, no remainder needed.
+            unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+            let now = monotonic_ns();
+            lat.push((now as f64 - next as f64) * 1e-3);
+            next += period_ns;
+            while next < now {
+                next += period_ns; // skip missed deadlines, as hubod does
+            }
+        }
+        (lat, fifo)
+    })
 }
