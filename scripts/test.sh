@@ -6,5 +6,5 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 # The end-to-end tests run the workspace's binaries: build them first.
 cargo build --workspace --bins --locked
-cargo nextest run --workspace --locked --no-fail-fast
 cargo test --doc --workspace --locked
+cargo nextest run --workspace --locked --no-fail-fast
