@@ -4,15 +4,15 @@
 //! another. A client therefore waits at most about one cycle for its reply.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use crossbeam::queue::ArrayQueue;
 use hubo_ipc::Endpoint;
 use hubo_ipc::channels::Instance;
 use hubo_ipc::wire::{CommandReply, CommandRequest, CommandStatus};
+
+use crate::worker::Worker;
 
 const QUEUE: usize = 16;
 /// How long the relay waits for the loop before answering "busy".
@@ -37,57 +37,31 @@ impl CommandInbox {
     }
 }
 
-/// The relay thread; stops when dropped.
-pub struct CommandRelay {
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<()>>,
-}
-
-impl Drop for CommandRelay {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
 /// Starts the relay thread with its own iceoryx2 node serving `<instance>/cmd`; returns once the
-/// service exists.
-pub fn start(instance: &Instance) -> Result<(CommandRelay, CommandInbox)> {
+/// service exists. The relay stops when the worker is dropped.
+pub fn start(instance: &Instance) -> Result<(Worker, CommandInbox)> {
     let requests = Arc::new(ArrayQueue::new(QUEUE));
     let replies = Arc::new(ArrayQueue::new(QUEUE));
     let inbox = CommandInbox { requests: requests.clone(), replies: replies.clone() };
-    let stop = Arc::new(AtomicBool::new(false));
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), String>>();
-    let thread = std::thread::Builder::new().name("hubod-cmd".into()).spawn({
-        let (instance, stop) = (instance.clone(), stop.clone());
+    let setup = {
+        let instance = instance.clone();
         move || {
-            let server = Endpoint::new(&instance, "hubod-cmd").and_then(|ep| ep.command_server().map(|s| (ep, s)));
-            let (_ep, server) = match server {
-                Ok(s) => {
-                    let _ = ready_tx.send(Ok(()));
-                    s
-                }
-                Err(e) => {
-                    let _ = ready_tx.send(Err(e.to_string()));
-                    return;
-                }
-            };
-            let mut token = 0u64;
-            while !stop.load(Ordering::Relaxed) {
-                server.serve(1, |req| {
-                    token += 1;
-                    let mut forwarded = *req;
-                    forwarded.header.seq = token;
-                    relay_one(&requests, &replies, forwarded, token, req.id)
-                });
-                std::thread::sleep(Duration::from_millis(1));
-            }
+            let ep = Endpoint::new(&instance, "hubod-cmd").map_err(|e| e.to_string())?;
+            let server = ep.command_server().map_err(|e| e.to_string())?;
+            Ok((ep, server, 0u64))
         }
-    })?;
-    ready_rx.recv().context("command relay thread died")?.map_err(anyhow::Error::msg)?;
-    Ok((CommandRelay { stop, thread: Some(thread) }, inbox))
+    };
+    let step = move |(_ep, server, token): &mut (Endpoint, hubo_ipc::CommandServer, u64)| {
+        server.serve(1, |req| {
+            *token += 1;
+            let mut forwarded = *req;
+            forwarded.header.seq = *token;
+            relay_one(&requests, &replies, forwarded, *token, req.id)
+        });
+    };
+    // Requests are polled every millisecond: replies come at the loop rate anyway.
+    let (worker, _) = Worker::spawn("hubod-cmd", Duration::from_millis(1), setup, step)?;
+    Ok((worker, inbox))
 }
 
 fn relay_one(

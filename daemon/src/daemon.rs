@@ -14,11 +14,12 @@ use hubo_ipc::wire::{
 };
 use hubo_model::JointTable;
 
-use crate::commands::{self, CommandInbox, CommandRelay};
+use crate::commands::{self, CommandInbox};
 use crate::config::{ClockMode, Config};
 use crate::control::{ControlSettings, Controller};
 use crate::logq::{LogQueue, LogRecord};
-use crate::publish::{self, StateOutbox, StatePublisherThread};
+use crate::publish::{self, StateOutbox};
+use crate::worker::Worker;
 use crate::timing::{Schedule, monotonic_ns, sleep_until};
 
 /// Most reference frames taken per cycle (bounded work: 16 publishers × 4 buffered).
@@ -33,9 +34,9 @@ pub struct Daemon {
     commands: CommandInbox,
     endpoint: Endpoint,
     state: StateOutbox,
-    _relay: CommandRelay,
+    _relay: Worker,
     // Dropped last: publishes what is still queued (the STOPPING frame) before it exits.
-    _publisher: StatePublisherThread,
+    _publisher: Worker,
     backend: Box<dyn Backend>,
     ctl: Controller<SourceId>,
     measured: Measured,
@@ -166,7 +167,7 @@ impl Daemon {
             let cycle_period = if cycles == 0 { 0 } else { wake - self.last_wake_ns };
             self.last_wake_ns = wake;
             self.robot_time_ns += dt_ns;
-            self.cycle(wake, latency, cycle_period, dt_ns, &schedule);
+            self.cycle(latency, cycle_period, dt_ns, &schedule);
             if self.clock == ClockMode::Realtime {
                 let skipped = schedule.advance(monotonic_ns());
                 if skipped > 0 && is_power_of_two(schedule.overruns) {
@@ -180,8 +181,8 @@ impl Daemon {
         self.state.send(&self.frame);
     }
 
-    /// One cycle's work, after waking at `wake_ns`.
-    fn cycle(&mut self, wake_ns: u64, latency_ns: i64, cycle_period_ns: u64, dt_ns: u64, schedule: &Schedule) {
+    /// One cycle's work, after waking `latency_ns` after the deadline.
+    fn cycle(&mut self, latency_ns: i64, cycle_period_ns: u64, dt_ns: u64, schedule: &Schedule) {
         self.seq += 1;
         // Slew limits use at most two periods: after a stall the command still moves gently.
         let dt = (dt_ns.min(2 * self.period_ns)) as f64 * 1e-9;
@@ -231,12 +232,11 @@ impl Daemon {
                 log_dropped: self.log.dropped(),
                 state_dropped: self.state.dropped(),
             },
-            wake_ns,
         );
         self.state.send(&self.frame);
     }
 
-    fn fill_frame(&mut self, timing: LoopTiming, _wake_ns: u64) {
+    fn fill_frame(&mut self, timing: LoopTiming) {
         let f = &mut self.frame;
         f.header = Header::new(self.seq, monotonic_ns());
         f.robot_time_ns = self.robot_time_ns;

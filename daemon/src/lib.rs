@@ -16,6 +16,7 @@ pub mod logq;
 pub mod publish;
 pub mod rt;
 pub mod timing;
+pub mod worker;
 
 pub use config::Config;
 pub use daemon::Daemon;

@@ -4,14 +4,15 @@
 //! the loop must not do; the hop costs one thread wake-up (see BENCHMARKS.md).
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::thread::{JoinHandle, Thread};
+use std::thread::Thread;
 use std::time::Duration;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use crossbeam::queue::ArrayQueue;
-use hubo_ipc::channels::{Endpoint, Instance, IpcError};
+use hubo_ipc::channels::{Endpoint, Instance};
 use hubo_ipc::wire::StateFrame;
+
+use crate::worker::Worker;
 
 /// Frames that can wait for the publisher thread; when it lags, the oldest are replaced.
 const QUEUE: usize = 8;
@@ -39,66 +40,32 @@ impl StateOutbox {
     }
 }
 
-/// The publisher thread; finishes publishing what is queued and stops when dropped.
-pub struct StatePublisherThread {
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<()>>,
-}
-
-impl Drop for StatePublisherThread {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            t.thread().unpark();
-            let _ = t.join();
-        }
-    }
-}
-
 /// Starts the publisher thread with its own iceoryx2 node; returns once `<instance>/state`
-/// exists. Fails if another hubod already publishes on this instance.
-pub fn start(instance: &Instance) -> Result<(StatePublisherThread, StateOutbox)> {
+/// exists. Fails if another hubod already publishes on this instance. Dropping the worker
+/// publishes what is still queued (the STOPPING frame), then stops it.
+pub fn start(instance: &Instance) -> Result<(Worker, StateOutbox)> {
     let queue = Arc::new(ArrayQueue::new(QUEUE));
-    let stop = Arc::new(AtomicBool::new(false));
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), String>>();
-    let thread = std::thread::Builder::new().name("hubod-state".into()).spawn({
-        let (instance, stop, queue) = (instance.clone(), stop.clone(), queue.clone());
+    let setup = {
+        let instance = instance.clone();
         move || {
-            let opened = Endpoint::new(&instance, "hubod-state").and_then(|ep| ep.state_publisher().map(|p| (ep, p)));
-            let (_ep, publisher) = match opened {
-                Ok(p) => {
-                    let _ = ready_tx.send(Ok(()));
-                    p
+            Endpoint::new(&instance, "hubod-state")
+                .and_then(|ep| ep.state_publisher().map(|p| (ep, p)))
+                .map_err(|e| e.to_string())
+        }
+    };
+    let step = {
+        let queue = queue.clone();
+        move |(_endpoint, publisher): &mut (Endpoint, hubo_ipc::StatePublisher)| {
+            while let Some(frame) = queue.pop() {
+                // Connect readers that appeared meanwhile, so they get the history frame.
+                publisher.update_connections();
+                if publisher.publish(&frame).is_err() {
+                    tracing::error!(cycle = frame.header.seq, "publishing state failed");
                 }
-                Err(IpcError::Transport { what: "state publisher", .. }) => {
-                    let _ = ready_tx.send(Err(format!(
-                        "another hubod is already running on instance '{}' (stop it, or use --instance)",
-                        instance.name()
-                    )));
-                    return;
-                }
-                Err(e) => {
-                    let _ = ready_tx.send(Err(e.to_string()));
-                    return;
-                }
-            };
-            loop {
-                let stopping = stop.load(Ordering::Relaxed);
-                while let Some(frame) = queue.pop() {
-                    // Connect readers that appeared meanwhile, so they get the history frame.
-                    publisher.update_connections();
-                    if publisher.publish(&frame).is_err() {
-                        tracing::error!(cycle = frame.header.seq, "publishing state failed");
-                    }
-                }
-                if stopping {
-                    return;
-                }
-                std::thread::park_timeout(Duration::from_millis(100));
             }
         }
-    })?;
-    ready_rx.recv().context("state publisher thread died")?.map_err(anyhow::Error::msg)?;
-    let outbox = StateOutbox { queue, publisher: thread.thread().clone(), dropped: 0 };
-    Ok((StatePublisherThread { stop, thread: Some(thread) }, outbox))
+    };
+    // Woken by the loop every cycle; the timeout only bounds how long a stop request waits.
+    let (worker, thread) = Worker::spawn("hubod-state", Duration::from_millis(100), setup, step)?;
+    Ok((worker, StateOutbox { queue, publisher: thread, dropped: 0 }))
 }

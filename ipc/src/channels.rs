@@ -76,6 +76,9 @@ pub enum IpcError {
         /// The service.
         service: String,
     },
+    /// Another hubod already serves this instance.
+    #[error("another hubod is already running on instance '{0}' (stop it, or use --instance)")]
+    AlreadyRunning(String),
     /// An invalid instance name.
     #[error("invalid instance name '{0}': use 1-32 letters, digits, '_' or '-'")]
     BadInstance(String),
@@ -230,7 +233,12 @@ impl Endpoint {
             .max_subscribers(MAX_STATE_SUBSCRIBERS)
             .open_or_create_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full.clone(), &e))?;
-        let publisher = ps.publisher_builder().create().map_err(|e| transport("state publisher")(&e))?;
+        let publisher = ps.publisher_builder().create().map_err(|e| match e {
+            iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                IpcError::AlreadyRunning(self.instance.name().to_owned())
+            }
+            e => transport("state publisher")(&e),
+        })?;
         let (full_ev, ev_name) = self.service_name("state/event")?;
         let ev = self
             .node

@@ -135,10 +135,10 @@ pub fn table(f: &StateFrame, instance: &str, all: bool) -> String {
             s,
             "{:<5} {:>9.4} {:>9.4} {:>9.4} {:>9.4}  {}",
             JOINT_NAMES[slot],
-            j.goal,
-            j.command,
-            j.position,
-            j.velocity,
+            j.goal + 0.0, // + 0.0 shows -0.0 as 0.0
+            j.command + 0.0,
+            j.position + 0.0,
+            j.velocity + 0.0,
             if j.flags & joint_flags::ACTIVE == 0 { "inactive".to_owned() } else { flags.join(" ") }
         );
     }
