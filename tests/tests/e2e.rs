@@ -299,6 +299,13 @@ fn config_errors_name_the_key() {
         let err = text(&out.stderr);
         assert!(err.contains(key), "{body}: {err}");
     }
+    // A malformed joint table is refused with its line and field.
+    let limits = dir.join("limits.toml");
+    std::fs::write(&limits, "variant = \"x\"\n\n[[joint]]\nname = \"REB\"\nlower = 0.5\nupper = -0.5\nvelocity = 1.0\ntorque = 1.0\n").unwrap();
+    let out = Command::new(bin("hubod")).args(["--no-rt", "--instance", &unique_instance("lim"), "--limits"]).arg(&limits).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert!(err.contains("limits.toml:3: joint 'REB', field 'upper'"), "{err}");
     let out = Command::new(bin("hubod")).args(["--no-rt", "--period", "-1"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(text(&out.stderr).contains("period_s = -1: must be between"), "{}", text(&out.stderr));
