@@ -10,6 +10,8 @@
 pub mod drchubo_urdf;
 mod joint_table;
 pub mod robot;
+pub mod scene;
 
 pub use joint_table::{JointLimits, JointTable, ModelError};
 pub use robot::Robot;
+pub use scene::Scene;
