@@ -14,6 +14,8 @@ use serde::{Deserialize, Serialize};
 pub enum BackendChoice {
     /// No physics: joints follow commands at their velocity limits.
     Kinematic,
+    /// Physics simulation of our DRC-Hubo-class robot (rapier3d) in a scene.
+    Sim,
 }
 
 /// How the loop keeps time.
@@ -40,6 +42,12 @@ pub struct Config {
     pub limits_file: String,
     /// Clock mode.
     pub clock: ClockMode,
+    /// Stop by itself after this much robot time, s; 0 = run until stopped.
+    pub duration_s: f64,
+    /// Scene file for the `sim` backend (TOML); empty = a flat floor, robot standing at home.
+    pub scene_file: String,
+    /// Simulator settings.
+    pub sim: hubo_sim::SimConfig,
     /// Reference filter.
     pub filter: FilterConfig,
     /// Safety layer.
@@ -88,6 +96,9 @@ impl Default for Config {
             backend: BackendChoice::Kinematic,
             limits_file: String::new(),
             clock: ClockMode::Realtime,
+            duration_s: 0.0,
+            scene_file: String::new(),
+            sim: hubo_sim::SimConfig::default(),
             filter: FilterConfig::default(),
             safety: SafetyConfig::default(),
             realtime: RealtimeConfig::default(),
@@ -175,12 +186,26 @@ impl Config {
         range("period_s", self.period_s, 0.0005, 1.0, "must be between 0.0005 and 1.0 s")?;
         range("filter.time_constant_s", self.filter.time_constant_s, 1e-4, 60.0, "must be between 0.0001 and 60 s")?;
         range("safety.ref_timeout_s", self.safety.ref_timeout_s, 0.001, 3600.0, "must be between 0.001 and 3600 s")?;
+        range("duration_s", self.duration_s, 0.0, 1e7, "must be between 0 (run until stopped) and 1e7 s")?;
+        let steps = self.period_s / self.sim.dt;
+        if self.backend == BackendChoice::Sim && (steps.round() < 1.0 || (steps - steps.round()).abs() > 1e-6) {
+            return Err(ConfigError::Range {
+                key: "sim.dt",
+                value: self.sim.dt.to_string(),
+                limit: "must divide period_s into a whole number of physics steps",
+            });
+        }
         if !(1..=99).contains(&self.realtime.priority) {
             return Err(ConfigError::Range { key: "realtime.priority", value: self.realtime.priority.to_string(), limit: "must be 1-99" });
         }
         hubo_ipc::Instance::new(&self.instance)
             .map_err(|_| ConfigError::Range { key: "instance", value: self.instance.clone(), limit: "must be 1-32 letters, digits, '_' or '-'" })?;
         Ok(())
+    }
+
+    /// The scene file, if one is set.
+    pub fn scene_path(&self) -> Option<PathBuf> {
+        (!self.scene_file.is_empty()).then(|| PathBuf::from(&self.scene_file))
     }
 
     /// The joint table file, if one is set.

@@ -146,14 +146,18 @@ impl Daemon {
         self.endpoint.instance()
     }
 
-    /// Runs cycles until `stop` is set (or `max_cycles` ran), then publishes a last frame marked
-    /// STOPPING. Allocation-free.
-    pub fn run(&mut self, stop: &AtomicBool, max_cycles: Option<u64>) {
+    /// Runs cycles until `stop` is set, `max_cycles` ran or robot time reached `max_robot_time_ns`,
+    /// then publishes a last frame marked STOPPING. Allocation-free with the kinematic backend
+    /// (the physics engine of the sim backend allocates inside its step).
+    pub fn run(&mut self, stop: &AtomicBool, max_cycles: Option<u64>, max_robot_time_ns: Option<u64>) {
         let start = monotonic_ns();
         let mut schedule = Schedule::new(self.period_ns, start);
         self.last_wake_ns = start;
         let mut cycles = 0u64;
-        while !stop.load(Ordering::Relaxed) && max_cycles.is_none_or(|m| cycles < m) {
+        while !stop.load(Ordering::Relaxed)
+            && max_cycles.is_none_or(|m| cycles < m)
+            && max_robot_time_ns.is_none_or(|t| self.robot_time_ns + self.period_ns <= t)
+        {
             let (wake, latency, dt_ns) = match self.clock {
                 ClockMode::Realtime => {
                     let deadline = schedule.deadline();
@@ -166,6 +170,9 @@ impl Daemon {
             };
             let cycle_period = if cycles == 0 { 0 } else { wake - self.last_wake_ns };
             self.last_wake_ns = wake;
+            // The backend advances at most two periods per cycle (so commands move gently after a
+            // stall); robot time is the time it was advanced by.
+            let dt_ns = dt_ns.min(2 * self.period_ns);
             self.robot_time_ns += dt_ns;
             self.cycle(latency, cycle_period, dt_ns, &schedule);
             if self.clock == ClockMode::Realtime {
@@ -184,8 +191,7 @@ impl Daemon {
     /// One cycle's work, after waking `latency_ns` after the deadline.
     fn cycle(&mut self, latency_ns: i64, cycle_period_ns: u64, dt_ns: u64, schedule: &Schedule) {
         self.seq += 1;
-        // Slew limits use at most two periods: after a stall the command still moves gently.
-        let dt = (dt_ns.min(2 * self.period_ns)) as f64 * 1e-9;
+        let dt = dt_ns as f64 * 1e-9;
 
         let t0 = monotonic_ns();
         self.backend_error = false;
@@ -262,11 +268,15 @@ impl Daemon {
         }
         f.ft = self.measured.ft;
         f.imu = self.measured.imu;
+        f.base = self.measured.base;
     }
 
     /// Stops the backend. The channels are released when the daemon is dropped.
     pub fn shutdown(mut self) -> Result<()> {
         self.backend.stop().context("stopping the backend")?;
+        // iceoryx2 drops samples a reader has not taken yet when their publisher goes away: give
+        // readers a moment to take the STOPPING frame.
+        std::thread::sleep(std::time::Duration::from_millis(200));
         Ok(())
     }
 }

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::{Context, Result};
 use clap::Parser;
 use hubo_drivers::{Backend, KinematicBackend};
-use hubo_model::JointTable;
+use hubo_model::{JointTable, Robot, Scene};
 use hubod::config::{BackendChoice, ClockMode, Config};
 use hubod::logq::LogQueue;
 use hubod::{Daemon, rt};
@@ -21,7 +21,10 @@ CONFIGURATION
 
     instance              service prefix (default \"hubo\"; also HUBO_INSTANCE)
     period_s              loop period, s (default 0.01 = 100 Hz; 0.005 = Hubo-ACH's 200 Hz)
-    backend               \"kinematic\"
+    backend               \"kinematic\" or \"sim\"
+    duration_s            stop after this much robot time (default 0 = never)
+    scene_file            sim scene TOML (floor, stairs, ladder, start)
+    [sim]      dt, solver_iterations, motor gains, finger_torque_limit, [sim.gains], [sim.joint_gains.X]
     limits_file           joint table TOML (default: built-in DRC-Hubo table)
     clock                 \"realtime\" (sleep to deadlines) or \"lockstep\" (no sleeping)
     [filter]   time_constant_s   reference filter time constant, s (default 0.2)
@@ -40,6 +43,8 @@ SIGNALS
 EXAMPLES
   hubod                                   kinematic robot, 100 Hz
   hubod --period 0.005 --filter-tau 0.1   200 Hz, faster filter
+  hubod --backend sim                     simulated robot standing on a floor
+  hubod --backend sim --clock lockstep --duration 20   20 s simulated, as fast as possible
   hubod --config /etc/hubo/hubod.toml";
 
 /// The hubo-rs daemon: runs the robot's soft-real-time loop and serves its state, references and
@@ -65,6 +70,12 @@ struct Args {
     /// Clock mode [config: clock].
     #[arg(long, value_enum)]
     clock: Option<ClockMode>,
+    /// Stop after this much robot time, s [config: duration_s].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    duration: Option<f64>,
+    /// Scene file for the sim backend [config: scene_file].
+    #[arg(long, value_name = "FILE")]
+    scene: Option<PathBuf>,
     /// Reference filter time constant, s [config: filter.time_constant_s].
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     filter_tau: Option<f64>,
@@ -102,6 +113,12 @@ fn effective_config(args: &Args) -> Result<Config> {
     if let Some(v) = args.clock {
         cfg.clock = v;
     }
+    if let Some(v) = args.duration {
+        cfg.duration_s = v;
+    }
+    if let Some(v) = &args.scene {
+        cfg.scene_file = v.display().to_string();
+    }
     if let Some(v) = args.filter_tau {
         cfg.filter.time_constant_s = v;
     }
@@ -112,6 +129,10 @@ fn effective_config(args: &Args) -> Result<Config> {
         cfg.realtime.sched_fifo = false;
         cfg.realtime.lock_memory = false;
         cfg.realtime.cpu_dma_latency = false;
+    }
+    if cfg.clock == ClockMode::Lockstep {
+        // A loop that never sleeps must not run above every normal process: it would starve them.
+        cfg.realtime.sched_fifo = false;
     }
     // Flags are checked by the same rules as the file ("--period -1" names period_s).
     cfg.validate()?;
@@ -130,6 +151,13 @@ fn run(args: Args) -> Result<()> {
     };
     let backend: Box<dyn Backend> = match cfg.backend {
         BackendChoice::Kinematic => Box::new(KinematicBackend::new(&table)),
+        BackendChoice::Sim => {
+            let scene = match cfg.scene_path() {
+                Some(p) => Scene::load(&p)?,
+                None => Scene::default(),
+            };
+            Box::new(hubo_sim::SimBackend::new(&Robot::drchubo(), &table, &scene, cfg.sim.clone())?)
+        }
     };
 
     let stop = Arc::new(AtomicBool::new(false));
@@ -180,7 +208,8 @@ fn run(args: Args) -> Result<()> {
                     cfg.clock,
                     if fifo { "on" } else { "off" }
                 );
-                daemon.run(&stop, args.cycles);
+                let robot_time = (cfg.duration_s > 0.0).then(|| (cfg.duration_s * 1e9) as u64);
+                daemon.run(&stop, args.cycles, robot_time);
                 daemon.shutdown()
             }
         })?;

@@ -94,12 +94,12 @@ fn loop_allocates_nothing_over_1000_cycles() {
     // Let the client connect, and run a few cycles so lazy one-time set-up happens before counting.
     std::thread::sleep(Duration::from_millis(200));
     let never = AtomicBool::new(false);
-    daemon.run(&never, Some(50));
+    daemon.run(&never, Some(50), None);
     log.drain();
 
     ALLOCATIONS.store(0, Ordering::Relaxed);
     COUNTING.with(|c| c.set(true));
-    daemon.run(&never, Some(1500));
+    daemon.run(&never, Some(1500), None);
     COUNTING.with(|c| c.set(false));
     let allocations = ALLOCATIONS.load(Ordering::Relaxed);
 

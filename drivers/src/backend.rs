@@ -1,4 +1,4 @@
-use hubo_ipc::wire::{FtState, ImuState, NUM_SLOTS};
+use hubo_ipc::wire::{BaseState, FtState, ImuState, NUM_SLOTS};
 
 /// What a backend measured, filled in place each cycle (preallocated by hubod).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -13,6 +13,8 @@ pub struct Measured {
     pub ft: [FtState; 4],
     /// IMUs; `available == 0` for sensors the backend cannot measure.
     pub imu: [ImuState; 3],
+    /// The floating base; `available == 0` unless the backend knows it (simulation).
+    pub base: BaseState,
 }
 
 impl Default for Measured {
@@ -23,6 +25,7 @@ impl Default for Measured {
             fault: [false; NUM_SLOTS],
             ft: [FtState::default(); 4],
             imu: [ImuState::default(); 3],
+            base: BaseState::default(),
         }
     }
 }

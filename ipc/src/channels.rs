@@ -457,11 +457,18 @@ impl StateReader {
 
     /// Sleeps until hubod publishes a new frame or `timeout` passes; returns the newest frame.
     pub fn wait(&self, timeout: Duration) -> Result<Option<StateFrame>, IpcError> {
-        if let Some(f) = self.latest()? {
-            return Ok(Some(f));
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            if let Some(f) = self.latest()? {
+                return Ok(Some(f));
+            }
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            // An event may be left over from a frame already taken: then wait again.
+            self.listener.timed_wait(|_| {}, left).map_err(|e| transport("waiting for state")(&e))?;
         }
-        self.listener.timed_wait(|_| {}, timeout).map_err(|e| transport("waiting for state")(&e))?;
-        self.latest()
     }
 
     /// The listener, for programs that sleep in their own iceoryx2 WaitSet.

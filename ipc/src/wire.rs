@@ -12,7 +12,7 @@ pub use crate::slots::NUM_SLOTS;
 /// `"HUBO"` in ASCII; a frame without it was not written by a hubo-rs peer.
 pub const WIRE_MAGIC: u32 = 0x4855_424F;
 /// Version of the types in this file. Peers with another version are refused.
-pub const WIRE_VERSION: u32 = 1;
+pub const WIRE_VERSION: u32 = 2;
 
 /// Start of every frame.
 #[repr(C)]
@@ -336,6 +336,24 @@ pub struct ImuState {
     pub gyro: [f64; 3],
 }
 
+/// The floating base (pelvis) in the world: known in simulation, not on hardware.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct BaseState {
+    /// 1 if the backend knows the base pose (the simulator); 0 on hardware.
+    pub available: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Pelvis position in the world, m.
+    pub position: [f64; 3],
+    /// Pelvis orientation as a unit quaternion (x, y, z, w).
+    pub orientation: [f64; 4],
+    /// Linear velocity in the world, m/s.
+    pub linear_velocity: [f64; 3],
+    /// Angular velocity in the world, rad/s.
+    pub angular_velocity: [f64; 3],
+}
+
 /// FT sensor slots, in Hubo-ACH's order.
 pub const FT_NAMES: [&str; 4] = ["RHFT", "LHFT", "RFFT", "LFFT"];
 /// IMU slots, in Hubo-ACH's order (two foot tilt sensors, then the body IMU).
@@ -367,8 +385,9 @@ pub mod backend_kind {
 pub struct StateFrame {
     /// Version check, cycle number (`seq`), CLOCK_MONOTONIC at publish (`stamp_ns`).
     pub header: Header,
-    /// Robot time, ns: monotonic time for hardware and real-time simulation, simulated time in
-    /// lock-step.
+    /// Robot time, ns: how far the backend has been advanced. Equal to elapsed monotonic time
+    /// while the loop keeps up (hardware, real-time simulation); a late cycle advances it by at
+    /// most two periods; in lock-step it is simulated time.
     pub robot_time_ns: u64,
     /// [`daemon_flags`] bits.
     pub daemon_flags: u32,
@@ -386,6 +405,8 @@ pub struct StateFrame {
     pub ft: [FtState; 4],
     /// IMUs, in [`IMU_NAMES`] order.
     pub imu: [ImuState; 3],
+    /// The floating base, where the backend knows it (simulation).
+    pub base: BaseState,
 }
 
 impl StateFrame {
@@ -402,6 +423,7 @@ impl StateFrame {
             joints: [JointState::default(); NUM_SLOTS],
             ft: [FtState::default(); 4],
             imu: [ImuState::default(); 3],
+            base: BaseState::default(),
         }
     }
 
@@ -541,7 +563,7 @@ mod tests {
         let mut h = Header::new(1, 2);
         h.version = WIRE_VERSION + 1;
         let e = h.check().unwrap_err();
-        assert!(e.to_string().contains("wire version 2"), "{e}");
+        assert!(e.to_string().contains(&format!("wire version {}", WIRE_VERSION + 1)), "{e}");
         h = Header::new(1, 2);
         h.magic = 0;
         assert!(h.check().is_err());

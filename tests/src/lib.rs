@@ -43,6 +43,12 @@ impl Daemon {
     /// Starts hubod on `instance` and waits until it publishes state. hubod takes SCHED_FIFO and
     /// locks memory where permitted (root in CI) and only warns where not, so tests need no root.
     pub fn start(instance: &str, extra: &[&str]) -> Self {
+        Self::start_with_reader(instance, extra).0
+    }
+
+    /// [`Daemon::start`], also returning the reader that saw the first frame (for daemons that
+    /// may finish before a new reader could connect, like a short lock-step run).
+    pub fn start_with_reader(instance: &str, extra: &[&str]) -> (Self, Reader) {
         let log = std::env::temp_dir().join(format!("{instance}-{}.log", std::process::id()));
         let child = Command::new(bin("hubod"))
             .args(["--instance", instance])
@@ -59,7 +65,7 @@ impl Daemon {
             }
             if let Ok(r) = Reader::connect(instance) {
                 if r.next(Duration::from_millis(500)).is_some() {
-                    return d;
+                    return (d, r);
                 }
             }
             assert!(Instant::now() < deadline, "hubod did not publish state within 20 s:\n{}", d.log());

@@ -69,6 +69,7 @@ pub fn json(f: &StateFrame, instance: &str, all: bool) -> Value {
         .map(|(s, n)| json!({"name": n, "available": s.available != 0, "accel": s.accel, "gyro": s.gyro}))
         .collect();
     let t = &f.timing;
+    let b = &f.base;
     json!({
         "instance": instance,
         "seq": f.header.seq,
@@ -85,6 +86,8 @@ pub fn json(f: &StateFrame, instance: &str, all: bool) -> Value {
         "joints": joints,
         "ft": ft,
         "imu": imu,
+        "base": {"available": b.available != 0, "position": b.position, "orientation_xyzw": b.orientation,
+            "linear_velocity": b.linear_velocity, "angular_velocity": b.angular_velocity},
     })
 }
 

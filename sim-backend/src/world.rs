@@ -1,0 +1,504 @@
+//! Building the rapier world from the model and scene, stepping it, and reading the sensors.
+
+use std::collections::BTreeMap;
+
+use hubo_drivers::{Backend, BackendError, Command, Measured};
+use hubo_ipc::wire::{BaseState, FtState, ImuState, NUM_SLOTS, backend_kind};
+use hubo_model::robot::{Drive, JointKind, ShapeKind};
+use hubo_model::{JointTable, Robot, Scene};
+use nalgebra::{Isometry3, Matrix3, Vector3};
+use rapier3d::glamx::glam::{Mat3, Quat, Vec3};
+use rapier3d::prelude::*;
+
+use crate::servo::{Servo, ServoGains};
+
+/// Simulator settings (the `[sim]` table of hubod's config).
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    /// Physics step, s [0.001].
+    pub dt: f64,
+    /// Solver iterations (= substeps) per physics step [2].
+    pub solver_iterations: usize,
+    /// Servo gains for every joint [eq. 3.8: kp 150, ki 0, kd 0.9, kf 0.9998, ka 0.1].
+    pub gains: ServoGains,
+    /// Velocity-motor gain of the legs and waist, N·m per rad/s [20].
+    pub motor_gain_legs: f64,
+    /// Velocity-motor gain of shoulders and elbows, N·m per rad/s [5].
+    pub motor_gain_arms: f64,
+    /// Velocity-motor gain of wrists and fingers, N·m per rad/s [0.5].
+    pub motor_gain_hands: f64,
+    /// Torque limit of every finger joint, N·m [the joint table's RF1/LF1 torque].
+    pub finger_torque_limit: Option<f64>,
+    /// Per-joint servo gains by Hubo-ACH name, replacing `gains` for that joint.
+    pub joint_gains: BTreeMap<String, ServoGains>,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            dt: 0.001,
+            solver_iterations: 2,
+            gains: ServoGains::default(),
+            motor_gain_legs: 20.0,
+            motor_gain_arms: 5.0,
+            motor_gain_hands: 0.5,
+            finger_torque_limit: None,
+            joint_gains: BTreeMap::new(),
+        }
+    }
+}
+
+/// A simulator that cannot be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// A setting out of range.
+    #[error("sim.{field} = {value}: {limit}")]
+    Setting {
+        /// Field name.
+        field: &'static str,
+        /// Value.
+        value: String,
+        /// Limit.
+        limit: &'static str,
+    },
+    /// The model and the joint table disagree.
+    #[error("{0}")]
+    Model(String),
+}
+
+/// How a joint is simulated: in the robot's multibody (reduced coordinates), or — for the light
+/// finger phalanges, which would make the multibody's dense mass matrix much bigger — as an
+/// impulse joint between two free bodies.
+#[derive(Clone, Copy)]
+enum Handle {
+    Multibody(MultibodyJointHandle),
+    Impulse { handle: ImpulseJointHandle, parent: RigidBodyHandle, child: RigidBodyHandle, axis: Vec3 },
+}
+
+struct SimJoint {
+    handle: Handle,
+    drive: Drive,
+    servo: Servo,
+    max_torque: f32,
+    motor_gain: f32,
+    /// Whether this joint's angle is the slot's measured position (the joint named after it).
+    is_master: bool,
+}
+
+struct Pad {
+    collider: ColliderHandle,
+    /// Body the sensor is fixed to, and the sensor frame in that body's frame.
+    body: RigidBodyHandle,
+    sensor_in_body: Pose,
+    force: Vec3,
+    torque: Vec3,
+}
+
+/// See the crate docs.
+pub struct SimBackend {
+    world: PhysicsWorld,
+    joints: Vec<SimJoint>,
+    pelvis: RigidBodyHandle,
+    /// FT sensors in Hubo-ACH's order: RHFT, LHFT, RFFT, LFFT.
+    pads: [Pad; 4],
+    target: [f64; NUM_SLOTS],
+    /// Slots with no URDF joint (the neck): ideal, velocity-limited followers.
+    ideal: [Option<f64>; NUM_SLOTS],
+    ideal_position: [f64; NUM_SLOTS],
+    velocity_limit: [f64; NUM_SLOTS],
+    pelvis_velocity: Vec3,
+    started: bool,
+    cfg: SimConfig,
+}
+
+fn v3(v: &Vector3<f64>) -> Vec3 {
+    Vec3::new(v.x as f32, v.y as f32, v.z as f32)
+}
+
+fn pose_of(iso: &Isometry3<f64>) -> Pose {
+    let q = iso.rotation.quaternion();
+    Pose::from_parts(v3(&iso.translation.vector), Quat::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32))
+}
+
+fn mat3(m: &Matrix3<f64>) -> Mat3 {
+    Mat3::from_cols_array(&[
+        m[(0, 0)] as f32, m[(1, 0)] as f32, m[(2, 0)] as f32,
+        m[(0, 1)] as f32, m[(1, 1)] as f32, m[(2, 1)] as f32,
+        m[(0, 2)] as f32, m[(1, 2)] as f32, m[(2, 2)] as f32,
+    ])
+}
+
+/// A rapier collider for a model primitive at `pose` (relative to its body, or the world for
+/// scene shapes). rapier's cylinders run along y, ours along z.
+fn collider_for(kind: &ShapeKind, pose: Pose) -> ColliderBuilder {
+    let to_z = Pose::from_parts(Vec3::ZERO, Quat::from_rotation_x(std::f32::consts::FRAC_PI_2));
+    match *kind {
+        ShapeKind::Cuboid(h) => ColliderBuilder::cuboid(h.x as f32, h.y as f32, h.z as f32).position(pose),
+        ShapeKind::Cylinder { radius, length } => ColliderBuilder::cylinder(length as f32 / 2.0, radius as f32).position(pose * to_z),
+        ShapeKind::Capsule { radius, length } => ColliderBuilder::capsule_z(length as f32 / 2.0, radius as f32).position(pose),
+        ShapeKind::Sphere(r) => ColliderBuilder::ball(r as f32).position(pose),
+    }
+}
+
+const ROBOT: Group = Group::GROUP_1;
+const SCENE: Group = Group::GROUP_2;
+
+impl SimBackend {
+    /// Builds the robot of `robot` with the limits of `table`, standing at home in `scene`.
+    pub fn new(robot: &Robot, table: &JointTable, scene: &Scene, cfg: SimConfig) -> Result<Self, SimError> {
+        if !(1e-4..=0.01).contains(&cfg.dt) {
+            return Err(SimError::Setting { field: "dt", value: cfg.dt.to_string(), limit: "must be between 0.0001 and 0.01 s" });
+        }
+        if !(1..=50).contains(&cfg.solver_iterations) {
+            return Err(SimError::Setting { field: "solver_iterations", value: cfg.solver_iterations.to_string(), limit: "must be 1-50" });
+        }
+        for (field, v) in [("motor_gain_legs", cfg.motor_gain_legs), ("motor_gain_arms", cfg.motor_gain_arms), ("motor_gain_hands", cfg.motor_gain_hands)] {
+            if !(v.is_finite() && v > 0.0 && v < 1e6) {
+                return Err(SimError::Setting { field, value: v.to_string(), limit: "must be > 0 and < 1e6" });
+            }
+        }
+        if let Some(t) = cfg.finger_torque_limit {
+            if !(t.is_finite() && t > 0.0 && t <= 100.0) {
+                return Err(SimError::Setting { field: "finger_torque_limit", value: t.to_string(), limit: "must be > 0 and ≤ 100 N·m" });
+            }
+        }
+        for name in cfg.joint_gains.keys() {
+            if hubo_ipc::slot_of(name).is_none() {
+                return Err(SimError::Setting { field: "joint_gains", value: name.clone(), limit: "is not a Hubo-ACH joint name" });
+            }
+        }
+
+        let mut world = PhysicsWorld::default();
+        world.gravity = Vec3::new(0.0, 0.0, -9.81);
+        world.integration_parameters.dt = cfg.dt as f32;
+        world.integration_parameters.num_solver_iterations = cfg.solver_iterations;
+
+        for s in scene.shapes() {
+            let c = collider_for(&s.kind, pose_of(&s.pose))
+                .friction(s.friction as f32)
+                .collision_groups(InteractionGroups::new(SCENE, Group::ALL, InteractionTestMode::And));
+            world.colliders.insert(c);
+        }
+
+        // Links joined by fixed joints become one rigid body (pads and sensor frames).
+        let base = match scene.start.base {
+            Some([x, y, z, r, p, yaw]) => Isometry3::from_parts(nalgebra::Translation3::new(x, y, z), nalgebra::UnitQuaternion::from_euler_angles(r, p, yaw)),
+            None => Isometry3::translation(0.0, 0.0, hubo_model::drchubo_urdf::HOME_PELVIS_HEIGHT + 0.001),
+        };
+        let poses = robot.forward_kinematics(&[0.0; NUM_SLOTS], &base);
+        let n = robot.links.len();
+        // Per link: (the link that owns its rigid body, this link's frame in that body's frame).
+        let mut owner: Vec<(usize, Isometry3<f64>)> = (0..n).map(|l| (l, Isometry3::identity())).collect();
+        for j in &robot.joints {
+            if j.kind == JointKind::Fixed {
+                let (o, off) = owner[j.parent];
+                owner[j.child] = (o, off * j.origin);
+            }
+        }
+        let mut bodies: Vec<Option<RigidBodyHandle>> = vec![None; n];
+        for l in 0..n {
+            if owner[l].0 != l {
+                continue;
+            }
+            // Mass properties of the link and everything fixed to it, in the body frame.
+            let mut mp = MassProperties::default();
+            for m in 0..n {
+                let (o, off) = owner[m];
+                if o != l || robot.links[m].mass <= 0.0 {
+                    continue;
+                }
+                let link = &robot.links[m];
+                let local = MassProperties::with_inertia_matrix(v3(&link.com.coords), link.mass as f32, mat3(&link.inertia));
+                mp = mp + local.transform_by(&pose_of(&off));
+            }
+            let rb = RigidBodyBuilder::dynamic().pose(pose_of(&poses[l])).can_sleep(false).additional_mass_properties(mp);
+            bodies[l] = Some(world.bodies.insert(rb));
+        }
+        for m in 0..n {
+            let (o, off) = owner[m];
+            let body = bodies[o].expect("owner has a body");
+            for s in &robot.links[m].shapes {
+                let c = collider_for(&s.kind, pose_of(&(off * s.pose)))
+                    .density(0.0)
+                    .friction(2.0)
+                    .collision_groups(InteractionGroups::new(ROBOT, SCENE, InteractionTestMode::And));
+                world.colliders.insert_with_parent(c, body, &mut world.bodies);
+            }
+        }
+
+        let finger_slots = ["RF1", "RF2", "LF1", "LF2"].map(|n| hubo_ipc::slot_of(n).expect("finger slot"));
+        let mut joints = Vec::new();
+        for j in &robot.joints {
+            if j.kind != JointKind::Revolute {
+                continue;
+            }
+            let parent = bodies[owner[j.parent].0].expect("body");
+            let child = bodies[j.child].ok_or_else(|| SimError::Model(format!("joint {} has no child body", j.name)))?;
+            let anchor1 = owner[j.parent].1 * j.origin;
+            let axis = v3(&j.axis.into_inner());
+            let joint = RevoluteJointBuilder::new(axis)
+                .local_anchor1(v3(&anchor1.translation.vector))
+                .local_anchor2(Vec3::ZERO)
+                .contacts_enabled(false)
+                .motor_model(MotorModel::ForceBased)
+                .limits([j.lower as f32, j.upper as f32]);
+            let Some(drive) = j.drive else {
+                return Err(SimError::Model(format!("joint {} is not driven by any Hubo-ACH slot", j.name)));
+            };
+            let handle = if finger_slots.contains(&drive.slot) {
+                Handle::Impulse { handle: world.impulse_joints.insert(parent, child, joint, true), parent, child, axis }
+            } else {
+                Handle::Multibody(
+                    world
+                        .multibody_joints
+                        .insert(parent, child, joint, true)
+                        .ok_or_else(|| SimError::Model(format!("rapier refused joint {}", j.name)))?,
+                )
+            };
+            let name = hubo_ipc::JOINT_NAMES[drive.slot];
+            let lim = table.limits(drive.slot).ok_or_else(|| SimError::Model(format!("joint {name} is not in the joint table")))?;
+            let finger = finger_slots.contains(&drive.slot);
+            let motor_gain = if finger || name.contains('W') {
+                cfg.motor_gain_hands
+            } else if name.contains('S') || name.contains('E') {
+                cfg.motor_gain_arms
+            } else {
+                cfg.motor_gain_legs
+            };
+            let max_torque = if finger { cfg.finger_torque_limit.unwrap_or(lim.torque) } else { lim.torque };
+            let gains = cfg.joint_gains.get(name).copied().unwrap_or(cfg.gains);
+            joints.push(SimJoint {
+                handle,
+                drive,
+                servo: Servo::new(gains),
+                max_torque: max_torque as f32,
+                motor_gain: motor_gain as f32,
+                is_master: j.name == name,
+            });
+        }
+        let pelvis = bodies[robot.root].expect("root body");
+        if world.multibody_joints.rigid_body_link(pelvis).is_none() {
+            return Err(SimError::Model("the pelvis is not in a multibody".into()));
+        }
+
+        let pad = |pad: &str, sensor: &str| -> Result<Pad, SimError> {
+            let pl = robot.link(pad).ok_or_else(|| SimError::Model(format!("no link {pad}")))?;
+            let sl = robot.link(sensor).ok_or_else(|| SimError::Model(format!("no link {sensor}")))?;
+            let body = bodies[owner[pl].0].expect("body");
+            let collider = *world.bodies[body]
+                .colliders()
+                .iter()
+                .find(|c| world.colliders[**c].position_wrt_parent().is_some_and(|p| (p.translation - pose_of(&(owner[pl].1 * robot.links[pl].shapes[0].pose)).translation).length() < 1e-6))
+                .ok_or_else(|| SimError::Model(format!("no collider for {pad}")))?;
+            Ok(Pad { collider, body, sensor_in_body: pose_of(&owner[sl].1), force: Vec3::ZERO, torque: Vec3::ZERO })
+        };
+        let pads = [
+            pad("r_palm_pad", "r_wrist_ft")?,
+            pad("l_palm_pad", "l_wrist_ft")?,
+            pad("r_foot_pad", "r_ankle_ft")?,
+            pad("l_foot_pad", "l_ankle_ft")?,
+        ];
+        let driven = robot.driven_slots();
+        let mut ideal = [None; NUM_SLOTS];
+        let mut velocity_limit = [0.0; NUM_SLOTS];
+        for slot in 0..NUM_SLOTS {
+            if let Some(l) = table.limits(slot) {
+                velocity_limit[slot] = l.velocity;
+                if !driven[slot] {
+                    ideal[slot] = Some(l.clamp(0.0));
+                }
+            }
+        }
+        Ok(Self {
+            world,
+            joints,
+            pelvis,
+            pads,
+            target: [0.0; NUM_SLOTS],
+            ideal,
+            ideal_position: [0.0; NUM_SLOTS],
+            velocity_limit,
+            pelvis_velocity: Vec3::ZERO,
+            started: false,
+            cfg,
+        })
+    }
+
+    /// A joint's angle and velocity.
+    fn joint_state(&self, handle: Handle) -> (f64, f64) {
+        match handle {
+            Handle::Multibody(h) => {
+                let (mb, link_id) = self.world.multibody_joints.get(h).expect("joint");
+                let link = mb.link(link_id).expect("link");
+                (f64::from(link.joint().coords()[3]), f64::from(mb.generalized_velocity()[link.assembly_id()]))
+            }
+            Handle::Impulse { parent, child, axis, .. } => {
+                // Both bodies' frames are aligned at angle 0, so the relative rotation is the joint's.
+                let (p, c) = (&self.world.bodies[parent], &self.world.bodies[child]);
+                let rel = p.position().rotation.inverse() * c.position().rotation;
+                let q = rel.to_scaled_axis().dot(axis);
+                let w = (c.angvel() - p.angvel()).dot(p.position().rotation * axis);
+                (f64::from(q), f64::from(w))
+            }
+        }
+    }
+
+    /// One physics step with the servo model on every joint.
+    fn step(&mut self) {
+        let dt = self.cfg.dt;
+        for i in 0..self.joints.len() {
+            let (q, _) = self.joint_state(self.joints[i].handle);
+            let j = &mut self.joints[i];
+            let target = j.drive.multiplier * self.target[j.drive.slot] + j.drive.offset;
+            let w = j.servo.desired_velocity(target, q, dt) as f32;
+            let data = match j.handle {
+                Handle::Multibody(h) => {
+                    let (mb, link_id) = self.world.multibody_joints.get_mut(h).expect("joint");
+                    &mut mb.link_mut(link_id).expect("link").joint.data
+                }
+                Handle::Impulse { handle, .. } => &mut self.world.impulse_joints.get_mut(handle, false).expect("joint").data,
+            };
+            data.set_motor_velocity(JointAxis::AngX, w, j.motor_gain);
+            data.set_motor_max_force(JointAxis::AngX, j.max_torque);
+        }
+        self.world.step();
+        // Contact wrenches on the pads, summed over this control period.
+        let inv_dt = 1.0 / self.world.integration_parameters.dt;
+        for pad in &mut self.pads {
+            let body_pose = *self.world.bodies[pad.body].position();
+            let sensor = body_pose * pad.sensor_in_body;
+            for pair in self.world.narrow_phase.contact_pairs_with(pad.collider) {
+                let pad_is_first = pair.collider1 == pad.collider;
+                let c1 = *self.world.colliders[pair.collider1].position();
+                for m in pair.solver_manifolds() {
+                    // The normal points from collider 1 to collider 2.
+                    let n = if pad_is_first { -m.data.normal } else { m.data.normal };
+                    for p in &m.points {
+                        let f = n * (p.data.impulse * inv_dt);
+                        let at = c1 * p.local_p1;
+                        pad.force += f;
+                        pad.torque += (at - sensor.translation).cross(f);
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl Backend for SimBackend {
+    fn kind(&self) -> u32 {
+        backend_kind::SIM
+    }
+
+    fn start(&mut self, out: &mut Measured) -> Result<(), BackendError> {
+        self.started = true;
+        self.read(0.0, out)
+    }
+
+    fn read(&mut self, dt: f64, out: &mut Measured) -> Result<(), BackendError> {
+        if !self.started {
+            return Err(BackendError::NotStarted);
+        }
+        let steps = (dt / self.cfg.dt).round() as usize;
+        for pad in &mut self.pads {
+            pad.force = Vec3::ZERO;
+            pad.torque = Vec3::ZERO;
+        }
+        let v0 = self.world.bodies[self.pelvis].linvel();
+        for _ in 0..steps {
+            self.step();
+        }
+        for j in self.joints.iter().filter(|j| j.is_master) {
+            let (q, qd) = self.joint_state(j.handle);
+            out.position[j.drive.slot] = q;
+            out.velocity[j.drive.slot] = qd;
+        }
+        for slot in 0..NUM_SLOTS {
+            if self.ideal[slot].is_some() {
+                let step = self.velocity_limit[slot] * dt;
+                let before = self.ideal_position[slot];
+                self.ideal_position[slot] = before + (self.target[slot] - before).clamp(-step, step);
+                out.position[slot] = self.ideal_position[slot];
+                out.velocity[slot] = if dt > 0.0 { (self.ideal_position[slot] - before) / dt } else { 0.0 };
+            }
+        }
+        out.fault = [false; NUM_SLOTS];
+        // FT: the period's mean wrench, in the sensor frame.
+        let n = steps.max(1) as f32;
+        for (i, pad) in self.pads.iter().enumerate() {
+            let r = (*self.world.bodies[pad.body].position() * pad.sensor_in_body).rotation.inverse();
+            let f = r * (pad.force / n);
+            let t = r * (pad.torque / n);
+            out.ft[i] = FtState {
+                available: 1,
+                reserved: 0,
+                force: [f.x as f64, f.y as f64, f.z as f64],
+                torque: [t.x as f64, t.y as f64, t.z as f64],
+            };
+        }
+        // IMU in the pelvis: proper acceleration (mean over the period) and angular rate.
+        let rb = &self.world.bodies[self.pelvis];
+        let r = rb.position().rotation.inverse();
+        let v1 = rb.linvel();
+        let accel = if steps > 0 { (v1 - v0) / (steps as f32 * self.world.integration_parameters.dt) } else { Vec3::ZERO };
+        let proper = r * (accel - self.world.gravity);
+        let gyro = r * rb.angvel();
+        self.pelvis_velocity = v1;
+        out.imu[2] = ImuState {
+            available: 1,
+            reserved: 0,
+            accel: [proper.x as f64, proper.y as f64, proper.z as f64],
+            gyro: [gyro.x as f64, gyro.y as f64, gyro.z as f64],
+        };
+        let p = rb.position();
+        let w = rb.angvel();
+        out.base = BaseState {
+            available: 1,
+            reserved: 0,
+            position: [p.translation.x as f64, p.translation.y as f64, p.translation.z as f64],
+            orientation: [p.rotation.x as f64, p.rotation.y as f64, p.rotation.z as f64, p.rotation.w as f64],
+            linear_velocity: [v1.x as f64, v1.y as f64, v1.z as f64],
+            angular_velocity: [w.x as f64, w.y as f64, w.z as f64],
+        };
+        // The foot tilt sensors of Hubo are not modelled.
+        out.imu[0] = ImuState::default();
+        out.imu[1] = ImuState::default();
+        Ok(())
+    }
+
+    fn write(&mut self, cmd: &Command) -> Result<(), BackendError> {
+        if !self.started {
+            return Err(BackendError::NotStarted);
+        }
+        for slot in 0..NUM_SLOTS {
+            if cmd.active[slot] && !cmd.position[slot].is_finite() {
+                return Err(BackendError::InvalidCommand { slot: slot as u8 });
+            }
+        }
+        for slot in 0..NUM_SLOTS {
+            if cmd.active[slot] {
+                self.target[slot] = cmd.position[slot];
+            }
+        }
+        Ok(())
+    }
+
+    fn stop(&mut self) -> Result<(), BackendError> {
+        self.started = false;
+        Ok(())
+    }
+}
+
+impl SimBackend {
+    /// The pelvis pose in the world (for tests and pictures).
+    pub fn pelvis_pose(&self) -> Isometry3<f64> {
+        let p = self.world.bodies[self.pelvis].position();
+        let t = p.translation;
+        let q = p.rotation;
+        Isometry3::from_parts(
+            nalgebra::Translation3::new(t.x as f64, t.y as f64, t.z as f64),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.w as f64, q.x as f64, q.y as f64, q.z as f64)),
+        )
+    }
+}

@@ -1,0 +1,97 @@
+//! The simulator backend through hubod and its channels, in lock-step (issue 3).
+
+use std::time::Duration;
+
+use hubo_ipc::wire::{StateFrame, daemon_flags};
+use hubo_model::Robot;
+use hubo_tests::{Daemon, unique_instance};
+
+/// Runs hubod's sim backend in lock-step for `seconds` of simulated time; returns every frame
+/// the reader saw, the last one being the STOPPING frame.
+fn run_sim(seconds: f64) -> Vec<StateFrame> {
+    let inst = unique_instance("sim");
+    let secs = seconds.to_string();
+    let (mut d, reader) = Daemon::start_with_reader(&inst, &["--backend", "sim", "--clock", "lockstep", "--duration", &secs]);
+    let mut frames: Vec<StateFrame> = Vec::new();
+    loop {
+        match reader.next(Duration::from_secs(30)) {
+            Some(f) => {
+                let stopping = f.daemon_flags & daemon_flags::STOPPING != 0;
+                frames.push(f);
+                if stopping {
+                    break;
+                }
+            }
+            None => panic!("no state for 30 s; hubod log:\n{}", d.log()),
+        }
+    }
+    assert_eq!(d.child.wait().unwrap().code(), Some(0), "{}", d.log());
+    frames
+}
+
+fn t(f: &StateFrame) -> f64 {
+    f.robot_time_ns as f64 * 1e-9
+}
+
+fn mean(xs: impl Iterator<Item = f64>) -> f64 {
+    let v: Vec<f64> = xs.collect();
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+#[test]
+fn standing_at_home_for_20_s_holds_and_its_sensors_agree_with_physics() {
+    let frames = run_sim(20.0);
+    let last = frames.last().unwrap();
+    assert!((t(last) - 20.0).abs() < 0.011, "stopped at {} s", t(last));
+    assert!(frames.len() > 500, "reader saw only {} frames", frames.len());
+    assert!(frames.iter().all(|f| f.base.available == 1));
+
+    // Does not fall; hip height drifts < 1 cm after settling.
+    let settled = frames.iter().find(|f| t(f) >= 0.5).unwrap().base.position[2];
+    for f in frames.iter().filter(|f| t(f) >= 0.5) {
+        let z = f.base.position[2];
+        assert!((z - settled).abs() < 0.01, "hip height {z} at {} s, settled {settled}", t(f));
+    }
+
+    // Settled standing, averaged over the last 2 s of frames (each frame is already the mean of
+    // its ten physics steps, as a sensor's filter would give).
+    let tail: Vec<&StateFrame> = frames.iter().filter(|f| t(f) >= 18.0).collect();
+    assert!(tail.len() > 50);
+    let m = Robot::drchubo().total_mass();
+    let g = 9.81;
+    let fz = mean(tail.iter().map(|f| f.ft[2].force[2] + f.ft[3].force[2]));
+    assert!((fz - m * g).abs() < 0.02 * m * g, "feet carry {fz} N, m·g = {} N", m * g);
+    // Each foot's centre of pressure lies inside its 220 × 110 mm sole. The ankle FT frame is
+    // 0.14 m above the sole (Table 6.6): CoP = (−τy − h·Fx, τx − h·Fy) / Fz.
+    for (i, name) in [(2, "right"), (3, "left")] {
+        let h = 0.14;
+        let (fx, fy, fz) = (mean(tail.iter().map(|f| f.ft[i].force[0])), mean(tail.iter().map(|f| f.ft[i].force[1])), mean(tail.iter().map(|f| f.ft[i].force[2])));
+        let (tx, ty) = (mean(tail.iter().map(|f| f.ft[i].torque[0])), mean(tail.iter().map(|f| f.ft[i].torque[1])));
+        let cop = ((-ty - h * fx) / fz, (tx - h * fy) / fz);
+        assert!(fz > 0.3 * m * g, "{name} foot carries only {fz} N");
+        assert!(cop.0.abs() < 0.11 && cop.1.abs() < 0.055, "{name} CoP {cop:?} outside the sole");
+    }
+    // The IMU in the pelvis reads +g upward.
+    let a = [0, 1, 2].map(|k| mean(tail.iter().map(|f| f.imu[2].accel[k])));
+    let err = ((a[0]).powi(2) + (a[1]).powi(2) + (a[2] - g).powi(2)).sqrt();
+    assert!(err < 0.1, "IMU reads {a:?}, expected [0, 0, {g}]");
+    assert!(tail.iter().all(|f| f.imu[2].available == 1 && f.imu[0].available == 0));
+}
+
+#[test]
+fn two_lockstep_runs_give_identical_states() {
+    // Long enough for the test to connect before the run ends.
+    let a = run_sim(5.0);
+    let b = run_sim(5.0);
+    let (fa, fb) = (a.last().unwrap(), b.last().unwrap());
+    assert_eq!(fa.header.seq, fb.header.seq);
+    assert_eq!(fa.robot_time_ns, fb.robot_time_ns);
+    // Bit for bit: positions, velocities, commands, sensors, base.
+    for (ja, jb) in fa.joints.iter().zip(fb.joints.iter()) {
+        assert_eq!((ja.position.to_bits(), ja.velocity.to_bits(), ja.command.to_bits()), (jb.position.to_bits(), jb.velocity.to_bits(), jb.command.to_bits()));
+    }
+    assert_eq!(fa.ft, fb.ft);
+    assert_eq!(fa.imu, fb.imu);
+    assert_eq!(fa.base, fb.base);
+    assert!(fa.base.position[2] > 0.8, "the robot fell: {:?}", fa.base.position);
+}
