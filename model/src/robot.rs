@@ -267,6 +267,33 @@ impl Robot {
         Point3::from(sum / m)
     }
 
+    /// Moment of inertia of everything beyond joint `joint` about its axis, kg·m², at `poses`
+    /// (from [`Robot::forward_kinematics`]): the inertia the joint's motor moves when the rest of
+    /// the robot stands still.
+    pub fn subtree_inertia(&self, joint: usize, poses: &[Isometry3<f64>]) -> f64 {
+        let j = &self.joints[joint];
+        let frame = poses[j.child];
+        let axis = frame.rotation * j.axis.into_inner();
+        let origin = frame.translation.vector;
+        let mut inside = vec![false; self.links.len()];
+        inside[j.child] = true;
+        // Joints are ordered parents first, so one pass marks every descendant.
+        for k in &self.joints {
+            if inside[k.parent] {
+                inside[k.child] = true;
+            }
+        }
+        let mut total = 0.0;
+        for (l, link) in self.links.iter().enumerate().filter(|(l, _)| inside[*l]) {
+            let r = poses[l].rotation.to_rotation_matrix();
+            let about_com = axis.dot(&(r.matrix() * link.inertia * r.matrix().transpose() * axis));
+            let offset = (poses[l] * link.com).coords - origin;
+            let perpendicular = offset - axis * offset.dot(&axis);
+            total += about_com + link.mass * perpendicular.norm_squared();
+        }
+        total
+    }
+
     /// Slots driven by some joint of this robot.
     pub fn driven_slots(&self) -> [bool; NUM_SLOTS] {
         let mut out = [false; NUM_SLOTS];
@@ -347,6 +374,21 @@ mod tests {
         // Elbow bent -90° about y: the forearm points forward (+x), the wrist 0.28 m ahead.
         let d = wrist.translation.vector - elbow.translation.vector;
         assert!((d - Vector3::new(0.28, 0.0, 0.0)).norm() < 1e-9, "{d}");
+    }
+
+    #[test]
+    fn subtree_inertia_of_a_hanging_arm_about_its_yaw_axis() {
+        let r = Robot::drchubo();
+        let poses = r.forward_kinematics(&[0.0; NUM_SLOTS], &Isometry3::identity());
+        let rsy = r.joints.iter().position(|j| j.name == "RSY").unwrap();
+        let i = r.subtree_inertia(rsy, &poses);
+        // Upper arm and forearm spin about their own axes (m r²/2); the hand and fingers sit ahead.
+        assert!(i > 3.5 * 0.045f64.powi(2) / 2.0 + 2.0 * 0.04f64.powi(2) / 2.0 && i < 0.05, "{i}");
+        // Bending the elbow 90° puts the forearm's mass 0.14 m off the axis: more inertia.
+        let mut q = [0.0; NUM_SLOTS];
+        q[slot_of("REB").unwrap()] = -std::f64::consts::FRAC_PI_2;
+        let bent = r.subtree_inertia(rsy, &r.forward_kinematics(&q, &Isometry3::identity()));
+        assert!(bent > i + 2.0 * 0.1 * 0.1, "{bent} vs {i}");
     }
 
     #[test]

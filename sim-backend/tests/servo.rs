@@ -1,0 +1,56 @@
+//! The servo model in the simulator: a 0.1 rad step on the right shoulder yaw (no gravity torque
+//! about a vertical axis) while standing, against the same servo model run on its own with the
+//! same gains and the arm's inertia about that axis from the model.
+
+use hubo_drivers::{Backend, Command, Measured};
+use hubo_ipc::slot_of;
+use hubo_ipc::wire::NUM_SLOTS;
+use hubo_model::{JointTable, Robot, Scene};
+use hubo_sim::servo::simulate_joint;
+use hubo_sim::{SimBackend, SimConfig};
+use nalgebra::Isometry3;
+
+#[test]
+fn arm_step_matches_the_servo_model_on_its_own() {
+    let robot = Robot::drchubo();
+    let table = JointTable::drchubo();
+    let cfg = SimConfig::default();
+    let mut sim = SimBackend::new(&robot, &table, &Scene::default(), cfg.clone()).unwrap();
+    let mut m = Measured::default();
+    sim.start(&mut m).unwrap();
+    let mut cmd = Command::default();
+    for s in 0..NUM_SLOTS {
+        cmd.active[s] = table.limits(s).is_some();
+    }
+    sim.write(&cmd).unwrap();
+    for _ in 0..100 {
+        sim.read(0.01, &mut m).unwrap(); // settle 1 s
+    }
+    let rsy = slot_of("RSY").unwrap();
+    let start = m.position[rsy];
+    cmd.position[rsy] = start + 0.1;
+    sim.write(&cmd).unwrap();
+    let mut simulated = Vec::new();
+    for _ in 0..150 {
+        sim.read(0.01, &mut m).unwrap();
+        simulated.push(m.position[rsy] - start);
+    }
+
+    let joint = robot.joints.iter().position(|j| j.name == "RSY").unwrap();
+    let inertia = robot.subtree_inertia(joint, &robot.forward_kinematics(&[0.0; NUM_SLOTS], &Isometry3::identity()));
+    let torque = table.limits(rsy).unwrap().torque;
+    let alone = simulate_joint(cfg.gains, inertia, cfg.motor_gain_arms, torque, 0.1, cfg.dt, 1500);
+    let alone: Vec<f64> = alone.iter().skip(9).step_by(10).copied().collect();
+
+    let peak = simulated.iter().cloned().fold(f64::MIN, f64::max);
+    assert!(peak < 0.1 * 1.3, "overshoot: peak {peak} for a 0.1 rad step");
+    assert!((simulated[149] - 0.1).abs() < 0.005, "did not settle: {}", simulated[149]);
+    let rms = (simulated.iter().zip(&alone).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / alone.len() as f64).sqrt();
+    eprintln!("inertia {inertia:.5} kg·m², peak {peak:.4}, rms difference {rms:.5} rad");
+    for k in [1, 2, 3, 5, 10, 20, 50] {
+        eprintln!("t={:.2}s sim {:.4} model {:.4}", (k + 1) as f64 * 0.01, simulated[k], alone[k]);
+    }
+    // Stated tolerance: the responses differ by less than 2 % of the step, RMS over 1.5 s
+    // (measured: 0.00015 rad). The rest of the standing robot barely moves the shoulder.
+    assert!(rms < 0.002, "simulator and servo model differ by {rms} rad RMS");
+}
