@@ -141,6 +141,16 @@ impl Daemon {
         self.static_flags = f;
     }
 
+    /// Robot time so far, s.
+    pub fn robot_time_s(&self) -> f64 {
+        self.robot_time_ns as f64 * 1e-9
+    }
+
+    /// Cycles run so far.
+    pub fn cycles(&self) -> u64 {
+        self.seq
+    }
+
     /// The instance served.
     pub fn instance(&self) -> &Instance {
         self.endpoint.instance()

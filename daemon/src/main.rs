@@ -209,7 +209,17 @@ fn run(args: Args) -> Result<()> {
                     if fifo { "on" } else { "off" }
                 );
                 let robot_time = (cfg.duration_s > 0.0).then(|| (cfg.duration_s * 1e9) as u64);
+                let wall = std::time::Instant::now();
                 daemon.run(&stop, args.cycles, robot_time);
+                let (wall, robot) = (wall.elapsed().as_secs_f64(), daemon.robot_time_s());
+                tracing::info!(
+                    cycles = daemon.cycles(),
+                    robot_time_s = robot,
+                    wall_s = wall,
+                    real_time_factor = robot / wall.max(1e-9),
+                    "ran {} cycles: {robot:.2} s of robot time in {wall:.2} s",
+                    daemon.cycles()
+                );
                 daemon.shutdown()
             }
         })?;
