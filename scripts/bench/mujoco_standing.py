@@ -32,7 +32,7 @@ for j in spec.joints:
     if j.type != mujoco.mjtJoint.mjJNT_HINGE:
         continue
     n = j.name
-    gain = 0.5 if ("W" in n or "F" in n) else (5.0 if ("S" in n[1:] or "EB" in n) else 20.0)
+    gain = 0.5 if ("W" in n or "F" in n) else (5.0 if ("S" in n[1:] or "EB" in n) else 2.0)
     act = spec.add_actuator()
     act.name = n
     act.target = n

@@ -22,7 +22,9 @@ pub struct SimConfig {
     pub solver_iterations: usize,
     /// Servo gains for every joint [eq. 3.8: kp 150, ki 0, kd 0.9, kf 0.9998, ka 0.1].
     pub gains: ServoGains,
-    /// Velocity-motor gain of the legs and waist, N·m per rad/s [20].
+    /// Velocity-motor gain of the legs and waist, N·m per rad/s [2]. Stiffer legs vibrate at
+    /// 2 solver iterations and the standing robot creeps and turns about z (measured: 5 → 0.6° in
+    /// 13 s, 20 → 12° in 14 s; 2 → none).
     pub motor_gain_legs: f64,
     /// Velocity-motor gain of shoulders and elbows, N·m per rad/s [5].
     pub motor_gain_arms: f64,
@@ -40,7 +42,7 @@ impl Default for SimConfig {
             dt: 0.001,
             solver_iterations: 2,
             gains: ServoGains::default(),
-            motor_gain_legs: 20.0,
+            motor_gain_legs: 2.0,
             motor_gain_arms: 5.0,
             motor_gain_hands: 0.5,
             finger_torque_limit: None,
@@ -173,6 +175,9 @@ impl SimBackend {
         world.gravity = Vec3::new(0.0, 0.0, -9.81);
         world.integration_parameters.dt = cfg.dt as f32;
         world.integration_parameters.num_solver_iterations = cfg.solver_iterations;
+        // One Coulomb friction constraint per contact point: rapier's default "simplified" model
+        // (one per manifold plus a twist constraint) lets standing feet creep and turn.
+        world.integration_parameters.friction_model = FrictionModel::Coulomb;
 
         for s in scene.shapes() {
             let c = collider_for(&s.kind, pose_of(&s.pose))

@@ -53,6 +53,16 @@ fn standing_at_home_for_20_s_holds_and_its_sensors_agree_with_physics() {
         assert!((z - settled).abs() < 0.01, "hip height {z} at {} s, settled {settled}", t(f));
     }
 
+    // Stays where it stood: no creeping or turning on its feet.
+    let (first, end) = (frames.iter().find(|f| t(f) >= 0.5).unwrap(), last);
+    let drift = ((end.base.position[0] - first.base.position[0]).powi(2) + (end.base.position[1] - first.base.position[1]).powi(2)).sqrt();
+    assert!(drift < 0.01, "pelvis moved {drift} m over the floor");
+    let yaw = |f: &StateFrame| {
+        let [x, y, z, w] = f.base.orientation;
+        (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+    };
+    assert!((yaw(end) - yaw(first)).abs().to_degrees() < 1.0, "turned {}° about z", (yaw(end) - yaw(first)).to_degrees());
+
     // Settled standing, averaged over the last 2 s of frames (each frame is already the mean of
     // its ten physics steps, as a sensor's filter would give).
     let tail: Vec<&StateFrame> = frames.iter().filter(|f| t(f) >= 18.0).collect();

@@ -5,3 +5,4 @@
 pub mod connect;
 pub mod show;
 pub mod stats;
+pub mod view;

@@ -29,6 +29,8 @@ enum Command {
     Demo(command::demo::Args),
     /// Benchmarks: IPC latency against a Unix-socket baseline, loop wake-up latency.
     Bench(command::bench::Args),
+    /// Draw the robot in its scene, with contact forces, as SVG (side and front views).
+    View(command::view::Args),
 }
 
 fn main() -> ExitCode {
@@ -39,6 +41,7 @@ fn main() -> ExitCode {
         Command::Cmd(a) => command::cmd::run(&instance, a),
         Command::Demo(a) => command::demo::run(&instance, a),
         Command::Bench(a) => command::bench::run(&instance, a),
+        Command::View(a) => command::view::run(&instance, a),
     });
     match result {
         Ok(code) => code,

@@ -5,3 +5,4 @@ pub mod cmd;
 pub mod demo;
 pub mod pose;
 pub mod read;
+pub mod view;

@@ -1,0 +1,46 @@
+//! `hubo view`: a picture of the robot in its scene from the current state.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use hubo_ipc::Instance;
+use hubo_ipc::wire::backend_kind;
+use hubo_model::{Robot, Scene};
+use hubo_tools::connect::Client;
+use hubo_tools::view::{Snapshot, render_svg};
+
+/// `hubo view [--scene FILE] [--out FILE.svg]`
+#[derive(clap::Args, Debug)]
+#[command(after_help = "Draws the side and front views of the robot's collision shapes in the scene, with the\n\
+contact forces measured by its FT sensors. Give the same --scene file as hubod's.")]
+pub struct Args {
+    /// Scene file (hubod's --scene); default: a flat floor.
+    #[arg(long, value_name = "FILE")]
+    scene: Option<PathBuf>,
+    /// Where to write the SVG.
+    #[arg(long, short, default_value = "hubo-view.svg", value_name = "FILE")]
+    out: PathBuf,
+}
+
+pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
+    let scene = match &args.scene {
+        Some(p) => Scene::load(p)?,
+        None => Scene::default(),
+    };
+    let client = Client::connect(instance, "view")?;
+    let f = client.current(Duration::from_secs(1))?;
+    let robot = Robot::drchubo();
+    let snap = Snapshot::from_state(&robot, &f);
+    let title = format!(
+        "hubod '{}', {} backend, t = {:.2} s, cycle {}",
+        instance.name(),
+        backend_kind::name(f.backend),
+        f.robot_time_ns as f64 * 1e-9,
+        f.header.seq
+    );
+    std::fs::write(&args.out, render_svg(&robot, &scene, &snap, &title)).with_context(|| format!("writing {}", args.out.display()))?;
+    println!("wrote {}", args.out.display());
+    Ok(ExitCode::SUCCESS)
+}
