@@ -105,3 +105,31 @@ fn two_lockstep_runs_give_identical_states() {
     assert_eq!(fa.base, fb.base);
     assert!(fa.base.position[2] > 0.8, "the robot fell: {:?}", fa.base.position);
 }
+
+#[test]
+fn view_draws_the_simulated_robot_with_its_foot_forces() {
+    let inst = unique_instance("view");
+    let (_d, reader) = Daemon::start_with_reader(&inst, &["--backend", "sim"]);
+    // Let it settle on its feet.
+    while reader.next(Duration::from_secs(5)).is_some_and(|f| t(&f) < 0.5) {}
+    let out_file = std::env::temp_dir().join(format!("{inst}.svg"));
+    let out = hubo_tests::hubo(&inst, &["view", "--out", out_file.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let svg = std::fs::read_to_string(&out_file).unwrap();
+    let _ = std::fs::remove_file(&out_file);
+    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+    let shapes: usize = Robot::drchubo().links.iter().map(|l| l.shapes.len()).sum();
+    assert_eq!(svg.matches("<polygon").count(), 2 * (shapes + 1), "robot shapes and the floor, in two views");
+    // Two loaded feet, in two views; each arrow labelled with its force (≈ half the weight).
+    assert_eq!(svg.matches(r#"class="force""#).count(), 4);
+    assert!(svg.contains("sim backend"));
+}
+
+#[test]
+fn shipped_scene_files_load() {
+    for name in ["stairs", "ladder"] {
+        let path = format!("{}/../sim-backend/scenes/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+        let scene = hubo_model::Scene::load(std::path::Path::new(&path)).unwrap_or_else(|e| panic!("{e}"));
+        assert!(scene.shapes().len() > 5, "{name}");
+    }
+}
