@@ -280,6 +280,7 @@ impl Daemon {
         f.ft = self.measured.ft;
         f.imu = self.measured.imu;
         f.base = self.measured.base;
+        f.contacts = self.measured.contacts;
     }
 
     /// Stops the backend. The channels are released when the daemon is dropped.

@@ -1,4 +1,4 @@
-use hubo_ipc::wire::{BaseState, FtState, ImuState, NUM_SLOTS};
+use hubo_ipc::wire::{BaseState, FtState, ImuState, NUM_SLOTS, PadContacts};
 
 /// What a backend measured, filled in place each cycle (preallocated by hubod).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -15,6 +15,8 @@ pub struct Measured {
     pub imu: [ImuState; 3],
     /// The floating base; `available == 0` unless the backend knows it (simulation).
     pub base: BaseState,
+    /// Contact points per pad; `available == 0` unless the backend senses them (simulation).
+    pub contacts: [PadContacts; 4],
 }
 
 impl Default for Measured {
@@ -26,6 +28,7 @@ impl Default for Measured {
             ft: [FtState::default(); 4],
             imu: [ImuState::default(); 3],
             base: BaseState::default(),
+            contacts: [PadContacts::default(); 4],
         }
     }
 }

@@ -12,7 +12,7 @@ pub use crate::slots::NUM_SLOTS;
 /// `"HUBO"` in ASCII; a frame without it was not written by a hubo-rs peer.
 pub const WIRE_MAGIC: u32 = 0x4855_424F;
 /// Version of the types in this file. Peers with another version are refused.
-pub const WIRE_VERSION: u32 = 2;
+pub const WIRE_VERSION: u32 = 3;
 
 /// Start of every frame.
 #[repr(C)]
@@ -354,6 +354,36 @@ pub struct BaseState {
     pub angular_velocity: [f64; 3],
 }
 
+/// Most contact points reported per pad.
+pub const MAX_PAD_CONTACTS: usize = 8;
+
+/// One point of contact on a pad, like one cell of a touch-sensor array (thesis §6.7.3).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct ContactPoint {
+    /// Where, in the pad's frame (its centre; x forward, z out of the sole for feet), m.
+    pub position: [f64; 3],
+    /// Contact normal pointing into the pad (the direction the surface pushes), pad frame.
+    pub normal: [f64; 3],
+    /// Normal force, N.
+    pub force: f64,
+}
+
+/// The active contact points of one pad.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct PadContacts {
+    /// 1 if the backend senses contacts on this pad (the simulator); 0 on hardware.
+    pub available: u32,
+    /// Valid entries in `points` (the strongest ones when there are more).
+    pub count: u32,
+    /// The points.
+    pub points: [ContactPoint; MAX_PAD_CONTACTS],
+}
+
+/// Contact pads, in the order of [`StateFrame::contacts`] (the same as the FT sensors').
+pub const PAD_NAMES: [&str; 4] = ["r_palm_pad", "l_palm_pad", "r_foot_pad", "l_foot_pad"];
+
 /// FT sensor slots, in Hubo-ACH's order.
 pub const FT_NAMES: [&str; 4] = ["RHFT", "LHFT", "RFFT", "LFFT"];
 /// IMU slots, in Hubo-ACH's order (two foot tilt sensors, then the body IMU).
@@ -407,6 +437,8 @@ pub struct StateFrame {
     pub imu: [ImuState; 3],
     /// The floating base, where the backend knows it (simulation).
     pub base: BaseState,
+    /// Contact points per pad, in [`PAD_NAMES`] order, where the backend senses them.
+    pub contacts: [PadContacts; 4],
 }
 
 impl StateFrame {
@@ -424,6 +456,7 @@ impl StateFrame {
             ft: [FtState::default(); 4],
             imu: [ImuState::default(); 3],
             base: BaseState::default(),
+            contacts: [PadContacts::default(); 4],
         }
     }
 

@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 
 use hubo_drivers::{Backend, BackendError, Command, Measured};
-use hubo_ipc::wire::{BaseState, FtState, ImuState, NUM_SLOTS, backend_kind};
+use hubo_ipc::wire::{BaseState, ContactPoint, FtState, ImuState, MAX_PAD_CONTACTS, NUM_SLOTS, PadContacts, backend_kind};
 use hubo_model::robot::{Drive, JointKind, ShapeKind};
 use hubo_model::{JointTable, Robot, Scene};
 use nalgebra::{Isometry3, Matrix3, Vector3};
@@ -93,8 +93,12 @@ struct Pad {
     /// Body the sensor is fixed to, and the sensor frame in that body's frame.
     body: RigidBodyHandle,
     sensor_in_body: Pose,
+    /// The pad's own frame in the body's frame.
+    pad_in_body: Pose,
     force: Vec3,
     torque: Vec3,
+    /// Contact points of the latest physics step, in the pad frame.
+    contacts: PadContacts,
 }
 
 /// See the crate docs.
@@ -296,7 +300,15 @@ impl SimBackend {
                 .iter()
                 .find(|c| world.colliders[**c].position_wrt_parent().is_some_and(|p| (p.translation - pose_of(&(owner[pl].1 * robot.links[pl].shapes[0].pose)).translation).length() < 1e-6))
                 .ok_or_else(|| SimError::Model(format!("no collider for {pad}")))?;
-            Ok(Pad { collider, body, sensor_in_body: pose_of(&owner[sl].1), force: Vec3::ZERO, torque: Vec3::ZERO })
+            Ok(Pad {
+                collider,
+                body,
+                sensor_in_body: pose_of(&owner[sl].1),
+                pad_in_body: pose_of(&owner[pl].1),
+                force: Vec3::ZERO,
+                torque: Vec3::ZERO,
+                contacts: PadContacts { available: 1, ..PadContacts::default() },
+            })
         };
         let pads = [
             pad("r_palm_pad", "r_wrist_ft")?,
@@ -373,6 +385,8 @@ impl SimBackend {
         for pad in &mut self.pads {
             let body_pose = *self.world.bodies[pad.body].position();
             let sensor = body_pose * pad.sensor_in_body;
+            let pad_frame = (body_pose * pad.pad_in_body).inverse();
+            pad.contacts.count = 0;
             for pair in self.world.narrow_phase.contact_pairs_with(pad.collider) {
                 let pad_is_first = pair.collider1 == pad.collider;
                 let c1 = *self.world.colliders[pair.collider1].position();
@@ -384,9 +398,32 @@ impl SimBackend {
                         let at = c1 * p.local_p1;
                         pad.force += f;
                         pad.torque += (at - sensor.translation).cross(f);
+                        if p.data.impulse > 0.0 {
+                            record_contact(&mut pad.contacts, &pad_frame, at, n, p.data.impulse * inv_dt);
+                        }
                     }
                 }
             }
+        }
+    }
+}
+
+/// Adds a point to a pad's bounded list; when full, it replaces the weakest if stronger.
+fn record_contact(list: &mut PadContacts, pad_frame: &Pose, at: Vec3, normal: Vec3, force: f32) {
+    let p = *pad_frame * at;
+    let n = pad_frame.rotation * normal;
+    let point = ContactPoint {
+        position: [p.x as f64, p.y as f64, p.z as f64],
+        normal: [n.x as f64, n.y as f64, n.z as f64],
+        force: force as f64,
+    };
+    let count = list.count as usize;
+    if count < MAX_PAD_CONTACTS {
+        list.points[count] = point;
+        list.count += 1;
+    } else if let Some(weakest) = (0..MAX_PAD_CONTACTS).min_by(|a, b| list.points[*a].force.total_cmp(&list.points[*b].force)) {
+        if list.points[weakest].force < point.force {
+            list.points[weakest] = point;
         }
     }
 }
@@ -429,6 +466,9 @@ impl Backend for SimBackend {
             }
         }
         out.fault = [false; NUM_SLOTS];
+        for (i, pad) in self.pads.iter().enumerate() {
+            out.contacts[i] = pad.contacts;
+        }
         // FT: the period's mean wrench, in the sensor frame.
         let n = steps.max(1) as f32;
         for (i, pad) in self.pads.iter().enumerate() {

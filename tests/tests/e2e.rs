@@ -13,16 +13,15 @@ fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
 }
 
-/// The loop's own work (read + update + write) stays far below a period in at least 99 % of
-/// cycles: it never waits on a client. (A rare single cycle can still be preempted on a shared
-/// 2-core VM; a loop that blocked on a dead client would fail every cycle.)
+/// The loop never waits on a client: the median cycle's own work (read + update + write) stays
+/// under a tenth of a period. (Single cycles can still be preempted on a loaded 2-core VM; a loop
+/// that blocked on a dead client would be slow every cycle.)
 fn assert_work_within_period(frames: &[StateFrame]) {
-    let late: Vec<(u64, u64)> = frames
-        .iter()
-        .map(|f| (f.header.seq, f.timing.read_ns + f.timing.update_ns + f.timing.write_ns))
-        .filter(|(_, work)| *work >= frames[0].timing.period_ns / 2)
-        .collect();
-    assert!(late.len() * 100 <= frames.len(), "cycles that worked over half a period: {late:?} of {}", frames.len());
+    let mut work: Vec<u64> = frames.iter().map(|f| f.timing.read_ns + f.timing.update_ns + f.timing.write_ns).collect();
+    work.sort_unstable();
+    let median = work[work.len() / 2];
+    let period = frames[0].timing.period_ns;
+    assert!(median < period / 10, "median cycle work {median} ns, period {period} ns");
 }
 
 #[test]

@@ -81,6 +81,25 @@ fn standing_at_home_for_20_s_holds_and_its_sensors_agree_with_physics() {
         assert!(fz > 0.3 * m * g, "{name} foot carries only {fz} N");
         assert!(cop.0.abs() < 0.11 && cop.1.abs() < 0.055, "{name} CoP {cop:?} outside the sole");
     }
+    // Touch sensing: each sole reports its contact points on its bottom face, inside the sole,
+    // pushed upward, together carrying about what its FT sensor measures.
+    for (i, name) in [(2, "right"), (3, "left")] {
+        let c = &last.contacts[i];
+        assert_eq!(c.available, 1);
+        assert!(c.count >= 3, "{name} sole has only {} contact points", c.count);
+        let mut total = 0.0;
+        for p in &c.points[..c.count as usize] {
+            assert!((p.position[2] + 0.005).abs() < 0.002, "{name} point {:?} not on the sole face", p.position);
+            // Within 2 mm of the sole rectangle (points sit on the floor surface, f32 physics).
+            assert!(p.position[0].abs() <= 0.112 && p.position[1].abs() <= 0.057, "{name} point {:?} outside the sole", p.position);
+            assert!(p.normal[2] > 0.99, "{name} normal {:?}", p.normal);
+            total += p.force;
+        }
+        let fz = last.ft[i].force[2];
+        assert!((total - fz).abs() < 0.1 * fz, "{name}: contact points carry {total} N, FT {fz} N");
+    }
+    assert!(last.contacts[0].count == 0 && last.contacts[1].count == 0, "the palms touch nothing");
+
     // The IMU in the pelvis reads +g upward.
     let a = [0, 1, 2].map(|k| mean(tail.iter().map(|f| f.imu[2].accel[k])));
     let err = ((a[0]).powi(2) + (a[1]).powi(2) + (a[2] - g).powi(2)).sqrt();
@@ -122,6 +141,7 @@ fn view_draws_the_simulated_robot_with_its_foot_forces() {
     assert_eq!(svg.matches("<polygon").count(), 2 * (shapes + 1), "robot shapes and the floor, in two views");
     // Two loaded feet, in two views; each arrow labelled with its force (≈ half the weight).
     assert_eq!(svg.matches(r#"class="force""#).count(), 4);
+    assert!(svg.matches(r#"class="contact""#).count() >= 2 * 6, "the soles' contact points, in two views");
     assert!(svg.contains("sim backend"));
 }
 
@@ -133,3 +153,4 @@ fn shipped_scene_files_load() {
         assert!(scene.shapes().len() > 5, "{name}");
     }
 }
+

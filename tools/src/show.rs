@@ -86,6 +86,8 @@ pub fn json(f: &StateFrame, instance: &str, all: bool) -> Value {
         "joints": joints,
         "ft": ft,
         "imu": imu,
+        "contacts": f.contacts.iter().zip(hubo_ipc::wire::PAD_NAMES).map(|(c, n)| json!({"pad": n, "available": c.available != 0,
+            "points": c.points[..(c.count as usize).min(c.points.len())].iter().map(|p| json!({"position": p.position, "normal": p.normal, "force": p.force})).collect::<Vec<_>>()})).collect::<Vec<_>>(),
         "base": {"available": b.available != 0, "position": b.position, "orientation_xyzw": b.orientation,
             "linear_velocity": b.linear_velocity, "angular_velocity": b.angular_velocity},
     })

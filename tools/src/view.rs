@@ -17,6 +17,8 @@ pub struct Snapshot {
     pub base: Isometry3<f64>,
     /// Contact forces: (point of application, force) in the world, N.
     pub forces: Vec<(Point3<f64>, Vector3<f64>)>,
+    /// Contact points sensed on the pads, in the world.
+    pub contact_points: Vec<Point3<f64>>,
 }
 
 /// FT sensor slots and the model links their frames are.
@@ -59,7 +61,14 @@ impl Snapshot {
             };
             forces.push((poses[l] * at, poses[l].rotation * force));
         }
-        Self { q, base, forces }
+        let mut contact_points = Vec::new();
+        for (pad, c) in hubo_ipc::wire::PAD_NAMES.iter().zip(&f.contacts) {
+            let Some(l) = robot.link(pad) else { continue };
+            for p in &c.points[..(c.count as usize).min(c.points.len())] {
+                contact_points.push(poses[l] * Point3::from(p.position));
+            }
+        }
+        Self { q, base, forces, contact_points }
     }
 }
 
@@ -185,10 +194,14 @@ pub fn render_svg(robot: &Robot, scene: &Scene, snap: &Snapshot, title: &str) ->
                 f.norm()
             );
         }
+        for p in &snap.contact_points {
+            let (x, y) = to_px(p);
+            let _ = writeln!(svg, r##"<circle class="contact" cx="{x:.1}" cy="{y:.1}" r="2.5" fill="#20a040"/>"##);
+        }
         let _ = writeln!(svg, r#"</g></svg></g><text x="{:.1}" y="36">{name}</text>"#, x0 + 10.0);
         x0 += w + 30.0;
     }
-    let _ = writeln!(svg, r#"<text x="10" y="{:.0}" font-size="11">red: contact forces from the FT sensors, 1 mm per N; orange: contact pads</text>"#, height + 35.0);
+    let _ = writeln!(svg, r#"<text x="10" y="{:.0}" font-size="11">red: contact forces from the FT sensors, 1 mm per N; green: sensed contact points; orange: contact pads</text>"#, height + 35.0);
     svg.push_str("</svg>\n");
     svg
 }
@@ -212,12 +225,18 @@ mod tests {
     fn standing_robot_with_foot_forces_renders() {
         let robot = Robot::drchubo();
         let base = Isometry3::translation(0.0, 0.0, hubo_model::drchubo_urdf::HOME_PELVIS_HEIGHT);
-        let snap = Snapshot { q: [0.0; NUM_SLOTS], base, forces: vec![(Point3::new(0.0, -0.0885, 0.0), Vector3::new(0.0, 0.0, 235.0))] };
+        let snap = Snapshot {
+            q: [0.0; NUM_SLOTS],
+            base,
+            forces: vec![(Point3::new(0.0, -0.0885, 0.0), Vector3::new(0.0, 0.0, 235.0))],
+            contact_points: vec![Point3::new(0.11, -0.0885, 0.0)],
+        };
         let svg = render_svg(&robot, &Scene::default(), &snap, "test");
         let links_with_shapes: usize = robot.links.iter().map(|l| l.shapes.len()).sum();
         // Two views, each with every robot shape and the floor.
         assert_eq!(svg.matches("<polygon").count(), 2 * (links_with_shapes + 1));
         assert_eq!(svg.matches(r#"class="force""#).count(), 2);
         assert!(svg.contains("235 N"));
+        assert_eq!(svg.matches(r#"class="contact""#).count(), 2);
     }
 }
