@@ -50,6 +50,29 @@ impl Default for Command {
     }
 }
 
+impl Command {
+    /// Copies the active slots' positions into `target`, after checking that every one is finite
+    /// (defence in depth behind hubod's safety layer): a bad command changes nothing.
+    pub fn store_into(&self, target: &mut [f64; NUM_SLOTS]) -> Result<(), BackendError> {
+        if let Some(slot) = (0..NUM_SLOTS).find(|s| self.active[*s] && !self.position[*s].is_finite()) {
+            return Err(BackendError::InvalidCommand { slot: slot as u8 });
+        }
+        for slot in (0..NUM_SLOTS).filter(|s| self.active[*s]) {
+            target[slot] = self.position[slot];
+        }
+        Ok(())
+    }
+}
+
+/// An ideal joint: moves `position` toward `target` by at most `max_velocity · dt` and returns
+/// the velocity it moved at.
+pub fn follow(position: &mut f64, target: f64, max_velocity: f64, dt: f64) -> f64 {
+    let step = max_velocity * dt;
+    let before = *position;
+    *position = before + (target - before).clamp(-step, step);
+    if dt > 0.0 { (*position - before) / dt } else { 0.0 }
+}
+
 /// A backend failure. `Copy` and allocation-free, because it is made inside the loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum BackendError {

@@ -5,7 +5,7 @@
 use hubo_ipc::wire::{NUM_SLOTS, backend_kind};
 use hubo_model::JointTable;
 
-use crate::{Backend, BackendError, Command, Measured};
+use crate::{Backend, BackendError, Command, Measured, follow};
 
 /// See the module docs.
 pub struct KinematicBackend {
@@ -65,11 +65,7 @@ impl Backend for KinematicBackend {
             return Err(BackendError::NotStarted);
         }
         for slot in 0..NUM_SLOTS {
-            let step = self.max_velocity[slot] * dt;
-            let before = self.position[slot];
-            let moved = before + (self.target[slot] - before).clamp(-step, step);
-            self.position[slot] = moved;
-            out.velocity[slot] = if dt > 0.0 { (moved - before) / dt } else { 0.0 };
+            out.velocity[slot] = follow(&mut self.position[slot], self.target[slot], self.max_velocity[slot], dt);
         }
         self.fill(out);
         Ok(())
@@ -79,18 +75,7 @@ impl Backend for KinematicBackend {
         if !self.started {
             return Err(BackendError::NotStarted);
         }
-        // Check everything before changing anything: a bad command changes nothing.
-        for slot in 0..NUM_SLOTS {
-            if cmd.active[slot] && !cmd.position[slot].is_finite() {
-                return Err(BackendError::InvalidCommand { slot: slot as u8 });
-            }
-        }
-        for slot in 0..NUM_SLOTS {
-            if cmd.active[slot] {
-                self.target[slot] = cmd.position[slot];
-            }
-        }
-        Ok(())
+        cmd.store_into(&mut self.target)
     }
 
     fn stop(&mut self) -> Result<(), BackendError> {

@@ -10,5 +10,5 @@
 mod backend;
 pub mod kinematic;
 
-pub use backend::{Backend, BackendError, Command, Measured};
+pub use backend::{Backend, BackendError, Command, Measured, follow};
 pub use kinematic::KinematicBackend;

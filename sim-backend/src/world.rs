@@ -2,7 +2,7 @@
 
 use std::collections::BTreeMap;
 
-use hubo_drivers::{Backend, BackendError, Command, Measured};
+use hubo_drivers::{Backend, BackendError, Command, Measured, follow};
 use hubo_ipc::wire::{BaseState, ContactPoint, FtState, ImuState, MAX_PAD_CONTACTS, NUM_SLOTS, PadContacts, backend_kind};
 use hubo_model::robot::{Drive, JointKind, ShapeKind};
 use hubo_model::{JointTable, Robot, Scene};
@@ -458,11 +458,8 @@ impl Backend for SimBackend {
         }
         for slot in 0..NUM_SLOTS {
             if self.ideal[slot].is_some() {
-                let step = self.velocity_limit[slot] * dt;
-                let before = self.ideal_position[slot];
-                self.ideal_position[slot] = before + (self.target[slot] - before).clamp(-step, step);
+                out.velocity[slot] = follow(&mut self.ideal_position[slot], self.target[slot], self.velocity_limit[slot], dt);
                 out.position[slot] = self.ideal_position[slot];
-                out.velocity[slot] = if dt > 0.0 { (self.ideal_position[slot] - before) / dt } else { 0.0 };
             }
         }
         out.fault = [false; NUM_SLOTS];
@@ -516,17 +513,7 @@ impl Backend for SimBackend {
         if !self.started {
             return Err(BackendError::NotStarted);
         }
-        for slot in 0..NUM_SLOTS {
-            if cmd.active[slot] && !cmd.position[slot].is_finite() {
-                return Err(BackendError::InvalidCommand { slot: slot as u8 });
-            }
-        }
-        for slot in 0..NUM_SLOTS {
-            if cmd.active[slot] {
-                self.target[slot] = cmd.position[slot];
-            }
-        }
-        Ok(())
+        cmd.store_into(&mut self.target)
     }
 
     fn stop(&mut self) -> Result<(), BackendError> {
