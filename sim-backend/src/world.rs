@@ -110,7 +110,7 @@ pub struct SimBackend {
     pads: [Pad; 4],
     target: [f64; NUM_SLOTS],
     /// Slots with no URDF joint (the neck): ideal, velocity-limited followers.
-    ideal: [Option<f64>; NUM_SLOTS],
+    ideal: [bool; NUM_SLOTS],
     ideal_position: [f64; NUM_SLOTS],
     velocity_limit: [f64; NUM_SLOTS],
     pelvis_velocity: Vec3,
@@ -317,14 +317,12 @@ impl SimBackend {
             pad("l_foot_pad", "l_ankle_ft")?,
         ];
         let driven = robot.driven_slots();
-        let mut ideal = [None; NUM_SLOTS];
+        let mut ideal = [false; NUM_SLOTS];
         let mut velocity_limit = [0.0; NUM_SLOTS];
         for slot in 0..NUM_SLOTS {
             if let Some(l) = table.limits(slot) {
                 velocity_limit[slot] = l.velocity;
-                if !driven[slot] {
-                    ideal[slot] = Some(l.clamp(0.0));
-                }
+                ideal[slot] = !driven[slot];
             }
         }
         Ok(Self {
@@ -457,7 +455,7 @@ impl Backend for SimBackend {
             out.velocity[j.drive.slot] = qd;
         }
         for slot in 0..NUM_SLOTS {
-            if self.ideal[slot].is_some() {
+            if self.ideal[slot] {
                 out.velocity[slot] = follow(&mut self.ideal_position[slot], self.target[slot], self.velocity_limit[slot], dt);
                 out.position[slot] = self.ideal_position[slot];
             }
