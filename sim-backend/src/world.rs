@@ -55,7 +55,7 @@ impl Default for SimConfig {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
     /// A setting out of range.
-    #[error("sim.{field} = {value}: {limit}")]
+    #[error("{field} = {value}: {limit}")]
     Setting {
         /// Field name.
         field: &'static str,
@@ -154,27 +154,35 @@ impl SimBackend {
     /// Builds the robot of `robot` with the limits of `table`, standing at home in `scene`.
     pub fn new(robot: &Robot, table: &JointTable, scene: &Scene, cfg: SimConfig) -> Result<Self, SimError> {
         if !(1e-4..=0.01).contains(&cfg.dt) {
-            return Err(SimError::Setting { field: "dt", value: cfg.dt.to_string(), limit: "must be between 0.0001 and 0.01 s" });
+            return Err(SimError::Setting { field: "sim.dt", value: cfg.dt.to_string(), limit: "must be between 0.0001 and 0.01 s" });
         }
         if !(1..=50).contains(&cfg.solver_iterations) {
-            return Err(SimError::Setting { field: "solver_iterations", value: cfg.solver_iterations.to_string(), limit: "must be 1-50" });
+            return Err(SimError::Setting { field: "sim.solver_iterations", value: cfg.solver_iterations.to_string(), limit: "must be 1-50" });
         }
-        for (field, v) in [("motor_gain_legs", cfg.motor_gain_legs), ("motor_gain_arms", cfg.motor_gain_arms), ("motor_gain_hands", cfg.motor_gain_hands)] {
+        for (field, v) in [("sim.motor_gain_legs", cfg.motor_gain_legs), ("sim.motor_gain_arms", cfg.motor_gain_arms), ("sim.motor_gain_hands", cfg.motor_gain_hands)] {
             if !(v.is_finite() && v > 0.0 && v < 1e6) {
                 return Err(SimError::Setting { field, value: v.to_string(), limit: "must be > 0 and < 1e6" });
             }
         }
         if let Some(t) = cfg.finger_torque_limit {
             if !(t.is_finite() && t > 0.0 && t <= 100.0) {
-                return Err(SimError::Setting { field: "finger_torque_limit", value: t.to_string(), limit: "must be > 0 and ≤ 100 N·m" });
+                return Err(SimError::Setting { field: "sim.finger_torque_limit", value: t.to_string(), limit: "must be > 0 and ≤ 100 N·m" });
             }
         }
         for name in cfg.joint_gains.keys() {
             if hubo_ipc::slot_of(name).is_none() {
-                return Err(SimError::Setting { field: "joint_gains", value: name.clone(), limit: "is not a Hubo-ACH joint name" });
+                return Err(SimError::Setting { field: "sim.joint_gains", value: name.clone(), limit: "is not a Hubo-ACH joint name" });
             }
         }
 
+        if let Some(name) = scene.start.joints.keys().next() {
+            // Refused rather than ignored: a robot that starts elsewhere than asked is a surprise.
+            return Err(SimError::Setting {
+                field: "scene start.joints",
+                value: name.clone(),
+                limit: "joint angles at start are not supported yet; the robot starts at the home pose (give start.base only)",
+            });
+        }
         let mut world = PhysicsWorld::default();
         world.gravity = Vec3::new(0.0, 0.0, -9.81);
         world.integration_parameters.dt = cfg.dt as f32;

@@ -54,3 +54,15 @@ fn arm_step_matches_the_servo_model_on_its_own() {
     // (measured: 0.00015 rad). The rest of the standing robot barely moves the shoulder.
     assert!(rms < 0.002, "simulator and servo model differ by {rms} rad RMS");
 }
+
+#[test]
+fn bad_settings_and_unsupported_start_poses_are_refused_by_name() {
+    let (robot, table) = (Robot::drchubo(), JointTable::drchubo());
+    let e = SimBackend::new(&robot, &table, &Scene::default(), SimConfig { dt: -0.001, ..SimConfig::default() }).err().unwrap();
+    assert!(e.to_string().starts_with("sim.dt = -0.001"), "{e}");
+    let e = SimBackend::new(&robot, &table, &Scene::default(), SimConfig { motor_gain_arms: 0.0, ..SimConfig::default() }).err().unwrap();
+    assert!(e.to_string().starts_with("sim.motor_gain_arms = 0"), "{e}");
+    let scene = Scene::parse("[start]\njoints = { REB = -0.5 }\n", "s.toml").unwrap();
+    let e = SimBackend::new(&robot, &table, &scene, SimConfig::default()).err().unwrap();
+    assert!(e.to_string().contains("start.joints = REB") && e.to_string().contains("not supported yet"), "{e}");
+}
