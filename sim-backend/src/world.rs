@@ -113,9 +113,12 @@ pub struct SimBackend {
     ideal: [bool; NUM_SLOTS],
     ideal_position: [f64; NUM_SLOTS],
     velocity_limit: [f64; NUM_SLOTS],
-    pelvis_velocity: Vec3,
     started: bool,
     cfg: SimConfig,
+}
+
+fn f64s(v: Vec3) -> [f64; 3] {
+    [v.x as f64, v.y as f64, v.z as f64]
 }
 
 fn v3(v: &Vector3<f64>) -> Vec3 {
@@ -342,7 +345,6 @@ impl SimBackend {
             ideal,
             ideal_position: [0.0; NUM_SLOTS],
             velocity_limit,
-            pelvis_velocity: Vec3::ZERO,
             started: false,
             cfg,
         })
@@ -419,8 +421,8 @@ fn record_contact(list: &mut PadContacts, pad_frame: &Pose, at: Vec3, normal: Ve
     let p = *pad_frame * at;
     let n = pad_frame.rotation * normal;
     let point = ContactPoint {
-        position: [p.x as f64, p.y as f64, p.z as f64],
-        normal: [n.x as f64, n.y as f64, n.z as f64],
+        position: f64s(p),
+        normal: f64s(n),
         force: force as f64,
     };
     let count = list.count as usize;
@@ -481,8 +483,8 @@ impl Backend for SimBackend {
             out.ft[i] = FtState {
                 available: 1,
                 reserved: 0,
-                force: [f.x as f64, f.y as f64, f.z as f64],
-                torque: [t.x as f64, t.y as f64, t.z as f64],
+                force: f64s(f),
+                torque: f64s(t),
             };
         }
         // IMU in the pelvis: proper acceleration (mean over the period) and angular rate.
@@ -492,22 +494,21 @@ impl Backend for SimBackend {
         let accel = if steps > 0 { (v1 - v0) / (steps as f32 * self.world.integration_parameters.dt) } else { Vec3::ZERO };
         let proper = r * (accel - self.world.gravity);
         let gyro = r * rb.angvel();
-        self.pelvis_velocity = v1;
         out.imu[2] = ImuState {
             available: 1,
             reserved: 0,
-            accel: [proper.x as f64, proper.y as f64, proper.z as f64],
-            gyro: [gyro.x as f64, gyro.y as f64, gyro.z as f64],
+            accel: f64s(proper),
+            gyro: f64s(gyro),
         };
         let p = rb.position();
         let w = rb.angvel();
         out.base = BaseState {
             available: 1,
             reserved: 0,
-            position: [p.translation.x as f64, p.translation.y as f64, p.translation.z as f64],
+            position: f64s(p.translation),
             orientation: [p.rotation.x as f64, p.rotation.y as f64, p.rotation.z as f64, p.rotation.w as f64],
-            linear_velocity: [v1.x as f64, v1.y as f64, v1.z as f64],
-            angular_velocity: [w.x as f64, w.y as f64, w.z as f64],
+            linear_velocity: f64s(v1),
+            angular_velocity: f64s(w),
         };
         // The foot tilt sensors of Hubo are not modelled.
         out.imu[0] = ImuState::default();
