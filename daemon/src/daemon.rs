@@ -158,8 +158,8 @@ impl Daemon {
 
     /// Runs cycles until `stop` is set, `max_cycles` ran or robot time reached `max_robot_time_ns`,
     /// then publishes a last frame marked STOPPING. Allocation-free with the kinematic backend;
-    /// rapier 0.36, inside the sim backend's `read`, allocates about 18 times per physics step
-    /// (measured with a counting allocator).
+    /// rapier 0.36, inside the sim backend's `read`, allocates about 15 times per physics step
+    /// (`cargo run --release -p hubo-sim --example alloc_count`).
     pub fn run(&mut self, stop: &AtomicBool, max_cycles: Option<u64>, max_robot_time_ns: Option<u64>) {
         let start = monotonic_ns();
         let mut schedule = Schedule::new(self.period_ns, start);

@@ -7,18 +7,19 @@ p.add_argument("--hubod", default="target/release/hubod")
 p.add_argument("--python", default=sys.executable, help="a python with mujoco installed")
 p.add_argument("--seconds", type=float, default=10.0)
 p.add_argument("--json", action="store_true")
+p.add_argument("--config", help="hubod config file for our run (e.g. a [sim] table with solver_iterations)")
 a = p.parse_args()
 
 def ours():
     out = subprocess.run(
         [a.hubod, "--backend", "sim", "--clock", "lockstep", "--duration", str(a.seconds), "--no-rt",
-         "--instance", f"benchsim{os.getpid()}"],
+         "--instance", f"benchsim{os.getpid()}"] + (["--config", a.config] if a.config else []),
         capture_output=True, text=True, check=True, env={**os.environ, "NO_COLOR": "1"})
     m = re.search(r"robot_time_s=([0-9.e+-]+) wall_s=([0-9.e+-]+) real_time_factor=([0-9.e+-]+)", re.sub(r"\x1b\[[0-9;]*m", "", out.stderr))
     if not m:
         sys.exit("no summary line from hubod:\n" + out.stderr)
     robot, wall, rtf = map(float, m.groups())
-    return {"engine": "hubo-rs sim (rapier3d 0.36, 2 solver iterations)", "wall_s": wall,
+    return {"engine": "hubo-rs sim (rapier3d 0.36" + (f", {a.config}" if a.config else ", defaults") + ")", "wall_s": wall,
             "steps_per_s": robot / 0.001 / wall, "real_time_factor": rtf}
 
 def mujoco():
