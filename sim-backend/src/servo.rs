@@ -1,6 +1,8 @@
 //! The thesis's servo model (§3.2.2, eqs. 3.5–3.8), pure: PID on the joint error with a leaky
-//! integral and a low-pass derivative gives a desired joint velocity; a velocity motor with the
-//! joint's torque limit realises it (in the simulator, rapier's force-based joint motor).
+//! integral and a low-pass derivative gives a desired joint velocity; a velocity loop with the
+//! joint's torque limit realises it. In the simulator the loop's damping is the multibody's
+//! implicit joint damping and the rest is a joint torque we apply (finger joints: rapier's
+//! force-based joint motor) — implicit in velocity either way, as `simulate_joint` models it.
 
 /// Gains of one joint's servo. Defaults are eq. 3.8's.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]

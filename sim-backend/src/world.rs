@@ -18,17 +18,16 @@ use crate::servo::{Servo, ServoGains};
 pub struct SimConfig {
     /// Physics step, s [0.001].
     pub dt: f64,
-    /// Solver iterations (= substeps) per physics step [2].
+    /// Solver iterations (= substeps) per physics step [1].
     pub solver_iterations: usize,
     /// Servo gains for every joint [eq. 3.8: kp 150, ki 0, kd 0.9, kf 0.9998, ka 0.1].
     pub gains: ServoGains,
-    /// Velocity-motor gain of the legs and waist, N·m per rad/s [2]. Stiffer legs vibrate at
-    /// 2 solver iterations and the standing robot creeps and turns about z (measured: 5 → 0.6° in
-    /// 13 s, 20 → 12° in 14 s; 2 → none).
+    /// Velocity-loop gain of the legs and waist, N·m per rad/s [100]: with kp 150, a joint
+    /// stiffness of 15 kN·m/rad, so the ankles hold the leaning robot within a few mrad.
     pub motor_gain_legs: f64,
-    /// Velocity-motor gain of shoulders and elbows, N·m per rad/s [5].
+    /// Velocity-loop gain of shoulders and elbows, N·m per rad/s [20].
     pub motor_gain_arms: f64,
-    /// Velocity-motor gain of wrists and fingers, N·m per rad/s [0.5].
+    /// Velocity-loop gain of wrists and fingers, N·m per rad/s [0.5].
     pub motor_gain_hands: f64,
     /// Torque limit of every finger joint, N·m [the joint table's RF1/LF1 torque].
     pub finger_torque_limit: Option<f64>,
@@ -40,10 +39,10 @@ impl Default for SimConfig {
     fn default() -> Self {
         Self {
             dt: 0.001,
-            solver_iterations: 2,
+            solver_iterations: 1,
             gains: ServoGains::default(),
-            motor_gain_legs: 2.0,
-            motor_gain_arms: 5.0,
+            motor_gain_legs: 100.0,
+            motor_gain_arms: 20.0,
             motor_gain_hands: 0.5,
             finger_torque_limit: None,
             joint_gains: BTreeMap::new(),
@@ -84,6 +83,12 @@ struct SimJoint {
     servo: Servo,
     max_torque: f32,
     motor_gain: f32,
+    /// Joint torques applied as body torques by us (true), or by rapier's joint motor (false).
+    explicit: bool,
+    parent: RigidBodyHandle,
+    child: RigidBodyHandle,
+    /// Joint axis in the child body's frame.
+    axis: Vec3,
     /// Whether this joint's angle is the slot's measured position (the joint named after it).
     is_master: bool,
 }
@@ -294,8 +299,19 @@ impl SimBackend {
                 servo: Servo::new(gains),
                 max_torque: max_torque as f32,
                 motor_gain: motor_gain as f32,
+                explicit: matches!(handle, Handle::Multibody(_)),
+                parent,
+                child,
+                axis,
                 is_master: j.name == name,
             });
+        }
+        for j in joints.iter().filter(|j| j.explicit) {
+            if let Handle::Multibody(h) = j.handle {
+                let (mb, link_id) = world.multibody_joints.get_mut(h).expect("joint");
+                let dof = mb.link(link_id).expect("link").assembly_id();
+                mb.damping_mut()[dof] = j.motor_gain;
+            }
         }
         let pelvis = bodies[robot.root].expect("root body");
         if world.multibody_joints.rigid_body_link(pelvis).is_none() {
@@ -373,10 +389,19 @@ impl SimBackend {
     fn step(&mut self) {
         let dt = self.cfg.dt;
         for i in 0..self.joints.len() {
-            let (q, _) = self.joint_state(self.joints[i].handle);
+            let (q, qd) = self.joint_state(self.joints[i].handle);
             let j = &mut self.joints[i];
             let target = j.drive.multiplier * self.target[j.drive.slot] + j.drive.offset;
             let w = j.servo.desired_velocity(target, q, dt) as f32;
+            if j.explicit {
+                // The multibody damps the joint by motor_gain implicitly (stable at any gain);
+                // add back what it will take so the net torque is the clamped motor law.
+                let torque = (j.motor_gain * (w - qd as f32)).clamp(-j.max_torque, j.max_torque) + j.motor_gain * qd as f32;
+                let axis = *self.world.bodies[j.child].rotation() * j.axis;
+                self.world.bodies[j.child].add_torque(axis * torque, false);
+                self.world.bodies[j.parent].add_torque(-axis * torque, false);
+                continue;
+            }
             let data = match j.handle {
                 Handle::Multibody(h) => {
                     let (mb, link_id) = self.world.multibody_joints.get_mut(h).expect("joint");
@@ -388,6 +413,10 @@ impl SimBackend {
             data.set_motor_max_force(JointAxis::AngX, j.max_torque);
         }
         self.world.step();
+        for j in self.joints.iter().filter(|j| j.explicit) {
+            self.world.bodies[j.child].reset_torques(false);
+            self.world.bodies[j.parent].reset_torques(false);
+        }
         // Contact wrenches on the pads, summed over this control period.
         let inv_dt = 1.0 / self.world.integration_parameters.dt;
         for pad in &mut self.pads {
