@@ -8,6 +8,7 @@
 #![warn(missing_docs)]
 
 pub mod drchubo_urdf;
+pub mod ik;
 mod joint_table;
 pub mod robot;
 pub mod scene;

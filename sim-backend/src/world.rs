@@ -63,6 +63,18 @@ pub enum SimError {
         /// Limit.
         limit: &'static str,
     },
+    /// A start angle outside the joint's limits.
+    #[error("scene start.joints: {joint} = {value} rad is outside the joint's limits [{lower}, {upper}]")]
+    StartAngle {
+        /// Joint name as given.
+        joint: String,
+        /// Value, rad.
+        value: f64,
+        /// Lower limit, rad.
+        lower: f64,
+        /// Upper limit, rad.
+        upper: f64,
+    },
     /// The model and the joint table disagree.
     #[error("{0}")]
     Model(String),
@@ -183,13 +195,15 @@ impl SimBackend {
             }
         }
 
-        if let Some(name) = scene.start.joints.keys().next() {
-            // Refused rather than ignored: a robot that starts elsewhere than asked is a surprise.
-            return Err(SimError::Setting {
-                field: "scene start.joints",
-                value: name.clone(),
-                limit: "joint angles at start are not supported yet; the robot starts at the home pose (give start.base only)",
-            });
+        // Start angles by slot; the daemon takes them as its first references.
+        let mut start = [0.0; NUM_SLOTS];
+        for (name, &value) in &scene.start.joints {
+            let slot = hubo_ipc::slot_of(name).ok_or_else(|| SimError::Setting { field: "scene start.joints", value: name.clone(), limit: "is not a Hubo-ACH joint name" })?;
+            let lim = table.limits(slot).ok_or_else(|| SimError::Setting { field: "scene start.joints", value: name.clone(), limit: "is not a joint of this robot" })?;
+            if !lim.contains(value) {
+                return Err(SimError::StartAngle { joint: name.clone(), value, lower: lim.lower, upper: lim.upper });
+            }
+            start[slot] = value;
         }
         let mut world = PhysicsWorld::default();
         world.gravity = Vec3::new(0.0, 0.0, -9.81);
@@ -211,7 +225,7 @@ impl SimBackend {
             Some([x, y, z, r, p, yaw]) => Isometry3::from_parts(nalgebra::Translation3::new(x, y, z), nalgebra::UnitQuaternion::from_euler_angles(r, p, yaw)),
             None => Isometry3::translation(0.0, 0.0, hubo_model::drchubo_urdf::HOME_PELVIS_HEIGHT + 0.001),
         };
-        let poses = robot.forward_kinematics(&[0.0; NUM_SLOTS], &base);
+        let poses = robot.forward_kinematics(&start, &base);
         let n = robot.links.len();
         // Per link: (the link that owns its rigid body, this link's frame in that body's frame).
         let mut owner: Vec<(usize, Isometry3<f64>)> = (0..n).map(|l| (l, Isometry3::identity())).collect();
@@ -254,6 +268,8 @@ impl SimBackend {
 
         let finger_slots = ["RF1", "RF2", "LF1", "LF2"].map(|n| hubo_ipc::slot_of(n).expect("finger slot"));
         let mut joints = Vec::new();
+        // (multibody degree of freedom, start angle) of each multibody joint.
+        let mut start_dofs = Vec::new();
         for j in &robot.joints {
             if j.kind != JointKind::Revolute {
                 continue;
@@ -274,12 +290,10 @@ impl SimBackend {
             let handle = if finger_slots.contains(&drive.slot) {
                 Handle::Impulse { handle: world.impulse_joints.insert(parent, child, joint, true), parent, child, axis }
             } else {
-                Handle::Multibody(
-                    world
-                        .multibody_joints
-                        .insert(parent, child, joint, true)
-                        .ok_or_else(|| SimError::Model(format!("rapier refused joint {}", j.name)))?,
-                )
+                let h = world.multibody_joints.insert(parent, child, joint, true).ok_or_else(|| SimError::Model(format!("rapier refused joint {}", j.name)))?;
+                let (mb, link_id) = world.multibody_joints.get(h).expect("joint just inserted");
+                start_dofs.push((mb.link(link_id).expect("link").assembly_id(), robot.joint_angle(j, &start)));
+                Handle::Multibody(h)
             };
             let name = hubo_ipc::JOINT_NAMES[drive.slot];
             let lim = table.limits(drive.slot).ok_or_else(|| SimError::Model(format!("joint {name} is not in the joint table")))?;
@@ -314,9 +328,19 @@ impl SimBackend {
             }
         }
         let pelvis = bodies[robot.root].expect("root body");
-        if world.multibody_joints.rigid_body_link(pelvis).is_none() {
+        let Some(root) = world.multibody_joints.rigid_body_link(pelvis).copied() else {
             return Err(SimError::Model("the pelvis is not in a multibody".into()));
+        };
+        // Rapier's multibody starts at angle 0 whatever the bodies' poses: move its coordinates
+        // to the start angles, then the bodies to match (the free fingers are already there).
+        let mb = world.multibody_joints.get_multibody_mut(root.multibody).expect("multibody");
+        let mut disp = vec![0.0; mb.ndofs()];
+        for (dof, angle) in start_dofs {
+            disp[dof] = angle as f32;
         }
+        mb.apply_displacements(&disp);
+        mb.forward_kinematics(&world.bodies, true);
+        mb.update_rigid_bodies(&mut world.bodies, false);
 
         let pad = |pad: &str, sensor: &str| -> Result<Pad, SimError> {
             let pl = robot.link(pad).ok_or_else(|| SimError::Model(format!("no link {pad}")))?;
@@ -357,9 +381,9 @@ impl SimBackend {
             joints,
             pelvis,
             pads,
-            target: [0.0; NUM_SLOTS],
+            target: start,
             ideal,
-            ideal_position: [0.0; NUM_SLOTS],
+            ideal_position: start,
             velocity_limit,
             started: false,
             cfg,

@@ -56,13 +56,42 @@ fn arm_step_matches_the_servo_model_on_its_own() {
 }
 
 #[test]
-fn bad_settings_and_unsupported_start_poses_are_refused_by_name() {
+fn bad_settings_and_start_angles_are_refused_by_name() {
     let (robot, table) = (Robot::drchubo(), JointTable::drchubo());
     let e = SimBackend::new(&robot, &table, &Scene::default(), SimConfig { dt: -0.001, ..SimConfig::default() }).err().unwrap();
     assert!(e.to_string().starts_with("sim.dt = -0.001"), "{e}");
     let e = SimBackend::new(&robot, &table, &Scene::default(), SimConfig { motor_gain_arms: 0.0, ..SimConfig::default() }).err().unwrap();
     assert!(e.to_string().starts_with("sim.motor_gain_arms = 0"), "{e}");
-    let scene = Scene::parse("[start]\njoints = { REB = -0.5 }\n", "s.toml").unwrap();
+    let scene = Scene::parse("[start]\njoints = { REB = 0.5 }\n", "s.toml").unwrap();
     let e = SimBackend::new(&robot, &table, &scene, SimConfig::default()).err().unwrap();
-    assert!(e.to_string().contains("start.joints = REB") && e.to_string().contains("not supported yet"), "{e}");
+    let lim = table.limits(slot_of("REB").unwrap()).unwrap();
+    assert_eq!(e.to_string(), format!("scene start.joints: REB = 0.5 rad is outside the joint's limits [{}, {}]", lim.lower, lim.upper));
+}
+
+#[test]
+fn the_robot_starts_at_the_scene_s_joint_angles() {
+    let (robot, table) = (Robot::drchubo(), JointTable::drchubo());
+    let scene = Scene::parse("[start]\njoints = { LEB = -1.2, RSP = -0.5, RF1 = 0.6, NKY = 0.3 }\n", "s.toml").unwrap();
+    let mut sim = SimBackend::new(&robot, &table, &scene, SimConfig::default()).unwrap();
+    let mut m = Measured::default();
+    sim.start(&mut m).unwrap();
+    let start = m.position;
+    for (name, want) in [("LEB", -1.2), ("RSP", -0.5), ("RF1", 0.6), ("NKY", 0.3), ("REB", 0.0)] {
+        assert!((start[slot_of(name).unwrap()] - want).abs() < 1e-4, "{name} starts at {}, not {want}", start[slot_of(name).unwrap()]);
+    }
+    // Held there (the simulator's first references are the start angles), standing.
+    let mut cmd = Command::default();
+    for s in 0..NUM_SLOTS {
+        cmd.active[s] = table.limits(s).is_some();
+    }
+    cmd.position = start;
+    sim.write(&cmd).unwrap();
+    for _ in 0..100 {
+        sim.read(0.01, &mut m).unwrap();
+    }
+    for name in ["LEB", "RSP", "RF1", "NKY"] {
+        let s = slot_of(name).unwrap();
+        assert!((m.position[s] - start[s]).abs() < 0.01, "{name} moved from {} to {}", start[s], m.position[s]);
+    }
+    assert!(sim.pelvis_pose().translation.z > 0.85, "fell: {}", sim.pelvis_pose().translation.z);
 }
