@@ -298,12 +298,13 @@ impl SimBackend {
             let name = hubo_ipc::JOINT_NAMES[drive.slot];
             let lim = table.limits(drive.slot).ok_or_else(|| SimError::Model(format!("joint {name} is not in the joint table")))?;
             let finger = finger_slots.contains(&drive.slot);
-            let motor_gain = if finger || name.contains('W') {
-                cfg.motor_gain_hands
-            } else if name.contains('S') || name.contains('E') {
-                cfg.motor_gain_arms
-            } else {
-                cfg.motor_gain_legs
+            // Hubo-ACH names: side letter, then the part (RWY wrist, RSP shoulder, REB elbow).
+            let part = if name == "WST" { 'H' } else { name[1..].chars().next().unwrap_or('H') };
+            let motor_gain = match part {
+                _ if finger => cfg.motor_gain_hands,
+                'W' => cfg.motor_gain_hands,
+                'S' | 'E' => cfg.motor_gain_arms,
+                _ => cfg.motor_gain_legs,
             };
             let max_torque = if finger { cfg.finger_torque_limit.unwrap_or(lim.torque) } else { lim.torque };
             let gains = cfg.joint_gains.get(name).copied().unwrap_or(cfg.gains);

@@ -147,7 +147,7 @@ fn view_draws_the_simulated_robot_with_its_foot_forces() {
 
 #[test]
 fn shipped_scene_files_load() {
-    for name in ["stairs", "ladder"] {
+    for name in ["stairs", "ladder", "ladder-on-rung"] {
         let path = format!("{}/../sim-backend/scenes/{name}.toml", env!("CARGO_MANIFEST_DIR"));
         let scene = hubo_model::Scene::load(std::path::Path::new(&path)).unwrap_or_else(|e| panic!("{e}"));
         assert!(scene.shapes().len() > 5, "{name}");
@@ -241,5 +241,50 @@ fn ankle_tilt_tips_the_robot_over_where_the_model_says() {
         let measured = ankle_angle_at_tip_over(sign * 0.6);
         eprintln!("ankle pitch {sign:+}: model bound {bound:.4} rad, simulator {measured:.4} rad");
         assert!((measured - bound).abs() < 0.1 * bound.abs(), "tipped at {measured} rad, the model's static bound is {bound} rad");
+    }
+}
+
+#[test]
+fn the_ladder_scene_starts_on_the_first_rung_with_palms_on_a_rung() {
+    let path = format!("{}/../sim-backend/scenes/ladder-on-rung.toml", env!("CARGO_MANIFEST_DIR"));
+    let scene = hubo_model::Scene::load(std::path::Path::new(&path)).unwrap();
+    let robot = Robot::drchubo();
+    // The file's pose, by the model alone: soles on top of rung 0, palms against rung 4.
+    let rung = |n| scene.shapes().into_iter().find(|s| s.part == hubo_model::scene::ScenePart::Rung(n)).unwrap().pose.translation.vector;
+    let [x, y, z, r, p, w] = scene.start.base.unwrap();
+    let base = nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(x, y, z), nalgebra::UnitQuaternion::from_euler_angles(r, p, w));
+    let mut q = [0.0; hubo_ipc::wire::NUM_SLOTS];
+    for (name, v) in &scene.start.joints {
+        q[hubo_ipc::slot_of(name).unwrap()] = *v;
+    }
+    let poses = robot.forward_kinematics(&q, &base);
+    for side in ["r", "l"] {
+        let sole = poses[robot.link(&format!("{side}_foot_pad")).unwrap()].translation.vector;
+        assert!((sole.z - 0.005 - (rung(0).z + 0.02)).abs() < 1e-3 && (sole.x - rung(0).x).abs() < 0.11, "{side} sole at {sole:?}, rung 0 at {:?}", rung(0));
+        let palm = poses[robot.link(&format!("{side}_palm_pad")).unwrap()].translation.vector;
+        assert!((palm.x + 0.0225 - rung(4).x).abs() < 1e-3 && (palm.z - rung(4).z).abs() < 0.05, "{side} palm at {palm:?}, rung 4 at {:?}", rung(4));
+    }
+
+    // In the simulator it stays there: weight on the rung, the palms touching theirs.
+    let inst = unique_instance("ladder");
+    let (mut d, reader) = Daemon::start_with_reader(&inst, &["--backend", "sim", "--clock", "lockstep", "--duration", "5", "--scene", &path]);
+    let mut frames = Vec::new();
+    while let Some(f) = reader.next(Duration::from_secs(30)) {
+        let stopping = f.daemon_flags & daemon_flags::STOPPING != 0;
+        frames.push(f);
+        if stopping {
+            break;
+        }
+    }
+    assert_eq!(d.child.wait().unwrap().code(), Some(0), "{}", d.log());
+    let last = frames.last().unwrap();
+    assert!((t(last) - 5.0).abs() < 0.011);
+    assert!((last.base.position[2] - z).abs() < 0.01 && (last.base.position[0] - x).abs() < 0.01, "pelvis moved from {:?} to {:?}", [x, y, z], last.base.position);
+    let m = robot.total_mass();
+    let tail: Vec<&StateFrame> = frames.iter().filter(|f| t(f) >= 4.0).collect();
+    let fz = mean(tail.iter().map(|f| f.ft[2].force[2] + f.ft[3].force[2]));
+    assert!(fz > 0.9 * m * 9.81 && fz < 1.1 * m * 9.81, "the feet carry {fz} N");
+    for (i, name) in [(0, "right"), (1, "left")] {
+        assert!(tail.iter().all(|f| f.contacts[i].count > 0), "{name} palm lost its rung");
     }
 }
