@@ -24,8 +24,9 @@ fn main() {
         // Soles flat on the rung, the rung 4 cm ahead of the sole's centre.
         let sole = Vector3::new(feet.x - 0.04, 0.0885 * y, feet.z + radius + 0.005);
         goals.push(Goal { link: robot.link(&format!("{side}_foot_pad")).unwrap(), pose: Isometry3::from_parts(Translation3::from(sole), UnitQuaternion::identity()) });
-        // Palms against the rung's near side, hands pointing up, so the fingers reach over it.
-        let palm = Vector3::new(hands.x - radius - 0.0025, 0.22 * y, hands.z - 0.02);
+        // Palms against the rung's near side, hands pointing up, so the fingers reach over it;
+        // 2 mm into the rung, so that the arms press the palms on with a few newtons.
+        let palm = Vector3::new(hands.x - radius - 0.0025 + 0.002, 0.22 * y, hands.z - 0.02);
         let turn = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[
             Vector3::z(),
             Vector3::new(-y, 0.0, 0.0),

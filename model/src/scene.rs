@@ -22,6 +22,33 @@ pub struct Scene {
     pub ladder: Option<Ladder>,
     /// Where the robot starts.
     pub start: Start,
+    /// Loose bars (free bodies): things to grip and carry.
+    pub bars: Vec<Bar>,
+}
+
+/// `[[bars]]`: a loose bar, a free body with its own mass — e.g. a 4 cm bar in the hand standing
+/// for a rung or a handle with a hanging load.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Bar {
+    /// Centre x, y, z in the world, m.
+    pub center: [f64; 3],
+    /// Diameter, m [0.04].
+    pub diameter: f64,
+    /// Length, m [0.12].
+    pub length: f64,
+    /// Which world axis the bar lies along at the start: "x", "y" or "z" ["y"].
+    pub axis: String,
+    /// Mass, kg (the bar and whatever hangs from it) [1.0].
+    pub mass: f64,
+    /// Friction [2.0].
+    pub friction: f64,
+}
+
+impl Default for Bar {
+    fn default() -> Self {
+        Self { center: [0.0; 3], diameter: 0.04, length: 0.12, axis: "y".into(), mass: 1.0, friction: 2.0 }
+    }
 }
 
 /// `[floor]`
@@ -203,6 +230,18 @@ impl Scene {
             count("ladder.rungs", l.rungs, 1, 100, "must be 1-100")?;
             check("ladder.friction", l.friction, 0.0, 10.0, "must be between 0 and 10")?;
         }
+        for b in &self.bars {
+            for v in b.center {
+                check("bars.center", v, -100.0, 100.0, "must be finite and within ±100 m")?;
+            }
+            check("bars.diameter", b.diameter, 0.005, 0.5, "must be between 0.005 and 0.5 m")?;
+            check("bars.length", b.length, 0.01, 5.0, "must be between 0.01 and 5 m")?;
+            if !["x", "y", "z"].contains(&b.axis.as_str()) {
+                return Err(SceneError::Range { field: "bars.axis", value: b.axis.clone(), limit: "must be \"x\", \"y\" or \"z\"" });
+            }
+            check("bars.mass", b.mass, 0.001, 1000.0, "must be between 0.001 and 1000 kg")?;
+            check("bars.friction", b.friction, 0.0, 10.0, "must be between 0 and 10")?;
+        }
         if let Some(b) = &self.start.base {
             for v in b {
                 check("start.base", *v, -100.0, 100.0, "must be finite and within ±100")?;
@@ -329,6 +368,9 @@ mod tests {
             ("[stairs]\nrise = -0.1\n", "stairs.rise"),
             ("[stairs]\nsteps = 0\n", "stairs.steps"),
             ("[start]\njoints = { XYZ = 1.0 }\n", "start.joints"),
+            ("[[bars]]\nmass = -1.0\n", "bars.mass"),
+            ("[[bars]]\ndiameter = 0\n", "bars.diameter"),
+            ("[[bars]]\naxis = \"w\"\n", "bars.axis"),
         ] {
             let e = Scene::parse(text, "s.toml").unwrap_err();
             assert!(e.to_string().starts_with(field), "{text}: {e}");

@@ -1,8 +1,8 @@
 //! The thesis's servo model (§3.2.2, eqs. 3.5–3.8), pure: PID on the joint error with a leaky
 //! integral and a low-pass derivative gives a desired joint velocity; a velocity loop with the
-//! joint's torque limit realises it. In the simulator the loop's damping is the multibody's
-//! implicit joint damping and the rest is a joint torque we apply (finger joints: rapier's
-//! force-based joint motor) — implicit in velocity either way, as `simulate_joint` models it.
+//! joint's torque limit realises it. In the simulator it is a joint torque we apply, its damping
+//! part left to the multibody's implicit joint damping — implicit in velocity, as
+//! `simulate_joint` models it (the two wrist-pitch impulse joints damp explicitly).
 
 /// Gains of one joint's servo. Defaults are eq. 3.8's.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]

@@ -80,13 +80,15 @@ pub enum SimError {
     Model(String),
 }
 
-/// How a joint is simulated: in the robot's multibody (reduced coordinates), or — for the light
-/// finger phalanges, which would make the multibody's dense mass matrix much bigger — as an
-/// impulse joint between two free bodies.
+/// How a joint is simulated: in a multibody (reduced coordinates), or as an impulse joint between
+/// two bodies. Each hand (palm and six phalanges) is a small multibody of its own, joined to the
+/// arm by the wrist-pitch joint as an impulse joint: finger loads stay exact (light phalanges on
+/// impulse joints give way under a held bar), and the body's multibody — whose dense mass matrix
+/// rapier rebuilds every step — stays at 26 links.
 #[derive(Clone, Copy)]
 enum Handle {
     Multibody(MultibodyJointHandle),
-    Impulse { handle: ImpulseJointHandle, parent: RigidBodyHandle, child: RigidBodyHandle, axis: Vec3 },
+    Impulse { parent: RigidBodyHandle, child: RigidBodyHandle, axis: Vec3 },
 }
 
 struct SimJoint {
@@ -95,8 +97,8 @@ struct SimJoint {
     servo: Servo,
     max_torque: f32,
     motor_gain: f32,
-    /// Joint torques applied as body torques by us (true), or by rapier's joint motor (false).
-    explicit: bool,
+    /// Whether rapier's multibody applies the velocity loop's damping (implicitly).
+    damped_by_multibody: bool,
     parent: RigidBodyHandle,
     child: RigidBodyHandle,
     /// Joint axis in the child body's frame.
@@ -106,7 +108,11 @@ struct SimJoint {
 }
 
 struct Pad {
+    /// The pad's collider (its contact points are the touch sensors).
     collider: ColliderHandle,
+    /// Every collider beyond the FT sensor (the pad, the foot or palm, the fingers): the wrench
+    /// the sensor measures is that of all their contacts.
+    beyond: Vec<ColliderHandle>,
     /// Body the sensor is fixed to, and the sensor frame in that body's frame.
     body: RigidBodyHandle,
     sensor_in_body: Pose,
@@ -130,6 +136,8 @@ pub struct SimBackend {
     ideal: [bool; NUM_SLOTS],
     ideal_position: [f64; NUM_SLOTS],
     velocity_limit: [f64; NUM_SLOTS],
+    /// The scene's loose bars.
+    bars: Vec<RigidBodyHandle>,
     started: bool,
     cfg: SimConfig,
 }
@@ -220,6 +228,24 @@ impl SimBackend {
             world.colliders.insert(c);
         }
 
+        // Loose bars: free bodies in the scene's collision group (rapier's cylinder lies along y).
+        let mut bars = Vec::new();
+        for b in &scene.bars {
+            let [x, y, z] = b.center.map(|v| v as f32);
+            let turn = match b.axis.as_str() {
+                "x" => Quat::from_rotation_z(-std::f32::consts::FRAC_PI_2),
+                "z" => Quat::from_rotation_x(std::f32::consts::FRAC_PI_2),
+                _ => Quat::IDENTITY,
+            };
+            let body = world.bodies.insert(RigidBodyBuilder::dynamic().pose(Pose::from_parts(Vec3::new(x, y, z), turn)).can_sleep(false));
+            let c = ColliderBuilder::cylinder(b.length as f32 / 2.0, b.diameter as f32 / 2.0)
+                .mass(b.mass as f32)
+                .friction(b.friction as f32)
+                .collision_groups(InteractionGroups::new(SCENE, Group::ALL, InteractionTestMode::And));
+            world.colliders.insert_with_parent(c, body, &mut world.bodies);
+            bars.push(body);
+        }
+
         // Links joined by fixed joints become one rigid body (pads and sensor frames).
         let base = match scene.start.base {
             Some([x, y, z, r, p, yaw]) => Isometry3::from_parts(nalgebra::Translation3::new(x, y, z), nalgebra::UnitQuaternion::from_euler_angles(r, p, yaw)),
@@ -267,8 +293,9 @@ impl SimBackend {
         }
 
         let finger_slots = ["RF1", "RF2", "LF1", "LF2"].map(|n| hubo_ipc::slot_of(n).expect("finger slot"));
+        let wrist_pitch = ["RWP", "LWP"].map(|n| hubo_ipc::slot_of(n).expect("wrist slot"));
         let mut joints = Vec::new();
-        // (multibody degree of freedom, start angle) of each multibody joint.
+        // (child body, start angle) of each multibody joint.
         let mut start_dofs = Vec::new();
         for j in &robot.joints {
             if j.kind != JointKind::Revolute {
@@ -282,17 +309,18 @@ impl SimBackend {
                 .local_anchor1(v3(&anchor1.translation.vector))
                 .local_anchor2(Vec3::ZERO)
                 .contacts_enabled(false)
-                .motor_model(MotorModel::ForceBased)
                 .limits([j.lower as f32, j.upper as f32]);
             let Some(drive) = j.drive else {
                 return Err(SimError::Model(format!("joint {} is not driven by any Hubo-ACH slot", j.name)));
             };
-            let handle = if finger_slots.contains(&drive.slot) {
-                Handle::Impulse { handle: world.impulse_joints.insert(parent, child, joint, true), parent, child, axis }
+            let handle = if wrist_pitch.contains(&drive.slot) {
+                {
+                world.impulse_joints.insert(parent, child, joint, true);
+                Handle::Impulse { parent, child, axis }
+            }
             } else {
                 let h = world.multibody_joints.insert(parent, child, joint, true).ok_or_else(|| SimError::Model(format!("rapier refused joint {}", j.name)))?;
-                let (mb, link_id) = world.multibody_joints.get(h).expect("joint just inserted");
-                start_dofs.push((mb.link(link_id).expect("link").assembly_id(), robot.joint_angle(j, &start)));
+                start_dofs.push((child, robot.joint_angle(j, &start)));
                 Handle::Multibody(h)
             };
             let name = hubo_ipc::JOINT_NAMES[drive.slot];
@@ -314,14 +342,14 @@ impl SimBackend {
                 servo: Servo::new(gains),
                 max_torque: max_torque as f32,
                 motor_gain: motor_gain as f32,
-                explicit: matches!(handle, Handle::Multibody(_)),
+                damped_by_multibody: matches!(handle, Handle::Multibody(_)),
                 parent,
                 child,
                 axis,
                 is_master: j.name == name,
             });
         }
-        for j in joints.iter().filter(|j| j.explicit) {
+        for j in joints.iter().filter(|j| j.damped_by_multibody) {
             if let Handle::Multibody(h) = j.handle {
                 let (mb, link_id) = world.multibody_joints.get_mut(h).expect("joint");
                 let dof = mb.link(link_id).expect("link").assembly_id();
@@ -329,19 +357,29 @@ impl SimBackend {
             }
         }
         let pelvis = bodies[robot.root].expect("root body");
-        let Some(root) = world.multibody_joints.rigid_body_link(pelvis).copied() else {
+        if world.multibody_joints.rigid_body_link(pelvis).is_none() {
             return Err(SimError::Model("the pelvis is not in a multibody".into()));
-        };
-        // Rapier's multibody starts at angle 0 whatever the bodies' poses: move its coordinates
-        // to the start angles, then the bodies to match (the free fingers are already there).
-        let mb = world.multibody_joints.get_multibody_mut(root.multibody).expect("multibody");
-        let mut disp = vec![0.0; mb.ndofs()];
-        for (dof, angle) in start_dofs {
-            disp[dof] = angle as f32;
         }
-        mb.apply_displacements(&disp);
-        mb.forward_kinematics(&world.bodies, true);
-        mb.update_rigid_bodies(&mut world.bodies, false);
+        // Rapier's multibodies start at angle 0 whatever the bodies' poses: move their
+        // coordinates to the start angles, then their bodies to match.
+        let links: Vec<(MultibodyLinkId, f64)> =
+            start_dofs.iter().map(|(child, angle)| (*world.multibody_joints.rigid_body_link(*child).expect("multibody link"), *angle)).collect();
+        let mut multibodies: Vec<MultibodyIndex> = Vec::new();
+        for (link, _) in &links {
+            if !multibodies.contains(&link.multibody) {
+                multibodies.push(link.multibody);
+            }
+        }
+        for index in multibodies {
+            let mb = world.multibody_joints.get_multibody_mut(index).expect("multibody");
+            let mut disp = vec![0.0; mb.ndofs()];
+            for (link, angle) in links.iter().filter(|(l, _)| l.multibody == index) {
+                disp[mb.link(link.id).expect("link").assembly_id()] = *angle as f32;
+            }
+            mb.apply_displacements(&disp);
+            mb.forward_kinematics(&world.bodies, true);
+            mb.update_rigid_bodies(&mut world.bodies, false);
+        }
 
         let pad = |pad: &str, sensor: &str| -> Result<Pad, SimError> {
             let pl = robot.link(pad).ok_or_else(|| SimError::Model(format!("no link {pad}")))?;
@@ -352,8 +390,23 @@ impl SimBackend {
                 .iter()
                 .find(|c| world.colliders[**c].position_wrt_parent().is_some_and(|p| (p.translation - pose_of(&(owner[pl].1 * robot.links[pl].shapes[0].pose)).translation).length() < 1e-6))
                 .ok_or_else(|| SimError::Model(format!("no collider for {pad}")))?;
+            // Links beyond the sensor's body (joints are ordered parents first).
+            let mut inside = vec![false; robot.links.len()];
+            inside[owner[pl].0] = true;
+            for j in &robot.joints {
+                if inside[j.parent] {
+                    inside[j.child] = true;
+                }
+            }
+            let mut beyond = Vec::new();
+            for (l, b) in bodies.iter().enumerate() {
+                if let (true, Some(b)) = (inside[l], b) {
+                    beyond.extend_from_slice(world.bodies[*b].colliders());
+                }
+            }
             Ok(Pad {
                 collider,
+                beyond,
                 body,
                 sensor_in_body: pose_of(&owner[sl].1),
                 pad_in_body: pose_of(&owner[pl].1),
@@ -386,6 +439,7 @@ impl SimBackend {
             ideal,
             ideal_position: start,
             velocity_limit,
+            bars,
             started: false,
             cfg,
         })
@@ -418,27 +472,17 @@ impl SimBackend {
             let j = &mut self.joints[i];
             let target = j.drive.multiplier * self.target[j.drive.slot] + j.drive.offset;
             let w = j.servo.desired_velocity(target, q, dt) as f32;
-            if j.explicit {
-                // The multibody damps the joint by motor_gain implicitly (stable at any gain);
-                // add back what it will take so the net torque is the clamped motor law.
-                let torque = (j.motor_gain * (w - qd as f32)).clamp(-j.max_torque, j.max_torque) + j.motor_gain * qd as f32;
-                let axis = *self.world.bodies[j.child].rotation() * j.axis;
-                self.world.bodies[j.child].add_torque(axis * torque, false);
-                self.world.bodies[j.parent].add_torque(-axis * torque, false);
-                continue;
-            }
-            let data = match j.handle {
-                Handle::Multibody(h) => {
-                    let (mb, link_id) = self.world.multibody_joints.get_mut(h).expect("joint");
-                    &mut mb.link_mut(link_id).expect("link").joint.data
-                }
-                Handle::Impulse { handle, .. } => &mut self.world.impulse_joints.get_mut(handle, false).expect("joint").data,
-            };
-            data.set_motor_velocity(JointAxis::AngX, w, j.motor_gain);
-            data.set_motor_max_force(JointAxis::AngX, j.max_torque);
+            // The velocity loop as a joint torque on the two bodies. In a multibody, rapier damps
+            // the joint by motor_gain implicitly (stable at any gain), so add back what it takes;
+            // the wrist-pitch impulse joints (a light hand on an arm) are damped here, explicitly.
+            let implicit = if j.damped_by_multibody { j.motor_gain * qd as f32 } else { 0.0 };
+            let torque = (j.motor_gain * (w - qd as f32)).clamp(-j.max_torque, j.max_torque) + implicit;
+            let axis = *self.world.bodies[j.child].rotation() * j.axis;
+            self.world.bodies[j.child].add_torque(axis * torque, false);
+            self.world.bodies[j.parent].add_torque(-axis * torque, false);
         }
         self.world.step();
-        for j in self.joints.iter().filter(|j| j.explicit) {
+        for j in &self.joints {
             self.world.bodies[j.child].reset_torques(false);
             self.world.bodies[j.parent].reset_torques(false);
         }
@@ -449,19 +493,24 @@ impl SimBackend {
             let sensor = body_pose * pad.sensor_in_body;
             let pad_frame = (body_pose * pad.pad_in_body).inverse();
             pad.contacts.count = 0;
-            for pair in self.world.narrow_phase.contact_pairs_with(pad.collider) {
-                let pad_is_first = pair.collider1 == pad.collider;
-                let c1 = *self.world.colliders[pair.collider1].position();
-                for m in pair.solver_manifolds() {
-                    // The normal points from collider 1 to collider 2.
-                    let n = if pad_is_first { -m.data.normal } else { m.data.normal };
-                    for p in &m.points {
-                        let f = n * (p.data.impulse * inv_dt);
-                        let at = c1 * p.local_p1;
-                        pad.force += f;
-                        pad.torque += (at - sensor.translation).cross(f);
-                        if p.data.impulse > 0.0 {
-                            record_contact(&mut pad.contacts, &pad_frame, at, n, p.data.impulse * inv_dt);
+            for &collider in &pad.beyond {
+                for pair in self.world.narrow_phase.contact_pairs_with(collider) {
+                    let ours_is_first = pair.collider1 == collider;
+                    let c1 = *self.world.colliders[pair.collider1].position();
+                    for m in pair.solver_manifolds() {
+                        for p in &m.points {
+                            // On collider 2's body: the normal impulse along the normal (which
+                            // points from 1 to 2) minus the friction impulse, which rapier gives
+                            // in world space as applied to collider 1's body.
+                            let on_second = m.data.normal * p.data.impulse - p.data.warmstart_tangent_world;
+                            let f = if ours_is_first { -on_second } else { on_second } * inv_dt;
+                            let at = c1 * p.local_p1;
+                            pad.force += f;
+                            pad.torque += (at - sensor.translation).cross(f);
+                            if collider == pad.collider && p.data.impulse > 0.0 {
+                                let n = if ours_is_first { -m.data.normal } else { m.data.normal };
+                                record_contact(&mut pad.contacts, &pad_frame, at, n, p.data.impulse * inv_dt);
+                            }
                         }
                     }
                 }
@@ -584,6 +633,11 @@ impl Backend for SimBackend {
 }
 
 impl SimBackend {
+    /// Centre of the scene's loose bar `i` in the world (for tests).
+    pub fn bar_position(&self, i: usize) -> Option<[f64; 3]> {
+        self.bars.get(i).map(|h| f64s(self.world.bodies[*h].translation()))
+    }
+
     /// The pelvis pose in the world (for tests and pictures).
     pub fn pelvis_pose(&self) -> Isometry3<f64> {
         let p = self.world.bodies[self.pelvis].position();

@@ -262,7 +262,8 @@ fn the_ladder_scene_starts_on_the_first_rung_with_palms_on_a_rung() {
         let sole = poses[robot.link(&format!("{side}_foot_pad")).unwrap()].translation.vector;
         assert!((sole.z - 0.005 - (rung(0).z + 0.02)).abs() < 1e-3 && (sole.x - rung(0).x).abs() < 0.11, "{side} sole at {sole:?}, rung 0 at {:?}", rung(0));
         let palm = poses[robot.link(&format!("{side}_palm_pad")).unwrap()].translation.vector;
-        assert!((palm.x + 0.0225 - rung(4).x).abs() < 1e-3 && (palm.z - rung(4).z).abs() < 0.05, "{side} palm at {palm:?}, rung 4 at {:?}", rung(4));
+        // Pad centre 2.5 mm behind its face, the face 2 mm into the 2 cm-radius rung (a preload).
+        assert!((palm.x + 0.0205 - rung(4).x).abs() < 1e-3 && (palm.z - rung(4).z).abs() < 0.05, "{side} palm at {palm:?}, rung 4 at {:?}", rung(4));
     }
 
     // In the simulator it stays there: weight on the rung, the palms touching theirs.
@@ -285,6 +286,85 @@ fn the_ladder_scene_starts_on_the_first_rung_with_palms_on_a_rung() {
     let fz = mean(tail.iter().map(|f| f.ft[2].force[2] + f.ft[3].force[2]));
     assert!(fz > 0.9 * m * 9.81 && fz < 1.1 * m * 9.81, "the feet carry {fz} N");
     for (i, name) in [(0, "right"), (1, "left")] {
-        assert!(tail.iter().all(|f| f.contacts[i].count > 0), "{name} palm lost its rung");
+        // The palms press lightly on a round rung and slip a little now and then (stick-slip:
+        // the wrist force ramps to ~5 N and lets go, twice a second), so most frames, not all.
+        let touching = tail.iter().filter(|f| f.contacts[i].count > 0).count();
+        assert!(touching * 10 >= tail.len() * 9, "{name} palm touched its rung in only {touching} of {} frames", tail.len());
     }
+}
+
+/// A scene with the right hand hanging, pointing down, its two fingers curled (RF1 = 1.0) under a
+/// free 4 cm bar of `mass` kg that rests in them — a hook grip, as on a rung or a bag's handle.
+fn bar_in_hand_scene(mass: f64) -> String {
+    let robot = Robot::drchubo();
+    let start = [("RSP", 0.17), ("RWP", 1.4), ("RF1", 1.0), ("RF2", 0.4)];
+    let mut q = [0.0; hubo_ipc::wire::NUM_SLOTS];
+    for (n, v) in start {
+        q[hubo_ipc::slot_of(n).unwrap()] = v;
+    }
+    let base = nalgebra::Isometry3::translation(0.0, 0.0, hubo_model::drchubo_urdf::HOME_PELVIS_HEIGHT + 0.001);
+    let hand = robot.forward_kinematics(&q, &base)[robot.link("r_hand").unwrap()];
+    // In the hand frame: 0.157 m out along the hand, 0.04 m to the palm side — touching both
+    // phalanges of the curled fingers (worked out from the URDF's finger geometry).
+    let c = hand * nalgebra::Point3::new(0.1565, 0.0405, 0.0);
+    let joints: Vec<String> = start.iter().map(|(n, v)| format!("{n} = {v}")).collect();
+    format!("[start]\njoints = {{ {} }}\n\n[[bars]]\naxis = \"x\"\ncenter = [{}, {}, {}]\nmass = {mass}\n", joints.join(", "), c.x, c.y, c.z)
+}
+
+/// Whether the right hand still holds the bar after 3 s with the fingers' torque limited to
+/// `limit`: the wrist FT sensor carries the bar's weight.
+fn holds(limit: f64, mass: f64) -> bool {
+    let inst = unique_instance("grip");
+    let dir = std::env::temp_dir();
+    let (scene, config) = (dir.join(format!("{inst}-scene.toml")), dir.join(format!("{inst}-hubod.toml")));
+    std::fs::write(&scene, bar_in_hand_scene(mass)).unwrap();
+    std::fs::write(&config, format!("[sim]\nfinger_torque_limit = {limit}\n")).unwrap();
+    let (mut d, reader) = Daemon::start_with_reader(&inst, &["--backend", "sim", "--clock", "lockstep", "--duration", "3", "--scene", scene.to_str().unwrap(), "--config", config.to_str().unwrap()]);
+    let mut last = None;
+    while let Some(f) = reader.next(Duration::from_secs(30)) {
+        let stopping = f.daemon_flags & daemon_flags::STOPPING != 0;
+        last = Some(f);
+        if stopping {
+            break;
+        }
+    }
+    assert_eq!(d.child.wait().unwrap().code(), Some(0), "{}", d.log());
+    let _ = (std::fs::remove_file(&scene), std::fs::remove_file(&config));
+    let f = last.expect("state frames");
+    assert!((t(&f) - 3.0).abs() < 0.011);
+    let load = f.ft[0].force.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let weight = mass * 9.81;
+    // Held: the wrist carries the weight; dropped: nothing. In between would be a bar still
+    // sliding off at the end of the run — not a clean answer, so it fails the test.
+    assert!(load > 0.8 * weight || load < 0.2 * weight, "limit {limit} N·m, {mass} kg: the wrist carries {load:.1} N of {weight:.1} N");
+    load > 0.8 * weight
+}
+
+#[test]
+fn a_stronger_grip_holds_a_heavier_bar() {
+    // For each finger torque limit, the heaviest bar of 0.125 · 2^k kg the hand holds. Limits
+    // run in parallel (lock-step runs do not depend on timing); masses climb until one drops.
+    let limits = [0.1, 0.4, 1.6];
+    let heaviest: Vec<f64> = std::thread::scope(|s| {
+        let runs: Vec<_> = limits
+            .iter()
+            .map(|&limit| {
+                s.spawn(move || {
+                    let mut held = 0.0;
+                    let mut mass = 0.125;
+                    while mass <= 64.0 && holds(limit, mass) {
+                        held = mass;
+                        mass *= 2.0;
+                    }
+                    held
+                })
+            })
+            .collect();
+        runs.into_iter().map(|r| r.join().unwrap()).collect()
+    });
+    eprintln!("finger torque limit (N·m) → heaviest bar held (kg): {:?}", limits.iter().zip(&heaviest).collect::<Vec<_>>());
+    assert!(heaviest[0] > 0.0, "the weakest grip holds nothing, not even 0.125 kg");
+    assert!(heaviest.windows(2).all(|w| w[1] > w[0]), "holding mass does not grow with the finger torque limit: {heaviest:?}");
+    // And the strongest grip drops what is too heavy for it: the search stopped at a slip.
+    assert!(heaviest[2] < 64.0);
 }
