@@ -33,6 +33,13 @@ pub struct SimConfig {
     pub finger_torque_limit: Option<f64>,
     /// Per-joint servo gains by Hubo-ACH name, replacing `gains` for that joint.
     pub joint_gains: BTreeMap<String, ServoGains>,
+    /// Joints solved as impulse joints, splitting the robot into several multibodies: speed
+    /// against exactness, because rapier rebuilds each multibody's dense mass matrix every step
+    /// while an impulse joint gives a little (measured: ≤ 1.3 mm with the arms swinging at full
+    /// speed, 0.35 mm holding 16 kg; BENCHMARKS.md §3). Default: the arms split off at the
+    /// shoulder pitch and the hands at the wrist pitch (3.7× faster than one multibody);
+    /// ["RWP", "LWP"]: only the hands; []: one multibody, exact.
+    pub split_at: Vec<String>,
 }
 
 impl Default for SimConfig {
@@ -46,6 +53,7 @@ impl Default for SimConfig {
             motor_gain_hands: 0.5,
             finger_torque_limit: None,
             joint_gains: BTreeMap::new(),
+            split_at: ["RSP", "LSP", "RWP", "LWP"].map(String::from).to_vec(),
         }
     }
 }
@@ -81,14 +89,15 @@ pub enum SimError {
 }
 
 /// How a joint is simulated: in a multibody (reduced coordinates), or as an impulse joint between
-/// two bodies. Each hand (palm and six phalanges) is a small multibody of its own, joined to the
-/// arm by the wrist-pitch joint as an impulse joint: finger loads stay exact (light phalanges on
-/// impulse joints give way under a held bar), and the body's multibody — whose dense mass matrix
-/// rapier rebuilds every step — stays at 26 links.
+/// two bodies (the joints of `SimConfig::split_at`). By default the body and legs, each arm and
+/// each hand (palm and six phalanges) are multibodies of their own, joined at the shoulder and
+/// wrist pitch: rapier rebuilds each multibody's dense mass matrix every step, so five small
+/// ones cost far less than one big one, while finger loads stay exact (light phalanges on
+/// impulse joints give way under a held bar).
 #[derive(Clone, Copy)]
 enum Handle {
     Multibody(MultibodyJointHandle),
-    Impulse { parent: RigidBodyHandle, child: RigidBodyHandle, axis: Vec3 },
+    Impulse { parent: RigidBodyHandle, child: RigidBodyHandle, axis: Vec3, anchor: Vec3 },
 }
 
 struct SimJoint {
@@ -183,6 +192,16 @@ impl SimBackend {
     pub fn new(robot: &Robot, table: &JointTable, scene: &Scene, cfg: SimConfig) -> Result<Self, SimError> {
         if !(1e-4..=0.01).contains(&cfg.dt) {
             return Err(SimError::Setting { field: "sim.dt", value: cfg.dt.to_string(), limit: "must be between 0.0001 and 0.01 s" });
+        }
+        for name in &cfg.split_at {
+            let slot = hubo_ipc::slot_of(name).ok_or_else(|| SimError::Setting { field: "sim.split_at", value: name.clone(), limit: "is not a Hubo-ACH joint name" })?;
+            let canonical = hubo_ipc::JOINT_NAMES[slot];
+            if canonical.as_bytes()[1] == b'F' {
+                return Err(SimError::Setting { field: "sim.split_at", value: name.clone(), limit: "finger joints always stay in their hand's multibody" });
+            }
+            if !robot.joints.iter().any(|j| j.name == canonical) {
+                return Err(SimError::Setting { field: "sim.split_at", value: name.clone(), limit: "is not a joint of the robot model" });
+            }
         }
         if !(1..=50).contains(&cfg.solver_iterations) {
             return Err(SimError::Setting { field: "sim.solver_iterations", value: cfg.solver_iterations.to_string(), limit: "must be 1-50" });
@@ -293,7 +312,7 @@ impl SimBackend {
         }
 
         let finger_slots = ["RF1", "RF2", "LF1", "LF2"].map(|n| hubo_ipc::slot_of(n).expect("finger slot"));
-        let wrist_pitch = ["RWP", "LWP"].map(|n| hubo_ipc::slot_of(n).expect("wrist slot"));
+        let split: Vec<usize> = cfg.split_at.iter().filter_map(|n| hubo_ipc::slot_of(n)).collect();
         let mut joints = Vec::new();
         // (child body, start angle) of each multibody joint.
         let mut start_dofs = Vec::new();
@@ -313,10 +332,10 @@ impl SimBackend {
             let Some(drive) = j.drive else {
                 return Err(SimError::Model(format!("joint {} is not driven by any Hubo-ACH slot", j.name)));
             };
-            let handle = if wrist_pitch.contains(&drive.slot) {
+            let handle = if split.contains(&drive.slot) {
                 {
                 world.impulse_joints.insert(parent, child, joint, true);
-                Handle::Impulse { parent, child, axis }
+                Handle::Impulse { parent, child, axis, anchor: v3(&anchor1.translation.vector) }
             }
             } else {
                 let h = world.multibody_joints.insert(parent, child, joint, true).ok_or_else(|| SimError::Model(format!("rapier refused joint {}", j.name)))?;
@@ -633,6 +652,19 @@ impl Backend for SimBackend {
 }
 
 impl SimBackend {
+    /// How far apart the two sides of the impulse joints (shoulder and wrist pitch) have drifted,
+    /// at most, m: the price of solving them iteratively instead of in reduced coordinates.
+    pub fn joint_separation(&self) -> f64 {
+        let mut worst: f32 = 0.0;
+        for j in &self.joints {
+            if let Handle::Impulse { parent, child, anchor, .. } = j.handle {
+                let at_parent = *self.world.bodies[parent].position() * anchor;
+                worst = worst.max((at_parent - self.world.bodies[child].translation()).length());
+            }
+        }
+        f64::from(worst)
+    }
+
     /// Centre of the scene's loose bar `i` in the world (for tests).
     pub fn bar_position(&self, i: usize) -> Option<[f64; 3]> {
         self.bars.get(i).map(|h| f64s(self.world.bodies[*h].translation()))

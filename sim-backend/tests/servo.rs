@@ -62,6 +62,10 @@ fn bad_settings_and_start_angles_are_refused_by_name() {
     assert!(e.to_string().starts_with("sim.dt = -0.001"), "{e}");
     let e = SimBackend::new(&robot, &table, &Scene::default(), SimConfig { motor_gain_arms: 0.0, ..SimConfig::default() }).err().unwrap();
     assert!(e.to_string().starts_with("sim.motor_gain_arms = 0"), "{e}");
+    for (name, why) in [("RF1", "finger joints always stay"), ("NKY", "is not a joint of the robot model"), ("XYZ", "is not a Hubo-ACH joint name")] {
+        let e = SimBackend::new(&robot, &table, &Scene::default(), SimConfig { split_at: vec![name.into()], ..SimConfig::default() }).err().unwrap();
+        assert!(e.to_string().starts_with(&format!("sim.split_at = {name}: {why}")), "{e}");
+    }
     let scene = Scene::parse("[start]\njoints = { REB = 0.5 }\n", "s.toml").unwrap();
     let e = SimBackend::new(&robot, &table, &scene, SimConfig::default()).err().unwrap();
     let lim = table.limits(slot_of("REB").unwrap()).unwrap();
@@ -94,4 +98,44 @@ fn the_robot_starts_at_the_scene_s_joint_angles() {
         assert!((m.position[s] - start[s]).abs() < 0.01, "{name} moved from {} to {}", start[s], m.position[s]);
     }
     assert!(sim.pelvis_pose().translation.z > 0.85, "fell: {}", sim.pelvis_pose().translation.z);
+}
+
+#[test]
+fn the_split_joints_give_little_while_the_arms_swing() {
+    // With the default split each arm and each hand is a multibody of its own, joined at the
+    // shoulder and wrist pitch by iteratively solved joints. Swing both arms between -1 and 0.5 rad at their velocity
+    // limit (as hubod's slew limiter commands them), then hold: how far do the wrists give?
+    let (robot, table) = (Robot::drchubo(), JointTable::drchubo());
+    let cfg = SimConfig::default();
+    assert_eq!(cfg.split_at, ["RSP", "LSP", "RWP", "LWP"]);
+    let mut sim = SimBackend::new(&robot, &table, &Scene::default(), cfg).unwrap();
+    let mut m = Measured::default();
+    sim.start(&mut m).unwrap();
+    let mut cmd = Command::default();
+    for s in 0..NUM_SLOTS {
+        cmd.active[s] = table.limits(s).is_some();
+    }
+    cmd.position = m.position;
+    let (rsp, lsp) = (slot_of("RSP").unwrap(), slot_of("LSP").unwrap());
+    let step = table.limits(rsp).unwrap().velocity * 0.01;
+    let (mut swinging, mut holding): (f64, f64) = (0.0, 0.0);
+    for k in 0..500 {
+        let goal = if k >= 400 { 0.0 } else if (k / 100) % 2 == 0 { -1.0 } else { 0.5 };
+        let at = cmd.position[rsp] + (goal - cmd.position[rsp]).clamp(-step, step);
+        cmd.position[rsp] = at;
+        cmd.position[lsp] = -0.5 - at; // in anti-phase, as when walking
+        sim.write(&cmd).unwrap();
+        sim.read(0.01, &mut m).unwrap();
+        if k < 400 {
+            swinging = swinging.max(sim.joint_separation());
+        } else if k >= 450 {
+            holding = holding.max(sim.joint_separation());
+        }
+    }
+    eprintln!("shoulder/wrist joint separation: {:.2} mm swinging at 3 rad/s, {:.2} mm holding still", swinging * 1e3, holding * 1e3);
+    // Stated bounds (measured 1.2 and 0.0 mm; BENCHMARKS.md §3): under 3 mm while the arms
+    // reverse at full speed, under 0.5 mm at rest.
+    assert!(swinging < 0.003, "joints pulled {swinging} m apart while swinging");
+    assert!(holding < 0.0005, "joints {holding} m apart while holding still");
+    assert!(sim.pelvis_pose().translation.z > 0.85, "the swing knocked the robot over");
 }
