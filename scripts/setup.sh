@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Installs what hubo-rs needs on a fresh Debian machine with Rust: a C compiler, urdfdom's
-# check_urdf (the tests check our URDF with the standard parser), cargo-nextest. Safe to run again.
+# check_urdf (the tests check our URDF with the standard parser), rsvg-convert (hubo view --out
+# x.png), cargo-nextest. Safe to run again.
 set -euo pipefail
 need_apt=()
 command -v cc >/dev/null 2>&1 || need_apt+=(build-essential)
 command -v check_urdf >/dev/null 2>&1 || need_apt+=(liburdfdom-tools)
+command -v rsvg-convert >/dev/null 2>&1 || need_apt+=(librsvg2-bin)
 if [ ${#need_apt[@]} -gt 0 ]; then
   echo "setup: installing ${need_apt[*]} (apt)"
   if [ "$(id -u)" -eq 0 ]; then apt-get update -qq && apt-get install -y -qq "${need_apt[@]}"

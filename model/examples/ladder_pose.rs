@@ -25,8 +25,8 @@ fn main() {
         let sole = Vector3::new(feet.x - 0.04, 0.0885 * y, feet.z + radius + 0.005);
         goals.push(Goal { link: robot.link(&format!("{side}_foot_pad")).unwrap(), pose: Isometry3::from_parts(Translation3::from(sole), UnitQuaternion::identity()) });
         // Palms against the rung's near side, hands pointing up, so the fingers reach over it;
-        // 2 mm into the rung, so that the arms press the palms on with a few newtons.
-        let palm = Vector3::new(hands.x - radius - 0.0025 + 0.002, 0.22 * y, hands.z - 0.02);
+        // 1 mm into the rung, so that the arms press the palms on lightly.
+        let palm = Vector3::new(hands.x - radius - 0.0025 + 0.001, 0.22 * y, hands.z - 0.02);
         let turn = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[
             Vector3::z(),
             Vector3::new(-y, 0.0, 0.0),

@@ -5,7 +5,8 @@ builds the scene from `cargo run -p hubo-model --example scene_json -- SCENE` (s
 cylinders, same friction), starts at the scene's start pose, turns robot self-collisions off (as
 our simulator does) and holds every joint with a position servo of our servo model's effective
 PD gains (velocity-loop gain × kp, velocity-loop gain), torque-limited like ours. With --arm-hold
-the arms and waist cycle through `hubo demo`'s four poses, each held that long (simulated time).
+the arms and waist cycle through `hubo demo`'s four poses, each held that long (simulated time),
+moving toward each at 2 rad/s.
 Prints JSON.
 """
 import argparse, json, math, time
@@ -81,12 +82,17 @@ mujoco.mj_forward(model, data)
 POSES = [{"REB": -1.57, "LEB": -1.57}, {"RSP": -1.2, "REB": -0.6, "WST": 0.5},
          {"LSP": -1.2, "LEB": -0.6, "RSP": 0.0, "REB": 0.0, "WST": -0.5},
          {"LSP": 0.0, "LEB": 0.0, "RSP": 0.0, "REB": 0.0, "WST": 0.0}]
+# Like hubod's slew limiter, the targets move toward each pose at a bounded speed.
+SLEW = 2.0 * a.dt  # rad per step
+goals = {}
 steps = int(round(a.seconds / a.dt))
 t0 = time.perf_counter()
 for k in range(steps):
     if a.arm_hold and k % int(round(a.arm_hold / a.dt)) == 0:
-        for name, value in POSES[(k // int(round(a.arm_hold / a.dt))) % len(POSES)].items():
-            data.actuator(name).ctrl[0] = value
+        goals.update(POSES[(k // int(round(a.arm_hold / a.dt))) % len(POSES)])
+    for name, goal in goals.items():
+        ctrl = data.actuator(name).ctrl
+        ctrl[0] += max(-SLEW, min(SLEW, goal - ctrl[0]))
     mujoco.mj_step(model, data)
 wall = time.perf_counter() - t0
 print(json.dumps({

@@ -16,9 +16,9 @@ a = p.parse_args()
 here = os.path.dirname(os.path.abspath(__file__))
 root = os.path.dirname(os.path.dirname(here))
 
-# Our arm motion: `hubo demo` holds each pose this long in wall time; in lock-step at ~3× real
-# time that is ~2.4 s simulated, so MuJoCo's scripted copy holds each pose 2.5 s simulated.
-DEMO_HOLD_WALL_S = 0.8
+# Our arm motion: `hubo demo` holds each pose this long in wall time; in lock-step at ~6× real
+# time that is ~2.5 s simulated, and MuJoCo's scripted copy holds each pose 2.5 s simulated.
+DEMO_HOLD_WALL_S = 0.4
 MUJOCO_ARM_HOLD_S = 2.5
 SCENARIOS = {
     "standing": {"title": "standing at home", "scene": None, "arms": False},
@@ -78,5 +78,6 @@ else:
     for r in results:
         print(r["title"])
         for row in r["results"]:
-            print(f"  {row['engine']:<50} {row['steps_per_s']:>9.0f} steps/s  {row['real_time_factor']:>6.2f}x real time")
+            end = f"  pelvis z at the end {row['pelvis_z_end']:.3f} m" if "pelvis_z_end" in row else ""
+            print(f"  {row['engine']:<50} {row['steps_per_s']:>9.0f} steps/s  {row['real_time_factor']:>6.2f}x real time{end}")
         print(f"  ours / MuJoCo = {r['ours_over_mujoco']:.3f}")

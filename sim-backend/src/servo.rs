@@ -60,10 +60,10 @@ impl Servo {
     }
 }
 
-/// The servo model on its own: one joint of inertia `inertia` (kg·m²) with viscous friction
-/// `damping`, driven by a velocity motor of gain `motor_gain` (N·m per rad/s) and torque limit
-/// `max_torque`, integrated semi-implicitly with step `dt` — the same motor law the simulator's
-/// joint motors apply. Returns the positions after each step. Used to check the simulator.
+/// The servo model on its own: one joint of inertia `inertia` (kg·m²) driven by a velocity loop
+/// of gain `motor_gain` (N·m per rad/s) and torque limit `max_torque`, integrated semi-implicitly
+/// with step `dt` — the same law the simulator's joints apply. Returns the positions after each
+/// step. Used to check the simulator.
 pub fn simulate_joint(gains: ServoGains, inertia: f64, motor_gain: f64, max_torque: f64, target: f64, dt: f64, steps: usize) -> Vec<f64> {
     let mut servo = Servo::new(gains);
     let (mut q, mut v) = (0.0f64, 0.0f64);

@@ -143,6 +143,14 @@ fn view_draws_the_simulated_robot_with_its_foot_forces() {
     assert_eq!(svg.matches(r#"class="force""#).count(), 4);
     assert!(svg.matches(r#"class="contact""#).count() >= 2 * 6, "the soles' contact points, in two views");
     assert!(svg.contains("sim backend"));
+
+    // The same picture as PNG.
+    let png = std::env::temp_dir().join(format!("{inst}.png"));
+    let out = hubo_tests::hubo(&inst, &["view", "--out", png.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let bytes = std::fs::read(&png).unwrap();
+    let _ = std::fs::remove_file(&png);
+    assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 10_000, "not a PNG picture: {} bytes", bytes.len());
 }
 
 #[test]
@@ -262,8 +270,8 @@ fn the_ladder_scene_starts_on_the_first_rung_with_palms_on_a_rung() {
         let sole = poses[robot.link(&format!("{side}_foot_pad")).unwrap()].translation.vector;
         assert!((sole.z - 0.005 - (rung(0).z + 0.02)).abs() < 1e-3 && (sole.x - rung(0).x).abs() < 0.11, "{side} sole at {sole:?}, rung 0 at {:?}", rung(0));
         let palm = poses[robot.link(&format!("{side}_palm_pad")).unwrap()].translation.vector;
-        // Pad centre 2.5 mm behind its face, the face 2 mm into the 2 cm-radius rung (a preload).
-        assert!((palm.x + 0.0205 - rung(4).x).abs() < 1e-3 && (palm.z - rung(4).z).abs() < 0.05, "{side} palm at {palm:?}, rung 4 at {:?}", rung(4));
+        // Pad centre 2.5 mm behind its face, the face 1 mm into the 2 cm-radius rung (a preload).
+        assert!((palm.x + 0.0215 - rung(4).x).abs() < 1e-3 && (palm.z - rung(4).z).abs() < 0.05, "{side} palm at {palm:?}, rung 4 at {:?}", rung(4));
     }
 
     // In the simulator it stays there: weight on the rung, the palms touching theirs.

@@ -11,15 +11,16 @@ use hubo_model::{Robot, Scene};
 use hubo_tools::connect::Client;
 use hubo_tools::view::{Snapshot, render_svg};
 
-/// `hubo view [--scene FILE] [--out FILE.svg]`
+/// `hubo view [--scene FILE] [--out FILE.svg|FILE.png]`
 #[derive(clap::Args, Debug)]
 #[command(after_help = "Draws the side and front views of the robot's collision shapes in the scene, with the\n\
-contact forces measured by its FT sensors. Give the same --scene file as hubod's.")]
+contact forces measured by its FT sensors. Give the same --scene file as hubod's.\n\
+An --out name ending in .png is rendered by rsvg-convert (Debian: librsvg2-bin).")]
 pub struct Args {
     /// Scene file (hubod's --scene); default: a flat floor.
     #[arg(long, value_name = "FILE")]
     scene: Option<PathBuf>,
-    /// Where to write the SVG.
+    /// Where to write the picture: .svg, or .png (through rsvg-convert).
     #[arg(long, short, default_value = "hubo-view.svg", value_name = "FILE")]
     out: PathBuf,
 }
@@ -40,7 +41,29 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
         f.robot_time_ns as f64 * 1e-9,
         f.header.seq
     );
-    std::fs::write(&args.out, render_svg(&robot, &scene, &snap, &title)).with_context(|| format!("writing {}", args.out.display()))?;
+    let svg = render_svg(&robot, &scene, &snap, &title);
+    if args.out.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) {
+        write_png(&svg, &args.out)?;
+    } else {
+        std::fs::write(&args.out, svg).with_context(|| format!("writing {}", args.out.display()))?;
+    }
     println!("wrote {}", args.out.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// PNG through librsvg's command-line tool: one small, well-kept renderer instead of a Rust
+/// rendering stack (fonts included) in the `hubo` binary.
+fn write_png(svg: &str, out: &std::path::Path) -> Result<()> {
+    use std::io::Write;
+    use std::process::{Command, Stdio};
+    let mut child = Command::new("rsvg-convert")
+        .args(["--format", "png", "--output"])
+        .arg(out)
+        .stdin(Stdio::piped())
+        .spawn()
+        .context("PNG output needs rsvg-convert (Debian package librsvg2-bin); or write an .svg")?;
+    child.stdin.take().expect("piped stdin").write_all(svg.as_bytes())?;
+    let status = child.wait()?;
+    anyhow::ensure!(status.success(), "rsvg-convert failed ({status}) writing {}", out.display());
+    Ok(())
 }
