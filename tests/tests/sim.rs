@@ -376,3 +376,29 @@ fn a_stronger_grip_holds_a_heavier_bar() {
     // And the strongest grip drops what is too heavy for it: the search stopped at a slip.
     assert!(heaviest[2] < 64.0);
 }
+
+#[test]
+fn the_command_line_clients_drive_the_simulator_as_they_drive_the_kinematic_robot() {
+    let inst = unique_instance("simcli");
+    let (_d, reader) = Daemon::start_with_reader(&inst, &["--backend", "sim"]);
+    // pose --wait returns once the simulated elbow is there (servo, not teleport).
+    let out = hubo_tests::hubo(&inst, &["pose", "REP=-0.8", "--wait", "--tolerance", "0.02", "--timeout", "10"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let reb = hubo_ipc::slot_of("REB").unwrap();
+    let f = reader.next(Duration::from_secs(2)).unwrap();
+    assert!((f.joints[reb].position + 0.8).abs() < 0.02, "elbow at {}", f.joints[reb].position);
+    // read --json names the backend.
+    let out = hubo_tests::hubo(&inst, &["read", "--json"]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["backend"], "sim", "{v}");
+    // estop: references refused, the arm holds; release: it moves again.
+    assert!(hubo_tests::hubo(&inst, &["cmd", "estop"]).status.success());
+    let refused = hubo_tests::hubo(&inst, &["pose", "REB=-0.2", "--wait", "--timeout", "1"]);
+    assert!(!refused.status.success(), "a pose during e-stop must not succeed");
+    let f = reader.next(Duration::from_secs(2)).unwrap();
+    assert!((f.joints[reb].position + 0.8).abs() < 0.03, "elbow moved during e-stop: {}", f.joints[reb].position);
+    assert!(hubo_tests::hubo(&inst, &["cmd", "release"]).status.success());
+    let out = hubo_tests::hubo(&inst, &["pose", "REB=-0.2", "--wait", "--tolerance", "0.02", "--timeout", "10"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
