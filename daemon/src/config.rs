@@ -216,11 +216,10 @@ impl Config {
 
 /// The key an error is about: named in the message (unknown field `x`), or the key on the line.
 fn key_near(text: &str, offset: usize, message: &str) -> String {
-    if let Some(rest) = message.strip_prefix("unknown field `") {
-        if let Some(end) = rest.find('`') {
+    if let Some(rest) = message.strip_prefix("unknown field `")
+        && let Some(end) = rest.find('`') {
             return rest[..end].to_owned();
         }
-    }
     let start = text[..offset.min(text.len())].rfind('\n').map_or(0, |i| i + 1);
     let line = text[start..].lines().next().unwrap_or("");
     line.split('=').next().unwrap_or("").trim().trim_matches(['[', ']']).to_owned()

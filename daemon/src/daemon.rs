@@ -70,15 +70,14 @@ impl Daemon {
         let mut measured = Measured::default();
         backend.start(&mut measured).context("starting the backend")?;
         for (slot, lim) in table.slots().iter().enumerate() {
-            if let Some(l) = lim {
-                if !l.contains(measured.position[slot]) {
+            if let Some(l) = lim
+                && !l.contains(measured.position[slot]) {
                     tracing::warn!(
                         joint = hubo_ipc::JOINT_NAMES[slot],
                         "measured position {:.4} is outside the limits [{}, {}]; commanding the nearest limit",
                         measured.position[slot], l.lower, l.upper
                     );
                 }
-            }
         }
         let settings = ControlSettings {
             filter_tau_s: cfg.filter.time_constant_s,

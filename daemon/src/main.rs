@@ -208,7 +208,7 @@ fn run(args: Args) -> Result<()> {
                     cfg.clock,
                     if fifo { "on" } else { "off" }
                 );
-                let robot_time = (cfg.duration_s > 0.0).then(|| (cfg.duration_s * 1e9) as u64);
+                let robot_time = (cfg.duration_s > 0.0).then_some((cfg.duration_s * 1e9) as u64);
                 let wall = std::time::Instant::now();
                 daemon.run(&stop, args.cycles, robot_time);
                 let (wall, robot) = (wall.elapsed().as_secs_f64(), daemon.robot_time_s());

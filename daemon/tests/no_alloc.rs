@@ -73,7 +73,7 @@ fn loop_allocates_nothing_over_1000_cycles() {
             let reb = slot_of("REB").unwrap();
             let mut i = 0u64;
             while !stop.load(Ordering::Relaxed) {
-                let mut f = RefFrame::empty(if i % 2 == 0 { RefKind::Stream } else { RefKind::Setpoint });
+                let mut f = RefFrame::empty(if i.is_multiple_of(2) { RefKind::Stream } else { RefKind::Setpoint });
                 let v = match i % 5 {
                     0 => f64::NAN,
                     1 => 1e9,
@@ -82,7 +82,7 @@ fn loop_allocates_nothing_over_1000_cycles() {
                 f.set(reb, v, RefMode::Direct);
                 tx.send(&f).unwrap();
                 if i % 100 == 50 {
-                    let code = if (i / 100) % 2 == 0 { CommandCode::EStop } else { CommandCode::Release };
+                    let code = if (i / 100).is_multiple_of(2) { CommandCode::EStop } else { CommandCode::Release };
                     cmd.call(CommandRequest::new(0, code, ALL_JOINTS), Duration::from_secs(2)).unwrap();
                 }
                 sent.fetch_add(1, Ordering::Relaxed);

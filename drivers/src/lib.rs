@@ -8,6 +8,7 @@
 #![warn(missing_docs)]
 
 mod backend;
+pub mod can;
 pub mod kinematic;
 
 pub use backend::{Backend, BackendError, Command, Measured, follow};

@@ -181,11 +181,10 @@ impl Endpoint {
     pub fn clean_dead_nodes(&self) -> usize {
         let mut cleaned = 0;
         let _ = Node::<Transport>::list(Config::global_config(), |state| {
-            if let NodeState::Dead(dead) = state {
-                if dead.try_remove_stale_resources().is_ok() {
+            if let NodeState::Dead(dead) = state
+                && dead.try_remove_stale_resources().is_ok() {
                     cleaned += 1;
                 }
-            }
             CallbackProgression::Continue
         });
         cleaned

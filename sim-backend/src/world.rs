@@ -211,11 +211,10 @@ impl SimBackend {
                 return Err(SimError::Setting { field, value: v.to_string(), limit: "must be > 0 and < 1e6" });
             }
         }
-        if let Some(t) = cfg.finger_torque_limit {
-            if !(t.is_finite() && t > 0.0 && t <= 100.0) {
+        if let Some(t) = cfg.finger_torque_limit
+            && !(t.is_finite() && t > 0.0 && t <= 100.0) {
                 return Err(SimError::Setting { field: "sim.finger_torque_limit", value: t.to_string(), limit: "must be > 0 and ≤ 100 N·m" });
             }
-        }
         for name in cfg.joint_gains.keys() {
             if hubo_ipc::slot_of(name).is_none() {
                 return Err(SimError::Setting { field: "sim.joint_gains", value: name.clone(), limit: "is not a Hubo-ACH joint name" });
@@ -294,7 +293,7 @@ impl SimBackend {
                 }
                 let link = &robot.links[m];
                 let local = MassProperties::with_inertia_matrix(v3(&link.com.coords), link.mass as f32, mat3(&link.inertia));
-                mp = mp + local.transform_by(&pose_of(&off));
+                mp += local.transform_by(&pose_of(&off));
             }
             let rb = RigidBodyBuilder::dynamic().pose(pose_of(&poses[l])).can_sleep(false).additional_mass_properties(mp);
             bodies[l] = Some(world.bodies.insert(rb));
@@ -551,11 +550,10 @@ fn record_contact(list: &mut PadContacts, pad_frame: &Pose, at: Vec3, normal: Ve
     if count < MAX_PAD_CONTACTS {
         list.points[count] = point;
         list.count += 1;
-    } else if let Some(weakest) = (0..MAX_PAD_CONTACTS).min_by(|a, b| list.points[*a].force.total_cmp(&list.points[*b].force)) {
-        if list.points[weakest].force < point.force {
+    } else if let Some(weakest) = (0..MAX_PAD_CONTACTS).min_by(|a, b| list.points[*a].force.total_cmp(&list.points[*b].force))
+        && list.points[weakest].force < point.force {
             list.points[weakest] = point;
         }
-    }
 }
 
 impl Backend for SimBackend {

@@ -63,11 +63,10 @@ impl Daemon {
             if let Some(status) = d.child.try_wait().expect("try_wait") {
                 panic!("hubod exited at start ({status}):\n{}", d.log());
             }
-            if let Ok(r) = Reader::connect(instance) {
-                if r.next(Duration::from_millis(500)).is_some() {
+            if let Ok(r) = Reader::connect(instance)
+                && r.next(Duration::from_millis(500)).is_some() {
                     return (d, r);
                 }
-            }
             assert!(Instant::now() < deadline, "hubod did not publish state within 20 s:\n{}", d.log());
             std::thread::sleep(Duration::from_millis(50));
         }
@@ -161,11 +160,10 @@ impl Reader {
         let end = Instant::now() + duration;
         let mut out: Vec<StateFrame> = Vec::new();
         while Instant::now() < end {
-            if let Some(f) = self.next(Duration::from_millis(50)) {
-                if out.last().is_none_or(|l| l.header.seq != f.header.seq) {
+            if let Some(f) = self.next(Duration::from_millis(50))
+                && out.last().is_none_or(|l| l.header.seq != f.header.seq) {
                     out.push(f);
                 }
-            }
         }
         out
     }

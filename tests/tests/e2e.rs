@@ -194,11 +194,10 @@ fn restarted_after_sigkill_daemon_starts_cleanly_and_watch_reconnects() {
     std::thread::spawn(move || {
         for line in BufReader::new(stdout).lines() {
             let Ok(line) = line else { break };
-            if let Ok(v) = serde_json::from_str::<serde_json::Value>(&line) {
-                if tx.send(v["seq"].as_u64().unwrap_or(0)).is_err() {
+            if let Ok(v) = serde_json::from_str::<serde_json::Value>(&line)
+                && tx.send(v["seq"].as_u64().unwrap_or(0)).is_err() {
                     break;
                 }
-            }
         }
     });
     // Let the first daemon run a while so its sequence numbers are well above a fresh start's.
@@ -217,12 +216,11 @@ fn restarted_after_sigkill_daemon_starts_cleanly_and_watch_reconnects() {
     let deadline = Instant::now() + Duration::from_secs(15);
     let mut reconnected = false;
     while Instant::now() < deadline {
-        if let Ok(s) = rx.recv_timeout(Duration::from_millis(200)) {
-            if s < last_seq / 2 {
+        if let Ok(s) = rx.recv_timeout(Duration::from_millis(200))
+            && s < last_seq / 2 {
                 reconnected = true;
                 break;
             }
-        }
     }
     let _ = watch.kill();
     let _ = watch.wait();

@@ -64,13 +64,12 @@ fn watch(client: &Client, instance: &Instance, args: &Args, interval: Duration) 
             Err(_) => return Ok(()),
         };
         match frame {
-            Some(f) if check_live(&f, instance).is_ok() => {
-                if last_seq != Some(f.header.seq) {
+            Some(f) if check_live(&f, instance).is_ok()
+                && last_seq != Some(f.header.seq) => {
                     last_seq = Some(f.header.seq);
                     last_frame = Instant::now();
                     print(&f, instance, args)?;
                 }
-            }
             Some(_) => return Ok(()), // stopping or stale
             None if last_frame.elapsed() > STALE_AFTER => return Ok(()),
             None => {}
