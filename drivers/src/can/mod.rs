@@ -1,9 +1,11 @@
 //! The Hubo CAN bus: the board protocol as pure values ([`codec`], [`frame`]) and the unit
-//! conversions of the joint tables ([`scale`]).
+//! conversions ([`scale`]) and the CAN joint tables of each robot variant ([`table`]).
 
 pub mod codec;
 pub mod frame;
 pub mod scale;
+pub mod table;
 
 pub use codec::{BoardFrame, BoardKind, DecodeError, EncodeError, JointStatus, PcFrame};
 pub use frame::CanFrame;
+pub use table::{CanTable, CanTableError};
