@@ -1,16 +1,26 @@
 #!/usr/bin/env bash
 # Installs what hubo-rs needs on a fresh Debian machine with Rust: a C compiler, urdfdom's
 # check_urdf (the tests check our URDF with the standard parser), rsvg-convert (hubo view --out
-# x.png), cargo-nextest. Safe to run again.
+# x.png), can-utils, QEMU and a Debian kernel when this kernel has no vcan (the CAN tests run in
+# a guest then, tests/vcan/run.sh), cargo-nextest. Safe to run again.
 set -euo pipefail
 need_apt=()
 command -v cc >/dev/null 2>&1 || need_apt+=(build-essential)
 command -v check_urdf >/dev/null 2>&1 || need_apt+=(liburdfdom-tools)
 command -v rsvg-convert >/dev/null 2>&1 || need_apt+=(librsvg2-bin)
+command -v candump >/dev/null 2>&1 || need_apt+=(can-utils)
+# The CAN tests need the kernel's vcan. Without it here, tests/vcan/run.sh boots Debian's kernel
+# in QEMU instead: install that (and a static busybox for the guest's initramfs).
+if ! { ip link show vcan0 >/dev/null 2>&1 || modinfo vcan >/dev/null 2>&1; }; then
+  command -v qemu-system-x86_64 >/dev/null 2>&1 || need_apt+=(qemu-system-x86)
+  ls /boot/vmlinuz-* >/dev/null 2>&1 || need_apt+=(linux-image-amd64)
+  [ -x /bin/busybox ] || need_apt+=(busybox-static)
+  command -v cpio >/dev/null 2>&1 || need_apt+=(cpio)
+fi
 if [ ${#need_apt[@]} -gt 0 ]; then
   echo "setup: installing ${need_apt[*]} (apt)"
-  if [ "$(id -u)" -eq 0 ]; then apt-get update -qq && apt-get install -y -qq "${need_apt[@]}"
-  else sudo apt-get update -qq && sudo apt-get install -y -qq "${need_apt[@]}"; fi
+  if [ "$(id -u)" -eq 0 ]; then apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${need_apt[@]}"
+  else sudo apt-get update -qq && sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${need_apt[@]}"; fi
 fi
 command -v cargo >/dev/null 2>&1 || { echo "setup: cargo not found; install Rust (rustup) first" >&2; exit 2; }
 if ! cargo nextest --version >/dev/null 2>&1; then

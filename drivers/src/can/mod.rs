@@ -1,6 +1,7 @@
 //! The Hubo CAN bus: the board protocol as pure values ([`codec`], [`frame`]) and the unit
 //! conversions ([`scale`]) and the CAN joint tables of each robot variant ([`table`]).
 
+pub mod bus;
 pub mod codec;
 pub mod frame;
 pub mod scale;

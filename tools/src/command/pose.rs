@@ -99,14 +99,18 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
 /// Sends the frame and confirms from the state stream that hubod took it (the goals show up);
 /// resends a few times in case the publisher was not yet connected.
 fn send_until_taken(client: &Client, sender: &mut hubo_ipc::RefSender, frame: &RefFrame, goals: &[(usize, f64)]) -> Result<()> {
+    use hubo_ipc::wire::Rejection;
     let mut seq = 0;
+    let refused_before = client.current(Duration::from_secs(1))?.rejected(Rejection::EStopActive);
     for _ in 0..10 {
         sender.send(frame)?;
         let deadline = Instant::now() + Duration::from_millis(200);
         while Instant::now() < deadline {
             let f = client.next(seq, Duration::from_secs(1))?;
             seq = f.header.seq;
-            if f.daemon_flags & hubo_ipc::wire::daemon_flags::ESTOP != 0 {
+            // In e-stop: report it once hubod has seen (and refused) this frame, so that the
+            // refusal is on record in its counters and not lost with our publisher.
+            if f.daemon_flags & hubo_ipc::wire::daemon_flags::ESTOP != 0 && (f.rejected(Rejection::EStopActive) > refused_before || Instant::now() >= deadline) {
                 bail!("hubod is in e-stop and refuses references: `hubo cmd release` first");
             }
             if goals.iter().all(|&(s, v)| (f.joints[s].goal - v).abs() < 1e-9) {
