@@ -16,6 +16,8 @@ pub enum BackendChoice {
     Kinematic,
     /// Physics simulation of our DRC-Hubo-class robot (rapier3d) in a scene.
     Sim,
+    /// The Hubo boards on CAN (SocketCAN: can0/can1, or vcan0/vcan1 with hubo-vboards).
+    Can,
 }
 
 /// How the loop keeps time.
@@ -48,6 +50,10 @@ pub struct Config {
     pub scene_file: String,
     /// Simulator settings.
     pub sim: hubo_sim::SimConfig,
+    /// CAN table of the `can` backend: "drchubo", "huboplus", or a table file.
+    pub can_table: String,
+    /// Settings of the `can` backend.
+    pub can: hubo_drivers::can::CanSettings,
     /// Reference filter.
     pub filter: FilterConfig,
     /// Safety layer.
@@ -99,6 +105,8 @@ impl Default for Config {
             duration_s: 0.0,
             scene_file: String::new(),
             sim: hubo_sim::SimConfig::default(),
+            can_table: "drchubo".into(),
+            can: hubo_drivers::can::CanSettings::default(),
             filter: FilterConfig::default(),
             safety: SafetyConfig::default(),
             realtime: RealtimeConfig::default(),
@@ -194,6 +202,9 @@ impl Config {
                 value: self.sim.dt.to_string(),
                 limit: "must divide period_s into a whole number of physics steps",
             });
+        }
+        if let Err(message) = self.can.validate() {
+            return Err(ConfigError::Range { key: "can", value: message, limit: "see daemon/hubod.example.toml" });
         }
         if !(1..=99).contains(&self.realtime.priority) {
             return Err(ConfigError::Range { key: "realtime.priority", value: self.realtime.priority.to_string(), limit: "must be 1-99" });

@@ -21,11 +21,13 @@ CONFIGURATION
 
     instance              service prefix (default \"hubo\"; also HUBO_INSTANCE)
     period_s              loop period, s (default 0.01 = 100 Hz; 0.005 = Hubo-ACH's 200 Hz)
-    backend               \"kinematic\" or \"sim\"
+    backend               \"kinematic\", \"sim\" or \"can\"
     duration_s            stop after this much robot time (default 0 = never)
     scene_file            sim scene TOML (floor, stairs, ladder, start)
     [sim]      dt, solver_iterations, motor gains, finger_torque_limit, [sim.gains], [sim.joint_gains.X]
     limits_file           joint table TOML (default: built-in DRC-Hubo table)
+    can_table             CAN table: \"drchubo\", \"huboplus\" or a file (drivers/data/*-can.toml)
+    [can]      buses ([\"can0\", \"can1\"]), reply_timeout_s, fault_after_cycles, reopen_every_cycles
     clock                 \"realtime\" (sleep to deadlines) or \"lockstep\" (no sleeping)
     [filter]   time_constant_s   reference filter time constant, s (default 0.2)
     [safety]   ref_timeout_s     a silent stream is held after this, s (default 0.5)
@@ -45,6 +47,7 @@ EXAMPLES
   hubod --period 0.005 --filter-tau 0.1   200 Hz, faster filter
   hubod --backend sim                     simulated robot standing on a floor
   hubod --backend sim --clock lockstep --duration 20   20 s simulated, as fast as possible
+  hubod --backend can --table drchubo --bus vcan0,vcan1   the boards of hubo-vboards on vcan
   hubod --config /etc/hubo/hubod.toml";
 
 /// The hubo-rs daemon: runs the robot's soft-real-time loop and serves its state, references and
@@ -73,6 +76,12 @@ struct Args {
     /// Stop after this much robot time, s [config: duration_s].
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     duration: Option<f64>,
+    /// CAN table of the can backend: drchubo, huboplus or a file [config: can_table].
+    #[arg(long, value_name = "TABLE")]
+    table: Option<String>,
+    /// CAN interfaces of bus 0 and bus 1 [config: can.buses].
+    #[arg(long, value_name = "IF0,IF1", value_delimiter = ',')]
+    bus: Option<Vec<String>>,
     /// Scene file for the sim backend [config: scene_file].
     #[arg(long, value_name = "FILE")]
     scene: Option<PathBuf>,
@@ -106,6 +115,13 @@ fn effective_config(args: &Args) -> Result<Config> {
     }
     if let Some(v) = args.backend {
         cfg.backend = v;
+    }
+    if let Some(v) = &args.table {
+        cfg.can_table = v.clone();
+    }
+    if let Some(v) = &args.bus {
+        let [a, b] = v.as_slice() else { anyhow::bail!("--bus takes two interfaces (bus 0, bus 1), e.g. vcan0,vcan1; got {}", v.len()) };
+        cfg.can.buses = [a.clone(), b.clone()];
     }
     if let Some(v) = &args.limits {
         cfg.limits_file = v.display().to_string();
@@ -157,6 +173,26 @@ fn run(args: Args) -> Result<()> {
                 None => Scene::default(),
             };
             Box::new(hubo_sim::SimBackend::new(&Robot::drchubo(), &table, &scene, cfg.sim.clone())?)
+        }
+        BackendChoice::Can => {
+            let can_table = match hubo_drivers::can::CanTable::builtin(&cfg.can_table) {
+                Some(t) => t,
+                None => hubo_drivers::can::CanTable::load(std::path::Path::new(&cfg.can_table))?,
+            };
+            // Every joint the safety layer knows must have a board, and the other way round.
+            for slot in 0..hubo_ipc::NUM_SLOTS {
+                let (limits, board) = (table.limits(slot).is_some(), can_table.joint(slot).is_some_and(|j| j.active));
+                if limits != board {
+                    anyhow::bail!(
+                        "joint {}: {} in the joint table but {} in the CAN table '{}'",
+                        hubo_ipc::JOINT_NAMES[slot],
+                        if limits { "has limits" } else { "has no limits" },
+                        if board { "active" } else { "not active" },
+                        cfg.can_table
+                    );
+                }
+            }
+            Box::new(hubo_drivers::can::CanBackend::new(can_table, cfg.can.clone()))
         }
     };
 

@@ -98,3 +98,66 @@ fn a_candump_capture_shows_exactly_the_frames_sent() {
     }).collect();
     assert_eq!(captured, sent, "candump saw:\n{}", lines.join("\n"));
 }
+
+/// hubo-vboards on vcan0/vcan1, killed when dropped.
+struct Boards(std::process::Child);
+
+impl Boards {
+    fn start(extra: &[&str]) -> Self {
+        let child = Command::new(hubo_tests::bin("hubo-vboards")).args(["--bus", "vcan0,vcan1"]).args(extra).spawn().expect("hubo-vboards");
+        std::thread::sleep(Duration::from_millis(300));
+        Self(child)
+    }
+}
+
+impl Drop for Boards {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn hubod_drives_the_virtual_boards_and_marks_a_silent_board_faulted() {
+    vcan();
+    use hubo_ipc::wire::joint_flags;
+    let faults = std::env::temp_dir().join(format!("vboards-faults-{}.txt", std::process::id()));
+    // JMC9 carries RSY and REB; it goes quiet 10 s after the boards start, answers again at 14 s.
+    std::fs::write(&faults, "10 silent JMC9\n14 answer JMC9\n").unwrap();
+    let _boards = Boards::start(&["--faults", faults.to_str().unwrap()]);
+    let inst = hubo_tests::unique_instance("can");
+    // Generous reply timeout: in an emulated guest a healthy board can take milliseconds.
+    let config = std::env::temp_dir().join(format!("{inst}.toml"));
+    std::fs::write(&config, "[can]\nreply_timeout_s = 0.03\nfault_after_cycles = 3\n").unwrap();
+    let (d, reader) = hubo_tests::Daemon::start_with_reader(&inst, &["--backend", "can", "--table", "drchubo", "--bus", "vcan0,vcan1", "--no-rt", "--config", config.to_str().unwrap()]);
+
+    let out = hubo_tests::hubo(&inst, &["pose", "REB=-0.5", "LSP=0.3", "--wait", "--tolerance", "0.01", "--timeout", "8"]);
+    assert!(out.status.success(), "{}\nhubod:\n{}", String::from_utf8_lossy(&out.stderr), d.log());
+    let (reb, rsy, lsp) = (hubo_ipc::slot_of("REB").unwrap(), hubo_ipc::slot_of("RSY").unwrap(), hubo_ipc::slot_of("LSP").unwrap());
+    // hubo read shows the positions decoded from the boards' encoder frames.
+    let out = hubo_tests::hubo(&inst, &["read", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["backend"], "can", "{v}");
+    let f = reader.next(Duration::from_secs(2)).unwrap();
+    assert!((f.joints[reb].position + 0.5).abs() < 0.01 && (f.joints[lsp].position - 0.3).abs() < 0.01, "REB {} LSP {}", f.joints[reb].position, f.joints[lsp].position);
+    assert!(f.joints.iter().all(|j| j.flags & joint_flags::FAULT == 0), "a fault before any was injected");
+
+    // The silent board: its joints, and only they, are faulted; then they recover.
+    let wait_for = |what: &str, cond: &dyn Fn(&hubo_ipc::wire::StateFrame) -> bool| {
+        let deadline = std::time::Instant::now() + Duration::from_secs(30);
+        loop {
+            let f = reader.next(Duration::from_secs(2)).expect("state");
+            if cond(&f) {
+                return f;
+            }
+            assert!(std::time::Instant::now() < deadline, "{what} did not happen within 30 s; hubod:\n{}", d.log());
+        }
+    };
+    let faulted = wait_for("JMC9's joints faulted", &|f| f.joints[reb].flags & joint_flags::FAULT != 0);
+    for (slot, j) in faulted.joints.iter().enumerate() {
+        let expected = slot == reb || slot == rsy;
+        assert_eq!(j.flags & joint_flags::FAULT != 0, expected, "{} fault flag", hubo_ipc::JOINT_NAMES[slot]);
+    }
+    wait_for("JMC9's joints recovered", &|f| f.joints[reb].flags & joint_flags::FAULT == 0 && f.joints[rsy].flags & joint_flags::FAULT == 0);
+    let _ = (std::fs::remove_file(&faults), std::fs::remove_file(&config));
+}

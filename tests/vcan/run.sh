@@ -105,7 +105,7 @@ trap 'rm -f "$job" "$out"' EXIT
 echo "vcan: booting a QEMU guest (kernel $kver, TCG) for: $*" >&2
 console="$work/console-$$.log"
 status=0
-timeout --foreground "${HUBO_VCAN_TIMEOUT:-900}" qemu-system-x86_64 -accel tcg -m 2048 -smp 1 -nographic -no-reboot \
+timeout --foreground "${HUBO_VCAN_TIMEOUT:-900}" qemu-system-x86_64 -accel tcg,thread=multi -m 2048 -smp 2 -nographic -no-reboot \
   -kernel "/boot/vmlinuz-$kver" -initrd "$initrd" \
   -append "console=ttyS0 quiet panic=-1 hubo_job=$job" \
   -virtfs local,path=/,mount_tag=host,security_model=none,id=host,multidevs=remap \

@@ -1,12 +1,15 @@
 //! The Hubo CAN bus: the board protocol as pure values ([`codec`], [`frame`]) and the unit
 //! conversions ([`scale`]) and the CAN joint tables of each robot variant ([`table`]).
 
+pub mod backend;
 pub mod bus;
 pub mod codec;
 pub mod frame;
 pub mod scale;
 pub mod table;
+pub mod vboards;
 
+pub use backend::{CanBackend, CanSettings};
 pub use codec::{BoardFrame, BoardKind, DecodeError, EncodeError, JointStatus, PcFrame};
 pub use frame::CanFrame;
 pub use table::{CanTable, CanTableError};

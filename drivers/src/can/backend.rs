@@ -1,0 +1,419 @@
+//! The `can` backend: hubod's cycle on the Hubo boards' CAN buses. Each cycle `write` sends one
+//! reference frame per board with active joints; `read` requests every board's encoders and the
+//! sensors, all at once, then collects replies until each has answered or the reply timeout has
+//! passed (bounded). A board that misses `fault_after` cycles in a row marks its joints faulted;
+//! it recovers when it answers again. Error frames and undecodable frames are counted; a bus
+//! that fails is reopened. No allocation after `start`.
+
+use std::time::{Duration, Instant};
+
+use hubo_ipc::wire::{FtState, ImuState, NUM_SLOTS, backend_kind};
+
+use super::bus::{CanBus, Received};
+use super::codec::{BoardFrame, BoardKind, IMU_SENSOR, PcFrame};
+use super::scale;
+use super::table::{CanTable, SensorKind};
+use crate::{Backend, BackendError, Command, Measured};
+
+/// Settings of the `can` backend (the `[can]` table of hubod's config).
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CanSettings {
+    /// Interfaces of bus 0 (legs, waist, foot sensors, IMU) and bus 1 (arms, neck, hands).
+    pub buses: [String; 2],
+    /// How long `read` waits for all replies, s [0.002]. Hubo-ACH waited 180 µs per reply.
+    pub reply_timeout_s: f64,
+    /// A board that misses this many cycles in a row is faulted [3].
+    pub fault_after_cycles: u32,
+    /// Cycles between attempts to reopen a failed bus [100].
+    pub reopen_every_cycles: u32,
+}
+
+impl Default for CanSettings {
+    fn default() -> Self {
+        Self { buses: ["can0".into(), "can1".into()], reply_timeout_s: 0.002, fault_after_cycles: 3, reopen_every_cycles: 100 }
+    }
+}
+
+impl CanSettings {
+    /// Checks every value; errors name the field.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.reply_timeout_s.is_finite() && (0.0001..=0.5).contains(&self.reply_timeout_s)) {
+            return Err(format!("can.reply_timeout_s = {}: must be between 0.0001 and 0.5 s", self.reply_timeout_s));
+        }
+        if !(1..=1000).contains(&self.fault_after_cycles) {
+            return Err(format!("can.fault_after_cycles = {}: must be 1-1000", self.fault_after_cycles));
+        }
+        if !(1..=100_000).contains(&self.reopen_every_cycles) {
+            return Err(format!("can.reopen_every_cycles = {}: must be 1-100000", self.reopen_every_cycles));
+        }
+        for (i, b) in self.buses.iter().enumerate() {
+            if b.is_empty() || b.len() > 15 {
+                return Err(format!("can.buses[{i}] = '{b}': must be an interface name of 1-15 characters"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Counters the backend keeps (not yet in state frames: see the notes of issue 4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CanCounters {
+    /// Frames that did not decode.
+    pub decode_errors: u64,
+    /// Error frames from the controllers.
+    pub error_frames: u64,
+    /// Replies missed (board did not answer within the cycle).
+    pub missed_replies: u64,
+    /// Bus failures (send/receive errors; the bus is reopened).
+    pub bus_failures: u64,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct BoardState {
+    /// Has active joints: gets references and encoder requests.
+    polled: bool,
+    answered: bool,
+    missed: u32,
+    faulted: bool,
+}
+
+/// See the module docs.
+pub struct CanBackend {
+    table: CanTable,
+    settings: CanSettings,
+    buses: [Option<CanBus>; 2],
+    reopen_in: [u32; 2],
+    boards: Vec<BoardState>,
+    target: [f64; NUM_SLOTS],
+    position: [f64; NUM_SLOTS],
+    previous: [f64; NUM_SLOTS],
+    ft: [FtState; 4],
+    imu: [ImuState; 3],
+    counters: CanCounters,
+    started: bool,
+}
+
+/// An encoder value as a board reports it.
+#[derive(Clone, Copy)]
+enum Raw {
+    Counts(i32),
+    Neck(u16),
+}
+
+/// Hubo-ACH's FT slots: sensor number → index in state (`R_HAND 0, L_HAND 1, R_FOOT 2, L_FOOT 3`).
+fn ft_slot(sensor: u8) -> Option<usize> {
+    match sensor {
+        6 => Some(0),
+        7 => Some(1),
+        1 => Some(2),
+        2 => Some(3),
+        _ => None,
+    }
+}
+
+impl CanBackend {
+    /// A backend for `table` on the buses of `settings` (opened by `start`).
+    pub fn new(table: CanTable, settings: CanSettings) -> Self {
+        let mut boards = vec![BoardState::default(); table.boards.len()];
+        for j in table.joints.iter().filter(|j| j.active) {
+            boards[j.board].polled = true;
+        }
+        Self {
+            table,
+            settings,
+            buses: [None, None],
+            reopen_in: [0; 2],
+            boards,
+            target: [0.0; NUM_SLOTS],
+            position: [0.0; NUM_SLOTS],
+            previous: [0.0; NUM_SLOTS],
+            ft: [FtState::default(); 4],
+            imu: [ImuState::default(); 3],
+            counters: CanCounters::default(),
+            started: false,
+        }
+    }
+
+    /// The counters so far.
+    pub fn counters(&self) -> CanCounters {
+        self.counters
+    }
+
+    fn send(&mut self, bus: u8, f: PcFrame) {
+        let Ok(frame) = f.encode() else { return };
+        let b = usize::from(bus);
+        if let Some(handle) = &self.buses[b] {
+            if handle.send(&frame).is_err() {
+                self.counters.bus_failures += 1;
+                self.buses[b] = None;
+                self.reopen_in[b] = self.settings.reopen_every_cycles;
+            }
+        }
+    }
+
+    fn reopen(&mut self) {
+        for b in 0..2 {
+            if self.buses[b].is_none() {
+                if self.reopen_in[b] == 0 {
+                    // Not real-time, but only while a bus is down (the robot is faulted then).
+                    self.buses[b] = CanBus::open(&self.settings.buses[b]).ok();
+                    self.reopen_in[b] = self.settings.reopen_every_cycles;
+                } else {
+                    self.reopen_in[b] -= 1;
+                }
+            }
+        }
+    }
+
+    /// Sends the requests of one cycle; returns how many replies to expect.
+    fn request(&mut self) -> usize {
+        let mut expected = 0;
+        for i in 0..self.boards.len() {
+            self.boards[i].answered = false;
+            if !self.boards[i].polled {
+                continue;
+            }
+            let (number, bus, kind) = (self.table.boards[i].number, self.table.boards[i].bus, self.table.boards[i].kind);
+            self.send(bus, PcFrame::GetEncoder { board: number, choice: 0 });
+            expected += 1;
+            if kind == BoardKind::HuboPlusFingers {
+                self.send(bus, PcFrame::GetEncoder { board: number, choice: 1 });
+                expected += 1;
+            }
+        }
+        for i in 0..self.table.sensors.len() {
+            let s = &self.table.sensors[i];
+            if !s.active {
+                continue;
+            }
+            let (number, bus, kind) = (s.number, s.bus, s.kind);
+            match kind {
+                SensorKind::Ft => self.send(bus, PcFrame::RequestFt { sensor: number }),
+                SensorKind::Imu => self.send(bus, PcFrame::RequestImu { sensor: number }),
+            }
+            expected += 1;
+        }
+        expected
+    }
+
+    fn decode(&mut self, frame: &super::frame::CanFrame) {
+        let table = &self.table;
+        let decoded = BoardFrame::decode(frame, |b| table.board_kind(b), |s| table.sensor_exists(s));
+        let Ok(reply) = decoded else {
+            self.counters.decode_errors += 1;
+            return;
+        };
+        match reply {
+            BoardFrame::EncoderJmc { board, channels, counts } => {
+                for (ch, c) in counts.iter().enumerate().take(usize::from(channels)) {
+                    self.set_position(board, ch, Raw::Counts(*c));
+                }
+            }
+            BoardFrame::Encoder3 { board, raw } => {
+                let neck = self.table.board_kind(board) == Some(BoardKind::DrcNeck);
+                for (ch, r) in raw.iter().enumerate() {
+                    self.set_position(board, ch, if neck { Raw::Neck(*r as u16) } else { Raw::Counts(i32::from(*r)) });
+                }
+            }
+            BoardFrame::EncoderFingers { board, part, raw } => {
+                let first = if part == 0 { 0 } else { 3 };
+                for (k, r) in raw.iter().enumerate().take(if part == 0 { 3 } else { 2 }) {
+                    self.set_position(board, first + k, Raw::Counts(i32::from(*r)));
+                }
+            }
+            BoardFrame::Ft { sensor, mx, my, fz } => {
+                if let Some(slot) = ft_slot(sensor) {
+                    let [mx, my, fz] = scale::ft_si(mx, my, fz);
+                    self.ft[slot] = FtState { available: 1, reserved: 0, force: [0.0, 0.0, fz], torque: [mx, my, 0.0] };
+                }
+            }
+            BoardFrame::Imu { sensor, ax, ay, wx, wy } if sensor == IMU_SENSOR => {
+                let [ax, ay, wx, wy] = scale::imu_si(ax, ay, wx, wy);
+                // Hubo's IMU reports tilt angles, not accelerations: kept in `accel` as Hubo-ACH did.
+                self.imu[2] = ImuState { available: 1, reserved: 0, accel: [ax, ay, 0.0], gyro: [wx, wy, 0.0] };
+            }
+            _ => {}
+        }
+    }
+
+    /// A board answered: the joint on `channel` is at `raw`.
+    fn set_position(&mut self, board: u8, channel: usize, raw: Raw) {
+        let Some(b) = self.table.boards.iter().position(|x| x.number == board) else { return };
+        self.boards[b].answered = true;
+        if let Some(j) = self.table.joints.iter().find(|j| j.board == b && usize::from(j.channel) == channel) {
+            self.position[j.slot] = match raw {
+                Raw::Counts(c) => j.scale.to_rad(c),
+                Raw::Neck(n) => scale::neck_to_rad(n),
+            };
+        }
+    }
+
+    /// Waits for replies until `expected` have come or the timeout passes.
+    fn collect(&mut self, mut expected: usize) {
+        let deadline = Instant::now() + Duration::from_secs_f64(self.settings.reply_timeout_s);
+        while expected > 0 {
+            let now = Instant::now();
+            if now >= deadline {
+                break;
+            }
+            let mut got_any = false;
+            for b in 0..2 {
+                let wait = if b == 0 { (deadline - now).min(Duration::from_micros(100)) } else { Duration::ZERO };
+                let result = match &self.buses[b] {
+                    Some(bus) => bus.recv(wait),
+                    None => Ok(None),
+                };
+                match result {
+                    Ok(Some(Received::Frame(f))) => {
+                        got_any = true;
+                        expected = expected.saturating_sub(1);
+                        self.decode(&f);
+                    }
+                    Ok(Some(Received::Error(_))) => {
+                        got_any = true;
+                        self.counters.error_frames += 1;
+                    }
+                    Ok(Some(Received::Foreign { .. })) => {
+                        got_any = true;
+                        self.counters.decode_errors += 1;
+                    }
+                    Ok(None) => {}
+                    Err(_) => {
+                        self.counters.bus_failures += 1;
+                        self.buses[b] = None;
+                        self.reopen_in[b] = self.settings.reopen_every_cycles;
+                    }
+                }
+            }
+            if !got_any && self.buses.iter().all(Option::is_none) {
+                break;
+            }
+        }
+    }
+
+    fn update_faults(&mut self, out: &mut Measured) {
+        for b in &mut self.boards {
+            if !b.polled {
+                continue;
+            }
+            if b.answered {
+                b.missed = 0;
+                b.faulted = false;
+            } else {
+                b.missed = b.missed.saturating_add(1);
+                self.counters.missed_replies += 1;
+                if b.missed >= self.settings.fault_after_cycles {
+                    b.faulted = true;
+                }
+            }
+        }
+        out.fault = [false; NUM_SLOTS];
+        for j in &self.table.joints {
+            out.fault[j.slot] = j.active && self.boards[j.board].faulted;
+        }
+    }
+}
+
+impl Backend for CanBackend {
+    fn kind(&self) -> u32 {
+        backend_kind::CAN
+    }
+
+    fn start(&mut self, out: &mut Measured) -> Result<(), BackendError> {
+        for b in 0..2 {
+            self.buses[b] = Some(CanBus::open(&self.settings.buses[b]).map_err(|_| BackendError::DeviceUnavailable(if b == 0 { "CAN bus 0" } else { "CAN bus 1" }))?);
+        }
+        self.started = true;
+        // The hardware's start-up order: read every encoder (patiently), take ref = position.
+        let patient = self.settings.reply_timeout_s.max(0.05);
+        let normal = std::mem::replace(&mut self.settings.reply_timeout_s, patient);
+        for _ in 0..3 {
+            let expected = self.request();
+            self.collect(expected);
+            if self.boards.iter().all(|b| !b.polled || b.answered) {
+                break;
+            }
+        }
+        self.settings.reply_timeout_s = normal;
+        for b in &mut self.boards {
+            if b.polled && !b.answered {
+                b.missed = self.settings.fault_after_cycles;
+                b.faulted = true;
+            }
+        }
+        self.target = self.position;
+        self.previous = self.position;
+        self.fill(0.0, out);
+        Ok(())
+    }
+
+    fn read(&mut self, dt: f64, out: &mut Measured) -> Result<(), BackendError> {
+        if !self.started {
+            return Err(BackendError::NotStarted);
+        }
+        self.reopen();
+        let expected = self.request();
+        self.collect(expected);
+        self.fill(dt, out);
+        Ok(())
+    }
+
+    fn write(&mut self, cmd: &Command) -> Result<(), BackendError> {
+        if !self.started {
+            return Err(BackendError::NotStarted);
+        }
+        cmd.store_into(&mut self.target)?;
+        // One reference frame per board with active joints.
+        for b in 0..self.table.boards.len() {
+            if !self.boards[b].polled {
+                continue;
+            }
+            let (number, bus, kind) = (self.table.boards[b].number, self.table.boards[b].bus, self.table.boards[b].kind);
+            let mut counts = [0i32; 3];
+            let mut neck = [0u16; 3];
+            let mut present = [false; 3];
+            for j in self.table.joints.iter().filter(|j| j.board == b && j.active && j.channel < 3) {
+                let ch = usize::from(j.channel);
+                let target = self.target[j.slot];
+                present[ch] = true;
+                if kind == BoardKind::DrcNeck {
+                    neck[ch] = scale::neck_to_raw(target).map_err(|_| BackendError::InvalidCommand { slot: j.slot as u8 })?;
+                } else {
+                    counts[ch] = j.scale.to_counts(target).map_err(|_| BackendError::InvalidCommand { slot: j.slot as u8 })?;
+                }
+            }
+            let frame = match kind {
+                BoardKind::Jmc { channels } => PcFrame::RefJmc { board: number, counts: [counts[0], if channels == 2 { counts[1] } else { counts[0] }] },
+                BoardKind::DrcNeck => PcFrame::RefDrcNeck { board: number, raw: neck },
+                // Finger channels of the DRC hands take currents; hubod commands positions, so
+                // they get none (0 A) until a finger current interface exists.
+                BoardKind::DrcWristFingers => PcFrame::RefDrcWristFingers { board: number, wrist_counts: counts[0], finger_current: [0, 0] },
+                BoardKind::HuboPlusFingers => PcFrame::FingerDuty { board: number, duty: [0; 5] },
+                BoardKind::Power => continue,
+            };
+            let _ = present;
+            self.send(bus, frame);
+        }
+        Ok(())
+    }
+
+    fn stop(&mut self) -> Result<(), BackendError> {
+        self.started = false;
+        self.buses = [None, None];
+        Ok(())
+    }
+}
+
+impl CanBackend {
+    fn fill(&mut self, dt: f64, out: &mut Measured) {
+        self.update_faults(out);
+        for j in &self.table.joints {
+            out.position[j.slot] = self.position[j.slot];
+            out.velocity[j.slot] = if dt > 0.0 { (self.position[j.slot] - self.previous[j.slot]) / dt } else { 0.0 };
+        }
+        self.previous = self.position;
+        out.ft = self.ft;
+        out.imu = self.imu;
+    }
+}

@@ -1,0 +1,355 @@
+//! Virtual Hubo boards: what every JMC, FT, IMU and power board of a CAN table would answer, as a
+//! pure state machine (`hubo-vboards` puts it on a real bus). Joints follow their references
+//! through a first-order servo; homing takes time and sets the home flag; sensors return set
+//! values; faults can be switched on and off: a silent board, late replies, a stuck encoder.
+
+use super::codec::{BoardFrame, BoardKind, Channel, JointStatus, PcFrame};
+use super::frame::CanFrame;
+use super::table::{CanTable, SensorKind};
+
+/// Servo time constant of a virtual joint, s.
+pub const SERVO_TAU_S: f64 = 0.05;
+/// How long homing takes, s.
+pub const HOMING_S: f64 = 1.0;
+/// Home flag of a homed joint (Hubo-ACH's `HUBO_HOME_OK`).
+pub const HOME_OK: u8 = 6;
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Joint {
+    counts: f64,
+    target: f64,
+    status: JointStatus,
+    homing_until: Option<f64>,
+    stuck: bool,
+}
+
+/// A fault to switch on or off (`board` = board number, `slot` = Hubo-ACH joint slot).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[allow(missing_docs)] // fields named as above
+pub enum Fault {
+    /// The board stops answering (`false`: answers again).
+    Silent { board: u8, on: bool },
+    /// The board answers `delay_s` late (0: on time).
+    Late { board: u8, delay_s: f64 },
+    /// The joint's encoder stops changing (`false`: moves again).
+    Stuck { slot: usize, on: bool },
+}
+
+/// A reply to send: on which bus, what, and when (the simulation time it is due).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reply {
+    /// Bus index.
+    pub bus: u8,
+    /// The frame.
+    pub frame: CanFrame,
+    /// When to send it.
+    pub at: f64,
+}
+
+/// Every board of a table.
+pub struct VirtualBoards {
+    table: CanTable,
+    joints: Vec<Joint>,
+    silent: Vec<bool>,
+    delay: Vec<f64>,
+    /// FT values by sensor number: (Mx N·m, My N·m, Fz N).
+    pub ft: [[f64; 3]; 8],
+    /// IMU values: (ax, ay rad; wx, wy rad/s).
+    pub imu: [f64; 4],
+    /// Power: volts, amps, watts.
+    pub power: [f64; 3],
+    /// Frames that did not decode (garbage, wrong length, unknown ids).
+    pub decode_errors: u64,
+}
+
+impl VirtualBoards {
+    /// All boards of `table`, joints at 0; `homed`: homed with control on (a robot already
+    /// started), else unhomed with control off (just powered).
+    pub fn new(table: CanTable, homed: bool) -> Self {
+        let status = if homed {
+            JointStatus { driver_on: true, ctrl_on: true, home_flag: HOME_OK, ..JointStatus::default() }
+        } else {
+            JointStatus::default()
+        };
+        let joints = vec![Joint { status, ..Joint::default() }; table.joints.len()];
+        let n = table.boards.len();
+        Self { table, joints, silent: vec![false; n], delay: vec![0.0; n], ft: [[0.0; 3]; 8], imu: [0.0; 4], power: [48.0, 5.0, 240.0], decode_errors: 0 }
+    }
+
+    /// The table.
+    pub fn table(&self) -> &CanTable {
+        &self.table
+    }
+
+    /// Switches a fault on or off.
+    pub fn inject(&mut self, fault: Fault) {
+        match fault {
+            Fault::Silent { board, on } => {
+                if let Some(b) = self.board_index(board) {
+                    self.silent[b] = on;
+                }
+            }
+            Fault::Late { board, delay_s } => {
+                if let Some(b) = self.board_index(board) {
+                    self.delay[b] = delay_s.max(0.0);
+                }
+            }
+            Fault::Stuck { slot, on } => {
+                if let Some(j) = self.table.joints.iter().position(|j| j.slot == slot) {
+                    self.joints[j].stuck = on;
+                }
+            }
+        }
+    }
+
+    fn board_index(&self, number: u8) -> Option<usize> {
+        self.table.boards.iter().position(|b| b.number == number)
+    }
+
+    /// Joints of board `b`, by channel.
+    fn channel_joints(&self, b: usize) -> [Option<usize>; 5] {
+        let mut out = [None; 5];
+        for (i, j) in self.table.joints.iter().enumerate() {
+            if j.board == b {
+                out[usize::from(j.channel)] = Some(i);
+            }
+        }
+        out
+    }
+
+    /// Joint `slot`'s position in encoder counts (for tests and the program's display).
+    pub fn counts(&self, slot: usize) -> Option<f64> {
+        self.table.joints.iter().position(|j| j.slot == slot).map(|j| self.joints[j].counts)
+    }
+
+    /// Joint `slot`'s status flags.
+    pub fn status(&self, slot: usize) -> Option<JointStatus> {
+        self.table.joints.iter().position(|j| j.slot == slot).map(|j| self.joints[j].status)
+    }
+
+    /// Advances the joints by `dt` at time `now`.
+    pub fn step(&mut self, dt: f64, now: f64) {
+        let k = 1.0 - (-dt / SERVO_TAU_S).exp();
+        for j in &mut self.joints {
+            if let Some(until) = j.homing_until {
+                // Homing drives to the index position (0 counts).
+                j.target = 0.0;
+                if now >= until {
+                    j.homing_until = None;
+                    j.status.home_flag = HOME_OK;
+                    j.counts = 0.0;
+                }
+            }
+            if !j.stuck && j.status.driver_on && (j.status.ctrl_on || j.homing_until.is_some()) {
+                j.counts += (j.target - j.counts) * k;
+            }
+        }
+    }
+
+    /// Handles one frame from bus `bus` at time `now`; returns the replies.
+    pub fn handle(&mut self, bus: u8, f: &CanFrame, now: f64, replies: &mut Vec<Reply>) {
+        let table = &self.table;
+        let decoded = match PcFrame::decode(f, |b| table.board_kind(b)) {
+            Ok(p) => p,
+            Err(_) => {
+                self.decode_errors += 1;
+                return;
+            }
+        };
+        // Sensor requests and sensor commands address sensor boards.
+        let sensor_on_bus = |n: u8| table.sensors.iter().any(|s| s.number == n && s.bus == bus && s.active);
+        let reply = |frame: BoardFrame, delay: f64| Reply { bus, frame: frame.encode(), at: now + delay };
+        match decoded {
+            PcFrame::RequestFt { sensor } if sensor_on_bus(sensor) => {
+                let v = super::scale::ft_raw(self.ft[usize::from(sensor)][0], self.ft[usize::from(sensor)][1], self.ft[usize::from(sensor)][2]);
+                replies.push(reply(BoardFrame::Ft { sensor, mx: v[0], my: v[1], fz: v[2] }, 0.0));
+            }
+            PcFrame::RequestImu { sensor } if sensor_on_bus(sensor) && table.sensors.iter().any(|s| s.number == sensor && s.kind == SensorKind::Imu) => {
+                let v = super::scale::imu_raw(self.imu[0], self.imu[1], self.imu[2], self.imu[3]);
+                replies.push(reply(BoardFrame::Imu { sensor, ax: v[0], ay: v[1], wx: v[2], wy: v[3] }, 0.0));
+            }
+            PcFrame::RequestTilt { sensor } if sensor_on_bus(sensor) => {
+                replies.push(reply(BoardFrame::Tilt { sensor, ax: 0, ay: 0, az: 0 }, 0.0));
+            }
+            PcFrame::RequestFt { .. } | PcFrame::RequestImu { .. } | PcFrame::RequestTilt { .. } | PcFrame::NullSensor { .. } | PcFrame::InitSensor { .. } => {}
+            PcFrame::ReadPower => {
+                if let Some(b) = self.board_index(super::codec::POWER_BOARD).filter(|b| table.boards[*b].bus == bus && !self.silent[*b]) {
+                    let p = self.power;
+                    replies.push(reply(BoardFrame::Power { volts: (p[0] * 100.0) as i16, amps: (p[1] * 100.0) as i16, watts: (p[2] * 10.0) as i16 }, self.delay[b]));
+                }
+            }
+            other => self.handle_board(bus, other, now, replies),
+        }
+    }
+
+    fn handle_board(&mut self, bus: u8, f: PcFrame, now: f64, replies: &mut Vec<Reply>) {
+        use PcFrame::*;
+        let number = match f {
+            RefJmc { board, .. } | RefDrcNeck { board, .. } | RefDrcWristFingers { board, .. } | FingerDuty { board, .. } | GetEncoder { board, .. } | GetStatus { board } | GetCurrent { board }
+            | ZeroEncoder { board, .. } | Fet { board, .. } | CtrlOn { board } | CtrlOff { board } | Home { board, .. } | InitBoard { board } | PosGain { board, .. } | PosLimit { board, .. }
+            | MaxAccVel { board, .. } => board,
+            _ => return,
+        };
+        let Some(b) = self.board_index(number) else { return };
+        let board = &self.table.boards[b];
+        if board.bus != bus || self.silent[b] {
+            return;
+        }
+        let (kind, delay) = (board.kind, self.delay[b]);
+        let chans = self.channel_joints(b);
+        let reply = |frame: BoardFrame| Reply { bus, frame: frame.encode(), at: now + delay };
+        let joint = |ch: usize| chans[ch];
+        match f {
+            RefJmc { counts, .. } => {
+                for (ch, c) in counts.iter().enumerate() {
+                    if let Some(j) = joint(ch) {
+                        self.joints[j].target = f64::from(*c);
+                    }
+                }
+            }
+            RefDrcWristFingers { wrist_counts, .. } => {
+                if let Some(j) = joint(0) {
+                    self.joints[j].target = f64::from(wrist_counts);
+                }
+                // Finger currents drive the fingers open-loop: modelled as holding position.
+            }
+            RefDrcNeck { raw, .. } => {
+                for (ch, r) in raw.iter().enumerate() {
+                    if let Some(j) = joint(ch) {
+                        self.joints[j].target = f64::from(*r);
+                    }
+                }
+            }
+            GetEncoder { choice, .. } => {
+                let c = |ch: usize| joint(ch).map_or(0.0, |j| self.joints[j].counts);
+                let frame = match kind {
+                    BoardKind::Jmc { channels } => BoardFrame::EncoderJmc { board: number, channels, counts: [c(0).round() as i32, if channels == 2 { c(1).round() as i32 } else { 0 }] },
+                    BoardKind::DrcNeck => BoardFrame::Encoder3 { board: number, raw: [0, 1, 2].map(|ch| c(ch).round().clamp(0.0, 4095.0) as i16) },
+                    BoardKind::DrcWristFingers => BoardFrame::Encoder3 { board: number, raw: [0, 1, 2].map(|ch| c(ch).round().clamp(-32768.0, 32767.0) as i16) },
+                    BoardKind::HuboPlusFingers => {
+                        let part = choice.min(1);
+                        let raw = if part == 0 { [0, 1, 2].map(|ch| c(ch).round() as i16) } else { [c(3).round() as i16, c(4).round() as i16, 0] };
+                        BoardFrame::EncoderFingers { board: number, part, raw }
+                    }
+                    BoardKind::Power => return,
+                };
+                replies.push(reply(frame));
+            }
+            GetStatus { .. } => {
+                let channels = kind.channels();
+                let mut flags = [JointStatus::default(); 5];
+                for (ch, s) in flags.iter_mut().enumerate().take(usize::from(channels)) {
+                    if let Some(j) = joint(ch) {
+                        *s = self.joints[j].status;
+                        if channels > 2 {
+                            // The 1-byte layout carries no home flag or second error byte.
+                            *s = JointStatus { home_flag: 0, driver_fault: false, motor_fail_0: false, motor_fail_1: false, position_min_error: false, position_max_error: false, velocity_error: false, acceleration_error: false, temperature_error: false, ..*s };
+                        }
+                    }
+                }
+                replies.push(reply(BoardFrame::Status { board: number, channels, flags }));
+            }
+            GetCurrent { .. } => {
+                let channels = kind.channels();
+                replies.push(reply(BoardFrame::Current { board: number, channels, raw: [0; 5], temperature: if channels <= 3 { 35 } else { 0 } }));
+            }
+            ZeroEncoder { channel, .. } => {
+                for ch in 0..5 {
+                    if let (Some(j), true) = (joint(ch), channel == Channel::All || channel == Channel::One(ch as u8)) {
+                        let s = &mut self.joints[j];
+                        s.counts = 0.0;
+                        s.target = 0.0;
+                        s.status = JointStatus { driver_on: s.status.driver_on, ctrl_on: s.status.ctrl_on, home_flag: s.status.home_flag, ..JointStatus::default() };
+                    }
+                }
+            }
+            Fet { on, .. } => {
+                for j in chans.iter().flatten() {
+                    self.joints[*j].status.driver_on = on;
+                }
+            }
+            CtrlOn { .. } | CtrlOff { .. } => {
+                let on = matches!(f, CtrlOn { .. });
+                for j in chans.iter().flatten() {
+                    let s = &mut self.joints[*j];
+                    s.status.ctrl_on = on;
+                    if on {
+                        s.target = s.counts; // a board takes its current position as the reference
+                    }
+                }
+            }
+            Home { channel, .. } => {
+                if let Some(j) = joint(usize::from(channel)) {
+                    let s = &mut self.joints[j];
+                    s.status.driver_on = true;
+                    s.status.home_flag = 1; // searching
+                    s.homing_until = Some(now + HOMING_S);
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::can::codec::BoardFrame;
+
+    fn boards() -> VirtualBoards {
+        VirtualBoards::new(CanTable::drchubo(), true)
+    }
+
+    fn ask(v: &mut VirtualBoards, bus: u8, f: PcFrame, now: f64) -> Vec<Reply> {
+        let mut out = Vec::new();
+        v.handle(bus, &f.encode().unwrap(), now, &mut out);
+        out
+    }
+
+    #[test]
+    fn a_joint_follows_its_reference_and_reports_it() {
+        let mut v = boards();
+        // JMC3 on can0: RAP (ch0), RAR (ch1).
+        assert!(ask(&mut v, 0, PcFrame::RefJmc { board: 3, counts: [10_000, -500] }, 0.0).is_empty());
+        for k in 1..=100 {
+            v.step(0.01, f64::from(k) * 0.01);
+        }
+        let r = ask(&mut v, 0, PcFrame::GetEncoder { board: 3, choice: 0 }, 1.0);
+        let t = CanTable::drchubo();
+        assert_eq!(BoardFrame::decode(&r[0].frame, |b| t.board_kind(b), |s| t.sensor_exists(s)), Ok(BoardFrame::EncoderJmc { board: 3, channels: 2, counts: [10_000, -500] }));
+        // The same board on the other bus does not exist.
+        assert!(ask(&mut v, 1, PcFrame::GetEncoder { board: 3, choice: 0 }, 1.0).is_empty());
+    }
+
+    #[test]
+    fn homing_takes_time_and_sets_the_home_flag() {
+        let mut v = VirtualBoards::new(CanTable::drchubo(), false);
+        let rkn = hubo_ipc::slot_of("RKN").unwrap();
+        assert_eq!(v.status(rkn).unwrap().home_flag, 0);
+        ask(&mut v, 0, PcFrame::Home { board: 2, channel: 0 }, 0.0);
+        v.step(0.5, 0.5);
+        assert_eq!(v.status(rkn).unwrap().home_flag, 1);
+        v.step(0.6, 1.1);
+        assert_eq!(v.status(rkn).unwrap().home_flag, HOME_OK);
+    }
+
+    #[test]
+    fn faults_silence_a_board_delay_it_or_stick_an_encoder() {
+        let mut v = boards();
+        v.inject(Fault::Silent { board: 3, on: true });
+        assert!(ask(&mut v, 0, PcFrame::GetEncoder { board: 3, choice: 0 }, 0.0).is_empty());
+        assert_eq!(ask(&mut v, 0, PcFrame::GetEncoder { board: 2, choice: 0 }, 0.0).len(), 1, "other boards still answer");
+        v.inject(Fault::Silent { board: 3, on: false });
+        v.inject(Fault::Late { board: 3, delay_s: 0.02 });
+        assert_eq!(ask(&mut v, 0, PcFrame::GetEncoder { board: 3, choice: 0 }, 1.0)[0].at, 1.02);
+        let rap = hubo_ipc::slot_of("RAP").unwrap();
+        v.inject(Fault::Stuck { slot: rap, on: true });
+        ask(&mut v, 0, PcFrame::RefJmc { board: 3, counts: [5000, 0] }, 1.0);
+        v.step(1.0, 2.0);
+        assert_eq!(v.counts(rap), Some(0.0));
+        // Garbage is counted, not answered.
+        let mut out = Vec::new();
+        v.handle(0, &CanFrame::new(0x01, &[3, 0x03]), 2.0, &mut out);
+        assert!(out.is_empty() && v.decode_errors == 1);
+    }
+}

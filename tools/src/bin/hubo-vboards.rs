@@ -1,0 +1,162 @@
+//! `hubo-vboards`: every JMC, FT, IMU and power board of a CAN table, answering on real CAN
+//! interfaces (vcan in tests) as the boards would — so that the `can` backend is tested exactly
+//! as it runs on the robot. Faults on command-line flags or from a timed fault file.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use hubo_drivers::can::bus::{CanBus, Received};
+use hubo_drivers::can::vboards::{Fault, Reply, VirtualBoards};
+use hubo_drivers::can::CanTable;
+
+/// Virtual Hubo boards on CAN.
+#[derive(Parser, Debug)]
+#[command(version, after_help = "Examples:\n  hubo-vboards --bus vcan0,vcan1\n  hubo-vboards --bus vcan0,vcan1 --silent JMC3 --stuck RKN\n  hubo-vboards --bus vcan0,vcan1 --faults faults.txt\n\n\
+Fault file lines: `TIME_S silent BOARD`, `TIME_S answer BOARD`, `TIME_S late BOARD MS`,\n`TIME_S stuck JOINT`, `TIME_S unstuck JOINT` (times from start; # comments).")]
+struct Args {
+    /// Joint table: drchubo, huboplus, or a CAN table file.
+    #[arg(long, default_value = "drchubo")]
+    table: String,
+    /// Interfaces of bus 0 and bus 1.
+    #[arg(long, default_value = "vcan0,vcan1", value_delimiter = ',')]
+    bus: Vec<String>,
+    /// Start unhomed with control off (as after power-up); default: homed, control on.
+    #[arg(long)]
+    unhomed: bool,
+    /// Boards that never answer (by name, e.g. JMC3).
+    #[arg(long, value_name = "BOARD")]
+    silent: Vec<String>,
+    /// Joints whose encoder is stuck (Hubo-ACH names).
+    #[arg(long, value_name = "JOINT")]
+    stuck: Vec<String>,
+    /// Timed faults, one per line.
+    #[arg(long, value_name = "FILE")]
+    faults: Option<PathBuf>,
+    /// Stop after this long, s (default: run until killed).
+    #[arg(long)]
+    duration: Option<f64>,
+}
+
+fn board_number(table: &CanTable, name: &str) -> Result<u8> {
+    table.boards.iter().find(|b| b.name.eq_ignore_ascii_case(name)).map(|b| b.number).with_context(|| format!("no board '{name}' in the {} table", table.variant))
+}
+
+fn joint_slot(name: &str) -> Result<usize> {
+    hubo_ipc::slot_of(name).with_context(|| format!("'{name}' is not a Hubo-ACH joint name"))
+}
+
+/// Parses a fault file into (time, fault), sorted by time; errors name the line.
+fn fault_file(table: &CanTable, path: &PathBuf) -> Result<Vec<(f64, Fault)>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let at = |e: anyhow::Error| e.context(format!("{}:{}: `{line}`", path.display(), n + 1));
+        let w: Vec<&str> = line.split_whitespace().collect();
+        let parse = || -> Result<(f64, Fault)> {
+            let t: f64 = w.first().context("missing time")?.parse().context("time is not a number")?;
+            if !(t.is_finite() && t >= 0.0) {
+                bail!("time {t} must be ≥ 0");
+            }
+            let arg = w.get(2).context("missing board or joint")?;
+            let fault = match *w.get(1).context("missing fault")? {
+                "silent" => Fault::Silent { board: board_number(table, arg)?, on: true },
+                "answer" => Fault::Silent { board: board_number(table, arg)?, on: false },
+                "late" => {
+                    let ms: f64 = w.get(3).context("missing delay, ms")?.parse().context("delay is not a number")?;
+                    if !(0.0..=10_000.0).contains(&ms) {
+                        bail!("delay {ms} ms must be 0-10000");
+                    }
+                    Fault::Late { board: board_number(table, arg)?, delay_s: ms / 1000.0 }
+                }
+                "stuck" => Fault::Stuck { slot: joint_slot(arg)?, on: true },
+                "unstuck" => Fault::Stuck { slot: joint_slot(arg)?, on: false },
+                other => bail!("unknown fault '{other}' (silent, answer, late, stuck, unstuck)"),
+            };
+            Ok((t, fault))
+        };
+        out.push(parse().map_err(at)?);
+    }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Ok(out)
+}
+
+fn main() -> std::process::ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("hubo-vboards: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}
+
+fn run(args: Args) -> Result<()> {
+    let table = match CanTable::builtin(&args.table) {
+        Some(t) => t,
+        None => CanTable::load(std::path::Path::new(&args.table))?,
+    };
+    if args.bus.len() != 2 {
+        bail!("--bus takes two interfaces (bus 0, bus 1), got {}", args.bus.len());
+    }
+    let buses = [CanBus::open(&args.bus[0])?, CanBus::open(&args.bus[1])?];
+    let mut timed = match &args.faults {
+        Some(p) => fault_file(&table, p)?,
+        None => Vec::new(),
+    };
+    timed.reverse(); // pop from the end, earliest first
+    let mut boards = VirtualBoards::new(table.clone(), !args.unhomed);
+    for b in &args.silent {
+        boards.inject(Fault::Silent { board: board_number(&table, b)?, on: true });
+    }
+    for j in &args.stuck {
+        boards.inject(Fault::Stuck { slot: joint_slot(j)?, on: true });
+    }
+    eprintln!("hubo-vboards: {} boards, {} sensors of {} on {} / {}", table.boards.len(), table.sensors.len(), table.variant, args.bus[0], args.bus[1]);
+
+    let start = Instant::now();
+    let mut last = 0.0;
+    let mut pending: Vec<Reply> = Vec::new();
+    let mut replies = Vec::new();
+    loop {
+        let now = start.elapsed().as_secs_f64();
+        if args.duration.is_some_and(|d| now >= d) {
+            return Ok(());
+        }
+        while timed.last().is_some_and(|(t, _)| *t <= now) {
+            let (_, f) = timed.pop().expect("checked");
+            eprintln!("hubo-vboards: {now:.3} s: {f:?}");
+            boards.inject(f);
+        }
+        boards.step(now - last, now);
+        last = now;
+        for (i, bus) in buses.iter().enumerate() {
+            // Drain what is there; wait a little only on the first bus, so a quiet bus costs
+            // at most 0.5 ms a round.
+            let mut wait = if i == 0 { Duration::from_micros(500) } else { Duration::ZERO };
+            while let Some(r) = bus.recv(wait)? {
+                wait = Duration::ZERO;
+                if let Received::Frame(f) = r {
+                    boards.handle(i as u8, &f, start.elapsed().as_secs_f64(), &mut replies);
+                    pending.append(&mut replies);
+                }
+            }
+        }
+        let now = start.elapsed().as_secs_f64();
+        pending.retain(|r| {
+            if r.at <= now {
+                if let Err(e) = buses[usize::from(r.bus)].send(&r.frame) {
+                    eprintln!("hubo-vboards: send failed: {e}");
+                }
+                false
+            } else {
+                true
+            }
+        });
+    }
+}
