@@ -280,6 +280,7 @@ impl Daemon {
         f.imu = self.measured.imu;
         f.base = self.measured.base;
         f.contacts = self.measured.contacts;
+        f.bus = self.measured.bus;
     }
 
     /// Stops the backend. The channels are released when the daemon is dropped.

@@ -1,4 +1,4 @@
-use hubo_ipc::wire::{BaseState, FtState, ImuState, NUM_SLOTS, PadContacts};
+use hubo_ipc::wire::{BaseState, BusState, FtState, ImuState, NUM_SLOTS, PadContacts};
 
 /// What a backend measured, filled in place each cycle (preallocated by hubod).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -17,6 +17,8 @@ pub struct Measured {
     pub base: BaseState,
     /// Contact points per pad; `available == 0` unless the backend senses them (simulation).
     pub contacts: [PadContacts; 4],
+    /// CAN bus health; `available == 0` unless the backend drives buses.
+    pub bus: BusState,
 }
 
 impl Default for Measured {
@@ -29,6 +31,7 @@ impl Default for Measured {
             imu: [ImuState::default(); 3],
             base: BaseState::default(),
             contacts: [PadContacts::default(); 4],
+            bus: BusState::default(),
         }
     }
 }

@@ -12,7 +12,7 @@ pub use crate::slots::NUM_SLOTS;
 /// `"HUBO"` in ASCII; a frame without it was not written by a hubo-rs peer.
 pub const WIRE_MAGIC: u32 = 0x4855_424F;
 /// Version of the types in this file. Peers with another version are refused.
-pub const WIRE_VERSION: u32 = 3;
+pub const WIRE_VERSION: u32 = 4;
 
 /// Start of every frame.
 #[repr(C)]
@@ -354,6 +354,28 @@ pub struct BaseState {
     pub angular_velocity: [f64; 3],
 }
 
+/// The CAN buses' health, where the backend has buses (the `can` backend); counts since start.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+pub struct BusState {
+    /// 1 if the backend drives CAN buses; 0 otherwise.
+    pub available: u32,
+    /// Bitmask of buses that are open (bit 0 = bus 0).
+    pub open: u32,
+    /// Frames that did not decode (garbage, wrong length, unknown identifier, impossible value).
+    pub decode_errors: u64,
+    /// Error frames from the CAN controllers.
+    pub error_frames: u64,
+    /// Replies a board did not give within its cycle.
+    pub missed_replies: u64,
+    /// Send/receive failures (the bus is then reopened).
+    pub bus_failures: u64,
+    /// Frames sent.
+    pub frames_sent: u64,
+    /// Frames received.
+    pub frames_received: u64,
+}
+
 /// Most contact points reported per pad.
 pub const MAX_PAD_CONTACTS: usize = 8;
 
@@ -439,6 +461,8 @@ pub struct StateFrame {
     pub base: BaseState,
     /// Contact points per pad, in [`PAD_NAMES`] order, where the backend senses them.
     pub contacts: [PadContacts; 4],
+    /// CAN bus health, where the backend has buses.
+    pub bus: BusState,
 }
 
 impl StateFrame {
@@ -457,6 +481,7 @@ impl StateFrame {
             imu: [ImuState::default(); 3],
             base: BaseState::default(),
             contacts: [PadContacts::default(); 4],
+            bus: BusState::default(),
         }
     }
 

@@ -3,8 +3,7 @@
 //! that. Outside it these tests fail, on purpose: a CAN test that quietly passes without a bus
 //! would prove nothing.
 
-use std::io::{BufRead, BufReader};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
 use hubo_drivers::can::bus::{CanBus, Received};
@@ -67,6 +66,35 @@ fn every_frame_kind_crosses_the_kernel_bus_intact() {
     assert_eq!(pc.recv(Duration::from_millis(50)).unwrap(), None);
 }
 
+/// can-utils' candump on `bus`, writing `-L` log lines to a file (a pipe nobody reads would
+/// fill and make it drop frames).
+struct Candump {
+    child: std::process::Child,
+    file: std::path::PathBuf,
+}
+
+impl Candump {
+    fn start(bus: &str) -> Self {
+        let file = std::env::temp_dir().join(format!("candump-{bus}-{}-{}.log", std::process::id(), hubo_tests::unique_instance("d")));
+        let out = std::fs::File::create(&file).unwrap();
+        let child = Command::new("candump").args(["-L", bus]).stdout(out).spawn().expect("candump (apt-get install can-utils)");
+        std::thread::sleep(Duration::from_millis(300)); // let it bind
+        Self { child, file }
+    }
+
+    /// Stops it with SIGTERM (so that it flushes) and returns the lines.
+    fn stop(mut self) -> Vec<String> {
+        // SAFETY: signalling our own child process by its pid.
+        unsafe {
+            libc::kill(self.child.id() as i32, libc::SIGTERM);
+        }
+        let _ = self.child.wait();
+        let text = std::fs::read_to_string(&self.file).unwrap_or_default();
+        let _ = std::fs::remove_file(&self.file);
+        text.lines().map(str::to_owned).collect()
+    }
+}
+
 /// Parses one line of `candump -L` ("(1700000000.123456) vcan1 013#E80300010080").
 fn parse_candump(line: &str) -> Option<(String, CanFrame)> {
     let mut parts = line.split_whitespace().skip(1);
@@ -81,17 +109,14 @@ fn parse_candump(line: &str) -> Option<(String, CanFrame)> {
 fn a_candump_capture_shows_exactly_the_frames_sent() {
     vcan();
     // can-utils' candump, an independent reader of the same kernel bus.
-    let mut dump = Command::new("candump").args(["-L", "vcan1"]).stdout(Stdio::piped()).spawn().expect("candump (apt-get install can-utils)");
-    std::thread::sleep(Duration::from_millis(300)); // let it bind
+    let dump = Candump::start("vcan1");
     let bus = CanBus::open("vcan1").unwrap();
     let sent: Vec<CanFrame> = pc_frames().iter().map(|f| f.encode().unwrap()).collect();
     for f in &sent {
         bus.send(f).unwrap();
     }
     std::thread::sleep(Duration::from_millis(300));
-    dump.kill().unwrap();
-    let lines: Vec<String> = BufReader::new(dump.stdout.take().unwrap()).lines().map_while(Result::ok).collect();
-    let _ = dump.wait();
+    let lines = dump.stop();
     let captured: Vec<CanFrame> = lines.iter().filter_map(|l| parse_candump(l)).map(|(iface, f)| {
         assert_eq!(iface, "vcan1");
         f
@@ -128,7 +153,7 @@ fn hubod_drives_the_virtual_boards_and_marks_a_silent_board_faulted() {
     let inst = hubo_tests::unique_instance("can");
     // Generous reply timeout: in an emulated guest a healthy board can take milliseconds.
     let config = std::env::temp_dir().join(format!("{inst}.toml"));
-    std::fs::write(&config, "[can]\nreply_timeout_s = 0.03\nfault_after_cycles = 3\n").unwrap();
+    std::fs::write(&config, "[can]\nreply_timeout_s = 0.05\nfault_after_cycles = 10\n").unwrap();
     let (d, reader) = hubo_tests::Daemon::start_with_reader(&inst, &["--backend", "can", "--table", "drchubo", "--bus", "vcan0,vcan1", "--no-rt", "--config", config.to_str().unwrap()]);
 
     let out = hubo_tests::hubo(&inst, &["pose", "REB=-0.5", "LSP=0.3", "--wait", "--tolerance", "0.01", "--timeout", "8"]);
@@ -160,4 +185,74 @@ fn hubod_drives_the_virtual_boards_and_marks_a_silent_board_faulted() {
     }
     wait_for("JMC9's joints recovered", &|f| f.joints[reb].flags & joint_flags::FAULT == 0 && f.joints[rsy].flags & joint_flags::FAULT == 0);
     let _ = (std::fs::remove_file(&faults), std::fs::remove_file(&config));
+}
+
+/// hubod on the can backend with the virtual boards, generous timeouts for an emulated guest.
+fn can_daemon(inst: &str) -> (hubo_tests::Daemon, hubo_tests::Reader, std::path::PathBuf) {
+    let config = std::env::temp_dir().join(format!("{inst}.toml"));
+    std::fs::write(&config, "[can]\nreply_timeout_s = 0.05\nfault_after_cycles = 10\n").unwrap();
+    let (d, r) = hubo_tests::Daemon::start_with_reader(inst, &["--backend", "can", "--bus", "vcan0,vcan1", "--no-rt", "--config", config.to_str().unwrap()]);
+    (d, r, config)
+}
+
+#[test]
+fn a_pose_puts_the_expected_reference_frames_on_the_bus() {
+    vcan();
+    let _boards = Boards::start(&[]);
+    let inst = hubo_tests::unique_instance("capture");
+    let (d, _reader, config) = can_daemon(&inst);
+    let dump = Candump::start("vcan1");
+    let out = hubo_tests::hubo(&inst, &["pose", "RSP=0.2", "RSR=-0.1", "--mode", "direct", "--wait", "--timeout", "8"]);
+    assert!(out.status.success(), "{}\n{}", String::from_utf8_lossy(&out.stderr), d.log());
+    std::thread::sleep(Duration::from_millis(300));
+    let lines = dump.stop();
+    // Decoded here from the capture's bytes (not by the driver): JMC8 = RSP ch0, RSR ch1, ID 0x18,
+    // 24-bit sign-magnitude counts, LSB first; DRC RSP 10:25 · 100 · 4000 / 2π, RSR 1:1 · 100 · 4000 / 2π.
+    let sign_mag = |b: &[u8]| {
+        let v = i64::from(b[0]) | i64::from(b[1]) << 8 | i64::from(b[2] & 0x7F) << 16;
+        if b[2] & 0x80 != 0 { -v } else { v }
+    };
+    let refs: Vec<(i64, i64)> = lines
+        .iter()
+        .filter_map(|l| parse_candump(l))
+        .filter(|(_, f)| f.id == 0x18)
+        .map(|(_, f)| {
+            assert_eq!(f.len, 6, "JMC8 reference frame length");
+            (sign_mag(&f.data[0..3]), sign_mag(&f.data[3..6]))
+        })
+        .collect();
+    assert!(refs.len() > 10, "only {} reference frames for JMC8 in the capture", refs.len());
+    let (rsp, rsr) = *refs.last().unwrap();
+    let per_rad = |drive: f64, driven: f64| driven / drive * 100.0 * 4000.0 / std::f64::consts::TAU;
+    assert!((rsp as f64 - 0.2 * per_rad(10.0, 25.0)).abs() <= 2.0, "RSP reference {rsp} counts");
+    assert!((rsr as f64 + 0.1 * per_rad(1.0, 1.0)).abs() <= 2.0, "RSR reference {rsr} counts");
+    // The references moved there gradually (velocity-limited), never past the goal.
+    assert!(refs.iter().all(|(a, _)| *a >= 0 && (*a as f64) <= 0.2 * per_rad(10.0, 25.0) + 2.0));
+    let _ = std::fs::remove_file(config);
+}
+
+#[test]
+fn a_flood_of_random_frames_neither_crashes_nor_stalls_the_driver_and_is_counted() {
+    vcan();
+    let _boards = Boards::start(&[]);
+    let inst = hubo_tests::unique_instance("flood");
+    let (mut d, reader, config) = can_daemon(&inst);
+    let before = reader.next(Duration::from_secs(2)).unwrap();
+    // can-utils' cangen: random identifiers, lengths and data, back to back, on both buses.
+    let gens: Vec<_> = ["vcan0", "vcan1"]
+        .iter()
+        .map(|bus| Command::new("cangen").args([bus, "-g", "0", "-I", "r", "-L", "r", "-D", "r", "-n", "3000"]).spawn().expect("cangen (can-utils)"))
+        .collect();
+    for mut g in gens {
+        assert!(g.wait().unwrap().success());
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(d.alive(), "hubod died under the flood:\n{}", d.log());
+    let after = reader.next(Duration::from_secs(2)).expect("hubod still publishes");
+    assert!(after.header.seq > before.header.seq + 10, "the loop stalled: cycle {} → {}", before.header.seq, after.header.seq);
+    assert!(after.bus.decode_errors > before.bus.decode_errors, "no decode errors counted for 6000 random frames: {:?}", after.bus);
+    // And it still drives the joints.
+    let out = hubo_tests::hubo(&inst, &["pose", "REB=-0.3", "--wait", "--timeout", "8"]);
+    assert!(out.status.success(), "{}\n{}", String::from_utf8_lossy(&out.stderr), d.log());
+    let _ = std::fs::remove_file(config);
 }

@@ -90,6 +90,9 @@ pub fn json(f: &StateFrame, instance: &str, all: bool) -> Value {
             "points": c.points[..(c.count as usize).min(c.points.len())].iter().map(|p| json!({"position": p.position, "normal": p.normal, "force": p.force})).collect::<Vec<_>>()})).collect::<Vec<_>>(),
         "base": {"available": b.available != 0, "position": b.position, "orientation_xyzw": b.orientation,
             "linear_velocity": b.linear_velocity, "angular_velocity": b.angular_velocity},
+        "bus": {"available": f.bus.available != 0, "open_mask": f.bus.open, "decode_errors": f.bus.decode_errors,
+            "error_frames": f.bus.error_frames, "missed_replies": f.bus.missed_replies, "bus_failures": f.bus.bus_failures,
+            "frames_sent": f.bus.frames_sent, "frames_received": f.bus.frames_received},
     })
 }
 
@@ -130,6 +133,15 @@ pub fn table(f: &StateFrame, instance: &str, all: bool) -> String {
         .chain(IMU_NAMES.iter().zip(&f.imu).filter(|(_, x)| x.available != 0).map(|(n, _)| *n))
         .collect();
     let _ = writeln!(s, "sensors  {}", if avail.is_empty() { "none available (FT, IMU)".to_owned() } else { avail.join(" ") });
+    if f.bus.available != 0 {
+        let b = &f.bus;
+        let open = |bit: u32| if b.open & bit != 0 { "up" } else { "DOWN" };
+        let _ = writeln!(
+            s,
+            "can  bus0 {} bus1 {}  sent {}  received {}  missed replies {}  decode errors {}  error frames {}  bus failures {}",
+            open(1), open(2), b.frames_sent, b.frames_received, b.missed_replies, b.decode_errors, b.error_frames, b.bus_failures
+        );
+    }
     let _ = writeln!(s, "{:<5} {:>9} {:>9} {:>9} {:>9}  flags", "joint", "goal", "command", "position", "velocity");
     for (slot, j) in f.joints.iter().enumerate() {
         if !is_shown(j, slot, all) {

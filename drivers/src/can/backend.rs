@@ -7,7 +7,7 @@
 
 use std::time::{Duration, Instant};
 
-use hubo_ipc::wire::{FtState, ImuState, NUM_SLOTS, backend_kind};
+use hubo_ipc::wire::{BusState, FtState, ImuState, NUM_SLOTS, backend_kind};
 
 use super::bus::{CanBus, Received};
 use super::codec::{BoardFrame, BoardKind, IMU_SENSOR, PcFrame};
@@ -56,19 +56,6 @@ impl CanSettings {
     }
 }
 
-/// Counters the backend keeps (not yet in state frames: see the notes of issue 4).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct CanCounters {
-    /// Frames that did not decode.
-    pub decode_errors: u64,
-    /// Error frames from the controllers.
-    pub error_frames: u64,
-    /// Replies missed (board did not answer within the cycle).
-    pub missed_replies: u64,
-    /// Bus failures (send/receive errors; the bus is reopened).
-    pub bus_failures: u64,
-}
-
 #[derive(Debug, Clone, Copy, Default)]
 struct BoardState {
     /// Has active joints: gets references and encoder requests.
@@ -90,7 +77,7 @@ pub struct CanBackend {
     previous: [f64; NUM_SLOTS],
     ft: [FtState; 4],
     imu: [ImuState; 3],
-    counters: CanCounters,
+    counters: BusState,
     started: bool,
 }
 
@@ -130,13 +117,13 @@ impl CanBackend {
             previous: [0.0; NUM_SLOTS],
             ft: [FtState::default(); 4],
             imu: [ImuState::default(); 3],
-            counters: CanCounters::default(),
+            counters: BusState { available: 1, ..BusState::default() },
             started: false,
         }
     }
 
-    /// The counters so far.
-    pub fn counters(&self) -> CanCounters {
+    /// The bus counters so far.
+    pub fn counters(&self) -> BusState {
         self.counters
     }
 
@@ -144,7 +131,9 @@ impl CanBackend {
         let Ok(frame) = f.encode() else { return };
         let b = usize::from(bus);
         if let Some(handle) = &self.buses[b] {
-            if handle.send(&frame).is_err() {
+            if handle.send(&frame).is_ok() {
+                self.counters.frames_sent += 1;
+            } else {
                 self.counters.bus_failures += 1;
                 self.buses[b] = None;
                 self.reopen_in[b] = self.settings.reopen_every_cycles;
@@ -267,6 +256,7 @@ impl CanBackend {
                 match result {
                     Ok(Some(Received::Frame(f))) => {
                         got_any = true;
+                        self.counters.frames_received += 1;
                         expected = expected.saturating_sub(1);
                         self.decode(&f);
                     }
@@ -415,5 +405,7 @@ impl CanBackend {
         self.previous = self.position;
         out.ft = self.ft;
         out.imu = self.imu;
+        self.counters.open = u32::from(self.buses[0].is_some()) | u32::from(self.buses[1].is_some()) << 1;
+        out.bus = self.counters;
     }
 }
