@@ -146,15 +146,16 @@ impl Drop for Boards {
 fn hubod_drives_the_virtual_boards_and_marks_a_silent_board_faulted() {
     vcan();
     use hubo_ipc::wire::joint_flags;
-    let faults = std::env::temp_dir().join(format!("vboards-faults-{}.txt", std::process::id()));
-    // JMC9 carries RSY and REB; it goes quiet 10 s after the boards start, answers again at 14 s.
-    std::fs::write(&faults, "10 silent JMC9\n14 answer JMC9\n").unwrap();
-    let _boards = Boards::start(&["--faults", faults.to_str().unwrap()]);
+    // Faults on command: lines appended to the control file.
+    let control = std::env::temp_dir().join(format!("vboards-control-{}.txt", std::process::id()));
+    std::fs::write(&control, "").unwrap();
+    let command = |line: &str| {
+        use std::io::Write;
+        writeln!(std::fs::OpenOptions::new().append(true).open(&control).unwrap(), "{line}").unwrap();
+    };
+    let _boards = Boards::start(&["--control", control.to_str().unwrap()]);
     let inst = hubo_tests::unique_instance("can");
-    // Generous reply timeout: in an emulated guest a healthy board can take milliseconds.
-    let config = std::env::temp_dir().join(format!("{inst}.toml"));
-    std::fs::write(&config, "[can]\nreply_timeout_s = 0.05\nfault_after_cycles = 10\n").unwrap();
-    let (d, reader) = hubo_tests::Daemon::start_with_reader(&inst, &["--backend", "can", "--table", "drchubo", "--bus", "vcan0,vcan1", "--no-rt", "--config", config.to_str().unwrap()]);
+    let (d, reader, config) = can_daemon(&inst);
 
     let out = hubo_tests::hubo(&inst, &["pose", "REB=-0.5", "LSP=0.3", "--wait", "--tolerance", "0.01", "--timeout", "8"]);
     assert!(out.status.success(), "{}\nhubod:\n{}", String::from_utf8_lossy(&out.stderr), d.log());
@@ -167,7 +168,8 @@ fn hubod_drives_the_virtual_boards_and_marks_a_silent_board_faulted() {
     assert!((f.joints[reb].position + 0.5).abs() < 0.01 && (f.joints[lsp].position - 0.3).abs() < 0.01, "REB {} LSP {}", f.joints[reb].position, f.joints[lsp].position);
     assert!(f.joints.iter().all(|j| j.flags & joint_flags::FAULT == 0), "a fault before any was injected");
 
-    // The silent board: its joints, and only they, are faulted; then they recover.
+    // JMC9 (RSY and REB) goes quiet: its joints, and only they, are faulted; then they recover.
+    command("silent JMC9");
     let wait_for = |what: &str, cond: &dyn Fn(&hubo_ipc::wire::StateFrame) -> bool| {
         let deadline = std::time::Instant::now() + Duration::from_secs(30);
         loop {
@@ -183,8 +185,9 @@ fn hubod_drives_the_virtual_boards_and_marks_a_silent_board_faulted() {
         let expected = slot == reb || slot == rsy;
         assert_eq!(j.flags & joint_flags::FAULT != 0, expected, "{} fault flag", hubo_ipc::JOINT_NAMES[slot]);
     }
+ command("answer JMC9");
     wait_for("JMC9's joints recovered", &|f| f.joints[reb].flags & joint_flags::FAULT == 0 && f.joints[rsy].flags & joint_flags::FAULT == 0);
-    let _ = (std::fs::remove_file(&faults), std::fs::remove_file(&config));
+    let _ = (std::fs::remove_file(&control), std::fs::remove_file(&config));
 }
 
 /// hubod on the can backend with the virtual boards, generous timeouts for an emulated guest.

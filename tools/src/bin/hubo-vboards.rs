@@ -14,7 +14,7 @@ use hubo_drivers::can::CanTable;
 /// Virtual Hubo boards on CAN.
 #[derive(Parser, Debug)]
 #[command(version, after_help = "Examples:\n  hubo-vboards --bus vcan0,vcan1\n  hubo-vboards --bus vcan0,vcan1 --silent JMC3 --stuck RKN\n  hubo-vboards --bus vcan0,vcan1 --faults faults.txt\n\n\
-Fault file lines: `TIME_S silent BOARD`, `TIME_S answer BOARD`, `TIME_S late BOARD MS`,\n`TIME_S stuck JOINT`, `TIME_S unstuck JOINT` (times from start; # comments).")]
+Fault file lines: `TIME_S silent BOARD`, `TIME_S answer BOARD`, `TIME_S late BOARD MS`,\n`TIME_S stuck JOINT`, `TIME_S unstuck JOINT` (times from start; # comments).\nControl file: the same lines without the time, appended while it runs (echo \"silent JMC3\" >> FILE).")]
 struct Args {
     /// Joint table: drchubo, huboplus, or a CAN table file.
     #[arg(long, default_value = "drchubo")]
@@ -34,6 +34,9 @@ struct Args {
     /// Timed faults, one per line.
     #[arg(long, value_name = "FILE")]
     faults: Option<PathBuf>,
+    /// Faults on command: lines appended to this file (`silent JMC3`, no time) take effect at once.
+    #[arg(long, value_name = "FILE")]
+    control: Option<PathBuf>,
     /// Stop after this long, s (default: run until killed).
     #[arg(long)]
     duration: Option<f64>,
@@ -45,6 +48,25 @@ fn board_number(table: &CanTable, name: &str) -> Result<u8> {
 
 fn joint_slot(name: &str) -> Result<usize> {
     hubo_ipc::slot_of(name).with_context(|| format!("'{name}' is not a Hubo-ACH joint name"))
+}
+
+/// Parses `FAULT ARG [MS]` (a fault line without its time).
+fn fault_words(table: &CanTable, w: &[&str]) -> Result<Fault> {
+    let arg = w.get(1).context("missing board or joint")?;
+    Ok(match *w.first().context("missing fault")? {
+        "silent" => Fault::Silent { board: board_number(table, arg)?, on: true },
+        "answer" => Fault::Silent { board: board_number(table, arg)?, on: false },
+        "late" => {
+            let ms: f64 = w.get(2).context("missing delay, ms")?.parse().context("delay is not a number")?;
+            if !(0.0..=10_000.0).contains(&ms) {
+                bail!("delay {ms} ms must be 0-10000");
+            }
+            Fault::Late { board: board_number(table, arg)?, delay_s: ms / 1000.0 }
+        }
+        "stuck" => Fault::Stuck { slot: joint_slot(arg)?, on: true },
+        "unstuck" => Fault::Stuck { slot: joint_slot(arg)?, on: false },
+        other => bail!("unknown fault '{other}' (silent, answer, late, stuck, unstuck)"),
+    })
 }
 
 /// Parses a fault file into (time, fault), sorted by time; errors name the line.
@@ -63,22 +85,7 @@ fn fault_file(table: &CanTable, path: &PathBuf) -> Result<Vec<(f64, Fault)>> {
             if !(t.is_finite() && t >= 0.0) {
                 bail!("time {t} must be ≥ 0");
             }
-            let arg = w.get(2).context("missing board or joint")?;
-            let fault = match *w.get(1).context("missing fault")? {
-                "silent" => Fault::Silent { board: board_number(table, arg)?, on: true },
-                "answer" => Fault::Silent { board: board_number(table, arg)?, on: false },
-                "late" => {
-                    let ms: f64 = w.get(3).context("missing delay, ms")?.parse().context("delay is not a number")?;
-                    if !(0.0..=10_000.0).contains(&ms) {
-                        bail!("delay {ms} ms must be 0-10000");
-                    }
-                    Fault::Late { board: board_number(table, arg)?, delay_s: ms / 1000.0 }
-                }
-                "stuck" => Fault::Stuck { slot: joint_slot(arg)?, on: true },
-                "unstuck" => Fault::Stuck { slot: joint_slot(arg)?, on: false },
-                other => bail!("unknown fault '{other}' (silent, answer, late, stuck, unstuck)"),
-            };
-            Ok((t, fault))
+            Ok((t, fault_words(table, &w[1..])?))
         };
         out.push(parse().map_err(at)?);
     }
@@ -119,6 +126,9 @@ fn run(args: Args) -> Result<()> {
     }
     eprintln!("hubo-vboards: {} boards, {} sensors of {} on {} / {}", table.boards.len(), table.sensors.len(), table.variant, args.bus[0], args.bus[1]);
 
+    // The control file: read what was appended since last time, every 20 ms.
+    let mut control_read = 0usize;
+    let mut control_next = 0.0;
     let start = Instant::now();
     let mut last = 0.0;
     let mut pending: Vec<Reply> = Vec::new();
@@ -132,6 +142,30 @@ fn run(args: Args) -> Result<()> {
             let (_, f) = timed.pop().expect("checked");
             eprintln!("hubo-vboards: {now:.3} s: {f:?}");
             boards.inject(f);
+        }
+        if let Some(path) = &args.control
+            && now >= control_next
+        {
+            control_next = now + 0.02;
+            let text = std::fs::read_to_string(path).unwrap_or_default();
+            if text.len() > control_read {
+                // Only whole lines: a writer may be mid-line.
+                let end = text[control_read..].rfind('\n').map_or(control_read, |i| control_read + i + 1);
+                for line in text[control_read..end].lines() {
+                    let w: Vec<&str> = line.split('#').next().unwrap_or("").split_whitespace().collect();
+                    if w.is_empty() {
+                        continue;
+                    }
+                    match fault_words(&table, &w) {
+                        Ok(f) => {
+                            eprintln!("hubo-vboards: {now:.3} s: {f:?} (on command)");
+                            boards.inject(f);
+                        }
+                        Err(e) => eprintln!("hubo-vboards: control line `{line}`: {e:#}"),
+                    }
+                }
+                control_read = end;
+            }
         }
         boards.step(now - last, now);
         last = now;
