@@ -198,6 +198,21 @@ impl<S: Copy + Eq> Controller<S> {
         }
     }
 
+    /// A board command moved the joint's reference (homing: to 0; control on: to where the joint
+    /// is): goal and command become `position` at once (clamped), no stream drives the joint.
+    /// The board itself moves the joint meanwhile, so this is no jump of the motor's reference.
+    pub fn hold_at(&mut self, slot: usize, position: f64) {
+        let Some(l) = self.limits.get(slot).copied().flatten() else { return };
+        if !position.is_finite() {
+            return;
+        }
+        let p = l.clamp(position);
+        self.goal[slot] = p;
+        self.command[slot] = p;
+        self.mode[slot] = RefMode::Direct;
+        self.owner[slot] = None;
+    }
+
     /// Leaves e-stop; joints keep holding until new references arrive. Returns whether e-stop was
     /// engaged.
     pub fn release(&mut self) -> bool {

@@ -93,6 +93,36 @@ pub enum BackendError {
     },
 }
 
+/// A command to the robot's boards (Hubo-ACH's console commands). `slot` `None` = all.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[allow(missing_docs)] // `slot` = Hubo-ACH joint slot, `on` = switch on
+pub enum BoardCommand {
+    /// Find the home switch.
+    Home { slot: Option<usize> },
+    /// Position control on or off.
+    Ctrl { slot: Option<usize>, on: bool },
+    /// Zero the encoder, reset faults.
+    ZeroEncoder { slot: usize },
+    /// Null an FT sensor (index into `FT_NAMES`), or all.
+    NullFt { sensor: Option<usize> },
+    /// Null the IMU.
+    NullImu,
+    /// Initialise the joint's board, or all boards.
+    InitBoard { slot: Option<usize> },
+    /// Motor driver on or off.
+    Fet { slot: Option<usize>, on: bool },
+}
+
+/// Why a board command was refused: a fixed reason and the joint it is about (no allocation:
+/// commands are handled inside the loop).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Refusal {
+    /// Why, in words.
+    pub reason: &'static str,
+    /// The joint concerned, if one.
+    pub slot: Option<usize>,
+}
+
 /// A robot, real or simulated, as hubod drives it.
 pub trait Backend: Send {
     /// Which kind of backend this is (`hubo_ipc::wire::backend_kind`).
@@ -111,4 +141,27 @@ pub trait Backend: Send {
 
     /// Not real-time. Leaves the robot safe and closes devices.
     fn stop(&mut self) -> Result<(), BackendError>;
+
+    /// Real-time: queue a board command (no waiting for the board). Backends without boards
+    /// refuse. On success, returns the joints whose reference must now be held at a position
+    /// (`Some(value)`: that value; `None`: the measured position) — e.g. 0 after homing.
+    fn board_command(&mut self, cmd: BoardCommand) -> Result<HoldAt, Refusal> {
+        let _ = cmd;
+        Err(Refusal { reason: "this backend has no boards: home, ctrl, zero, null, init and fet are for the can backend", slot: None })
+    }
 }
+
+/// After a board command: per slot, hold the reference at `Some(value)`, at the measured position
+/// (`Measured`), or leave it (`Keep`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Hold {
+    /// Leave the reference as it is.
+    Keep,
+    /// Hold at the measured position.
+    Measured,
+    /// Hold at this value, rad.
+    At(f64),
+}
+
+/// [`Hold`] for every slot.
+pub type HoldAt = [Hold; NUM_SLOTS];

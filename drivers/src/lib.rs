@@ -11,5 +11,5 @@ mod backend;
 pub mod can;
 pub mod kinematic;
 
-pub use backend::{Backend, BackendError, Command, Measured, follow};
+pub use backend::{Backend, BackendError, BoardCommand, Command, Hold, HoldAt, Measured, Refusal, follow};
 pub use kinematic::KinematicBackend;

@@ -503,16 +503,40 @@ pub enum CommandCode {
     EStop = 1,
     /// Leave e-stop; joints keep holding until a new reference arrives.
     Release = 2,
+    /// Board command: find the home switch of `joint` (or all); its reference becomes 0.
+    Home = 3,
+    /// Board command: position control on for `joint` (or all); only for homed joints.
+    CtrlOn = 4,
+    /// Board command: position control off for `joint` (or all).
+    CtrlOff = 5,
+    /// Board command: zero `joint`'s encoder and reset its faults (only when it has a fault).
+    ZeroEncoder = 6,
+    /// Board command: null FT sensor `joint` (an index into `FT_NAMES`) or all.
+    NullFt = 7,
+    /// Board command: null the IMU.
+    NullImu = 8,
+    /// Board command: initialise `joint`'s board (or all boards).
+    InitBoard = 9,
+    /// Board command: motor driver of `joint`'s board on (`args[0]` = 1) or off (0).
+    Fet = 10,
 }
 
 impl CommandCode {
     /// The code of a wire value.
     pub fn from_wire(v: u32) -> Option<Self> {
-        match v {
-            1 => Some(Self::EStop),
-            2 => Some(Self::Release),
-            _ => None,
-        }
+        Some(match v {
+            1 => Self::EStop,
+            2 => Self::Release,
+            3 => Self::Home,
+            4 => Self::CtrlOn,
+            5 => Self::CtrlOff,
+            6 => Self::ZeroEncoder,
+            7 => Self::NullFt,
+            8 => Self::NullImu,
+            9 => Self::InitBoard,
+            10 => Self::Fet,
+            _ => return None,
+        })
     }
 }
 

@@ -327,3 +327,12 @@ fn client_of_another_wire_version_is_refused_clearly() {
     let err = text(&out.stderr);
     assert!(err.contains("speaks another wire format") && err.contains("rebuild"), "{err}");
 }
+
+#[test]
+fn board_commands_are_refused_by_a_backend_without_boards() {
+    let inst = unique_instance("nobrd");
+    let _d = Daemon::start(&inst, &[]);
+    let out = hubo(&inst, &["cmd", "home", "all"]);
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stdout));
+    assert!(text(&out.stdout).contains("no boards"), "{}", text(&out.stdout));
+}

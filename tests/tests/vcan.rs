@@ -259,3 +259,50 @@ fn a_flood_of_random_frames_neither_crashes_nor_stalls_the_driver_and_is_counted
     assert!(out.status.success(), "{}\n{}", String::from_utf8_lossy(&out.stderr), d.log());
     let _ = std::fs::remove_file(config);
 }
+
+#[test]
+fn board_commands_put_the_right_frames_on_the_bus_and_ctrl_waits_for_homing() {
+    vcan();
+    let _boards = Boards::start(&["--unhomed"]);
+    let inst = hubo_tests::unique_instance("cmds");
+    let (d, _reader, config) = can_daemon(&inst);
+    let cmd = |args: &[&str]| {
+        let mut all = vec!["cmd"];
+        all.extend_from_slice(args);
+        let out = hubo_tests::hubo(&inst, &all);
+        (out.status.code(), String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr))
+    };
+    // Hubo-ACH's rule: control on only for a homed joint; the reply says why.
+    let (code, text) = cmd(&["ctrl", "RKN", "on"]);
+    assert_eq!(code, Some(1), "{text}");
+    assert!(text.contains("RKN") && text.contains("not homed"), "{text}");
+    // A joint name that does not exist never reaches hubod.
+    let (code, text) = cmd(&["home", "RKX"]);
+    assert_eq!(code, Some(2), "{text}");
+    assert!(text.contains("did you mean"), "{text}");
+
+    let dump = Candump::start("vcan0");
+    let (code, text) = cmd(&["home", "RKN"]);
+    assert_eq!(code, Some(0), "{text}\n{}", d.log());
+    let (code, text) = cmd(&["null-ft", "RFFT"]);
+    assert_eq!(code, Some(0), "{text}");
+    // After homing (1 s on the virtual board) ctrl on is taken.
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    loop {
+        let (code, text) = cmd(&["ctrl", "RKN", "on"]);
+        if code == Some(0) {
+            break;
+        }
+        assert!(text.contains("not homed"), "{text}");
+        assert!(std::time::Instant::now() < deadline, "RKN never counted as homed:\n{}", d.log());
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    let frames: Vec<CanFrame> = dump.stop().iter().filter_map(|l| parse_candump(l)).map(|(_, f)| f).filter(|f| f.id == 0x01).collect();
+    // JMC2 (RKN, channel 0): home = [board, 0x11, ((0+1) << 4) | 2, 0 × 5]; RFFT (sensor 1): null =
+    // [0x30, 0x81, 0x00]; control on = [board, 0x0E].
+    for (want, what) in [(&[0x02u8, 0x11, 0x12, 0, 0, 0, 0, 0][..], "home RKN"), (&[0x30, 0x81, 0x00][..], "null RFFT"), (&[0x02, 0x0E][..], "ctrl on JMC2")] {
+        assert!(frames.iter().any(|f| f.bytes() == want), "no {what} frame {want:02x?} on can0; commands seen: {:02x?}", frames.iter().map(|f| f.bytes().to_vec()).collect::<Vec<_>>());
+    }
+    let _ = std::fs::remove_file(config);
+}

@@ -10,10 +10,10 @@ use std::time::{Duration, Instant};
 use hubo_ipc::wire::{BusState, FtState, ImuState, NUM_SLOTS, backend_kind};
 
 use super::bus::{CanBus, Received};
-use super::codec::{BoardFrame, BoardKind, IMU_SENSOR, PcFrame};
+use super::codec::{BoardFrame, BoardKind, Channel, IMU_SENSOR, JointStatus, NullKind, PcFrame};
 use super::scale;
 use super::table::{CanTable, SensorKind};
-use crate::{Backend, BackendError, Command, Measured};
+use crate::{Backend, BackendError, BoardCommand, Command, Hold, HoldAt, Measured, Refusal};
 
 /// Settings of the `can` backend (the `[can]` table of hubod's config).
 #[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -78,6 +78,9 @@ pub struct CanBackend {
     ft: [FtState; 4],
     imu: [ImuState; 3],
     counters: BusState,
+    /// Status flags per slot, from the boards' status replies (one board polled per cycle).
+    status: [JointStatus; NUM_SLOTS],
+    status_next: usize,
     started: bool,
 }
 
@@ -118,6 +121,8 @@ impl CanBackend {
             ft: [FtState::default(); 4],
             imu: [ImuState::default(); 3],
             counters: BusState { available: 1, ..BusState::default() },
+            status: [JointStatus::default(); NUM_SLOTS],
+            status_next: 0,
             started: false,
         }
     }
@@ -171,6 +176,18 @@ impl CanBackend {
                 expected += 1;
             }
         }
+        // Status: one board per cycle, in turn (Hubo-ACH polled only two joints, by a bug).
+        let n = self.boards.len();
+        for k in 0..n {
+            let i = (self.status_next + k) % n;
+            if self.boards[i].polled {
+                let (number, bus) = (self.table.boards[i].number, self.table.boards[i].bus);
+                self.send(bus, PcFrame::GetStatus { board: number });
+                expected += 1;
+                self.status_next = (i + 1) % n;
+                break;
+            }
+        }
         for i in 0..self.table.sensors.len() {
             let s = &self.table.sensors[i];
             if !s.active {
@@ -215,6 +232,13 @@ impl CanBackend {
                 if let Some(slot) = ft_slot(sensor) {
                     let [mx, my, fz] = scale::ft_si(mx, my, fz);
                     self.ft[slot] = FtState { available: 1, reserved: 0, force: [0.0, 0.0, fz], torque: [mx, my, 0.0] };
+                }
+            }
+            BoardFrame::Status { board, channels, flags } => {
+                if let Some(b) = self.table.boards.iter().position(|x| x.number == board) {
+                    for j in self.table.joints.iter().filter(|j| j.board == b && j.channel < channels) {
+                        self.status[j.slot] = flags[usize::from(j.channel)];
+                    }
                 }
             }
             BoardFrame::Imu { sensor, ax, ay, wx, wy } if sensor == IMU_SENSOR => {
@@ -325,6 +349,12 @@ impl Backend for CanBackend {
                 break;
             }
         }
+        for _ in 0..self.boards.len() {
+            // The rest of the boards' status, one request each, so that ctrl's rule (homed
+            // joints only) holds from the first cycle.
+            let expected = self.request();
+            self.collect(expected);
+        }
         self.settings.reply_timeout_s = normal;
         for b in &mut self.boards {
             if b.polled && !b.answered {
@@ -392,6 +422,112 @@ impl Backend for CanBackend {
         self.started = false;
         self.buses = [None, None];
         Ok(())
+    }
+
+    fn board_command(&mut self, cmd: BoardCommand) -> Result<HoldAt, Refusal> {
+        if !self.started {
+            return Err(Refusal { reason: "the CAN backend is not started", slot: None });
+        }
+        let mut hold = [Hold::Keep; NUM_SLOTS];
+        let selected = |slot: Option<usize>| -> Result<Option<usize>, Refusal> {
+            match slot {
+                Some(s) if !self.table.joints.iter().any(|j| j.slot == s && j.active) => Err(Refusal { reason: "is not an active joint of this robot's CAN table", slot: Some(s) }),
+                other => Ok(other),
+            }
+        };
+        let picks = |slot: Option<usize>, j: &super::table::CanJoint| j.active && slot.is_none_or(|s| s == j.slot);
+        match cmd {
+            BoardCommand::Home { slot } => {
+                let slot = selected(slot)?;
+                for i in 0..self.table.joints.len() {
+                    let j = self.table.joints[i];
+                    if picks(slot, &j) {
+                        let (number, bus) = (self.table.boards[j.board].number, self.table.boards[j.board].bus);
+                        self.send(bus, PcFrame::Home { board: number, channel: j.channel });
+                        hold[j.slot] = Hold::At(0.0);
+                    }
+                }
+            }
+            BoardCommand::Ctrl { slot, on } => {
+                let slot = selected(slot)?;
+                if on {
+                    // Hubo-ACH's rule: control on only for homed joints (wrists report 2).
+                    if let Some(j) = self.table.joints.iter().find(|j| picks(slot, j) && !self.homed(j)) {
+                        return Err(Refusal { reason: "is not homed: `hubo cmd home` it first", slot: Some(j.slot) });
+                    }
+                }
+                for b in 0..self.table.boards.len() {
+                    if !self.table.joints.iter().any(|j| j.board == b && picks(slot, j)) {
+                        continue;
+                    }
+                    let (number, bus) = (self.table.boards[b].number, self.table.boards[b].bus);
+                    self.send(bus, if on { PcFrame::CtrlOn { board: number } } else { PcFrame::CtrlOff { board: number } });
+                }
+                for j in self.table.joints.iter().filter(|j| picks(slot, j)) {
+                    hold[j.slot] = Hold::Measured;
+                }
+            }
+            BoardCommand::ZeroEncoder { slot } => {
+                selected(Some(slot))?;
+                let j = *self.table.joint(slot).expect("selected");
+                let name = hubo_ipc::JOINT_NAMES[slot];
+                if !self.status[slot].is_error() && name != "RWP" && name != "LWP" {
+                    return Err(Refusal { reason: "has no fault to reset (zero acts on a faulted joint, or RWP/LWP)", slot: Some(slot) });
+                }
+                let (number, bus) = (self.table.boards[j.board].number, self.table.boards[j.board].bus);
+                self.send(bus, PcFrame::ZeroEncoder { board: number, channel: Channel::One(j.channel) });
+                hold[slot] = Hold::At(0.0);
+            }
+            BoardCommand::NullFt { sensor } => {
+                // State's FT order (RHFT, LHFT, RFFT, LFFT) to sensor numbers.
+                let numbers = [6u8, 7, 1, 2];
+                for (i, number) in numbers.iter().enumerate() {
+                    if sensor.is_some_and(|s| s != i) {
+                        continue;
+                    }
+                    match self.table.sensors.iter().find(|s| s.number == *number && s.active) {
+                        Some(s) => {
+                            let bus = s.bus;
+                            self.send(bus, PcFrame::NullSensor { sensor: *number, kind: NullKind::Ft });
+                        }
+                        None if sensor.is_some() => return Err(Refusal { reason: "that FT sensor is not on this robot", slot: None }),
+                        None => {}
+                    }
+                }
+            }
+            BoardCommand::NullImu => {
+                let Some(s) = self.table.sensors.iter().find(|s| s.number == IMU_SENSOR && s.active) else {
+                    return Err(Refusal { reason: "this robot has no active IMU board", slot: None });
+                };
+                let bus = s.bus;
+                self.send(bus, PcFrame::NullSensor { sensor: IMU_SENSOR, kind: NullKind::Imu });
+            }
+            BoardCommand::InitBoard { slot } | BoardCommand::Fet { slot, .. } => {
+                let slot = selected(slot)?;
+                for b in 0..self.table.boards.len() {
+                    if !self.table.joints.iter().any(|j| j.board == b && picks(slot, j)) {
+                        continue;
+                    }
+                    let (number, bus) = (self.table.boards[b].number, self.table.boards[b].bus);
+                    let frame = match cmd {
+                        BoardCommand::Fet { on, .. } => PcFrame::Fet { board: number, on },
+                        _ => PcFrame::InitBoard { board: number },
+                    };
+                    self.send(bus, frame);
+                }
+            }
+        }
+        Ok(hold)
+    }
+}
+
+impl CanBackend {
+    /// Homed as the board reports it: home flag 6, or 2 for wrists; boards of 3 or more
+    /// channels report no home flag, so their joints count as homed.
+    fn homed(&self, j: &super::table::CanJoint) -> bool {
+        let flag = self.status[j.slot].home_flag;
+        let name = hubo_ipc::JOINT_NAMES[j.slot];
+        flag == super::vboards::HOME_OK || (flag == 2 && name.as_bytes().get(1) == Some(&b'W')) || self.table.boards[j.board].kind.channels() >= 3
     }
 }
 

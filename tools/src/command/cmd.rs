@@ -7,8 +7,12 @@ use anyhow::Result;
 use hubo_ipc::wire::{ALL_JOINTS, CommandCode, CommandRequest, CommandStatus};
 use hubo_ipc::{Endpoint, Instance};
 
-/// `hubo cmd estop|release`
+/// `hubo cmd estop|release|home|ctrl|zero|null-ft|null-imu|init|fet`
 #[derive(clap::Args, Debug)]
+#[command(after_help = "Board commands (home, ctrl, zero, null-ft, null-imu, init, fet) go to the Hubo boards through\n\
+the can backend; other backends refuse them. Joints by Hubo-ACH name (or `all`); FT sensors\n\
+RHFT, LHFT, RFFT, LFFT (or `all`). Each prints hubod's reply; exit 1 if refused.\n\
+Examples: hubo cmd home all; hubo cmd ctrl RKN on; hubo cmd null-ft RFFT")]
 pub struct Args {
     #[command(subcommand)]
     what: What,
@@ -17,20 +21,75 @@ pub struct Args {
     timeout: f64,
 }
 
-#[derive(clap::Subcommand, Debug, Clone, Copy)]
+#[derive(clap::Subcommand, Debug, Clone)]
 enum What {
     /// Hold the measured position of every joint and refuse references until release.
     Estop,
     /// Leave e-stop (joints keep holding until a new reference arrives).
     Release,
+    /// Find a joint's home switch (or all); its reference becomes 0.
+    Home { joint: String },
+    /// Position control on or off (on: homed joints only).
+    Ctrl { joint: String, state: OnOff },
+    /// Zero a faulted joint's encoder and reset its faults.
+    Zero { joint: String },
+    /// Null an FT sensor's offsets (RHFT, LHFT, RFFT, LFFT or all).
+    NullFt { sensor: String },
+    /// Null the IMU.
+    NullImu,
+    /// Initialise a joint's board (or all boards).
+    Init { joint: String },
+    /// Motor driver (FET) of a joint's board on or off.
+    Fet { joint: String, state: OnOff },
+}
+
+#[derive(clap::ValueEnum, Debug, Clone, Copy)]
+enum OnOff {
+    On,
+    Off,
+}
+
+/// A joint name (or `all`) as the request's joint field.
+fn joint_arg(name: &str) -> Result<i32> {
+    if name.eq_ignore_ascii_case("all") {
+        return Ok(ALL_JOINTS);
+    }
+    match hubo_ipc::slot_of(name) {
+        Some(s) => Ok(s as i32),
+        None => {
+            let hint = hubo_ipc::slots::closest_names(name, 3);
+            anyhow::bail!("'{name}' is not a joint name{}", if hint.is_empty() { String::new() } else { format!(" (did you mean {}?)", hint.join(", ")) })
+        }
+    }
+}
+
+fn sensor_arg(name: &str) -> Result<i32> {
+    if name.eq_ignore_ascii_case("all") {
+        return Ok(ALL_JOINTS);
+    }
+    hubo_ipc::wire::FT_NAMES
+        .iter()
+        .position(|n| n.eq_ignore_ascii_case(name))
+        .map(|i| i as i32)
+        .ok_or_else(|| anyhow::anyhow!("'{name}' is not an FT sensor ({} or all)", hubo_ipc::wire::FT_NAMES.join(", ")))
 }
 
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
-    let code = match args.what {
-        What::Estop => CommandCode::EStop,
-        What::Release => CommandCode::Release,
+    let mut req = match &args.what {
+        What::Estop => CommandRequest::new(0, CommandCode::EStop, ALL_JOINTS),
+        What::Release => CommandRequest::new(0, CommandCode::Release, ALL_JOINTS),
+        What::Home { joint } => CommandRequest::new(0, CommandCode::Home, joint_arg(joint)?),
+        What::Ctrl { joint, state } => CommandRequest::new(0, if matches!(state, OnOff::On) { CommandCode::CtrlOn } else { CommandCode::CtrlOff }, joint_arg(joint)?),
+        What::Zero { joint } => CommandRequest::new(0, CommandCode::ZeroEncoder, joint_arg(joint)?),
+        What::NullFt { sensor } => CommandRequest::new(0, CommandCode::NullFt, sensor_arg(sensor)?),
+        What::NullImu => CommandRequest::new(0, CommandCode::NullImu, ALL_JOINTS),
+        What::Init { joint } => CommandRequest::new(0, CommandCode::InitBoard, joint_arg(joint)?),
+        What::Fet { joint, .. } => CommandRequest::new(0, CommandCode::Fet, joint_arg(joint)?),
     };
-    let reply = call(instance, CommandRequest::new(0, code, ALL_JOINTS), Duration::from_secs_f64(args.timeout.clamp(0.01, 60.0)))?;
+    if let What::Fet { state: OnOff::On, .. } = args.what {
+        req.args[0] = 1.0;
+    }
+    let reply = call(instance, req, Duration::from_secs_f64(args.timeout.clamp(0.01, 60.0)))?;
     println!("{}", reply.message());
     Ok(match reply.status() {
         Some(CommandStatus::Ok) => ExitCode::SUCCESS,
