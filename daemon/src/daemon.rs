@@ -275,7 +275,7 @@ impl Daemon {
             j.command = cmd[slot];
             j.position = self.measured.position[slot];
             j.velocity = self.measured.velocity[slot];
-            j.flags = flags[slot] | if self.measured.fault[slot] { joint_flags::FAULT } else { 0 };
+            j.flags = flags[slot] | if self.measured.fault[slot] { joint_flags::FAULT } else { 0 } | (self.measured.board_flags[slot] & joint_flags::FROM_BACKEND);
         }
         f.ft = self.measured.ft;
         f.imu = self.measured.imu;

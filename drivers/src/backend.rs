@@ -19,6 +19,8 @@ pub struct Measured {
     pub contacts: [PadContacts; 4],
     /// CAN bus health; `available == 0` unless the backend drives buses.
     pub bus: BusState,
+    /// Per joint, the board's own flags (`joint_flags::FROM_BACKEND` bits: homed, ctrl on, ...).
+    pub board_flags: [u32; NUM_SLOTS],
 }
 
 impl Default for Measured {
@@ -32,6 +34,7 @@ impl Default for Measured {
             base: BaseState::default(),
             contacts: [PadContacts::default(); 4],
             bus: BusState::default(),
+            board_flags: [0; NUM_SLOTS],
         }
     }
 }

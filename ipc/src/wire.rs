@@ -167,6 +167,16 @@ pub mod joint_flags {
     pub const FAULT: u32 = 1 << 5;
     /// Mode of the last accepted reference is direct (clear: filter).
     pub const DIRECT: u32 = 1 << 6;
+    /// The joint's board reports it homed (CAN backend).
+    pub const HOMED: u32 = 1 << 7;
+    /// The joint's board has position control on (CAN backend).
+    pub const CTRL_ON: u32 = 1 << 8;
+    /// The joint's motor driver (FET) is on (CAN backend).
+    pub const DRIVER_ON: u32 = 1 << 9;
+    /// The joint's board reports an error flag (jam, big error, encoder, limits, temperature...).
+    pub const BOARD_ERROR: u32 = 1 << 10;
+    /// The flags a backend reports (the rest are hubod's).
+    pub const FROM_BACKEND: u32 = HOMED | CTRL_ON | DRIVER_ON | BOARD_ERROR;
 }
 
 /// One joint in a state frame.

@@ -143,7 +143,7 @@ impl Drop for Boards {
 }
 
 #[test]
-fn hubod_drives_the_virtual_boards_and_marks_a_silent_board_faulted() {
+fn hubod_drives_the_virtual_boards_and_each_fault_marks_only_its_joints() {
     vcan();
     use hubo_ipc::wire::joint_flags;
     // Faults on command: lines appended to the control file.
@@ -168,8 +168,6 @@ fn hubod_drives_the_virtual_boards_and_marks_a_silent_board_faulted() {
     assert!((f.joints[reb].position + 0.5).abs() < 0.01 && (f.joints[lsp].position - 0.3).abs() < 0.01, "REB {} LSP {}", f.joints[reb].position, f.joints[lsp].position);
     assert!(f.joints.iter().all(|j| j.flags & joint_flags::FAULT == 0), "a fault before any was injected");
 
-    // JMC9 (RSY and REB) goes quiet: its joints, and only they, are faulted; then they recover.
-    command("silent JMC9");
     let wait_for = |what: &str, cond: &dyn Fn(&hubo_ipc::wire::StateFrame) -> bool| {
         let deadline = std::time::Instant::now() + Duration::from_secs(30);
         loop {
@@ -180,13 +178,36 @@ fn hubod_drives_the_virtual_boards_and_marks_a_silent_board_faulted() {
             assert!(std::time::Instant::now() < deadline, "{what} did not happen within 30 s; hubod:\n{}", d.log());
         }
     };
-    let faulted = wait_for("JMC9's joints faulted", &|f| f.joints[reb].flags & joint_flags::FAULT != 0);
-    for (slot, j) in faulted.joints.iter().enumerate() {
-        let expected = slot == reb || slot == rsy;
-        assert_eq!(j.flags & joint_flags::FAULT != 0, expected, "{} fault flag", hubo_ipc::JOINT_NAMES[slot]);
+    // Each fault shows up on exactly its board's joints, and clears on recovery.
+    let only = |f: &hubo_ipc::wire::StateFrame, slots: &[usize]| {
+        f.joints.iter().enumerate().all(|(s, j)| (j.flags & joint_flags::FAULT != 0) == slots.contains(&s))
+    };
+    let (rap, rar) = (hubo_ipc::slot_of("RAP").unwrap(), hubo_ipc::slot_of("RAR").unwrap());
+    for (on, off, slots, what) in [
+        ("silent JMC9", "answer JMC9", vec![rsy, reb], "a silent JMC9 (RSY, REB)"),
+        // Late by more than fault_after_cycles cycles (the protocol has no sequence numbers: once
+        // late replies arrive every cycle, they cannot be told from timely ones).
+        ("late JMC9 3000", "late JMC9 0", vec![rsy, reb], "JMC9 answering 3 s late"),
+        ("garbage JMC3", "clean JMC3", vec![rap, rar], "JMC3 (RAP, RAR) answering with wrong-length frames"),
+    ] {
+        let errors_before = reader.next(Duration::from_secs(2)).unwrap().bus.decode_errors;
+        command(on);
+        let f = wait_for(what, &|f| slots.iter().all(|s| f.joints[*s].flags & joint_flags::FAULT != 0));
+        assert!(only(&f, &slots), "{what}: faults on other joints too: {:?}", f.joints.iter().enumerate().filter(|(_, j)| j.flags & joint_flags::FAULT != 0).map(|(s, _)| hubo_ipc::JOINT_NAMES[s]).collect::<Vec<_>>());
+        if on.starts_with("garbage") {
+            assert!(f.bus.decode_errors > errors_before, "wrong-length replies were not counted");
+        }
+        command(off);
+        wait_for(&format!("recovery from {what}"), &|f| only(f, &[]));
     }
- command("answer JMC9");
-    wait_for("JMC9's joints recovered", &|f| f.joints[reb].flags & joint_flags::FAULT == 0 && f.joints[rsy].flags & joint_flags::FAULT == 0);
+    // A stuck encoder: the board reports a big error once the reference moves away.
+    command("stuck LSP");
+    let out = hubo_tests::hubo(&inst, &["pose", "LSP=0.0"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let f = wait_for("a stuck LSP encoder reported", &|f| f.joints[lsp].flags & joint_flags::BOARD_ERROR != 0);
+    assert!(only(&f, &[lsp]), "stuck LSP: faults elsewhere");
+    command("unstuck LSP");
+    wait_for("LSP moving again", &|f| only(f, &[]) && (f.joints[lsp].position).abs() < 0.01);
     let _ = (std::fs::remove_file(&control), std::fs::remove_file(&config));
 }
 

@@ -10,7 +10,7 @@ use serde_json::{Value, json};
 
 /// Names of the set bits of a joint's flags.
 pub fn joint_flag_names(flags: u32) -> Vec<&'static str> {
-    const NAMES: [(u32, &str); 7] = [
+    const NAMES: [(u32, &str); 11] = [
         (joint_flags::ACTIVE, "active"),
         (joint_flags::CLAMPED, "clamped"),
         (joint_flags::SLEW_LIMITED, "slew_limited"),
@@ -18,6 +18,10 @@ pub fn joint_flag_names(flags: u32) -> Vec<&'static str> {
         (joint_flags::ESTOP_HOLD, "estop_hold"),
         (joint_flags::FAULT, "fault"),
         (joint_flags::DIRECT, "direct"),
+        (joint_flags::HOMED, "homed"),
+        (joint_flags::CTRL_ON, "ctrl_on"),
+        (joint_flags::DRIVER_ON, "driver_on"),
+        (joint_flags::BOARD_ERROR, "board_error"),
     ];
     NAMES.iter().filter(|(b, _)| flags & b != 0).map(|(_, n)| *n).collect()
 }

@@ -323,8 +323,16 @@ impl CanBackend {
             }
         }
         out.fault = [false; NUM_SLOTS];
+        out.board_flags = [0; NUM_SLOTS];
         for j in &self.table.joints {
-            out.fault[j.slot] = j.active && self.boards[j.board].faulted;
+            let st = self.status[j.slot];
+            // A joint is faulted when its board is silent or reports an error.
+            out.fault[j.slot] = j.active && (self.boards[j.board].faulted || st.is_error());
+            use hubo_ipc::wire::joint_flags as f;
+            out.board_flags[j.slot] = if self.homed(j) { f::HOMED } else { 0 }
+                | if st.ctrl_on { f::CTRL_ON } else { 0 }
+                | if st.driver_on { f::DRIVER_ON } else { 0 }
+                | if st.is_error() { f::BOARD_ERROR } else { 0 };
         }
     }
 }

@@ -31,8 +31,11 @@ pub enum Fault {
     Silent { board: u8, on: bool },
     /// The board answers `delay_s` late (0: on time).
     Late { board: u8, delay_s: f64 },
-    /// The joint's encoder stops changing (`false`: moves again).
+    /// The joint's encoder stops changing (`false`: moves again); the board then reports a
+    /// big position error once its reference is more than 1000 counts away.
     Stuck { slot: usize, on: bool },
+    /// The board answers encoder requests with frames one byte short (`false`: well-formed).
+    Garbage { board: u8, on: bool },
 }
 
 /// A reply to send: on which bus, what, and when (the simulation time it is due).
@@ -51,6 +54,7 @@ pub struct VirtualBoards {
     table: CanTable,
     joints: Vec<Joint>,
     silent: Vec<bool>,
+    garbage: Vec<bool>,
     delay: Vec<f64>,
     /// FT values by sensor number: (Mx N·m, My N·m, Fz N).
     pub ft: [[f64; 3]; 8],
@@ -71,9 +75,16 @@ impl VirtualBoards {
         } else {
             JointStatus::default()
         };
-        let joints = vec![Joint { status, ..Joint::default() }; table.joints.len()];
+        let mut joints = vec![Joint { status, ..Joint::default() }; table.joints.len()];
+        for (j, cj) in joints.iter_mut().zip(&table.joints) {
+            if table.boards[cj.board].kind == BoardKind::DrcNeck {
+                // 12-bit absolute positions: 0 rad is mid-scale.
+                j.counts = 2047.5;
+                j.target = 2047.5;
+            }
+        }
         let n = table.boards.len();
-        Self { table, joints, silent: vec![false; n], delay: vec![0.0; n], ft: [[0.0; 3]; 8], imu: [0.0; 4], power: [48.0, 5.0, 240.0], decode_errors: 0 }
+        Self { table, joints, silent: vec![false; n], garbage: vec![false; n], delay: vec![0.0; n], ft: [[0.0; 3]; 8], imu: [0.0; 4], power: [48.0, 5.0, 240.0], decode_errors: 0 }
     }
 
     /// The table.
@@ -97,6 +108,11 @@ impl VirtualBoards {
             Fault::Stuck { slot, on } => {
                 if let Some(j) = self.table.joints.iter().position(|j| j.slot == slot) {
                     self.joints[j].stuck = on;
+                }
+            }
+            Fault::Garbage { board, on } => {
+                if let Some(b) = self.board_index(board) {
+                    self.garbage[b] = on;
                 }
             }
         }
@@ -143,6 +159,8 @@ impl VirtualBoards {
             if !j.stuck && j.status.driver_on && (j.status.ctrl_on || j.homing_until.is_some()) {
                 j.counts += (j.target - j.counts) * k;
             }
+            // A stuck encoder shows as a big position error, as a JMC reports it.
+            j.status.big_error = j.stuck && (j.target - j.counts).abs() > 1000.0;
         }
     }
 
@@ -195,7 +213,7 @@ impl VirtualBoards {
         if board.bus != bus || self.silent[b] {
             return;
         }
-        let (kind, delay) = (board.kind, self.delay[b]);
+        let (kind, delay, garbage) = (board.kind, self.delay[b], self.garbage[b]);
         let chans = self.channel_joints(b);
         let reply = |frame: BoardFrame| Reply { bus, frame: frame.encode(), at: now + delay };
         let joint = |ch: usize| chans[ch];
@@ -233,7 +251,12 @@ impl VirtualBoards {
                     }
                     BoardKind::Power => return,
                 };
-                replies.push(reply(frame));
+                let mut r = reply(frame);
+                if garbage {
+                    r.frame.len -= 1; // a wrong length: the driver must count it, not use it
+                    r.frame.data[usize::from(r.frame.len)] = 0;
+                }
+                replies.push(r);
             }
             GetStatus { .. } => {
                 let channels = kind.channels();

@@ -14,7 +14,7 @@ use hubo_drivers::can::CanTable;
 /// Virtual Hubo boards on CAN.
 #[derive(Parser, Debug)]
 #[command(version, after_help = "Examples:\n  hubo-vboards --bus vcan0,vcan1\n  hubo-vboards --bus vcan0,vcan1 --silent JMC3 --stuck RKN\n  hubo-vboards --bus vcan0,vcan1 --faults faults.txt\n\n\
-Fault file lines: `TIME_S silent BOARD`, `TIME_S answer BOARD`, `TIME_S late BOARD MS`,\n`TIME_S stuck JOINT`, `TIME_S unstuck JOINT` (times from start; # comments).\nControl file: the same lines without the time, appended while it runs (echo \"silent JMC3\" >> FILE).")]
+Fault file lines: `TIME_S silent BOARD`, `TIME_S answer BOARD`, `TIME_S late BOARD MS`,\n`TIME_S stuck JOINT`, `TIME_S unstuck JOINT`, `TIME_S garbage BOARD` (wrong-length replies),\n`TIME_S clean BOARD` (times from start; # comments).\nControl file: the same lines without the time, appended while it runs (echo \"silent JMC3\" >> FILE).")]
 struct Args {
     /// Joint table: drchubo, huboplus, or a CAN table file.
     #[arg(long, default_value = "drchubo")]
@@ -65,7 +65,9 @@ fn fault_words(table: &CanTable, w: &[&str]) -> Result<Fault> {
         }
         "stuck" => Fault::Stuck { slot: joint_slot(arg)?, on: true },
         "unstuck" => Fault::Stuck { slot: joint_slot(arg)?, on: false },
-        other => bail!("unknown fault '{other}' (silent, answer, late, stuck, unstuck)"),
+        "garbage" => Fault::Garbage { board: board_number(table, arg)?, on: true },
+        "clean" => Fault::Garbage { board: board_number(table, arg)?, on: false },
+        other => bail!("unknown fault '{other}' (silent, answer, late, stuck, unstuck, garbage, clean)"),
     })
 }
 
