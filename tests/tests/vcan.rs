@@ -190,9 +190,13 @@ fn hubod_drives_the_virtual_boards_and_each_fault_marks_only_its_joints() {
         ("late JMC9 3000", "late JMC9 0", vec![rsy, reb], "JMC9 answering 3 s late"),
         ("garbage JMC3", "clean JMC3", vec![rap, rar], "JMC3 (RAP, RAR) answering with wrong-length frames"),
     ] {
-        let errors_before = reader.next(Duration::from_secs(2)).unwrap().bus.decode_errors;
+        let before = reader.next(Duration::from_secs(2)).unwrap();
+        let errors_before = before.bus.decode_errors;
         command(on);
         let f = wait_for(what, &|f| slots.iter().all(|s| f.joints[*s].flags & joint_flags::FAULT != 0));
+        // Within the set number of cycles (10), plus a few for the emulator's 20 ms control-file poll.
+        let cycles = f.header.seq - before.header.seq;
+        assert!(cycles <= 10 + 8, "{what}: faulted only after {cycles} cycles");
         assert!(only(&f, &slots), "{what}: faults on other joints too: {:?}", f.joints.iter().enumerate().filter(|(_, j)| j.flags & joint_flags::FAULT != 0).map(|(s, _)| hubo_ipc::JOINT_NAMES[s]).collect::<Vec<_>>());
         if on.starts_with("garbage") {
             assert!(f.bus.decode_errors > errors_before, "wrong-length replies were not counted");
@@ -200,6 +204,21 @@ fn hubod_drives_the_virtual_boards_and_each_fault_marks_only_its_joints() {
         command(off);
         wait_for(&format!("recovery from {what}"), &|f| only(f, &[]));
     }
+    // A bus that goes away: every joint on it is faulted, the failure counted; the driver reopens
+    // it when it is back.
+    let bus0: Vec<usize> = {
+        let t = CanTable::drchubo();
+        t.joints.iter().filter(|j| j.active && t.boards[j.board].bus == 0).map(|j| j.slot).collect()
+    };
+    let ip = |args: &[&str]| assert!(Command::new("ip").args(args).status().unwrap().success(), "ip {args:?}");
+    ip(&["link", "set", "vcan0", "down"]);
+    let f = wait_for("bus 0 down", &|f| bus0.iter().all(|s| f.joints[*s].flags & joint_flags::FAULT != 0));
+    assert!(only(&f, &bus0), "faults beyond bus 0's joints");
+    assert!(f.bus.bus_failures > 0 && f.bus.open & 1 == 0, "bus failure not shown: {:?}", f.bus);
+    ip(&["link", "set", "vcan0", "up"]);
+    let f = wait_for("bus 0 reopened", &|f| only(f, &[]) && f.bus.open == 3);
+    assert!(f.bus.bus_failures > 0);
+
     // A stuck encoder: the board reports a big error once the reference moves away.
     command("stuck LSP");
     let out = hubo_tests::hubo(&inst, &["pose", "LSP=0.0"]);

@@ -113,7 +113,10 @@ fn run(args: Args) -> Result<()> {
     if args.bus.len() != 2 {
         bail!("--bus takes two interfaces (bus 0, bus 1), got {}", args.bus.len());
     }
-    let buses = [CanBus::open(&args.bus[0])?, CanBus::open(&args.bus[1])?];
+    // A bus that fails (interface down) is reopened every 100 ms, like the driver does.
+    let mut buses = [Some(CanBus::open(&args.bus[0])?), Some(CanBus::open(&args.bus[1])?)];
+    let mut reopen_at = [0.0f64; 2];
+    let mut down = [false; 2]; // logged once per outage
     let mut timed = match &args.faults {
         Some(p) => fault_file(&table, p)?,
         None => Vec::new(),
@@ -171,28 +174,54 @@ fn run(args: Args) -> Result<()> {
         }
         boards.step(now - last, now);
         last = now;
-        for (i, bus) in buses.iter().enumerate() {
+        for i in 0..2 {
+            if buses[i].is_none() && now >= reopen_at[i] {
+                buses[i] = CanBus::open(&args.bus[i]).ok();
+                reopen_at[i] = now + 0.1;
+            }
+            let Some(bus) = &buses[i] else {
+                std::thread::sleep(Duration::from_micros(500));
+                continue;
+            };
             // Drain what is there; wait a little only on the first bus, so a quiet bus costs
             // at most 0.5 ms a round.
             let mut wait = if i == 0 { Duration::from_micros(500) } else { Duration::ZERO };
-            while let Some(r) = bus.recv(wait)? {
-                wait = Duration::ZERO;
-                if let Received::Frame(f) = r {
-                    boards.handle(i as u8, &f, start.elapsed().as_secs_f64(), &mut replies);
-                    pending.append(&mut replies);
+            loop {
+                match bus.recv(wait) {
+                    Ok(Some(Received::Frame(f))) => {
+                        if down[i] {
+                            down[i] = false;
+                            eprintln!("hubo-vboards: {} is back", args.bus[i]);
+                        }
+                        boards.handle(i as u8, &f, start.elapsed().as_secs_f64(), &mut replies);
+                        pending.append(&mut replies);
+                    }
+                    Ok(Some(_)) => {}
+                    Ok(None) => break,
+                    Err(e) => {
+                        if !down[i] {
+                            down[i] = true;
+                            eprintln!("hubo-vboards: {e}; reopening every 100 ms");
+                        }
+                        buses[i] = None;
+                        reopen_at[i] = now + 0.1;
+                        break;
+                    }
                 }
+                wait = Duration::ZERO;
             }
         }
         let now = start.elapsed().as_secs_f64();
         pending.retain(|r| {
-            if r.at <= now {
-                if let Err(e) = buses[usize::from(r.bus)].send(&r.frame) {
+            if r.at > now {
+                return true;
+            }
+            if let Some(bus) = &buses[usize::from(r.bus)] {
+                if let Err(e) = bus.send(&r.frame) {
                     eprintln!("hubo-vboards: send failed: {e}");
                 }
-                false
-            } else {
-                true
             }
+            false
         });
     }
 }
