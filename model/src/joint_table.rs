@@ -97,7 +97,9 @@ struct JointRepr {
 
 const DRCHUBO: &str = include_str!("../data/drchubo.toml");
 
-fn line_of(text: &str, offset: usize) -> usize {
+/// The 1-based line of byte `offset` in `text` (for errors on TOML entries; shared by the other
+/// table parsers).
+pub fn line_of(text: &str, offset: usize) -> usize {
     text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1
 }
 

@@ -13,6 +13,6 @@ mod joint_table;
 pub mod robot;
 pub mod scene;
 
-pub use joint_table::{JointLimits, JointTable, ModelError};
+pub use joint_table::{JointLimits, JointTable, ModelError, line_of};
 pub use robot::Robot;
 pub use scene::Scene;

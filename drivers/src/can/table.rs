@@ -5,6 +5,7 @@
 use std::path::Path;
 
 use hubo_ipc::wire::NUM_SLOTS;
+use hubo_model::line_of;
 use serde::Deserialize;
 use toml::Spanned;
 
@@ -160,9 +161,6 @@ struct SensorRepr {
 const DRCHUBO: &str = include_str!("../../data/drchubo-can.toml");
 const HUBOPLUS: &str = include_str!("../../data/huboplus-can.toml");
 
-fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1
-}
 
 impl CanTable {
     /// The DRC-Hubo table (`drivers/data/drchubo-can.toml`, built in).
