@@ -36,7 +36,7 @@ pub struct SimConfig {
     /// Joints solved as impulse joints, splitting the robot into several multibodies: speed
     /// against exactness, because rapier rebuilds each multibody's dense mass matrix every step
     /// while an impulse joint gives a little (measured: ≤ 1.3 mm with the arms swinging at full
-    /// speed, 0.35 mm holding 16 kg; BENCHMARKS.md §3). Default: the arms split off at the
+    /// speed, 0.01 mm at rest; BENCHMARKS.md §3). Default: the arms split off at the
     /// shoulder pitch and the hands at the wrist pitch (3.7× faster than one multibody);
     /// ["RWP", "LWP"]: only the hands; []: one multibody, exact.
     pub split_at: Vec<String>,
