@@ -52,8 +52,8 @@ busybox=$(command -v busybox || true)
 [ -x "$busybox" ] || fail "no static busybox (apt-get install busybox-static)"
 
 # Initramfs: busybox, the modules for 9p (the host's files) and vcan, and our /init. Rebuilt
-# only when the kernel changes.
-initrd="$work/initrd-$kver.gz"
+# when the kernel or this script changes.
+initrd="$work/initrd-$kver-$(md5sum < "$0" | cut -c1-12).gz"
 if [ ! -f "$initrd" ]; then
   tree=$(mktemp -d)
   mkdir -p "$tree/bin" "$tree/lib/modules" "$tree/proc" "$tree/sys" "$tree/dev" "$tree/host"
@@ -77,9 +77,10 @@ for m in virtio_ring virtio virtio_pci_modern_dev virtio_pci_legacy_dev virtio_p
 done
 mount -t 9p -o trans=virtio,version=9p2000.L,msize=262144 host /host || { echo "HUBO-VCAN-STATUS 90 (no 9p)"; poweroff -f; }
 for d in proc sys dev; do mount --bind /$d /host/$d; done
-mkdir -p /host/dev/shm && mount -t tmpfs tmpfs /host/dev/shm
-# iceoryx2 needs file locks, which 9p does not give: a guest-only /tmp.
-mount -t tmpfs tmpfs /host/tmp
+mkdir -p /host/dev/shm && mount -t tmpfs tmpfs /host/dev/shm && mkdir -p /host/dev/shm/tmp
+# iceoryx2 needs file locks, which 9p does not give: a guest-only tmpfs for its files (only
+# there: the command itself may live under /tmp).
+mkdir -p /host/tmp/iceoryx2 && mount -t tmpfs tmpfs /host/tmp/iceoryx2
 for n in vcan0 vcan1; do ip link add dev $n type vcan && ip link set up $n; done
 job=$(cat /proc/cmdline | sed -n 's/.*hubo_job=\([^ ]*\).*/\1/p')
 chroot /host /usr/bin/env -i PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin HOME=/root /bin/bash "$job"
@@ -97,6 +98,8 @@ out="$work/out-$$.log"
 {
   echo "cd $(printf '%q' "$PWD")"
   echo "export HUBO_VCAN=1 HUBO_VCAN_VM=1 CARGO_TARGET_DIR=$(printf '%q' "${CARGO_TARGET_DIR:-$root/target}")"
+  # Temporary files in guest memory: the host's /tmp is 9p there, too slow for candump logs.
+  echo "export TMPDIR=/dev/shm/tmp"
   printf 'exec >%q 2>&1\n' "$out"
   printf '%q ' "$@"; echo
 } > "$job"
