@@ -82,6 +82,9 @@ struct Args {
     /// CAN interfaces of bus 0 and bus 1 [config: can.buses].
     #[arg(long, value_name = "IF0,IF1", value_delimiter = ',')]
     bus: Option<Vec<String>>,
+    /// How long the can backend waits for the boards' replies each cycle, s [config: can.reply_timeout_s].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    reply_timeout: Option<f64>,
     /// Scene file for the sim backend [config: scene_file].
     #[arg(long, value_name = "FILE")]
     scene: Option<PathBuf>,
@@ -118,6 +121,9 @@ fn effective_config(args: &Args) -> Result<Config> {
     }
     if let Some(v) = &args.table {
         cfg.can_table = v.clone();
+    }
+    if let Some(v) = args.reply_timeout {
+        cfg.can.reply_timeout_s = v;
     }
     if let Some(v) = &args.bus {
         let [a, b] = v.as_slice() else { anyhow::bail!("--bus takes two interfaces (bus 0, bus 1), e.g. vcan0,vcan1; got {}", v.len()) };
