@@ -203,8 +203,8 @@ impl Config {
                 limit: "must divide period_s into a whole number of physics steps",
             });
         }
-        if let Err(message) = self.can.validate() {
-            return Err(ConfigError::Range { key: "can", value: message, limit: "see daemon/hubod.example.toml" });
+        if let Err(e) = self.can.validate() {
+            return Err(ConfigError::Range { key: e.key, value: e.value, limit: e.limit });
         }
         if !(1..=99).contains(&self.realtime.priority) {
             return Err(ConfigError::Range { key: "realtime.priority", value: self.realtime.priority.to_string(), limit: "must be 1-99" });
@@ -273,5 +273,9 @@ mod tests {
         assert!(e.to_string().starts_with("realtime.priority = 120"), "{e}");
         let e = Config::parse("instance = \"a b\"\n", "c.toml").unwrap_err();
         assert!(e.to_string().starts_with("instance = a b"), "{e}");
+        let e = Config::parse("[can]\nreply_timeout_s = 2.0\n", "c.toml").unwrap_err();
+        assert_eq!(e.to_string(), "can.reply_timeout_s = 2: must be between 0.0001 and 0.5 s");
+        let e = Config::parse("[can]\nbuses = [\"can0\", \"\"]\n", "c.toml").unwrap_err();
+        assert!(e.to_string().starts_with("can.buses = ''"), "{e}");
     }
 }

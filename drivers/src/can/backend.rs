@@ -36,24 +36,34 @@ impl Default for CanSettings {
 }
 
 impl CanSettings {
-    /// Checks every value; errors name the field.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks every value; the error names the key, the value and the limit.
+    pub fn validate(&self) -> Result<(), SettingError> {
+        let bad = |key, value: String, limit| Err(SettingError { key, value, limit });
         if !(self.reply_timeout_s.is_finite() && (0.0001..=0.5).contains(&self.reply_timeout_s)) {
-            return Err(format!("can.reply_timeout_s = {}: must be between 0.0001 and 0.5 s", self.reply_timeout_s));
+            return bad("can.reply_timeout_s", self.reply_timeout_s.to_string(), "must be between 0.0001 and 0.5 s");
         }
         if !(1..=1000).contains(&self.fault_after_cycles) {
-            return Err(format!("can.fault_after_cycles = {}: must be 1-1000", self.fault_after_cycles));
+            return bad("can.fault_after_cycles", self.fault_after_cycles.to_string(), "must be 1-1000");
         }
         if !(1..=100_000).contains(&self.reopen_every_cycles) {
-            return Err(format!("can.reopen_every_cycles = {}: must be 1-100000", self.reopen_every_cycles));
+            return bad("can.reopen_every_cycles", self.reopen_every_cycles.to_string(), "must be 1-100000");
         }
-        for (i, b) in self.buses.iter().enumerate() {
-            if b.is_empty() || b.len() > 15 {
-                return Err(format!("can.buses[{i}] = '{b}': must be an interface name of 1-15 characters"));
-            }
+        if let Some(b) = self.buses.iter().find(|b| b.is_empty() || b.len() > 15) {
+            return bad("can.buses", format!("'{b}'"), "must be interface names of 1-15 characters");
         }
         Ok(())
     }
+}
+
+/// A `[can]` setting out of range.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SettingError {
+    /// Dotted key.
+    pub key: &'static str,
+    /// The value given.
+    pub value: String,
+    /// The limit it breaks.
+    pub limit: &'static str,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -400,11 +410,9 @@ impl Backend for CanBackend {
             let (number, bus, kind) = (self.table.boards[b].number, self.table.boards[b].bus, self.table.boards[b].kind);
             let mut counts = [0i32; 3];
             let mut neck = [0u16; 3];
-            let mut present = [false; 3];
             for j in self.table.joints.iter().filter(|j| j.board == b && j.active && j.channel < 3) {
                 let ch = usize::from(j.channel);
                 let target = self.target[j.slot];
-                present[ch] = true;
                 if kind == BoardKind::DrcNeck {
                     neck[ch] = scale::neck_to_raw(target).map_err(|_| BackendError::InvalidCommand { slot: j.slot as u8 })?;
                 } else {
@@ -420,7 +428,6 @@ impl Backend for CanBackend {
                 BoardKind::HuboPlusFingers => PcFrame::FingerDuty { board: number, duty: [0; 5] },
                 BoardKind::Power => continue,
             };
-            let _ = present;
             self.send(bus, frame);
         }
         Ok(())
@@ -535,7 +542,7 @@ impl CanBackend {
     fn homed(&self, j: &super::table::CanJoint) -> bool {
         let flag = self.status[j.slot].home_flag;
         let name = hubo_ipc::JOINT_NAMES[j.slot];
-        flag == super::vboards::HOME_OK || (flag == 2 && name.as_bytes().get(1) == Some(&b'W')) || self.table.boards[j.board].kind.channels() >= 3
+        flag == super::codec::HOME_OK || (flag == 2 && name.as_bytes().get(1) == Some(&b'W')) || self.table.boards[j.board].kind.channels() >= 3
     }
 }
 

@@ -33,6 +33,8 @@ pub const SENSOR_BOARD_OFFSET: u8 = 0x2F;
 pub const MAX_BOARD: u8 = 0x35;
 /// The IMU's sensor number (0x50 + 3 carries rates; 0x50 + 1, 2 are the foot tilt sensors).
 pub const IMU_SENSOR: u8 = 3;
+/// Home flag of a homed joint in a status reply (Hubo-ACH's `HUBO_HOME_OK`; wrists report 2).
+pub const HOME_OK: u8 = 6;
 /// DRC finger current saturation, in 10 mA steps (Hubo-ACH's `HUBO_FINGER_SAT_VALUE`).
 pub const FINGER_CURRENT_MAX: i16 = 10;
 

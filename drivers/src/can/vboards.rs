@@ -3,7 +3,7 @@
 //! through a first-order servo; homing takes time and sets the home flag; sensors return set
 //! values; faults can be switched on and off: a silent board, late replies, a stuck encoder.
 
-use super::codec::{BoardFrame, BoardKind, Channel, JointStatus, PcFrame};
+use super::codec::{BoardFrame, BoardKind, Channel, HOME_OK, JointStatus, PcFrame};
 use super::frame::CanFrame;
 use super::table::{CanTable, SensorKind};
 
@@ -11,8 +11,6 @@ use super::table::{CanTable, SensorKind};
 pub const SERVO_TAU_S: f64 = 0.05;
 /// How long homing takes, s.
 pub const HOMING_S: f64 = 1.0;
-/// Home flag of a homed joint (Hubo-ACH's `HUBO_HOME_OK`).
-pub const HOME_OK: u8 = 6;
 
 #[derive(Debug, Clone, Copy, Default)]
 struct Joint {
