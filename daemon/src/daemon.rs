@@ -84,11 +84,7 @@ impl Daemon {
             ref_timeout_ns: (cfg.safety.ref_timeout_s * 1e9) as u64,
         };
         let ctl = Controller::new(&table, settings, &measured.position);
-        let mut command = Command::default();
-        for (slot, lim) in table.slots().iter().enumerate() {
-            command.active[slot] = lim.is_some();
-        }
-        command.position = *ctl.command();
+        let command = Command::for_table(&table, ctl.command());
 
         let mut frame = StateFrame::zeroed();
         frame.backend = backend.kind();

@@ -57,6 +57,15 @@ impl Default for Command {
 }
 
 impl Command {
+    /// A command for every joint of `table`, at `position`.
+    pub fn for_table(table: &hubo_model::JointTable, position: &[f64; NUM_SLOTS]) -> Self {
+        let mut active = [false; NUM_SLOTS];
+        for (slot, lim) in table.slots().iter().enumerate() {
+            active[slot] = lim.is_some();
+        }
+        Self { position: *position, active }
+    }
+
     /// Copies the active slots' positions into `target`, after checking that every one is finite
     /// (defence in depth behind hubod's safety layer): a bad command changes nothing.
     pub fn store_into(&self, target: &mut [f64; NUM_SLOTS]) -> Result<(), BackendError> {

@@ -7,7 +7,6 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use hubo_drivers::{Backend, Command, Measured};
-use hubo_ipc::wire::NUM_SLOTS;
 use hubo_model::{JointTable, Robot, Scene};
 use hubo_sim::{SimBackend, SimConfig};
 
@@ -38,10 +37,7 @@ fn main() {
     let mut sim = SimBackend::new(&Robot::drchubo(), &table, &Scene::default(), cfg).expect("sim");
     let mut m = Measured::default();
     sim.start(&mut m).expect("start");
-    let mut cmd = Command::default();
-    for s in 0..NUM_SLOTS {
-        cmd.active[s] = table.limits(s).is_some();
-    }
+    let cmd = Command::for_table(&table, &m.position);
     sim.write(&cmd).expect("write");
     for _ in 0..100 {
         sim.read(0.01, &mut m).expect("read");

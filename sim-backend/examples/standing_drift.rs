@@ -4,7 +4,6 @@
 //!     cargo run --release -p hubo-sim --example standing_drift -- [SECONDS] [LEG_GAIN] [ITERATIONS]
 
 use hubo_drivers::{Backend, Command, Measured};
-use hubo_ipc::wire::NUM_SLOTS;
 use hubo_model::{JointTable, Robot, Scene};
 use hubo_sim::{SimBackend, SimConfig};
 
@@ -22,10 +21,7 @@ fn main() {
     let mut sim = SimBackend::new(&Robot::drchubo(), &table, &Scene::default(), cfg).expect("sim");
     let mut m = Measured::default();
     sim.start(&mut m).expect("start");
-    let mut cmd = Command::default();
-    for s in 0..NUM_SLOTS {
-        cmd.active[s] = table.limits(s).is_some();
-    }
+    let cmd = Command::for_table(&table, &m.position);
     sim.write(&cmd).expect("write");
     let t0 = std::time::Instant::now();
     let periods = (seconds * 100.0) as usize;

@@ -18,10 +18,7 @@ fn arm_step_matches_the_servo_model_on_its_own() {
     let mut sim = SimBackend::new(&robot, &table, &Scene::default(), cfg.clone()).unwrap();
     let mut m = Measured::default();
     sim.start(&mut m).unwrap();
-    let mut cmd = Command::default();
-    for s in 0..NUM_SLOTS {
-        cmd.active[s] = table.limits(s).is_some();
-    }
+    let mut cmd = Command::for_table(&table, &m.position);
     sim.write(&cmd).unwrap();
     for _ in 0..100 {
         sim.read(0.01, &mut m).unwrap(); // settle 1 s
@@ -84,10 +81,7 @@ fn the_robot_starts_at_the_scene_s_joint_angles() {
         assert!((start[slot_of(name).unwrap()] - want).abs() < 1e-4, "{name} starts at {}, not {want}", start[slot_of(name).unwrap()]);
     }
     // Held there (the simulator's first references are the start angles), standing.
-    let mut cmd = Command::default();
-    for s in 0..NUM_SLOTS {
-        cmd.active[s] = table.limits(s).is_some();
-    }
+    let mut cmd = Command::for_table(&table, &m.position);
     cmd.position = start;
     sim.write(&cmd).unwrap();
     for _ in 0..100 {
@@ -111,11 +105,7 @@ fn the_split_joints_give_little_while_the_arms_swing() {
     let mut sim = SimBackend::new(&robot, &table, &Scene::default(), cfg).unwrap();
     let mut m = Measured::default();
     sim.start(&mut m).unwrap();
-    let mut cmd = Command::default();
-    for s in 0..NUM_SLOTS {
-        cmd.active[s] = table.limits(s).is_some();
-    }
-    cmd.position = m.position;
+    let mut cmd = Command::for_table(&table, &m.position);
     let (rsp, lsp) = (slot_of("RSP").unwrap(), slot_of("LSP").unwrap());
     let step = table.limits(rsp).unwrap().velocity * 0.01;
     let (mut swinging, mut holding): (f64, f64) = (0.0, 0.0);
