@@ -2,7 +2,7 @@
 //! integral and a low-pass derivative gives a desired joint velocity; a velocity loop with the
 //! joint's torque limit realises it. In the simulator it is a joint torque we apply, its damping
 //! part left to the multibody's implicit joint damping — implicit in velocity, as
-//! `simulate_joint` models it (the two wrist-pitch impulse joints damp explicitly).
+//! `simulate_joint` models it (the impulse joints of `split_at` damp explicitly).
 
 /// Gains of one joint's servo. Defaults are eq. 3.8's.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]

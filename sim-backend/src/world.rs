@@ -492,7 +492,7 @@ impl SimBackend {
             let w = j.servo.desired_velocity(target, q, dt) as f32;
             // The velocity loop as a joint torque on the two bodies. In a multibody, rapier damps
             // the joint by motor_gain implicitly (stable at any gain), so add back what it takes;
-            // the wrist-pitch impulse joints (a light hand on an arm) are damped here, explicitly.
+            // the joints of `split_at` (impulse joints) are damped here, explicitly.
             let implicit = if j.damped_by_multibody { j.motor_gain * qd as f32 } else { 0.0 };
             let torque = (j.motor_gain * (w - qd as f32)).clamp(-j.max_torque, j.max_torque) + implicit;
             let axis = *self.world.bodies[j.child].rotation() * j.axis;
