@@ -2,13 +2,18 @@
 # Installs what hubo-rs needs on a fresh Debian machine with Rust: a C compiler, urdfdom's
 # check_urdf (the tests check our URDF with the standard parser), rsvg-convert (hubo view --out
 # x.png), can-utils, QEMU and a Debian kernel when this kernel has no vcan (the CAN tests run in
-# a guest then, tests/vcan/run.sh), cargo-nextest. Safe to run again.
+# a guest then, tests/vcan/run.sh), libclang (qhull's bindings, for the stability crate's hull
+# methods), cyclictest (hubo jitter --vs-cyclictest), systemd-analyze (the units' checks; systemd
+# need not run), cargo-nextest. Safe to run again.
 set -euo pipefail
 need_apt=()
 command -v cc >/dev/null 2>&1 || need_apt+=(build-essential)
 command -v check_urdf >/dev/null 2>&1 || need_apt+=(liburdfdom-tools)
 command -v rsvg-convert >/dev/null 2>&1 || need_apt+=(librsvg2-bin)
 command -v candump >/dev/null 2>&1 || need_apt+=(can-utils)
+command -v cyclictest >/dev/null 2>&1 || need_apt+=(rt-tests)
+command -v systemd-analyze >/dev/null 2>&1 || need_apt+=(systemd)
+ls /usr/lib/llvm-*/lib/libclang.so >/dev/null 2>&1 || need_apt+=(libclang-dev)
 # The CAN tests need the kernel's vcan. Without it here, tests/vcan/run.sh boots Debian's kernel
 # in QEMU instead: install that (and a static busybox for the guest's initramfs).
 if ! { ip link show vcan0 >/dev/null 2>&1 || modinfo vcan >/dev/null 2>&1; }; then

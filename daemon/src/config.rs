@@ -206,6 +206,14 @@ impl Config {
         if let Err(e) = self.can.validate() {
             return Err(ConfigError::Range { key: e.key, value: e.value, limit: e.limit });
         }
+        // The replies are awaited inside the cycle: waiting longer than half of it would break the period.
+        if self.backend == BackendChoice::Can && self.can.reply_timeout_s > 0.5 * self.period_s {
+            return Err(ConfigError::Range {
+                key: "can.reply_timeout_s",
+                value: self.can.reply_timeout_s.to_string(),
+                limit: "must be at most half of period_s (replies are awaited inside the cycle)",
+            });
+        }
         if !(1..=99).contains(&self.realtime.priority) {
             return Err(ConfigError::Range { key: "realtime.priority", value: self.realtime.priority.to_string(), limit: "must be 1-99" });
         }
@@ -275,6 +283,11 @@ mod tests {
         assert!(e.to_string().starts_with("instance = a b"), "{e}");
         let e = Config::parse("[can]\nreply_timeout_s = 2.0\n", "c.toml").unwrap_err();
         assert_eq!(e.to_string(), "can.reply_timeout_s = 2: must be between 0.0001 and 0.5 s");
+        let e = Config::parse("backend = \"can\"\n[can]\nreply_timeout_s = 0.006\n", "c.toml").unwrap_err();
+        assert_eq!(e.to_string(), "can.reply_timeout_s = 0.006: must be at most half of period_s (replies are awaited inside the cycle)");
+        assert!(Config::parse("backend = \"can\"\nperiod_s = 0.1\n[can]\nreply_timeout_s = 0.05\n", "c.toml").is_ok());
+        let e = Config::parse("[can]\ndrc_finger_gain_a_per_rad = -1\n", "c.toml").unwrap_err();
+        assert!(e.to_string().starts_with("can.drc_finger_gain_a_per_rad = -1"), "{e}");
         let e = Config::parse("[can]\nbuses = [\"can0\", \"\"]\n", "c.toml").unwrap_err();
         assert!(e.to_string().starts_with("can.buses = ''"), "{e}");
     }

@@ -213,6 +213,26 @@ impl<S: Copy + Eq> Controller<S> {
         self.owner[slot] = None;
     }
 
+    /// A trajectory's desired position for this cycle: the goal, in direct mode (the safety layer
+    /// still slew-limits and clamps it). Ignored during e-stop and for non-finite values, joints
+    /// the robot does not have, or values outside the limits (clamped, counted).
+    pub fn drive(&mut self, slot: usize, position: f64) {
+        let Some(l) = self.limits.get(slot).copied().flatten() else { return };
+        if self.estop || !position.is_finite() {
+            return;
+        }
+        let f = &mut self.flags[slot];
+        *f &= !(joint_flags::CLAMPED | joint_flags::STALE_HOLD);
+        *f |= joint_flags::DIRECT;
+        if !l.contains(position) {
+            *f |= joint_flags::CLAMPED;
+            self.rejections[Rejection::OutsideLimits as usize] += 1;
+        }
+        self.goal[slot] = l.clamp(position);
+        self.mode[slot] = RefMode::Direct;
+        self.owner[slot] = None;
+    }
+
     /// Leaves e-stop; joints keep holding until new references arrive. Returns whether e-stop was
     /// engaged.
     pub fn release(&mut self) -> bool {

@@ -32,9 +32,12 @@ pub struct Daemon {
     // Ports first: they must drop before the node in `endpoint`.
     refs: RefReceiver,
     commands: CommandInbox,
+    trajs: crate::traj::TrajInbox,
     endpoint: Endpoint,
     state: StateOutbox,
     _relay: Worker,
+    _traj_worker: Worker,
+    runner: crate::traj::Runner,
     // Dropped last: publishes what is still queued (the STOPPING frame) before it exits.
     _publisher: Worker,
     backend: Box<dyn Backend>,
@@ -51,6 +54,10 @@ pub struct Daemon {
     robot_time_ns: u64,
     last_wake_ns: u64,
     backend_error: bool,
+    /// For the systemd watchdog: when the loop last finished a cycle.
+    health: Option<std::sync::Arc<crate::notify::Health>>,
+    /// Test-only fault switch (`HUBOD_TEST_STALL_AFTER_CYCLES`): the loop stalls after this cycle.
+    stall_after: Option<u64>,
 }
 
 impl Daemon {
@@ -66,6 +73,7 @@ impl Daemon {
         let (publisher, state) = publish::start(&instance)?;
         let refs = endpoint.ref_receiver()?;
         let (relay, commands) = commands::start(&instance)?;
+        let (traj_worker, trajs) = crate::traj::start(&instance, *table.slots())?;
 
         let mut measured = Measured::default();
         backend.start(&mut measured).context("starting the backend")?;
@@ -102,8 +110,11 @@ impl Daemon {
             state,
             refs,
             commands,
+            trajs,
             endpoint,
             _relay: relay,
+            _traj_worker: traj_worker,
+            runner: crate::traj::Runner::default(),
             _publisher: publisher,
             backend,
             ctl,
@@ -118,6 +129,8 @@ impl Daemon {
             robot_time_ns: 0,
             last_wake_ns: 0,
             backend_error: false,
+            health: None,
+            stall_after: None,
         })
     }
 
@@ -134,6 +147,17 @@ impl Daemon {
             f |= daemon_flags::DMA_LATENCY;
         }
         self.static_flags = f;
+    }
+
+    /// Reports each cycle to `health` (the systemd watchdog's source).
+    pub fn set_health(&mut self, health: std::sync::Arc<crate::notify::Health>) {
+        self.health = Some(health);
+    }
+
+    /// A test-only fault: after `cycles` cycles the loop stalls (publishes nothing, reports no
+    /// health) until stopped — to test that the watchdog notices.
+    pub fn stall_after(&mut self, cycles: u64) {
+        self.stall_after = Some(cycles);
     }
 
     /// Robot time so far, s.
@@ -181,6 +205,15 @@ impl Daemon {
             let dt_ns = dt_ns.min(2 * self.period_ns);
             self.robot_time_ns += dt_ns;
             self.cycle(latency, cycle_period, dt_ns, &schedule);
+            if let Some(h) = &self.health {
+                h.cycled(monotonic_ns());
+            }
+            if self.stall_after.is_some_and(|n| self.seq >= n) {
+                while !stop.load(Ordering::Relaxed) {
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
+                break;
+            }
             if self.clock == ClockMode::Realtime {
                 let skipped = schedule.advance(monotonic_ns());
                 if skipped > 0 && is_power_of_two(schedule.overruns) {
@@ -216,6 +249,7 @@ impl Daemon {
         let log = &self.log;
         let backend = &mut self.backend;
         self.commands.serve(MAX_COMMANDS_PER_CYCLE, |req| handle_command(ctl, log, backend.as_mut(), measured, req));
+        self.runner.cycle(&self.trajs, &mut self.ctl, &self.measured.position, self.robot_time_ns);
         self.ctl.update(t1, dt);
         self.command.position = *self.ctl.command();
         for why in Rejection::ALL {
@@ -271,6 +305,8 @@ impl Daemon {
             j.command = cmd[slot];
             j.position = self.measured.position[slot];
             j.velocity = self.measured.velocity[slot];
+            j.current = self.measured.current[slot];
+            j.temperature = self.measured.temperature[slot];
             j.flags = flags[slot] | if self.measured.fault[slot] { joint_flags::FAULT } else { 0 } | (self.measured.board_flags[slot] & joint_flags::FROM_BACKEND);
         }
         f.ft = self.measured.ft;
@@ -278,6 +314,8 @@ impl Daemon {
         f.base = self.measured.base;
         f.contacts = self.measured.contacts;
         f.bus = self.measured.bus;
+        f.power = self.measured.power;
+        f.traj = self.runner.state;
     }
 
     /// Stops the backend. The channels are released when the daemon is dropped.

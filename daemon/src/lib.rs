@@ -4,6 +4,7 @@
 //! - [`control`]: pure control core (reference merge, safety, filter)
 //! - [`daemon`]: the loop and its channels
 //! - [`config`]: the TOML configuration
+//! - [`traj`]: trajectories, validated off the loop and run inside it
 //! - [`timing`], [`rt`], [`logq`]: deadlines, real-time set-up, logging off the loop
 
 #![warn(missing_docs)]
@@ -13,9 +14,11 @@ pub mod config;
 pub mod control;
 pub mod daemon;
 pub mod logq;
+pub mod notify;
 pub mod publish;
 pub mod rt;
 pub mod timing;
+pub mod traj;
 pub mod worker;
 
 pub use config::Config;

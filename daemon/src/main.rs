@@ -27,7 +27,8 @@ CONFIGURATION
     [sim]      dt, solver_iterations, motor gains, finger_torque_limit, [sim.gains], [sim.joint_gains.X]
     limits_file           joint table TOML (default: built-in DRC-Hubo table)
     can_table             CAN table: \"drchubo\", \"huboplus\" or a file (drivers/data/*-can.toml)
-    [can]      buses ([\"can0\", \"can1\"]), reply_timeout_s, fault_after_cycles, reopen_every_cycles
+    [can]      buses ([\"can0\", \"can1\"]), reply_timeout_s (≤ period_s / 2), fault_after_cycles,
+               reopen_every_cycles, drc_finger_gain_a_per_rad
     clock                 \"realtime\" (sleep to deadlines) or \"lockstep\" (no sleeping)
     [filter]   time_constant_s   reference filter time constant, s (default 0.2)
     [safety]   ref_timeout_s     a silent stream is held after this, s (default 0.5)
@@ -208,6 +209,12 @@ fn run(args: Args) -> Result<()> {
         ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).context("installing the SIGINT/SIGTERM handler")?;
     }
 
+    let health = Arc::new(hubod::notify::Health::default());
+    let notifier = hubod::notify::spawn(health.clone(), stop.clone());
+    let stall_after: Option<u64> = match std::env::var("HUBOD_TEST_STALL_AFTER_CYCLES") {
+        Ok(v) => Some(v.parse().context("HUBOD_TEST_STALL_AFTER_CYCLES must be a number of cycles")?),
+        Err(_) => None,
+    };
     let rt_state = rt::setup_process(&cfg.realtime);
     let log = LogQueue::new(1024);
     let log_stop = Arc::new(AtomicBool::new(false));
@@ -240,6 +247,11 @@ fn run(args: Args) -> Result<()> {
                 let mut daemon = Daemon::new(&cfg, table.clone(), backend, log)?;
                 rt::prefault_stack(1 << 20);
                 daemon.set_realtime_flags(fifo, locked, dma);
+                daemon.set_health(health);
+                if let Some(n) = stall_after {
+                    tracing::warn!("test fault switch: the loop stalls after cycle {n}");
+                    daemon.stall_after(n);
+                }
                 tracing::info!(
                     instance = daemon.instance().name(),
                     "hubod running: {}, {} joints, {:?} backend, {:.0} Hz, {:?} clock, SCHED_FIFO {}",
@@ -266,6 +278,10 @@ fn run(args: Args) -> Result<()> {
             }
         })?;
     let outcome = loop_thread.join().map_err(|_| anyhow::anyhow!("the loop thread panicked"))?;
+    stop.store(true, Ordering::Relaxed); // also when the loop ended by itself: STOPPING=1
+    if let Some(n) = notifier {
+        let _ = n.join();
+    }
     log_stop.store(true, Ordering::Relaxed);
     let _ = log_thread.join();
     drop(rt_state);

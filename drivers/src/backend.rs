@@ -1,4 +1,4 @@
-use hubo_ipc::wire::{BaseState, BusState, FtState, ImuState, NUM_SLOTS, PadContacts};
+use hubo_ipc::wire::{BaseState, BusState, FtState, ImuState, NUM_SLOTS, PadContacts, PowerState};
 
 /// What a backend measured, filled in place each cycle (preallocated by hubod).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -21,6 +21,12 @@ pub struct Measured {
     pub bus: BusState,
     /// Per joint, the board's own flags (`joint_flags::FROM_BACKEND` bits: homed, ctrl on, ...).
     pub board_flags: [u32; NUM_SLOTS],
+    /// Motor currents, A, and board temperatures, °C (valid where `board_flags` has `CURRENT`).
+    pub current: [f64; NUM_SLOTS],
+    /// See `current`.
+    pub temperature: [f32; NUM_SLOTS],
+    /// The supply; `available == 0` unless the backend measures it (the power board).
+    pub power: PowerState,
 }
 
 impl Default for Measured {
@@ -35,6 +41,9 @@ impl Default for Measured {
             contacts: [PadContacts::default(); 4],
             bus: BusState::default(),
             board_flags: [0; NUM_SLOTS],
+            current: [0.0; NUM_SLOTS],
+            temperature: [0.0; NUM_SLOTS],
+            power: PowerState::default(),
         }
     }
 }

@@ -6,9 +6,13 @@
 //! | `<instance>/state/event` | event: one notification per state frame | hubod → many |
 //! | `<instance>/ref`         | publish-subscribe, several publishers, masked frames | clients → hubod |
 //! | `<instance>/cmd`         | request-response, one reply per request | clients → hubod |
+//! | `<instance>/traj`        | request-response: trajectories to run, check or cancel | clients → hubod |
+//! | `<instance>/stability`   | publish-subscribe, latest value | hubo-stability → many |
+//! | `<instance>/stability/event` | event: one notification per result | hubo-stability → many |
 //!
-//! hubod creates every service; clients only open them, so "the service does not exist" means
-//! "no hubod runs on this instance" and is reported as [`IpcError::NoDaemon`]. Each service
+//! hubod creates every service but the stability ones, which hubo-stability creates; clients
+//! only open them, so "the service does not exist" means "no hubod (hubo-stability) runs on
+//! this instance" and is reported as [`IpcError::NoDaemon`] ([`IpcError::NoStability`]). Each service
 //! carries the attribute `hubo.wire_version`; a client of another version is refused with
 //! [`IpcError::WireMismatch`] instead of reading garbage.
 
@@ -20,7 +24,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::attribute::AttributeVerifier;
 
 use crate::wire::{
-    CommandReply, CommandRequest, Header, RefFrame, StateFrame, WIRE_VERSION, WireMismatch,
+    CommandReply, CommandRequest, Header, RefFrame, StabilityFrame, StateFrame, TrajRequest, WIRE_VERSION, WireMismatch,
 };
 
 /// The iceoryx2 service flavour every hubo-rs channel uses (inter-process shared memory).
@@ -50,6 +54,17 @@ pub enum IpcError {
          start it with `hubod` (or pick another instance with --instance / HUBO_INSTANCE)"
     )]
     NoDaemon {
+        /// The instance asked for.
+        instance: String,
+        /// The service that is missing.
+        service: String,
+    },
+    /// No stability process serves this instance.
+    #[error(
+        "no hubo-stability is running on instance '{instance}' (service '{service}' does not exist); \
+         start it with `hubo-stability`"
+    )]
+    NoStability {
         /// The instance asked for.
         instance: String,
         /// The service that is missing.
@@ -220,11 +235,17 @@ impl Endpoint {
 
     /// hubod's end of `<instance>/state`: publishes a frame and wakes waiting readers.
     pub fn state_publisher(&self) -> Result<StatePublisher, IpcError> {
-        let (full, name) = self.service_name("state")?;
+        self.latest_publisher("state", || IpcError::AlreadyRunning(self.instance.name().to_owned()))
+    }
+
+    /// A latest-value channel's one publisher (and its wake-up event); `taken` is the error when
+    /// another process already publishes.
+    fn latest_publisher<T: Framed>(&self, suffix: &str, taken: impl FnOnce() -> IpcError) -> Result<LatestPublisher<T>, IpcError> {
+        let (full, name) = self.service_name(suffix)?;
         let ps = self
             .node
             .service_builder(&name)
-            .publish_subscribe::<StateFrame>()
+            .publish_subscribe::<T>()
             .subscriber_max_buffer_size(1)
             .history_size(1)
             .enable_safe_overflow(true)
@@ -233,12 +254,10 @@ impl Endpoint {
             .open_or_create_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full.clone(), &e))?;
         let publisher = ps.publisher_builder().create().map_err(|e| match e {
-            iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => {
-                IpcError::AlreadyRunning(self.instance.name().to_owned())
-            }
-            e => transport("state publisher")(&e),
+            iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => taken(),
+            e => transport("publisher")(&e),
         })?;
-        let (full_ev, ev_name) = self.service_name("state/event")?;
+        let (full_ev, ev_name) = self.service_name(&format!("{suffix}/event"))?;
         let ev = self
             .node
             .service_builder(&ev_name)
@@ -246,8 +265,8 @@ impl Endpoint {
             .max_listeners(MAX_STATE_SUBSCRIBERS)
             .open_or_create_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full_ev, &e))?;
-        let notifier = ev.notifier_builder().create().map_err(|e| transport("state notifier")(&e))?;
-        Ok(StatePublisher { publisher, notifier, _ps: ps, _ev: ev })
+        let notifier = ev.notifier_builder().create().map_err(|e| transport("notifier")(&e))?;
+        Ok(LatestPublisher { publisher, notifier, _ps: ps, _ev: ev })
     }
 
     /// hubod's end of `<instance>/ref`: receives masked frames from every client.
@@ -274,41 +293,72 @@ impl Endpoint {
 
     /// hubod's end of `<instance>/cmd`.
     pub fn command_server(&self) -> Result<CommandServer, IpcError> {
-        let (full, name) = self.service_name("cmd")?;
+        self.request_server("cmd")
+    }
+
+    /// hubod's end of `<instance>/traj`.
+    pub fn traj_server(&self) -> Result<TrajServer, IpcError> {
+        self.request_server("traj")
+    }
+
+    fn request_server<Q: Request>(&self, suffix: &str) -> Result<RequestServer<Q>, IpcError> {
+        let (full, name) = self.service_name(suffix)?;
         let rr = self
             .node
             .service_builder(&name)
-            .request_response::<CommandRequest, CommandReply>()
+            .request_response::<Q, CommandReply>()
             .max_servers(1)
             .max_clients(MAX_COMMAND_CLIENTS)
             .max_active_requests_per_client(2)
             .open_or_create_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full, &e))?;
-        let server = rr.server_builder().create().map_err(|e| transport("command server")(&e))?;
-        Ok(CommandServer { server, _rr: rr })
+        let server = rr.server_builder().create().map_err(|e| transport("request server")(&e))?;
+        Ok(RequestServer { server, _rr: rr })
     }
 
-    // ----- client side ---------------------------------------------------------------------
+    // ----- stability process side -----------------------------------------------------------
 
-    /// A reader of `<instance>/state`.
-    pub fn state_reader(&self) -> Result<StateReader, IpcError> {
-        let (full, name) = self.service_name("state")?;
+    /// hubo-stability's end of `<instance>/stability`.
+    pub fn stability_publisher(&self) -> Result<StabilityPublisher, IpcError> {
+        self.latest_publisher("stability", || IpcError::Transport {
+            what: "stability publisher",
+            detail: format!("another hubo-stability already publishes on instance '{}'", self.instance.name()),
+        })
+    }
+
+    /// A reader of `<instance>/stability`.
+    pub fn stability_reader(&self) -> Result<StabilityReader, IpcError> {
+        self.latest_reader("stability").map_err(|e| match e {
+            IpcError::NoDaemon { instance, service } => IpcError::NoStability { instance, service },
+            e => e,
+        })
+    }
+
+    fn latest_reader<T: Framed>(&self, suffix: &str) -> Result<LatestReader<T>, IpcError> {
+        let (full, name) = self.service_name(suffix)?;
         let ps = self
             .node
             .service_builder(&name)
-            .publish_subscribe::<StateFrame>()
+            .publish_subscribe::<T>()
             .open_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full, &e))?;
-        let subscriber = ps.subscriber_builder().buffer_size(1).create().map_err(|e| transport("state subscriber")(&e))?;
-        let (full_ev, ev_name) = self.service_name("state/event")?;
+        let subscriber = ps.subscriber_builder().buffer_size(1).create().map_err(|e| transport("subscriber")(&e))?;
+        let (full_ev, ev_name) = self.service_name(&format!("{suffix}/event"))?;
         let ev = self
             .node
             .service_builder(&ev_name)
             .event()
             .open_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full_ev, &e))?;
-        let listener = ev.listener_builder().create().map_err(|e| transport("state listener")(&e))?;
-        Ok(StateReader { subscriber, listener, _ps: ps, _ev: ev })
+        let listener = ev.listener_builder().create().map_err(|e| transport("listener")(&e))?;
+        Ok(LatestReader { subscriber, listener, _ps: ps, _ev: ev })
+    }
+
+    // ----- client side ---------------------------------------------------------------------
+
+    /// A reader of `<instance>/state`.
+    pub fn state_reader(&self) -> Result<StateReader, IpcError> {
+        self.latest_reader("state")
     }
 
     /// A sender on `<instance>/ref`.
@@ -329,15 +379,25 @@ impl Endpoint {
 
     /// A client of `<instance>/cmd`.
     pub fn command_client(&self) -> Result<CommandClient, IpcError> {
-        let (full, name) = self.service_name("cmd")?;
+        self.request_client("cmd")
+    }
+
+    /// A client of `<instance>/traj`.
+    pub fn traj_client(&self) -> Result<TrajClient, IpcError> {
+        self.request_client("traj")
+    }
+
+    fn request_client<Q: Request>(&self, suffix: &str) -> Result<RequestClient<Q>, IpcError> {
+        let (full, name) = self.service_name(suffix)?;
         let rr = self
             .node
             .service_builder(&name)
-            .request_response::<CommandRequest, CommandReply>()
+            .request_response::<Q, CommandReply>()
             .open_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full, &e))?;
-        let client = rr.client_builder().create().map_err(|e| transport("command client")(&e))?;
-        Ok(CommandClient { client, next_id: 1, _rr: rr })
+        let client = rr.client_builder().create().map_err(|e| transport("request client")(&e))?;
+        // Ids unique across clients too (a trajectory's id shows in every state frame).
+        Ok(RequestClient { client, next_id: (u64::from(std::process::id()) << 32) | 1, _rr: rr })
     }
 }
 
@@ -348,26 +408,49 @@ pub struct SendFailed;
 
 type PsFactory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Transport, T, ()>;
 type EvFactory = iceoryx2::service::port_factory::event::PortFactory<Transport>;
-type RrFactory = iceoryx2::service::port_factory::request_response::PortFactory<
-    Transport,
-    CommandRequest,
-    (),
-    CommandReply,
-    (),
->;
+type RrFactory<Q> = iceoryx2::service::port_factory::request_response::PortFactory<Transport, Q, (), CommandReply, ()>;
 
-/// hubod's end of the state channel.
-pub struct StatePublisher {
-    publisher: iceoryx2::port::publisher::Publisher<Transport, StateFrame, ()>,
+/// A request hubod answers with a [`CommandReply`]: commands and trajectories.
+pub trait Request: Copy + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static {
+    /// Gives it its id and a fresh header (the client does, before sending).
+    fn stamp(&mut self, id: u64);
+    /// Its id.
+    fn id(&self) -> u64;
+}
+
+/// Both requests carry `id` and `header` under those names.
+macro_rules! impl_request {
+    ($($t:ty),*) => {$(
+        impl Request for $t {
+            fn stamp(&mut self, id: u64) {
+                self.id = id;
+                self.header = Header::new(id, monotonic_ns());
+            }
+            fn id(&self) -> u64 {
+                self.id
+            }
+        }
+    )*};
+}
+impl_request!(CommandRequest, TrajRequest);
+
+/// The one publisher of a latest-value channel (state, stability).
+pub struct LatestPublisher<T: Framed> {
+    publisher: iceoryx2::port::publisher::Publisher<Transport, T, ()>,
     notifier: iceoryx2::port::notifier::Notifier<Transport>,
-    _ps: PsFactory<StateFrame>,
+    _ps: PsFactory<T>,
     _ev: EvFactory,
 }
 
-impl StatePublisher {
-    /// Publishes `frame` as the latest state and wakes every waiting reader. Real-time safe:
+/// hubod's end of the state channel.
+pub type StatePublisher = LatestPublisher<StateFrame>;
+/// hubo-stability's end of the stability channel.
+pub type StabilityPublisher = LatestPublisher<StabilityFrame>;
+
+impl<T: Framed> LatestPublisher<T> {
+    /// Publishes `frame` as the latest value and wakes every waiting reader. Real-time safe:
     /// copies into a preallocated shared-memory slot.
-    pub fn publish(&self, frame: &StateFrame) -> Result<(), SendFailed> {
+    pub fn publish(&self, frame: &T) -> Result<(), SendFailed> {
         let sample = self.publisher.loan_uninit().map_err(|_| SendFailed)?;
         sample.write_payload(*frame).send().map_err(|_| SendFailed)?;
         self.notifier.notify().map_err(|_| SendFailed)?;
@@ -407,15 +490,20 @@ impl RefReceiver {
     }
 }
 
-/// hubod's end of the command channel.
-pub struct CommandServer {
-    server: iceoryx2::port::server::Server<Transport, CommandRequest, (), CommandReply, ()>,
-    _rr: RrFactory,
+/// hubod's end of a request channel.
+pub struct RequestServer<Q: Request> {
+    server: iceoryx2::port::server::Server<Transport, Q, (), CommandReply, ()>,
+    _rr: RrFactory<Q>,
 }
 
-impl CommandServer {
+/// hubod's end of the command channel.
+pub type CommandServer = RequestServer<CommandRequest>;
+/// hubod's end of the trajectory channel.
+pub type TrajServer = RequestServer<TrajRequest>;
+
+impl<Q: Request> RequestServer<Q> {
     /// Answers at most `limit` waiting requests with `handle`. Returns how many were answered.
-    pub fn serve(&self, limit: usize, mut handle: impl FnMut(&CommandRequest) -> CommandReply) -> usize {
+    pub fn serve(&self, limit: usize, mut handle: impl FnMut(&Q) -> CommandReply) -> usize {
         let mut n = 0;
         while n < limit {
             match self.server.receive() {
@@ -433,29 +521,52 @@ impl CommandServer {
     }
 }
 
-/// A reader of the state channel.
-pub struct StateReader {
-    subscriber: iceoryx2::port::subscriber::Subscriber<Transport, StateFrame, ()>,
+/// A frame with a version header (read by [`LatestReader`]).
+pub trait Framed: Copy + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static {
+    /// Its header.
+    fn header(&self) -> &Header;
+}
+
+impl Framed for StateFrame {
+    fn header(&self) -> &Header {
+        &self.header
+    }
+}
+
+impl Framed for StabilityFrame {
+    fn header(&self) -> &Header {
+        &self.header
+    }
+}
+
+/// A reader of a latest-value channel (state, stability).
+pub struct LatestReader<T: Framed> {
+    subscriber: iceoryx2::port::subscriber::Subscriber<Transport, T, ()>,
     listener: iceoryx2::port::listener::Listener<Transport>,
-    _ps: PsFactory<StateFrame>,
+    _ps: PsFactory<T>,
     _ev: EvFactory,
 }
 
-impl StateReader {
+/// A reader of the state channel.
+pub type StateReader = LatestReader<StateFrame>;
+/// A reader of the stability channel.
+pub type StabilityReader = LatestReader<StabilityFrame>;
+
+impl<T: Framed> LatestReader<T> {
     /// The newest frame that arrived since the last call, without waiting.
-    pub fn latest(&self) -> Result<Option<StateFrame>, IpcError> {
+    pub fn latest(&self) -> Result<Option<T>, IpcError> {
         let mut newest = None;
-        while let Some(sample) = self.subscriber.receive().map_err(|e| transport("receiving state")(&e))? {
+        while let Some(sample) = self.subscriber.receive().map_err(|e| transport("receiving")(&e))? {
             newest = Some(*sample.payload());
         }
         if let Some(f) = &newest {
-            f.header.check()?;
+            f.header().check()?;
         }
         Ok(newest)
     }
 
-    /// Sleeps until hubod publishes a new frame or `timeout` passes; returns the newest frame.
-    pub fn wait(&self, timeout: Duration) -> Result<Option<StateFrame>, IpcError> {
+    /// Sleeps until a new frame is published or `timeout` passes; returns the newest frame.
+    pub fn wait(&self, timeout: Duration) -> Result<Option<T>, IpcError> {
         let deadline = std::time::Instant::now() + timeout;
         loop {
             if let Some(f) = self.latest()? {
@@ -466,7 +577,7 @@ impl StateReader {
                 return Ok(None);
             }
             // An event may be left over from a frame already taken: then wait again.
-            self.listener.timed_wait(|_| {}, left).map_err(|e| transport("waiting for state")(&e))?;
+            self.listener.timed_wait(|_| {}, left).map_err(|e| transport("waiting")(&e))?;
         }
     }
 
@@ -506,26 +617,31 @@ impl RefSender {
     }
 }
 
-/// A client of the command channel.
-pub struct CommandClient {
-    client: iceoryx2::port::client::Client<Transport, CommandRequest, (), CommandReply, ()>,
+/// A client of a request channel.
+pub struct RequestClient<Q: Request> {
+    client: iceoryx2::port::client::Client<Transport, Q, (), CommandReply, ()>,
     next_id: u64,
-    _rr: RrFactory,
+    _rr: RrFactory<Q>,
 }
 
-impl CommandClient {
+/// A client of the command channel.
+pub type CommandClient = RequestClient<CommandRequest>;
+/// A client of the trajectory channel.
+pub type TrajClient = RequestClient<TrajRequest>;
+
+impl<Q: Request> RequestClient<Q> {
     /// Sends `request` (its id and header are filled in) and waits for hubod's reply.
-    pub fn call(&mut self, mut request: CommandRequest, timeout: Duration) -> Result<CommandReply, IpcError> {
-        request.id = self.next_id;
-        request.header = Header::new(self.next_id, monotonic_ns());
+    pub fn call(&mut self, mut request: Q, timeout: Duration) -> Result<CommandReply, IpcError> {
+        let id = self.next_id;
+        request.stamp(id);
         self.next_id += 1;
-        let pending = self.client.send_copy(request).map_err(|e| transport("sending command")(&e))?;
+        let pending = self.client.send_copy(request).map_err(|e| transport("sending request")(&e))?;
         let deadline = std::time::Instant::now() + timeout;
         loop {
             if let Some(reply) = pending.receive().map_err(|e| transport("receiving reply")(&e))? {
                 let reply = *reply.payload();
                 reply.header.check()?;
-                if reply.id == request.id {
+                if reply.id == id {
                     return Ok(reply);
                 }
             }

@@ -12,7 +12,7 @@ pub use crate::slots::NUM_SLOTS;
 /// `"HUBO"` in ASCII; a frame without it was not written by a hubo-rs peer.
 pub const WIRE_MAGIC: u32 = 0x4855_424F;
 /// Version of the types in this file. Peers with another version are refused.
-pub const WIRE_VERSION: u32 = 4;
+pub const WIRE_VERSION: u32 = 5;
 
 /// Start of every frame.
 #[repr(C)]
@@ -175,8 +175,10 @@ pub mod joint_flags {
     pub const DRIVER_ON: u32 = 1 << 9;
     /// The joint's board reports an error flag (jam, big error, encoder, limits, temperature...).
     pub const BOARD_ERROR: u32 = 1 << 10;
+    /// `current` and `temperature` were measured (by the joint's board).
+    pub const CURRENT: u32 = 1 << 11;
     /// The flags a backend reports (the rest are hubod's).
-    pub const FROM_BACKEND: u32 = HOMED | CTRL_ON | DRIVER_ON | BOARD_ERROR;
+    pub const FROM_BACKEND: u32 = HOMED | CTRL_ON | DRIVER_ON | BOARD_ERROR | CURRENT;
 }
 
 /// One joint in a state frame.
@@ -197,10 +199,12 @@ pub struct JointState {
     pub upper: f64,
     /// Velocity limit hubod enforces, rad/s.
     pub max_velocity: f64,
+    /// Motor current, A, as the board measured it (valid with [`joint_flags::CURRENT`]).
+    pub current: f64,
     /// [`joint_flags`] bits.
     pub flags: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+    /// The driver board's temperature, °C (valid with [`joint_flags::CURRENT`]).
+    pub temperature: f32,
 }
 
 /// Why hubod refused (part of) an input; indexes [`StateFrame::rejections`].
@@ -380,14 +384,32 @@ pub struct BusState {
     pub missed_replies: u64,
     /// Send/receive failures (the bus is then reopened).
     pub bus_failures: u64,
+    /// Bus-off events among the error frames (the controller left the bus).
+    pub bus_off: u64,
     /// Frames sent.
     pub frames_sent: u64,
     /// Frames received.
     pub frames_received: u64,
 }
 
+/// The power board: the robot's supply (the `can` backend; Hubo-ACH's `hubo_state.power`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct PowerState {
+    /// 1 if measured; 0 otherwise.
+    pub available: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Supply voltage, V.
+    pub volts: f64,
+    /// Supply current, A.
+    pub amps: f64,
+    /// Power, W.
+    pub watts: f64,
+}
+
 /// Most contact points reported per pad.
-pub const MAX_PAD_CONTACTS: usize = 8;
+pub const MAX_PAD_CONTACTS: usize = 16;
 
 /// One point of contact on a pad, like one cell of a touch-sensor array (thesis §6.7.3).
 #[repr(C)]
@@ -399,7 +421,14 @@ pub struct ContactPoint {
     pub normal: [f64; 3],
     /// Normal force, N.
     pub force: f64,
+    /// Which part touches: 0 the pad itself; on a hand, 1 + an index into [`FINGER_PARTS`].
+    pub part: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
 }
+
+/// The phalanges of a hand whose contacts a palm pad also reports (`ContactPoint::part` − 1).
+pub const FINGER_PARTS: [&str; 6] = ["finger_a_proximal", "finger_a_distal", "finger_b_proximal", "finger_b_distal", "thumb_proximal", "thumb_distal"];
 
 /// The active contact points of one pad.
 #[repr(C)]
@@ -441,6 +470,94 @@ pub mod backend_kind {
     }
 }
 
+/// Progress of the trajectory hubod runs (or ran last), in every state frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct TrajState {
+    /// The trajectory's id (its request's id); 0 = none yet.
+    pub id: u64,
+    /// [`traj_status`].
+    pub status: u32,
+    /// Waypoints passed.
+    pub point: u32,
+    /// Time since it started, s.
+    pub time_s: f64,
+    /// Its duration, s.
+    pub duration_s: f64,
+    /// When aborted: the joint (slot) whose tolerance broke, else −1.
+    pub error_slot: i32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// When aborted: |measured − desired| of that joint, rad.
+    pub error: f64,
+}
+
+/// Values of [`TrajState::status`].
+pub mod traj_status {
+    /// No trajectory yet.
+    pub const NONE: u32 = 0;
+    /// Running.
+    pub const RUNNING: u32 = 1;
+    /// Done: every joint within its goal tolerance.
+    pub const SUCCEEDED: u32 = 2;
+    /// A path or goal tolerance broke; the joints hold where they are.
+    pub const ABORTED: u32 = 3;
+    /// Cancelled; the joints hold where they are.
+    pub const CANCELLED: u32 = 4;
+    /// A newer trajectory took over.
+    pub const REPLACED: u32 = 5;
+    /// Names by value.
+    pub const NAMES: [&str; 6] = ["none", "running", "succeeded", "aborted", "cancelled", "replaced"];
+}
+
+/// Most trajectories running at once (on disjoint joints).
+pub const MAX_TRAJS: usize = 4;
+
+/// Most waypoints of one trajectory.
+pub const MAX_TRAJ_POINTS: usize = 512;
+
+/// What a [`TrajRequest`] asks.
+pub mod traj_op {
+    /// Validate and run (replacing running ones that share a joint with it).
+    pub const RUN: u32 = 1;
+    /// Cancel every running one (their joints hold where they are).
+    pub const CANCEL: u32 = 2;
+    /// Validate only, against hubod's limits and current position.
+    pub const CHECK: u32 = 3;
+}
+
+/// A trajectory for hubod to run (`<instance>/traj`; the reply is a [`CommandReply`]).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+pub struct TrajRequest {
+    /// Version check.
+    pub header: Header,
+    /// Client-chosen id, echoed in the reply and in [`TrajState::id`].
+    pub id: u64,
+    /// [`traj_op`].
+    pub op: u32,
+    /// 0 linear, 1 cubic, 2 quintic.
+    pub interpolation: u32,
+    /// Waypoints used (≤ [`MAX_TRAJ_POINTS`]).
+    pub points: u32,
+    /// Joints used (≤ `NUM_SLOTS`): columns of `positions`.
+    pub joints: u32,
+    /// Slot of each column.
+    pub slots: [u32; NUM_SLOTS],
+    /// Waypoint times, s.
+    pub times: [f64; MAX_TRAJ_POINTS],
+    /// Positions per waypoint, by column, rad.
+    pub positions: [[f64; NUM_SLOTS]; MAX_TRAJ_POINTS],
+    /// Velocities per waypoint, by column, rad/s.
+    pub velocities: [[f64; NUM_SLOTS]; MAX_TRAJ_POINTS],
+    /// Path tolerance per column, rad.
+    pub path_tolerance: [f64; NUM_SLOTS],
+    /// Goal tolerance per column, rad.
+    pub goal_tolerance: [f64; NUM_SLOTS],
+    /// How long after its end the goal may still be reached, s.
+    pub goal_time_tolerance: f64,
+}
+
 /// The whole robot and loop, once per cycle.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
@@ -473,6 +590,10 @@ pub struct StateFrame {
     pub contacts: [PadContacts; 4],
     /// CAN bus health, where the backend has buses.
     pub bus: BusState,
+    /// The supply, where the backend measures it.
+    pub power: PowerState,
+    /// Trajectories hubod runs (or ran last), one per slot: up to [`MAX_TRAJS`] on disjoint joints.
+    pub traj: [TrajState; MAX_TRAJS],
 }
 
 impl StateFrame {
@@ -492,12 +613,100 @@ impl StateFrame {
             base: BaseState::default(),
             contacts: [PadContacts::default(); 4],
             bus: BusState::default(),
+            power: PowerState::default(),
+            traj: [TrajState::default(); MAX_TRAJS],
         }
     }
 
     /// The rejection counter of one reason.
     pub fn rejected(&self, why: Rejection) -> u64 {
         self.rejections[why as usize]
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Stability: hubo-stability -> many, latest value
+// ---------------------------------------------------------------------------------------------
+
+/// The stability methods, indexes of [`StabilityFrame::methods`].
+pub mod stability_method {
+    /// The exact force-limited LP; `scale` is s*, `margin` the largest push along the
+    /// configured direction, N.
+    pub const EXACT: usize = 0;
+    /// The thesis's linear combination hull; `margin` the distance to the nearest facet.
+    pub const LINEAR: usize = 1;
+    /// The thesis's partial Minkowski sum of the configured depth; `margin` as linear.
+    pub const MINKOWSKI: usize = 2;
+    /// ZMP in the support polygon (flat ground only); `margin` the distance to its edge, m.
+    pub const ZMP: usize = 3;
+    /// Names, by index.
+    pub const NAMES: [&str; 4] = ["exact", "linear", "minkowski", "zmp"];
+}
+
+/// One method's verdict on one state.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct MethodResult {
+    /// 1 if this method ran on this state.
+    pub ran: u32,
+    /// 1 if it judged the pose stable.
+    pub stable: u32,
+    /// The method's margin (see [`stability_method`]); > 0 when stable. NaN when it has none.
+    pub margin: f64,
+    /// Exact only: the smallest force-limit scale that keeps the pose stable (stable ⇔ ≤ 1);
+    /// infinite when no scale does. NaN for the others.
+    pub scale: f64,
+    /// CPU time the method took, ns (the process's thread CPU clock).
+    pub compute_ns: u64,
+}
+
+/// The stability of the robot in one state frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+pub struct StabilityFrame {
+    /// Version check; `seq` counts results, `stamp_ns` is when this one was published.
+    pub header: Header,
+    /// The state frame it evaluated (its `seq` and `stamp_ns`).
+    pub state_seq: u64,
+    /// See `state_seq`.
+    pub state_stamp_ns: u64,
+    /// State frames skipped since start because the process fell behind (it takes the newest).
+    pub skipped: u64,
+    /// Contact points used.
+    pub contacts: u32,
+    /// Bodies in contact.
+    pub bodies: u32,
+    /// 1 if the ZMP (and its support polygon) exist: contacts coplanar and horizontal.
+    pub zmp_available: u32,
+    /// 1 if the centre of pressure from the foot FT sensors exists.
+    pub cop_available: u32,
+    /// ZMP of the required contact wrench on the support plane, hip frame x, y, m.
+    pub zmp: [f64; 2],
+    /// Centre of pressure of both feet from their FT sensors, hip frame x, y, m.
+    pub cop: [f64; 2],
+    /// The wrench the contacts must supply, hip frame, N and N·m.
+    pub required: [f64; 6],
+    /// Per method, by [`stability_method`] index.
+    pub methods: [MethodResult; 4],
+}
+
+impl StabilityFrame {
+    /// An all-zero frame of this build's version.
+    pub fn zeroed() -> Self {
+        Self {
+            header: Header::new(0, 0),
+            state_seq: 0,
+            state_stamp_ns: 0,
+            skipped: 0,
+            contacts: 0,
+            bodies: 0,
+            zmp_available: 0,
+            cop_available: 0,
+            zmp: [0.0; 2],
+            cop: [0.0; 2],
+            required: [0.0; 6],
+            methods: [MethodResult::default(); 4],
+        }
     }
 }
 
@@ -589,7 +798,7 @@ pub enum CommandStatus {
 }
 
 /// Capacity of a reply message, bytes of UTF-8.
-pub const REPLY_MESSAGE_LEN: usize = 120;
+pub const REPLY_MESSAGE_LEN: usize = 256;
 
 /// hubod's answer to one [`CommandRequest`].
 #[repr(C)]
@@ -645,7 +854,8 @@ mod tests {
         assert_eq!(core::mem::size_of::<Header>(), 24);
         assert_eq!(core::mem::size_of::<RefFrame>() % 8, 0);
         assert_eq!(core::mem::size_of::<StateFrame>() % 8, 0);
-        assert_eq!(core::mem::size_of::<JointState>(), 64);
+        assert_eq!(core::mem::size_of::<StabilityFrame>() % 8, 0);
+        assert_eq!(core::mem::size_of::<JointState>(), 72);
         assert_eq!(core::mem::offset_of!(RefFrame, value) % 8, 0);
     }
 

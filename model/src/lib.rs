@@ -12,7 +12,10 @@ pub mod ik;
 mod joint_table;
 pub mod robot;
 pub mod scene;
+pub mod trajectory;
+pub mod walk;
 
 pub use joint_table::{JointLimits, JointTable, ModelError, line_of};
 pub use robot::Robot;
 pub use scene::Scene;
+pub use trajectory::{Interpolation, Trajectory, TrajectoryError};

@@ -127,6 +127,8 @@ struct Pad {
     sensor_in_body: Pose,
     /// The pad's own frame in the body's frame.
     pad_in_body: Pose,
+    /// A hand's phalanges: their colliders and `ContactPoint::part` numbers.
+    fingers: Vec<(ColliderHandle, u32)>,
     force: Vec3,
     torque: Vec3,
     /// Contact points of the latest physics step, in the pad frame.
@@ -422,9 +424,23 @@ impl SimBackend {
                     beyond.extend_from_slice(world.bodies[*b].colliders());
                 }
             }
+            // A hand's phalanges report their contacts through its palm pad.
+            let side = &pad[..1];
+            let mut fingers = Vec::new();
+            for (k, part) in hubo_ipc::wire::FINGER_PARTS.iter().enumerate() {
+                if let Some(l) = robot.link(&format!("{side}_{part}"))
+                    && pad.contains("palm")
+                    && let Some(b) = bodies[owner[l].0]
+                {
+                    for c in world.bodies[b].colliders() {
+                        fingers.push((*c, k as u32 + 1));
+                    }
+                }
+            }
             Ok(Pad {
                 collider,
                 beyond,
+                fingers,
                 body,
                 sensor_in_body: pose_of(&owner[sl].1),
                 pad_in_body: pose_of(&owner[pl].1),
@@ -525,9 +541,12 @@ impl SimBackend {
                             let at = c1 * p.local_p1;
                             pad.force += f;
                             pad.torque += (at - sensor.translation).cross(f);
-                            if collider == pad.collider && p.data.impulse > 0.0 {
+                            let part = if collider == pad.collider { Some(0) } else { pad.fingers.iter().find(|f| f.0 == collider).map(|f| f.1) };
+                            if let Some(part) = part
+                                && p.data.impulse > 0.0
+                            {
                                 let n = if ours_is_first { -m.data.normal } else { m.data.normal };
-                                record_contact(&mut pad.contacts, &pad_frame, at, n, p.data.impulse * inv_dt);
+                                record_contact(&mut pad.contacts, &pad_frame, at, n, p.data.impulse * inv_dt, part);
                             }
                         }
                     }
@@ -538,13 +557,15 @@ impl SimBackend {
 }
 
 /// Adds a point to a pad's bounded list; when full, it replaces the weakest if stronger.
-fn record_contact(list: &mut PadContacts, pad_frame: &Pose, at: Vec3, normal: Vec3, force: f32) {
+fn record_contact(list: &mut PadContacts, pad_frame: &Pose, at: Vec3, normal: Vec3, force: f32, part: u32) {
     let p = *pad_frame * at;
     let n = pad_frame.rotation * normal;
     let point = ContactPoint {
         position: f64s(p),
         normal: f64s(n),
         force: force as f64,
+        part,
+        reserved: 0,
     };
     let count = list.count as usize;
     if count < MAX_PAD_CONTACTS {

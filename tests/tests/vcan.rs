@@ -168,6 +168,12 @@ fn hubod_drives_the_virtual_boards_and_each_fault_marks_only_its_joints() {
     assert!((f.joints[reb].position + 0.5).abs() < 0.01 && (f.joints[lsp].position - 0.3).abs() < 0.01, "REB {} LSP {}", f.joints[reb].position, f.joints[lsp].position);
     assert!(f.joints.iter().all(|j| j.flags & joint_flags::FAULT == 0), "a fault before any was injected");
 
+    // The loop's own rate without faults, the baseline for "keeps its period" below.
+    let rate = |a: &hubo_ipc::wire::StateFrame, b: &hubo_ipc::wire::StateFrame| (b.header.seq - a.header.seq) as f64 / ((b.header.stamp_ns - a.header.stamp_ns) as f64 * 1e-9);
+    let base_start = reader.next(Duration::from_secs(2)).unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    let faults_start = reader.next(Duration::from_secs(2)).unwrap();
+    let baseline = rate(&base_start, &faults_start);
     let wait_for = |what: &str, cond: &dyn Fn(&hubo_ipc::wire::StateFrame) -> bool| {
         let deadline = std::time::Instant::now() + Duration::from_secs(30);
         loop {
@@ -196,13 +202,14 @@ fn hubod_drives_the_virtual_boards_and_each_fault_marks_only_its_joints() {
         let f = wait_for(what, &|f| slots.iter().all(|s| f.joints[*s].flags & joint_flags::FAULT != 0));
         // Within the set number of cycles (10), plus a few for the emulator's 20 ms control-file poll.
         let cycles = f.header.seq - before.header.seq;
-        assert!(cycles <= 10 + 8, "{what}: faulted only after {cycles} cycles");
+        assert!(cycles <= 10 + 5, "{what}: faulted only after {cycles} cycles");
         assert!(only(&f, &slots), "{what}: faults on other joints too: {:?}", f.joints.iter().enumerate().filter(|(_, j)| j.flags & joint_flags::FAULT != 0).map(|(s, _)| hubo_ipc::JOINT_NAMES[s]).collect::<Vec<_>>());
         if on.starts_with("garbage") {
             assert!(f.bus.decode_errors > errors_before, "wrong-length replies were not counted");
         }
         command(off);
-        wait_for(&format!("recovery from {what}"), &|f| only(f, &[]));
+        let f = wait_for(&format!("recovery from {what}"), &|f| only(f, &[]));
+        eprintln!("{what}: loop at {:.2} Hz, {} overruns", rate(&before, &f), f.timing.overruns - before.timing.overruns);
     }
     // A bus that goes away: every joint on it is faulted, the failure counted; the driver reopens
     // it when it is back.
@@ -211,6 +218,7 @@ fn hubod_drives_the_virtual_boards_and_each_fault_marks_only_its_joints() {
         t.joints.iter().filter(|j| j.active && t.boards[j.board].bus == 0).map(|j| j.slot).collect()
     };
     let ip = |args: &[&str]| assert!(Command::new("ip").args(args).status().unwrap().success(), "ip {args:?}");
+    let before = reader.next(Duration::from_secs(2)).unwrap();
     ip(&["link", "set", "vcan0", "down"]);
     let f = wait_for("bus 0 down", &|f| bus0.iter().all(|s| f.joints[*s].flags & joint_flags::FAULT != 0));
     assert!(only(&f, &bus0), "faults beyond bus 0's joints");
@@ -218,6 +226,32 @@ fn hubod_drives_the_virtual_boards_and_each_fault_marks_only_its_joints() {
     ip(&["link", "set", "vcan0", "up"]);
     let f = wait_for("bus 0 reopened", &|f| only(f, &[]) && f.bus.open == 3);
     assert!(f.bus.bus_failures > 0);
+    eprintln!("bus down: loop at {:.2} Hz, {} overruns", rate(&before, &f), f.timing.overruns - before.timing.overruns);
+
+    // Error frames are counted; a bus-off silences bus 1's boards (their joints only are faulted)
+    // until the controller restarts.
+    let bus1: Vec<usize> = {
+        let t = CanTable::drchubo();
+        t.joints.iter().filter(|j| j.active && t.boards[j.board].bus == 1).map(|j| j.slot).collect()
+    };
+    let before = reader.next(Duration::from_secs(2)).unwrap();
+    for _ in 0..3 {
+        command("error 0");
+    }
+    wait_for("3 error frames counted", &|f| f.bus.error_frames >= before.bus.error_frames + 3);
+    command("busoff 1 2000");
+    let f = wait_for("bus 1 off", &|f| f.bus.bus_off > before.bus.bus_off && bus1.iter().all(|s| f.joints[*s].flags & joint_flags::FAULT != 0));
+    assert!(only(&f, &bus1), "bus-off of bus 1: faults beyond its joints");
+    assert_eq!(f.bus.bus_off, before.bus.bus_off + 1, "{:?}", f.bus);
+    let f = wait_for("bus 1 restarted", &|f| only(f, &[]));
+    eprintln!("error frames, bus-off: loop at {:.2} Hz, {} overruns", rate(&before, &f), f.timing.overruns - before.timing.overruns);
+    assert!(f.bus.error_frames >= before.bus.error_frames + 5, "error frames (3 + bus-off + restarted) not all counted: {:?}", f.bus);
+
+    // Throughout the faults the loop kept its rate.
+    let faults_end = reader.next(Duration::from_secs(2)).unwrap();
+    let during = rate(&faults_start, &faults_end);
+    eprintln!("loop rate: {baseline:.2} Hz without faults, {during:.2} Hz during them (period {PERIOD_S} s)");
+    assert!(during >= 0.85 * baseline, "the loop slowed under faults: {during:.2} Hz vs {baseline:.2} Hz before");
 
     // A stuck encoder: the board reports a big error once the reference moves away.
     command("stuck LSP");
@@ -230,10 +264,14 @@ fn hubod_drives_the_virtual_boards_and_each_fault_marks_only_its_joints() {
     let _ = (std::fs::remove_file(&control), std::fs::remove_file(&config));
 }
 
+/// The loop period of the CAN tests: 10 Hz, so that the emulated guest (10-50 times slower
+/// than the host) answers within half a period, as the boards do at 100 Hz on the robot.
+const PERIOD_S: f64 = 0.1;
+
 /// hubod on the can backend with the virtual boards, generous timeouts for an emulated guest.
 fn can_daemon(inst: &str) -> (hubo_tests::Daemon, hubo_tests::Reader, std::path::PathBuf) {
     let config = std::env::temp_dir().join(format!("{inst}.toml"));
-    std::fs::write(&config, "[can]\nreply_timeout_s = 0.05\nfault_after_cycles = 10\n").unwrap();
+    std::fs::write(&config, format!("period_s = {PERIOD_S}\n[can]\nreply_timeout_s = {}\nfault_after_cycles = 10\n", PERIOD_S / 2.0)).unwrap();
     let (d, r) = hubo_tests::Daemon::start_with_reader(inst, &["--backend", "can", "--bus", "vcan0,vcan1", "--no-rt", "--config", config.to_str().unwrap()]);
     (d, r, config)
 }
@@ -264,7 +302,7 @@ fn a_pose_puts_the_expected_reference_frames_on_the_bus() {
             (sign_mag(&f.data[0..3]), sign_mag(&f.data[3..6]))
         })
         .collect();
-    assert!(refs.len() > 10, "only {} reference frames for JMC8 in the capture", refs.len());
+    assert!(refs.len() >= 5, "only {} reference frames for JMC8 in the capture", refs.len());
     let (rsp, rsr) = *refs.last().unwrap();
     let per_rad = |drive: f64, driven: f64| driven / drive * 100.0 * 4000.0 / std::f64::consts::TAU;
     assert!((rsp as f64 - 0.2 * per_rad(10.0, 25.0)).abs() <= 2.0, "RSP reference {rsp} counts");
@@ -281,6 +319,7 @@ fn a_flood_of_random_frames_neither_crashes_nor_stalls_the_driver_and_is_counted
     let inst = hubo_tests::unique_instance("flood");
     let (mut d, reader, config) = can_daemon(&inst);
     let before = reader.next(Duration::from_secs(2)).unwrap();
+    let started = std::time::Instant::now();
     // can-utils' cangen: random identifiers, lengths and data, back to back, on both buses.
     let gens: Vec<_> = ["vcan0", "vcan1"]
         .iter()
@@ -292,7 +331,9 @@ fn a_flood_of_random_frames_neither_crashes_nor_stalls_the_driver_and_is_counted
     std::thread::sleep(Duration::from_millis(500));
     assert!(d.alive(), "hubod died under the flood:\n{}", d.log());
     let after = reader.next(Duration::from_secs(2)).expect("hubod still publishes");
-    assert!(after.header.seq > before.header.seq + 10, "the loop stalled: cycle {} → {}", before.header.seq, after.header.seq);
+    let due = started.elapsed().as_secs_f64() / PERIOD_S;
+    let ran = (after.header.seq - before.header.seq) as f64;
+    assert!(ran >= 0.5 * due, "the loop stalled: {ran} cycles in the time of {due:.0} (cycle {} → {})", before.header.seq, after.header.seq);
     assert!(after.bus.decode_errors > before.bus.decode_errors, "no decode errors counted for 6000 random frames: {:?}", after.bus);
     // And it still drives the joints.
     let out = hubo_tests::hubo(&inst, &["pose", "REB=-0.3", "--wait", "--timeout", "8"]);
@@ -344,5 +385,44 @@ fn board_commands_put_the_right_frames_on_the_bus_and_ctrl_waits_for_homing() {
     for (want, what) in [(&[0x02u8, 0x11, 0x12, 0, 0, 0, 0, 0][..], "home RKN"), (&[0x30, 0x81, 0x00][..], "null RFFT"), (&[0x02, 0x0E][..], "ctrl on JMC2")] {
         assert!(frames.iter().any(|f| f.bytes() == want), "no {what} frame {want:02x?} on can0; commands seen: {:02x?}", frames.iter().map(|f| f.bytes().to_vec()).collect::<Vec<_>>());
     }
+    let _ = std::fs::remove_file(config);
+}
+
+#[test]
+fn currents_temperatures_power_and_drc_fingers_come_from_the_boards() {
+    vcan();
+    use hubo_drivers::can::vboards::{BOARD_TEMPERATURE_C, IDLE_CURRENT_A};
+    use hubo_ipc::wire::joint_flags;
+    let _boards = Boards::start(&[]);
+    let inst = hubo_tests::unique_instance("current");
+    let (d, reader, config) = can_daemon(&inst);
+    let table = CanTable::drchubo();
+    let active: Vec<usize> = table.joints.iter().filter(|j| j.active).map(|j| j.slot).collect();
+    // Currents come one board per cycle: after a round every active joint has one.
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    let f = loop {
+        let f = reader.next(Duration::from_secs(2)).unwrap();
+        if active.iter().all(|s| f.joints[*s].flags & joint_flags::CURRENT != 0) && f.power.available != 0 {
+            break f;
+        }
+        assert!(std::time::Instant::now() < deadline, "currents or power never arrived:\n{}", d.log());
+    };
+    for s in &active {
+        let j = &f.joints[*s];
+        // At rest: the idle current, to the format's resolution (1/100 A or 1/250 A).
+        assert!((j.current - IDLE_CURRENT_A).abs() <= 0.01, "{}: {} A", hubo_ipc::JOINT_NAMES[*s], j.current);
+        assert_eq!(j.temperature, f32::from(BOARD_TEMPERATURE_C), "{}", hubo_ipc::JOINT_NAMES[*s]);
+    }
+    assert_eq!((f.power.volts, f.power.amps, f.power.watts), (48.0, 5.0, 240.0));
+    let out = hubo_tests::hubo(&inst, &["read"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("power  48.00 V  5.00 A  240.0 W") && text.contains("amps"), "{text}");
+
+    // DRC fingers take a current; hubod still commands a position and the driver closes the loop.
+    let out = hubo_tests::hubo(&inst, &["pose", "RF1=0.6", "LF2=-0.15", "--wait", "--tolerance", "0.02", "--timeout", "15"]);
+    assert!(out.status.success(), "{}\n{}", String::from_utf8_lossy(&out.stderr), d.log());
+    let f = reader.next(Duration::from_secs(2)).unwrap();
+    let (rf1, lf2) = (hubo_ipc::slot_of("RF1").unwrap(), hubo_ipc::slot_of("LF2").unwrap());
+    assert!((f.joints[rf1].position - 0.6).abs() < 0.02 && (f.joints[lf2].position + 0.15).abs() < 0.02, "RF1 {} LF2 {}", f.joints[rf1].position, f.joints[lf2].position);
     let _ = std::fs::remove_file(config);
 }

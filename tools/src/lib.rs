@@ -3,6 +3,7 @@
 #![warn(missing_docs)]
 
 pub mod connect;
+pub mod jitter;
 pub mod show;
 pub mod stats;
 pub mod view;

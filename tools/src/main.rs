@@ -23,14 +23,26 @@ enum Command {
     Read(command::read::Args),
     /// Move joints: `hubo pose REP=-1.57 LEP=-1.57 --wait`.
     Pose(command::pose::Args),
-    /// Send a command to hubod: estop, release.
+    /// Send a command to hubod: estop, release, board commands (home, ctrl, ...), status.
     Cmd(command::cmd::Args),
+    /// Interactive board console (Hubo-ACH's): `hubo cmd` commands with history and completion.
+    Console(command::console::Args),
     /// A short visible demo: moves the arms and shows them moving.
     Demo(command::demo::Args),
     /// Benchmarks: IPC latency against a Unix-socket baseline, loop wake-up latency.
     Bench(command::bench::Args),
     /// Draw the robot in its scene, with contact forces, as SVG (side and front views).
     View(command::view::Args),
+    /// Record every state (and stability) frame to MCAP; `export FILE --csv DIR`.
+    Record(command::record::Args),
+    /// A live view: loop figures, trajectory, stability, buses, joints (faults first).
+    Top(command::top::Args),
+    /// Trajectories: run a file inside hubod (--wait), cancel, or check it without moving.
+    Traj(command::traj::Args),
+    /// Latency histogram of hubod's loop (wake-up, period, phases); --vs-cyclictest, --plot.
+    Jitter(command::jitter::Args),
+    /// Stability (thesis ch. 6): the live result of hubo-stability, or `check FILE` for a stance.
+    Stability(command::stability::Args),
 }
 
 fn main() -> ExitCode {
@@ -39,9 +51,15 @@ fn main() -> ExitCode {
         Command::Read(a) => command::read::run(&instance, a),
         Command::Pose(a) => command::pose::run(&instance, a),
         Command::Cmd(a) => command::cmd::run(&instance, a),
+        Command::Console(a) => command::console::run(&instance, a),
         Command::Demo(a) => command::demo::run(&instance, a),
         Command::Bench(a) => command::bench::run(&instance, a),
         Command::View(a) => command::view::run(&instance, a),
+        Command::Stability(a) => command::stability::run(&instance, a),
+        Command::Jitter(a) => command::jitter::run(&instance, a),
+        Command::Traj(a) => command::traj::run(&instance, a),
+        Command::Top(a) => command::top::run(&instance, a),
+        Command::Record(a) => command::record::run(&instance, a),
     });
     match result {
         Ok(code) => code,

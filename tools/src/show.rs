@@ -10,7 +10,7 @@ use serde_json::{Value, json};
 
 /// Names of the set bits of a joint's flags.
 pub fn joint_flag_names(flags: u32) -> Vec<&'static str> {
-    const NAMES: [(u32, &str); 11] = [
+    const NAMES: [(u32, &str); 12] = [
         (joint_flags::ACTIVE, "active"),
         (joint_flags::CLAMPED, "clamped"),
         (joint_flags::SLEW_LIMITED, "slew_limited"),
@@ -22,6 +22,7 @@ pub fn joint_flag_names(flags: u32) -> Vec<&'static str> {
         (joint_flags::CTRL_ON, "ctrl_on"),
         (joint_flags::DRIVER_ON, "driver_on"),
         (joint_flags::BOARD_ERROR, "board_error"),
+        (joint_flags::CURRENT, "current"),
     ];
     NAMES.iter().filter(|(b, _)| flags & b != 0).map(|(_, n)| *n).collect()
 }
@@ -55,7 +56,9 @@ pub fn json(f: &StateFrame, instance: &str, all: bool) -> Value {
         .map(|(slot, j)| {
             json!({"name": JOINT_NAMES[slot], "slot": slot, "goal": j.goal, "command": j.command,
                 "position": j.position, "velocity": j.velocity, "lower": j.lower, "upper": j.upper,
-                "max_velocity": j.max_velocity, "flags": joint_flag_names(j.flags)})
+                "max_velocity": j.max_velocity, "flags": joint_flag_names(j.flags),
+                "current_a": (j.flags & joint_flags::CURRENT != 0).then_some(j.current),
+                "temperature_c": (j.flags & joint_flags::CURRENT != 0).then_some(j.temperature)})
         })
         .collect();
     let rejections: serde_json::Map<String, Value> =
@@ -95,8 +98,9 @@ pub fn json(f: &StateFrame, instance: &str, all: bool) -> Value {
         "base": {"available": b.available != 0, "position": b.position, "orientation_xyzw": b.orientation,
             "linear_velocity": b.linear_velocity, "angular_velocity": b.angular_velocity},
         "bus": {"available": f.bus.available != 0, "open_mask": f.bus.open, "decode_errors": f.bus.decode_errors,
-            "error_frames": f.bus.error_frames, "missed_replies": f.bus.missed_replies, "bus_failures": f.bus.bus_failures,
+            "error_frames": f.bus.error_frames, "bus_off": f.bus.bus_off, "missed_replies": f.bus.missed_replies, "bus_failures": f.bus.bus_failures,
             "frames_sent": f.bus.frames_sent, "frames_received": f.bus.frames_received},
+        "power": {"available": f.power.available != 0, "volts": f.power.volts, "amps": f.power.amps, "watts": f.power.watts},
     })
 }
 
@@ -142,26 +146,36 @@ pub fn table(f: &StateFrame, instance: &str, all: bool) -> String {
         let open = |bit: u32| if b.open & bit != 0 { "up" } else { "DOWN" };
         let _ = writeln!(
             s,
-            "can  bus0 {} bus1 {}  sent {}  received {}  missed replies {}  decode errors {}  error frames {}  bus failures {}",
-            open(1), open(2), b.frames_sent, b.frames_received, b.missed_replies, b.decode_errors, b.error_frames, b.bus_failures
+            "can  bus0 {} bus1 {}  sent {}  received {}  missed replies {}  decode errors {}  error frames {} (bus-off {})  bus failures {}",
+            open(1), open(2), b.frames_sent, b.frames_received, b.missed_replies, b.decode_errors, b.error_frames, b.bus_off, b.bus_failures
         );
     }
-    let _ = writeln!(s, "{:<5} {:>9} {:>9} {:>9} {:>9}  flags", "joint", "goal", "command", "position", "velocity");
+    if f.power.available != 0 {
+        let p = &f.power;
+        let _ = writeln!(s, "power  {:.2} V  {:.2} A  {:.1} W", p.volts, p.amps, p.watts);
+    }
+    let currents = f.joints.iter().any(|j| j.flags & joint_flags::CURRENT != 0);
+    let _ = write!(s, "{:<5} {:>9} {:>9} {:>9} {:>9}", "joint", "goal", "command", "position", "velocity");
+    let _ = writeln!(s, "{}  flags", if currents { format!(" {:>7} {:>5}", "amps", "°C") } else { String::new() });
     for (slot, j) in f.joints.iter().enumerate() {
         if !is_shown(j, slot, all) {
             continue;
         }
         let flags: Vec<&str> = joint_flag_names(j.flags).into_iter().filter(|n| *n != "active").collect();
-        let _ = writeln!(
+        let flags: Vec<&str> = flags.into_iter().filter(|n| *n != "current").collect();
+        let _ = write!(
             s,
-            "{:<5} {:>9.4} {:>9.4} {:>9.4} {:>9.4}  {}",
+            "{:<5} {:>9.4} {:>9.4} {:>9.4} {:>9.4}",
             JOINT_NAMES[slot],
             j.goal + 0.0, // + 0.0 shows -0.0 as 0.0
             j.command + 0.0,
             j.position + 0.0,
             j.velocity + 0.0,
-            if j.flags & joint_flags::ACTIVE == 0 { "inactive".to_owned() } else { flags.join(" ") }
         );
+        if currents {
+            let _ = if j.flags & joint_flags::CURRENT != 0 { write!(s, " {:>7.2} {:>5.0}", j.current, j.temperature) } else { write!(s, " {:>7} {:>5}", "-", "-") };
+        }
+        let _ = writeln!(s, "  {}", if j.flags & joint_flags::ACTIVE == 0 { "inactive".to_owned() } else { flags.join(" ") });
     }
     s
 }

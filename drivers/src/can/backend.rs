@@ -7,7 +7,7 @@
 
 use std::time::{Duration, Instant};
 
-use hubo_ipc::wire::{BusState, FtState, ImuState, NUM_SLOTS, backend_kind};
+use hubo_ipc::wire::{BusState, FtState, ImuState, NUM_SLOTS, PowerState, backend_kind};
 
 use super::bus::{CanBus, Received};
 use super::codec::{BoardFrame, BoardKind, Channel, IMU_SENSOR, JointStatus, NullKind, PcFrame};
@@ -27,11 +27,14 @@ pub struct CanSettings {
     pub fault_after_cycles: u32,
     /// Cycles between attempts to reopen a failed bus [100].
     pub reopen_every_cycles: u32,
+    /// DRC fingers take a current, not a position: hubod still commands their positions, and the
+    /// driver sends `gain · (reference − position)`, A/rad [1.0] (saturated at the board's 0.1 A).
+    pub drc_finger_gain_a_per_rad: f64,
 }
 
 impl Default for CanSettings {
     fn default() -> Self {
-        Self { buses: ["can0".into(), "can1".into()], reply_timeout_s: 0.002, fault_after_cycles: 3, reopen_every_cycles: 100 }
+        Self { buses: ["can0".into(), "can1".into()], reply_timeout_s: 0.002, fault_after_cycles: 3, reopen_every_cycles: 100, drc_finger_gain_a_per_rad: 1.0 }
     }
 }
 
@@ -47,6 +50,9 @@ impl CanSettings {
         }
         if !(1..=100_000).contains(&self.reopen_every_cycles) {
             return bad("can.reopen_every_cycles", self.reopen_every_cycles.to_string(), "must be 1-100000");
+        }
+        if !(self.drc_finger_gain_a_per_rad.is_finite() && (0.0..=100.0).contains(&self.drc_finger_gain_a_per_rad)) {
+            return bad("can.drc_finger_gain_a_per_rad", self.drc_finger_gain_a_per_rad.to_string(), "must be between 0 and 100 A/rad");
         }
         if let Some(b) = self.buses.iter().find(|b| b.is_empty() || b.len() > 15) {
             return bad("can.buses", format!("'{b}'"), "must be interface names of 1-15 characters");
@@ -88,6 +94,13 @@ pub struct CanBackend {
     ft: [FtState; 4],
     imu: [ImuState; 3],
     counters: BusState,
+    /// Motor currents (A) and board temperatures (°C) per slot, and whether one came yet.
+    current: [f64; NUM_SLOTS],
+    temperature: [f32; NUM_SLOTS],
+    current_seen: [bool; NUM_SLOTS],
+    /// The power board's bus, if the table has one.
+    power_bus: Option<u8>,
+    power: PowerState,
     /// Status flags per slot, from the boards' status replies (one board polled per cycle).
     status: [JointStatus; NUM_SLOTS],
     status_next: usize,
@@ -119,6 +132,7 @@ impl CanBackend {
         for j in table.joints.iter().filter(|j| j.active) {
             boards[j.board].polled = true;
         }
+        let power_bus = table.boards.iter().find(|b| b.kind == BoardKind::Power).map(|b| b.bus);
         Self {
             table,
             settings,
@@ -131,6 +145,11 @@ impl CanBackend {
             ft: [FtState::default(); 4],
             imu: [ImuState::default(); 3],
             counters: BusState { available: 1, ..BusState::default() },
+            current: [0.0; NUM_SLOTS],
+            temperature: [0.0; NUM_SLOTS],
+            current_seen: [false; NUM_SLOTS],
+            power_bus,
+            power: PowerState::default(),
             status: [JointStatus::default(); NUM_SLOTS],
             status_next: 0,
             started: false,
@@ -186,14 +205,23 @@ impl CanBackend {
                 expected += 1;
             }
         }
-        // Status: one board per cycle, in turn (Hubo-ACH polled only two joints, by a bug).
+        // Status and currents: one board per cycle, in turn (Hubo-ACH polled the status of only
+        // two joints, by a bug, and currents of 1/20 of the boards); the supply once a round.
         let n = self.boards.len();
         for k in 0..n {
             let i = (self.status_next + k) % n;
             if self.boards[i].polled {
                 let (number, bus) = (self.table.boards[i].number, self.table.boards[i].bus);
                 self.send(bus, PcFrame::GetStatus { board: number });
-                expected += 1;
+                self.send(bus, PcFrame::GetCurrent { board: number });
+                expected += 2;
+                if Some(i) == self.boards.iter().position(|b| b.polled) {
+                    // A new round.
+                    if let Some(bus) = self.power_bus {
+                        self.send(bus, PcFrame::ReadPower);
+                        expected += 1;
+                    }
+                }
                 self.status_next = (i + 1) % n;
                 break;
             }
@@ -251,6 +279,19 @@ impl CanBackend {
                     }
                 }
             }
+            BoardFrame::Current { board, channels, raw, temperature } => {
+                if let Some(b) = self.table.boards.iter().position(|x| x.number == board) {
+                    for j in self.table.joints.iter().filter(|j| j.board == b && j.channel < channels) {
+                        self.current[j.slot] = scale::current_si(channels, raw[usize::from(j.channel)]);
+                        self.temperature[j.slot] = f32::from(temperature);
+                        self.current_seen[j.slot] = true;
+                    }
+                }
+            }
+            BoardFrame::Power { volts, amps, watts } => {
+                let [volts, amps, watts] = scale::power_si(volts, amps, watts);
+                self.power = PowerState { available: 1, reserved: 0, volts, amps, watts };
+            }
             BoardFrame::Imu { sensor, ax, ay, wx, wy } if sensor == IMU_SENSOR => {
                 let [ax, ay, wx, wy] = scale::imu_si(ax, ay, wx, wy);
                 // Hubo's IMU reports tilt angles, not accelerations: kept in `accel` as Hubo-ACH did.
@@ -272,46 +313,44 @@ impl CanBackend {
         }
     }
 
-    /// Waits for replies until `expected` have come or the timeout passes.
+    /// Waits for replies until `expected` have come or the timeout passes, sleeping in the
+    /// kernel (`ppoll` on both buses) between frames.
     fn collect(&mut self, mut expected: usize) {
         let deadline = Instant::now() + Duration::from_secs_f64(self.settings.reply_timeout_s);
-        while expected > 0 {
+        while expected > 0 && self.buses.iter().any(Option::is_some) {
             let now = Instant::now();
             if now >= deadline {
                 break;
             }
-            let mut got_any = false;
-            for b in 0..2 {
-                let wait = if b == 0 { (deadline - now).min(Duration::from_micros(100)) } else { Duration::ZERO };
-                let result = match &self.buses[b] {
-                    Some(bus) => bus.recv(wait),
-                    None => Ok(None),
-                };
-                match result {
-                    Ok(Some(Received::Frame(f))) => {
-                        got_any = true;
-                        self.counters.frames_received += 1;
-                        expected = expected.saturating_sub(1);
-                        self.decode(&f);
-                    }
-                    Ok(Some(Received::Error(_))) => {
-                        got_any = true;
-                        self.counters.error_frames += 1;
-                    }
-                    Ok(Some(Received::Foreign { .. })) => {
-                        got_any = true;
-                        self.counters.decode_errors += 1;
-                    }
-                    Ok(None) => {}
-                    Err(_) => {
-                        self.counters.bus_failures += 1;
-                        self.buses[b] = None;
-                        self.reopen_in[b] = self.settings.reopen_every_cycles;
+            let ready = match super::bus::wait_readable([self.buses[0].as_ref(), self.buses[1].as_ref()], deadline - now) {
+                Ok(r) => r,
+                Err(_) => [true; 2], // let the reads find out which bus failed
+            };
+            for (b, _) in ready.iter().enumerate().filter(|(_, r)| **r) {
+                // Drain what is queued: replies of both buses arrive together.
+                loop {
+                    let Some(bus) = &self.buses[b] else { break };
+                    match bus.try_recv() {
+                        Ok(Some(Received::Frame(f))) => {
+                            self.counters.frames_received += 1;
+                            expected = expected.saturating_sub(1);
+                            self.decode(&f);
+                        }
+                        Ok(Some(Received::Error(bits))) => {
+                            self.counters.error_frames += 1;
+                            if bits & super::bus::ERROR_BUS_OFF != 0 {
+                                self.counters.bus_off += 1;
+                            }
+                        }
+                        Ok(Some(Received::Foreign { .. })) => self.counters.decode_errors += 1,
+                        Ok(None) => break,
+                        Err(_) => {
+                            self.counters.bus_failures += 1;
+                            self.buses[b] = None;
+                            self.reopen_in[b] = self.settings.reopen_every_cycles;
+                        }
                     }
                 }
-            }
-            if !got_any && self.buses.iter().all(Option::is_none) {
-                break;
             }
         }
     }
@@ -342,7 +381,8 @@ impl CanBackend {
             out.board_flags[j.slot] = if self.homed(j) { f::HOMED } else { 0 }
                 | if st.ctrl_on { f::CTRL_ON } else { 0 }
                 | if st.driver_on { f::DRIVER_ON } else { 0 }
-                | if st.is_error() { f::BOARD_ERROR } else { 0 };
+                | if st.is_error() { f::BOARD_ERROR } else { 0 }
+                | if self.current_seen[j.slot] { f::CURRENT } else { 0 };
         }
     }
 }
@@ -422,9 +462,15 @@ impl Backend for CanBackend {
             let frame = match kind {
                 BoardKind::Jmc { channels } => PcFrame::RefJmc { board: number, counts: [counts[0], if channels == 2 { counts[1] } else { counts[0] }] },
                 BoardKind::DrcNeck => PcFrame::RefDrcNeck { board: number, raw: neck },
-                // Finger channels of the DRC hands take currents; hubod commands positions, so
-                // they get none (0 A) until a finger current interface exists.
-                BoardKind::DrcWristFingers => PcFrame::RefDrcWristFingers { board: number, wrist_counts: counts[0], finger_current: [0, 0] },
+                BoardKind::DrcWristFingers => {
+                    // The fingers take a current: a proportional position loop here closes it.
+                    let mut finger_current = [0i16; 2];
+                    for j in self.table.joints.iter().filter(|j| j.board == b && j.active && (1..=2).contains(&j.channel)) {
+                        let amps = self.settings.drc_finger_gain_a_per_rad * (self.target[j.slot] - self.position[j.slot]);
+                        finger_current[usize::from(j.channel) - 1] = scale::finger_current_to_raw(amps).map_err(|_| BackendError::InvalidCommand { slot: j.slot as u8 })?;
+                    }
+                    PcFrame::RefDrcWristFingers { board: number, wrist_counts: counts[0], finger_current }
+                }
                 BoardKind::HuboPlusFingers => PcFrame::FingerDuty { board: number, duty: [0; 5] },
                 BoardKind::Power => continue,
             };
@@ -556,6 +602,9 @@ impl CanBackend {
         self.previous = self.position;
         out.ft = self.ft;
         out.imu = self.imu;
+        out.current = self.current;
+        out.temperature = self.temperature;
+        out.power = self.power;
         self.counters.open = u32::from(self.buses[0].is_some()) | u32::from(self.buses[1].is_some()) << 1;
         out.bus = self.counters;
     }

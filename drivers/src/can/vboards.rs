@@ -11,6 +11,13 @@ use super::table::{CanTable, SensorKind};
 pub const SERVO_TAU_S: f64 = 0.05;
 /// How long homing takes, s.
 pub const HOMING_S: f64 = 1.0;
+/// A DRC finger's speed per amp of its current command, rad/s/A (0.1 A, the board's
+/// saturation, moves it at 1 rad/s).
+pub const FINGER_RAD_S_PER_A: f64 = 10.0;
+/// A motor's current at rest, A; the servo adds 1 A per 1000 counts of position error.
+pub const IDLE_CURRENT_A: f64 = 0.2;
+/// Board temperature reported, °C.
+pub const BOARD_TEMPERATURE_C: u8 = 35;
 
 #[derive(Debug, Clone, Copy, Default)]
 struct Joint {
@@ -19,6 +26,10 @@ struct Joint {
     status: JointStatus,
     homing_until: Option<f64>,
     stuck: bool,
+    /// DRC fingers: the current commanded, A (they move open-loop at a speed proportional to it).
+    finger_current: Option<f64>,
+    /// Counts per radian (for the finger speed).
+    counts_per_rad: f64,
 }
 
 /// A fault to switch on or off (`board` = board number, `slot` = Hubo-ACH joint slot).
@@ -34,6 +45,9 @@ pub enum Fault {
     Stuck { slot: usize, on: bool },
     /// The board answers encoder requests with frames one byte short (`false`: well-formed).
     Garbage { board: u8, on: bool },
+    /// Bus `bus` is off (its controller left the bus after errors): no board on it answers
+    /// (`false`: restarted).
+    BusOff { bus: u8, on: bool },
 }
 
 /// A reply to send: on which bus, what, and when (the simulation time it is due).
@@ -54,6 +68,7 @@ pub struct VirtualBoards {
     silent: Vec<bool>,
     garbage: Vec<bool>,
     delay: Vec<f64>,
+    bus_off: [bool; 2],
     /// FT values by sensor number: (Mx N·m, My N·m, Fz N).
     pub ft: [[f64; 3]; 8],
     /// IMU values: (ax, ay rad; wx, wy rad/s).
@@ -75,6 +90,10 @@ impl VirtualBoards {
         };
         let mut joints = vec![Joint { status, ..Joint::default() }; table.joints.len()];
         for (j, cj) in joints.iter_mut().zip(&table.joints) {
+            j.counts_per_rad = cj.scale.counts_per_rad();
+            if table.boards[cj.board].kind == BoardKind::DrcWristFingers && cj.channel > 0 {
+                j.finger_current = Some(0.0);
+            }
             if table.boards[cj.board].kind == BoardKind::DrcNeck {
                 // 12-bit absolute positions: 0 rad is mid-scale.
                 j.counts = 2047.5;
@@ -82,7 +101,7 @@ impl VirtualBoards {
             }
         }
         let n = table.boards.len();
-        Self { table, joints, silent: vec![false; n], garbage: vec![false; n], delay: vec![0.0; n], ft: [[0.0; 3]; 8], imu: [0.0; 4], power: [48.0, 5.0, 240.0], decode_errors: 0 }
+        Self { table, joints, silent: vec![false; n], garbage: vec![false; n], delay: vec![0.0; n], bus_off: [false; 2], ft: [[0.0; 3]; 8], imu: [0.0; 4], power: [48.0, 5.0, 240.0], decode_errors: 0 }
     }
 
     /// The table.
@@ -111,6 +130,11 @@ impl VirtualBoards {
             Fault::Garbage { board, on } => {
                 if let Some(b) = self.board_index(board) {
                     self.garbage[b] = on;
+                }
+            }
+            Fault::BusOff { bus, on } => {
+                if let Some(b) = self.bus_off.get_mut(usize::from(bus)) {
+                    *b = on;
                 }
             }
         }
@@ -154,8 +178,11 @@ impl VirtualBoards {
                     j.counts = 0.0;
                 }
             }
-            if !j.stuck && j.status.driver_on && (j.status.ctrl_on || j.homing_until.is_some()) {
-                j.counts += (j.target - j.counts) * k;
+            let servoing = !j.stuck && j.status.driver_on && (j.status.ctrl_on || j.homing_until.is_some());
+            match j.finger_current {
+                Some(amps) if servoing && j.homing_until.is_none() => j.counts += amps * FINGER_RAD_S_PER_A * j.counts_per_rad * dt,
+                _ if servoing => j.counts += (j.target - j.counts) * k,
+                _ => {}
             }
             // A stuck encoder shows as a big position error, as a JMC reports it.
             j.status.big_error = j.stuck && (j.target - j.counts).abs() > 1000.0;
@@ -189,7 +216,7 @@ impl VirtualBoards {
             }
             PcFrame::RequestFt { .. } | PcFrame::RequestImu { .. } | PcFrame::RequestTilt { .. } | PcFrame::NullSensor { .. } | PcFrame::InitSensor { .. } => {}
             PcFrame::ReadPower => {
-                if let Some(b) = self.board_index(super::codec::POWER_BOARD).filter(|b| table.boards[*b].bus == bus && !self.silent[*b]) {
+                if let Some(b) = self.board_index(super::codec::POWER_BOARD).filter(|b| table.boards[*b].bus == bus && !self.silent[*b] && !self.bus_off[usize::from(bus)]) {
                     let p = self.power;
                     replies.push(reply(BoardFrame::Power { volts: (p[0] * 100.0) as i16, amps: (p[1] * 100.0) as i16, watts: (p[2] * 10.0) as i16 }, self.delay[b]));
                 }
@@ -208,7 +235,7 @@ impl VirtualBoards {
         };
         let Some(b) = self.board_index(number) else { return };
         let board = &self.table.boards[b];
-        if board.bus != bus || self.silent[b] {
+        if board.bus != bus || self.silent[b] || self.bus_off[usize::from(bus)] {
             return;
         }
         let (kind, delay, garbage) = (board.kind, self.delay[b], self.garbage[b]);
@@ -223,11 +250,15 @@ impl VirtualBoards {
                     }
                 }
             }
-            RefDrcWristFingers { wrist_counts, .. } => {
+            RefDrcWristFingers { wrist_counts, finger_current, .. } => {
                 if let Some(j) = joint(0) {
                     self.joints[j].target = f64::from(wrist_counts);
                 }
-                // Finger currents drive the fingers open-loop: modelled as holding position.
+                for (k, raw) in finger_current.iter().enumerate() {
+                    if let Some(j) = joint(k + 1) {
+                        self.joints[j].finger_current = Some(super::scale::finger_current_to_amps(*raw));
+                    }
+                }
             }
             RefDrcNeck { raw, .. } => {
                 for (ch, r) in raw.iter().enumerate() {
@@ -271,8 +302,23 @@ impl VirtualBoards {
                 replies.push(reply(BoardFrame::Status { board: number, channels, flags }));
             }
             GetCurrent { .. } => {
+                // Idle current plus 1 A per 1000 counts of servo error (a finger: plus its
+                // command), in the format's units.
                 let channels = kind.channels();
-                replies.push(reply(BoardFrame::Current { board: number, channels, raw: [0; 5], temperature: if channels <= 3 { 35 } else { 0 } }));
+                let (per_amp, max) = match channels {
+                    1 | 2 => (100.0, 1023.0),
+                    3 => (250.0, 255.0),
+                    _ => (1000.0, 255.0),
+                };
+                let mut raw = [0u16; 5];
+                for (ch, r) in raw.iter_mut().enumerate().take(usize::from(channels)) {
+                    if let Some(j) = joint(ch) {
+                        let j = &self.joints[j];
+                        let amps = IDLE_CURRENT_A + j.finger_current.map_or((j.target - j.counts).abs() / 1000.0, f64::abs);
+                        *r = (amps * per_amp).round().min(max) as u16;
+                    }
+                }
+                replies.push(reply(BoardFrame::Current { board: number, channels, raw, temperature: if channels <= 3 { BOARD_TEMPERATURE_C } else { 0 } }));
             }
             ZeroEncoder { channel, .. } => {
                 for ch in 0..5 {
@@ -368,9 +414,39 @@ mod tests {
         ask(&mut v, 0, PcFrame::RefJmc { board: 3, counts: [5000, 0] }, 1.0);
         v.step(1.0, 2.0);
         assert_eq!(v.counts(rap), Some(0.0));
+        // A bus that is off: none of its boards answer, the other bus's do.
+        v.inject(Fault::BusOff { bus: 0, on: true });
+        assert!(ask(&mut v, 0, PcFrame::GetEncoder { board: 2, choice: 0 }, 2.0).is_empty());
+        assert!(ask(&mut v, 0, PcFrame::ReadPower, 2.0).is_empty());
+        assert_eq!(ask(&mut v, 1, PcFrame::GetEncoder { board: 0x20, choice: 0 }, 2.0).len(), 1);
+        v.inject(Fault::BusOff { bus: 0, on: false });
+        assert_eq!(ask(&mut v, 0, PcFrame::GetEncoder { board: 2, choice: 0 }, 2.0).len(), 1);
         // Garbage is counted, not answered.
         let mut out = Vec::new();
         v.handle(0, &CanFrame::new(0x01, &[3, 0x03]), 2.0, &mut out);
         assert!(out.is_empty() && v.decode_errors == 1);
+    }
+
+    #[test]
+    fn currents_grow_with_servo_error_and_drc_fingers_move_with_their_current() {
+        let mut v = boards();
+        let t = CanTable::drchubo();
+        let decode = |r: &Reply| BoardFrame::decode(&r.frame, |b| t.board_kind(b), |s| t.sensor_exists(s)).unwrap();
+        // JMC3 at rest: idle current on both channels, 0.01 A units.
+        let r = ask(&mut v, 0, PcFrame::GetCurrent { board: 3 }, 0.0);
+        assert_eq!(decode(&r[0]), BoardFrame::Current { board: 3, channels: 2, raw: [20, 20, 0, 0, 0], temperature: BOARD_TEMPERATURE_C });
+        ask(&mut v, 0, PcFrame::RefJmc { board: 3, counts: [3000, 0] }, 0.0);
+        let r = ask(&mut v, 0, PcFrame::GetCurrent { board: 3 }, 0.0);
+        assert_eq!(decode(&r[0]), BoardFrame::Current { board: 3, channels: 2, raw: [320, 20, 0, 0, 0], temperature: BOARD_TEMPERATURE_C });
+        // EJMC4 (0x24): RWR on channel 0, RF1/RF2 on 1/2. +0.05 A opens RF1 at 0.5 rad/s.
+        let rf1 = hubo_ipc::slot_of("RF1").unwrap();
+        let j = t.joint(rf1).unwrap();
+        ask(&mut v, 1, PcFrame::RefDrcWristFingers { board: 0x24, wrist_counts: 0, finger_current: [5, 0] }, 0.0);
+        v.step(0.2, 0.2);
+        let moved = v.counts(rf1).unwrap() / j.scale.counts_per_rad();
+        assert!((moved - 0.1).abs() < 1e-9, "RF1 moved {moved} rad");
+        let r = ask(&mut v, 1, PcFrame::GetCurrent { board: 0x24 }, 0.2);
+        let BoardFrame::Current { raw, .. } = decode(&r[0]) else { panic!() };
+        assert_eq!(raw[1], 63, "RF1: (0.2 + 0.05) A in 1/250 A"); // 62.5 rounds to 63
     }
 }

@@ -7,14 +7,14 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use hubo_drivers::can::bus::{CanBus, Received};
+use hubo_drivers::can::bus::{CanBus, ERROR_BUS_OFF, ERROR_PROTOCOL, ERROR_RESTARTED, Received, wait_readable};
 use hubo_drivers::can::vboards::{Fault, Reply, VirtualBoards};
 use hubo_drivers::can::CanTable;
 
 /// Virtual Hubo boards on CAN.
 #[derive(Parser, Debug)]
 #[command(version, after_help = "Examples:\n  hubo-vboards --bus vcan0,vcan1\n  hubo-vboards --bus vcan0,vcan1 --silent JMC3 --stuck RKN\n  hubo-vboards --bus vcan0,vcan1 --faults faults.txt\n\n\
-Fault file lines: `TIME_S silent BOARD`, `TIME_S answer BOARD`, `TIME_S late BOARD MS`,\n`TIME_S stuck JOINT`, `TIME_S unstuck JOINT`, `TIME_S garbage BOARD` (wrong-length replies),\n`TIME_S clean BOARD` (times from start; # comments).\nControl file: the same lines without the time, appended while it runs (echo \"silent JMC3\" >> FILE).")]
+Fault file lines: `TIME_S silent BOARD`, `TIME_S answer BOARD`, `TIME_S late BOARD MS`,\n`TIME_S stuck JOINT`, `TIME_S unstuck JOINT`, `TIME_S garbage BOARD` (wrong-length replies),\n`TIME_S clean BOARD` (times from start; # comments),\n`TIME_S error BUS` (an error frame on bus 0 or 1), `TIME_S busoff BUS MS` (a bus-off error frame;\nthe bus's boards stay silent for MS, then a restarted error frame).\nControl file: the same lines without the time, appended while it runs (echo \"silent JMC3\" >> FILE).")]
 struct Args {
     /// Joint table: drchubo, huboplus, or a CAN table file.
     #[arg(long, default_value = "drchubo")]
@@ -50,29 +50,51 @@ fn joint_slot(name: &str) -> Result<usize> {
     hubo_ipc::slot_of(name).with_context(|| format!("'{name}' is not a Hubo-ACH joint name"))
 }
 
+/// What a fault line asks for.
+#[derive(Debug, Clone, Copy)]
+enum Action {
+    /// A change to the boards' behaviour.
+    Fault(Fault),
+    /// One error frame on a bus.
+    ErrorFrame { bus: usize },
+    /// A bus-off error frame; the bus's boards silent for `s`, then restarted.
+    BusOff { bus: usize, s: f64 },
+}
+
+fn millis(w: &[&str]) -> Result<f64> {
+    let ms: f64 = w.get(2).context("missing time, ms")?.parse().context("ms is not a number")?;
+    if !(0.0..=10_000.0).contains(&ms) {
+        bail!("{ms} ms must be 0-10000");
+    }
+    Ok(ms)
+}
+
 /// Parses `FAULT ARG [MS]` (a fault line without its time).
-fn fault_words(table: &CanTable, w: &[&str]) -> Result<Fault> {
-    let arg = w.get(1).context("missing board or joint")?;
-    Ok(match *w.first().context("missing fault")? {
+fn fault_words(table: &CanTable, w: &[&str]) -> Result<Action> {
+    let arg = w.get(1).context("missing board, joint or bus")?;
+    let bus = || -> Result<usize> {
+        match *arg {
+            "0" => Ok(0),
+            "1" => Ok(1),
+            other => bail!("bus '{other}' must be 0 or 1"),
+        }
+    };
+    Ok(Action::Fault(match *w.first().context("missing fault")? {
+        "error" => return Ok(Action::ErrorFrame { bus: bus()? }),
+        "busoff" => return Ok(Action::BusOff { bus: bus()?, s: millis(w)? / 1000.0 }),
         "silent" => Fault::Silent { board: board_number(table, arg)?, on: true },
         "answer" => Fault::Silent { board: board_number(table, arg)?, on: false },
-        "late" => {
-            let ms: f64 = w.get(2).context("missing delay, ms")?.parse().context("delay is not a number")?;
-            if !(0.0..=10_000.0).contains(&ms) {
-                bail!("delay {ms} ms must be 0-10000");
-            }
-            Fault::Late { board: board_number(table, arg)?, delay_s: ms / 1000.0 }
-        }
+        "late" => Fault::Late { board: board_number(table, arg)?, delay_s: millis(w)? / 1000.0 },
         "stuck" => Fault::Stuck { slot: joint_slot(arg)?, on: true },
         "unstuck" => Fault::Stuck { slot: joint_slot(arg)?, on: false },
         "garbage" => Fault::Garbage { board: board_number(table, arg)?, on: true },
         "clean" => Fault::Garbage { board: board_number(table, arg)?, on: false },
-        other => bail!("unknown fault '{other}' (silent, answer, late, stuck, unstuck, garbage, clean)"),
-    })
+        other => bail!("unknown fault '{other}' (silent, answer, late, stuck, unstuck, garbage, clean, error, busoff)"),
+    }))
 }
 
 /// Parses a fault file into (time, fault), sorted by time; errors name the line.
-fn fault_file(table: &CanTable, path: &PathBuf) -> Result<Vec<(f64, Fault)>> {
+fn fault_file(table: &CanTable, path: &PathBuf) -> Result<Vec<(f64, Action)>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut out = Vec::new();
     for (n, line) in text.lines().enumerate() {
@@ -82,7 +104,7 @@ fn fault_file(table: &CanTable, path: &PathBuf) -> Result<Vec<(f64, Fault)>> {
         }
         let at = |e: anyhow::Error| e.context(format!("{}:{}: `{line}`", path.display(), n + 1));
         let w: Vec<&str> = line.split_whitespace().collect();
-        let parse = || -> Result<(f64, Fault)> {
+        let parse = || -> Result<(f64, Action)> {
             let t: f64 = w.first().context("missing time")?.parse().context("time is not a number")?;
             if !(t.is_finite() && t >= 0.0) {
                 bail!("time {t} must be ≥ 0");
@@ -138,15 +160,40 @@ fn run(args: Args) -> Result<()> {
     let mut last = 0.0;
     let mut pending: Vec<Reply> = Vec::new();
     let mut replies = Vec::new();
+    let mut restart_at: [Option<f64>; 2] = [None, None];
+    let error_frame = |buses: &[Option<CanBus>; 2], bus: usize, bits: u32| {
+        if let Some(b) = &buses[bus]
+            && let Err(e) = b.send_error(bits)
+        {
+            eprintln!("hubo-vboards: sending an error frame: {e}");
+        }
+    };
+    let act = |a: Action, now: f64, boards: &mut VirtualBoards, buses: &[Option<CanBus>; 2], restart_at: &mut [Option<f64>; 2]| match a {
+        Action::Fault(f) => boards.inject(f),
+        Action::ErrorFrame { bus } => error_frame(buses, bus, ERROR_PROTOCOL),
+        Action::BusOff { bus, s } => {
+            error_frame(buses, bus, ERROR_BUS_OFF);
+            boards.inject(Fault::BusOff { bus: bus as u8, on: true });
+            restart_at[bus] = Some(now + s);
+        }
+    };
     loop {
         let now = start.elapsed().as_secs_f64();
         if args.duration.is_some_and(|d| now >= d) {
             return Ok(());
         }
         while timed.last().is_some_and(|(t, _)| *t <= now) {
-            let (_, f) = timed.pop().expect("checked");
-            eprintln!("hubo-vboards: {now:.3} s: {f:?}");
-            boards.inject(f);
+            let (_, a) = timed.pop().expect("checked");
+            eprintln!("hubo-vboards: {now:.3} s: {a:?}");
+            act(a, now, &mut boards, &buses, &mut restart_at);
+        }
+        for bus in 0..2 {
+            if restart_at[bus].is_some_and(|t| now >= t) {
+                restart_at[bus] = None;
+                boards.inject(Fault::BusOff { bus: bus as u8, on: false });
+                error_frame(&buses, bus, ERROR_RESTARTED);
+                eprintln!("hubo-vboards: {now:.3} s: bus {bus} restarted");
+            }
         }
         if let Some(path) = &args.control
             && now >= control_next
@@ -162,9 +209,9 @@ fn run(args: Args) -> Result<()> {
                         continue;
                     }
                     match fault_words(&table, &w) {
-                        Ok(f) => {
-                            eprintln!("hubo-vboards: {now:.3} s: {f:?} (on command)");
-                            boards.inject(f);
+                        Ok(a) => {
+                            eprintln!("hubo-vboards: {now:.3} s: {a:?} (on command)");
+                            act(a, now, &mut boards, &buses, &mut restart_at);
                         }
                         Err(e) => eprintln!("hubo-vboards: control line `{line}`: {e:#}"),
                     }
@@ -179,15 +226,20 @@ fn run(args: Args) -> Result<()> {
                 buses[i] = CanBus::open(&args.bus[i]).ok();
                 reopen_at[i] = now + 0.1;
             }
-            let Some(bus) = &buses[i] else {
-                std::thread::sleep(Duration::from_micros(500));
-                continue;
-            };
-            // Drain what is there; wait a little only on the first bus, so a quiet bus costs
-            // at most 0.5 ms a round.
-            let mut wait = if i == 0 { Duration::from_micros(500) } else { Duration::ZERO };
+        }
+        // Sleep until a frame comes, a late reply is due, or 1 ms passes (the servo's step).
+        let due = pending.iter().map(|r| r.at).fold(f64::INFINITY, f64::min);
+        let wait = Duration::from_secs_f64((due - now).clamp(0.0, 0.001));
+        let ready = if buses.iter().all(Option::is_none) {
+            std::thread::sleep(wait);
+            [false; 2]
+        } else {
+            wait_readable([buses[0].as_ref(), buses[1].as_ref()], wait).unwrap_or([true; 2])
+        };
+        for (i, _) in ready.iter().enumerate().filter(|(_, r)| **r) {
             loop {
-                match bus.recv(wait) {
+                let Some(bus) = &buses[i] else { break };
+                match bus.try_recv() {
                     Ok(Some(Received::Frame(f))) => {
                         if down[i] {
                             down[i] = false;
@@ -205,10 +257,8 @@ fn run(args: Args) -> Result<()> {
                         }
                         buses[i] = None;
                         reopen_at[i] = now + 0.1;
-                        break;
                     }
                 }
-                wait = Duration::ZERO;
             }
         }
         let now = start.elapsed().as_secs_f64();

@@ -253,34 +253,11 @@ fn peer(transport: &str, reader: &str, samples: u64, target: &str) -> Result<Exi
 
 fn loop_bench(instance: &Instance, duration: f64, as_json: bool) -> Result<ExitCode> {
     let client = Client::connect(instance, "bench-loop")?;
-    let first = client.current(Duration::from_secs(1))?;
-    let baseline = spawn_baseline_sleeper(first.timing.period_ns, duration);
-    let (mut lat, mut period) = (Vec::new(), Vec::new());
-    let mut seq = first.header.seq;
-    let mut gaps = 0u64;
-    let mut last = first;
-    let start = Instant::now();
-    let mut shown = 0u64;
-    while start.elapsed().as_secs_f64() < duration {
-        let f = client.next(seq, Duration::from_secs(2))?;
-        if f.header.seq != seq + 1 {
-            gaps += f.header.seq.saturating_sub(seq + 1);
-        }
-        seq = f.header.seq;
-        lat.push(f.timing.wake_latency_ns as f64 * 1e-3);
-        if f.timing.cycle_period_ns > 0 {
-            period.push(f.timing.cycle_period_ns as f64 * 1e-3);
-        }
-        last = f;
-        let secs = start.elapsed().as_secs();
-        if !as_json && secs > shown {
-            shown = secs;
-            eprint!("\rbench loop: {secs}/{duration:.0} s, {} cycles", lat.len());
-        }
-    }
-    if !as_json {
-        eprintln!();
-    }
+    let period_ns = client.current(Duration::from_secs(1))?.timing.period_ns;
+    let baseline = spawn_baseline_sleeper(period_ns, duration);
+    let c = super::jitter::collect(&client, duration, !as_json)?;
+    let (first, last, gaps) = (c.first, c.last, c.gaps);
+    let (mut lat, mut period) = (c.latency_us, c.period_us);
     let frames = lat.len();
     let (mut base, base_fifo) = baseline.join().map_err(|_| anyhow::anyhow!("baseline thread panicked"))?;
     let base_s = Summary::of(&mut base).context("no baseline samples")?;

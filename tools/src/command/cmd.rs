@@ -7,7 +7,7 @@ use anyhow::Result;
 use hubo_ipc::wire::{ALL_JOINTS, CommandCode, CommandRequest, CommandStatus};
 use hubo_ipc::{Endpoint, Instance};
 
-/// `hubo cmd estop|release|home|ctrl|zero|null-ft|null-imu|init|fet`
+/// `hubo cmd estop|release|home|ctrl|zero|null-ft|null-imu|init|fet|status`
 #[derive(clap::Args, Debug)]
 #[command(after_help = "Board commands (home, ctrl, zero, null-ft, null-imu, init, fet) go to the Hubo boards through\n\
 the can backend; other backends refuse them. Joints by Hubo-ACH name (or `all`); FT sensors\n\
@@ -22,7 +22,7 @@ pub struct Args {
 }
 
 #[derive(clap::Subcommand, Debug, Clone)]
-enum What {
+pub enum What {
     /// Hold the measured position of every joint and refuse references until release.
     Estop,
     /// Leave e-stop (joints keep holding until a new reference arrives).
@@ -41,10 +41,12 @@ enum What {
     Init { joint: String },
     /// Motor driver (FET) of a joint's board on or off.
     Fet { joint: String, state: OnOff },
+    /// A joint's (or every joint's) board status as hubod last read it: position, current, flags.
+    Status { joint: String },
 }
 
 #[derive(clap::ValueEnum, Debug, Clone, Copy)]
-enum OnOff {
+pub enum OnOff {
     On,
     Off,
 }
@@ -75,31 +77,66 @@ fn sensor_arg(name: &str) -> Result<i32> {
 }
 
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
-    let mut req = match &args.what {
-        What::Estop => CommandRequest::new(0, CommandCode::EStop, ALL_JOINTS),
-        What::Release => CommandRequest::new(0, CommandCode::Release, ALL_JOINTS),
-        What::Home { joint } => CommandRequest::new(0, CommandCode::Home, joint_arg(joint)?),
-        What::Ctrl { joint, state } => CommandRequest::new(0, if matches!(state, OnOff::On) { CommandCode::CtrlOn } else { CommandCode::CtrlOff }, joint_arg(joint)?),
-        What::Zero { joint } => CommandRequest::new(0, CommandCode::ZeroEncoder, joint_arg(joint)?),
-        What::NullFt { sensor } => CommandRequest::new(0, CommandCode::NullFt, sensor_arg(sensor)?),
-        What::NullImu => CommandRequest::new(0, CommandCode::NullImu, ALL_JOINTS),
-        What::Init { joint } => CommandRequest::new(0, CommandCode::InitBoard, joint_arg(joint)?),
-        What::Fet { joint, .. } => CommandRequest::new(0, CommandCode::Fet, joint_arg(joint)?),
-    };
-    if let What::Fet { state: OnOff::On, .. } = args.what {
-        req.args[0] = 1.0;
-    }
-    let reply = call(instance, req, Duration::from_secs_f64(args.timeout.clamp(0.01, 60.0)))?;
-    println!("{}", reply.message());
-    Ok(match reply.status() {
-        Some(CommandStatus::Ok) => ExitCode::SUCCESS,
-        _ => ExitCode::from(1),
-    })
+    let mut session = Session::new(instance)?;
+    let (ok, text) = session.execute(&args.what, Duration::from_secs_f64(args.timeout.clamp(0.01, 60.0)))?;
+    println!("{text}");
+    Ok(if ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
 
-/// Sends one command and waits for its reply.
-pub fn call(instance: &Instance, req: CommandRequest, timeout: Duration) -> Result<hubo_ipc::wire::CommandReply> {
-    let endpoint = Endpoint::new(instance, &format!("cmd-{}", std::process::id()))?;
-    let mut client = endpoint.command_client()?;
-    Ok(client.call(req, timeout)?)
+/// A connection for console commands: one command client, kept (the console sends many).
+pub struct Session<'a> {
+    instance: &'a Instance,
+    endpoint: Endpoint,
+    client: Option<hubo_ipc::CommandClient>,
+}
+
+impl<'a> Session<'a> {
+    /// Connects lazily: the first command opens the channel.
+    pub fn new(instance: &'a Instance) -> Result<Self> {
+        Ok(Self { instance, endpoint: Endpoint::new(instance, &format!("cmd-{}", std::process::id()))?, client: None })
+    }
+
+    /// Runs one console command; returns whether hubod took it and the text to show (its reply,
+    /// or the status table).
+    pub fn execute(&mut self, what: &What, timeout: Duration) -> Result<(bool, String)> {
+        let mut req = match what {
+            What::Status { joint } => return status(self.instance, joint),
+            What::Estop => CommandRequest::new(0, CommandCode::EStop, ALL_JOINTS),
+            What::Release => CommandRequest::new(0, CommandCode::Release, ALL_JOINTS),
+            What::Home { joint } => CommandRequest::new(0, CommandCode::Home, joint_arg(joint)?),
+            What::Ctrl { joint, state } => CommandRequest::new(0, if matches!(state, OnOff::On) { CommandCode::CtrlOn } else { CommandCode::CtrlOff }, joint_arg(joint)?),
+            What::Zero { joint } => CommandRequest::new(0, CommandCode::ZeroEncoder, joint_arg(joint)?),
+            What::NullFt { sensor } => CommandRequest::new(0, CommandCode::NullFt, sensor_arg(sensor)?),
+            What::NullImu => CommandRequest::new(0, CommandCode::NullImu, ALL_JOINTS),
+            What::Init { joint } => CommandRequest::new(0, CommandCode::InitBoard, joint_arg(joint)?),
+            What::Fet { joint, .. } => CommandRequest::new(0, CommandCode::Fet, joint_arg(joint)?),
+        };
+        if let What::Fet { state: OnOff::On, .. } = what {
+            req.args[0] = 1.0;
+        }
+        if self.client.is_none() {
+            self.client = Some(self.endpoint.command_client()?);
+        }
+        let reply = self.client.as_mut().expect("opened").call(req, timeout)?;
+        Ok((reply.status() == Some(CommandStatus::Ok), reply.message().to_owned()))
+    }
+}
+
+/// The status lines of `joint` (or all active joints) from the current state.
+fn status(instance: &Instance, joint: &str) -> Result<(bool, String)> {
+    use hubo_ipc::wire::joint_flags as f;
+    let slot = joint_arg(joint)?;
+    let client = hubo_tools::connect::Client::connect(instance, "status")?;
+    let frame = client.current(Duration::from_secs(1))?;
+    let mut out = format!("{:<5} {:>9} {:>9} {:>7}  flags", "joint", "position", "goal", "amps");
+    for (s, j) in frame.joints.iter().enumerate() {
+        let picked = if slot == ALL_JOINTS { j.flags & f::ACTIVE != 0 } else { s as i32 == slot };
+        if !picked {
+            continue;
+        }
+        let amps = if j.flags & f::CURRENT != 0 { format!("{:.2}", j.current) } else { "-".into() };
+        let flags: Vec<&str> = hubo_tools::show::joint_flag_names(j.flags).into_iter().filter(|n| *n != "current").collect();
+        out.push_str(&format!("\n{:<5} {:>9.4} {:>9.4} {:>7}  {}", hubo_ipc::JOINT_NAMES[s], j.position + 0.0, j.goal + 0.0, amps, flags.join(" ")));
+    }
+    Ok((true, out))
 }

@@ -2,7 +2,13 @@
 
 pub mod bench;
 pub mod cmd;
+pub mod console;
 pub mod demo;
+pub mod jitter;
 pub mod pose;
 pub mod read;
+pub mod record;
+pub mod stability;
+pub mod top;
+pub mod traj;
 pub mod view;

@@ -53,7 +53,7 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
 
 /// PNG through librsvg's command-line tool: one small, well-kept renderer instead of a Rust
 /// rendering stack (fonts included) in the `hubo` binary.
-fn write_png(svg: &str, out: &std::path::Path) -> Result<()> {
+pub fn write_png(svg: &str, out: &std::path::Path) -> Result<()> {
     use std::io::Write;
     use std::process::{Command, Stdio};
     let mut child = Command::new("rsvg-convert")

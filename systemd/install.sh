@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# Installs hubod and hubo-stability as system services: the static user and group `hubo`, the
+# binaries (built with --release), the units, and /etc/hubo/hubod.toml — a config you changed is
+# never overwritten: the new default goes beside it as hubod.toml.new, and this says so.
+#
+#   sudo systemd/install.sh            # then: systemctl enable --now hubod hubo-stability
+#   systemd/install.sh --root DIR      # into DIR (packaging, tests): no user, no systemctl
+#   --bin DIR                          # binaries from DIR instead of target/release
+set -euo pipefail
+root=""
+here=$(cd "$(dirname "$0")/.." && pwd)
+bin="$here/target/release"
+while [ $# -gt 0 ]; do
+  case "$1" in
+    -h|--help) sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --root) root=${2:?--root needs a directory}; shift 2 ;;
+    --bin) bin=${2:?--bin needs a directory}; shift 2 ;;
+    *) echo "install: unknown argument '$1' (--root DIR, --bin DIR)" >&2; exit 2 ;;
+  esac
+done
+for b in hubod hubo hubo-stability; do
+  [ -x "$bin/$b" ] || { echo "install: $bin/$b missing: cargo build --release --workspace --bins" >&2; exit 1; }
+done
+if [ -z "$root" ]; then
+  [ "$(id -u)" -eq 0 ] || { echo "install: run as root (or --root DIR)" >&2; exit 1; }
+  getent group hubo >/dev/null || groupadd --system hubo
+  getent passwd hubo >/dev/null || useradd --system --gid hubo --no-create-home --home-dir /nonexistent --shell /usr/sbin/nologin hubo
+fi
+install -d "$root/usr/local/bin" "$root/etc/systemd/system" "$root/etc/hubo" "$root/etc/tmpfiles.d"
+install -m 0755 "$bin/hubod" "$bin/hubo" "$bin/hubo-stability" "$root/usr/local/bin/"
+install -m 0644 "$here/systemd/hubod.service" "$here/systemd/hubo-stability.service" "$root/etc/systemd/system/"
+# iceoryx2's state directory, shared by the services and the hubo group's clients.
+echo "d /tmp/iceoryx2 0770 hubo hubo -" > "$root/etc/tmpfiles.d/hubo.conf"
+conf="$root/etc/hubo/hubod.toml"
+if [ ! -e "$conf" ]; then
+  install -m 0640 "$here/daemon/hubod.example.toml" "$conf"
+  echo "install: wrote $conf"
+elif cmp -s "$conf" "$here/daemon/hubod.example.toml"; then
+  echo "install: $conf unchanged"
+else
+  install -m 0640 "$here/daemon/hubod.example.toml" "$conf.new"
+  echo "install: $conf was changed: kept it; the new default is $conf.new (compare them)"
+fi
+[ -z "$root" ] && { chgrp hubo "$conf"; systemctl daemon-reload 2>/dev/null || true; }
+echo "install: done; start with: systemctl enable --now hubod hubo-stability"

@@ -1,0 +1,207 @@
+//! `hubo jitter`: the latency histogram of hubod's loop, from the state stream (every frame
+//! carries its wake-up latency, cycle period and phase times), optionally beside cyclictest run at
+//! the same period and priority over the same interval.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use hubo_ipc::Instance;
+use hubo_ipc::wire::StateFrame;
+use hubo_tools::connect::Client;
+use hubo_tools::jitter::{Histogram, ascii, cyclictest_text, parse_cyclictest, svg};
+use hubo_tools::stats::Summary;
+use serde_json::json;
+
+/// `hubo jitter [--duration S] [--plot FILE] [--cyclictest-hist FILE] [--vs-cyclictest]`
+#[derive(clap::Args, Debug)]
+#[command(after_help = "Examples:\n  hubo jitter --duration 60 --plot jitter.png\n  hubo jitter --vs-cyclictest --duration 30 --plot vs.svg\n  hubo jitter --cyclictest-hist hist.txt   # plot it with cyclictest's own scripts\n\n--vs-cyclictest needs cyclictest (Debian: rt-tests); it runs at the daemon's period, SCHED_FIFO at\n--priority, with its histogram at 1 µs, during the same interval.")]
+pub struct Args {
+    /// How long to record, s.
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+    /// Histogram bin width, µs.
+    #[arg(long, default_value_t = 1.0, value_name = "US")]
+    bin_us: f64,
+    /// Histogram range, µs (longer values count as overflows, as in cyclictest -h).
+    #[arg(long, default_value_t = 10_000.0, value_name = "US")]
+    max_us: f64,
+    /// Write the histogram as a picture (.svg, or .png through rsvg-convert).
+    #[arg(long, value_name = "FILE")]
+    plot: Option<PathBuf>,
+    /// Write the wake-up latency histogram in cyclictest's -h format.
+    #[arg(long, value_name = "FILE")]
+    cyclictest_hist: Option<PathBuf>,
+    /// Run cyclictest at the same period and priority during the same interval, side by side.
+    #[arg(long)]
+    vs_cyclictest: bool,
+    /// SCHED_FIFO priority of cyclictest's thread (hubod's loop: realtime.priority, 49).
+    #[arg(long, default_value_t = 49)]
+    priority: u32,
+    /// JSON instead of tables.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Loop figures of every frame seen in an interval.
+pub struct Collected {
+    /// The first and last frame.
+    pub first: StateFrame,
+    /// See `first`.
+    pub last: StateFrame,
+    /// Wake-up latency, µs.
+    pub latency_us: Vec<f64>,
+    /// Cycle period (wake to wake), µs.
+    pub period_us: Vec<f64>,
+    /// Phase times, µs: backend read, update, backend write.
+    pub phases_us: [Vec<f64>; 3],
+    /// Frames this reader did not see (the state channel keeps only the latest).
+    pub gaps: u64,
+}
+
+/// Reads every state frame for `duration` s (a progress line on stderr when `progress`).
+pub fn collect(client: &Client, duration: f64, progress: bool) -> Result<Collected> {
+    let first = client.current(Duration::from_secs(1))?;
+    let mut c = Collected { first, last: first, latency_us: Vec::new(), period_us: Vec::new(), phases_us: [Vec::new(), Vec::new(), Vec::new()], gaps: 0 };
+    let mut seq = first.header.seq;
+    let start = Instant::now();
+    let mut shown = 0u64;
+    while start.elapsed().as_secs_f64() < duration {
+        let f = client.next(seq, Duration::from_secs(2))?;
+        c.gaps += f.header.seq.saturating_sub(seq + 1);
+        seq = f.header.seq;
+        let t = &f.timing;
+        c.latency_us.push(t.wake_latency_ns as f64 * 1e-3);
+        if t.cycle_period_ns > 0 {
+            c.period_us.push(t.cycle_period_ns as f64 * 1e-3);
+        }
+        for (v, ns) in c.phases_us.iter_mut().zip([t.read_ns, t.update_ns, t.write_ns]) {
+            v.push(ns as f64 * 1e-3);
+        }
+        c.last = f;
+        let secs = start.elapsed().as_secs();
+        if progress && secs > shown {
+            shown = secs;
+            eprint!("\rrecording: {secs}/{duration:.0} s, {} cycles", c.latency_us.len());
+        }
+    }
+    if progress {
+        eprintln!();
+    }
+    Ok(c)
+}
+
+fn std_dev(v: &[f64]) -> f64 {
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt()
+}
+
+/// cyclictest at `period_us` for `duration` s; its histogram (1 µs bins up to `max_us`).
+fn spawn_cyclictest(period_us: u64, duration: f64, priority: u32, max_us: f64) -> Result<std::process::Child> {
+    Command::new("cyclictest")
+        .args(["-t1", "-q", "-m", &format!("-p{priority}"), &format!("-i{period_us}"), &format!("-D{}", duration.ceil() as u64), &format!("-h{}", max_us as u64)])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .context("--vs-cyclictest needs cyclictest (Debian package rt-tests: scripts/setup.sh installs it)")
+}
+
+pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
+    if !(args.duration > 0.0 && args.duration <= 86_400.0) {
+        bail!("--duration {}: must be > 0 and at most 86400 s", args.duration);
+    }
+    if !(args.bin_us > 0.0 && args.max_us > args.bin_us && args.max_us / args.bin_us <= 1e7) {
+        bail!("--bin-us {} / --max-us {}: need 0 < bin < max and at most 10^7 bins", args.bin_us, args.max_us);
+    }
+    let client = Client::connect(instance, "jitter")?;
+    let period_ns = client.current(Duration::from_secs(1))?.timing.period_ns;
+    let cyclic = if args.vs_cyclictest { Some(spawn_cyclictest(period_ns / 1000, args.duration, args.priority, args.max_us)?) } else { None };
+    let c = collect(&client, args.duration, !args.json)?;
+    let bins = (args.max_us / args.bin_us).ceil() as usize;
+    let lat = Histogram::of(&c.latency_us, args.bin_us, bins);
+    let cyclic = match cyclic {
+        Some(child) => {
+            let out = child.wait_with_output()?;
+            if !out.status.success() {
+                bail!("cyclictest failed ({}): {}", out.status, String::from_utf8_lossy(&out.stderr).trim());
+            }
+            let text = String::from_utf8_lossy(&out.stdout);
+            let parsed = parse_cyclictest(&text).map_err(|e| anyhow::anyhow!("cyclictest's histogram: {e}"))?;
+            Some(parsed.column(0))
+        }
+        None => None,
+    };
+    let overruns = c.last.timing.overruns - c.first.timing.overruns;
+    let missed = c.last.timing.missed_deadlines - c.first.timing.missed_deadlines;
+    let summary = |v: &[f64]| Summary::of(&mut v.to_vec());
+    let rows: Vec<(&str, Option<Summary>)> = vec![
+        ("wake-up latency", summary(&c.latency_us)),
+        ("cycle period", summary(&c.period_us)),
+        ("backend read", summary(&c.phases_us[0])),
+        ("update", summary(&c.phases_us[1])),
+        ("backend write", summary(&c.phases_us[2])),
+    ];
+    let period_sd = if c.period_us.is_empty() { f64::NAN } else { std_dev(&c.period_us) };
+    let hist_stats = |h: &Histogram| json!({"n": h.n, "min": h.min, "mean": h.mean(), "p50": h.percentile(0.5), "p99": h.percentile(0.99), "p99_9": h.percentile(0.999), "max": h.max, "overflows": h.overflows});
+    if args.json {
+        let mut v = json!({"instance": instance.name(), "duration_s": args.duration, "period_us": period_ns as f64 * 1e-3, "cycles": c.latency_us.len(),
+            "frames_missed_by_reader": c.gaps, "overruns": overruns, "missed_deadlines": missed, "period_std_dev_us": period_sd,
+            "bin_us": args.bin_us, "histogram": hist_stats(&lat)});
+        for (name, s) in &rows {
+            v[name.replace([' ', '-'], "_")] = s.map_or(serde_json::Value::Null, |s| s.json());
+        }
+        if let Some(h) = &cyclic {
+            v["cyclictest"] = hist_stats(h);
+        }
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!(
+            "hubod '{}' at {:.0} Hz for {} s: {} cycles, {overruns} overruns, {missed} missed deadlines, {} frames not seen by this reader; period std dev {period_sd:.1} µs",
+            instance.name(),
+            1e9 / period_ns as f64,
+            args.duration,
+            c.latency_us.len(),
+            c.gaps
+        );
+        println!("{:<18} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}", "µs", "min", "mean", "p50", "p99", "p99.9", "max");
+        for (name, s) in &rows {
+            if let Some(s) = s {
+                println!("{name:<18} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}", s.min, s.mean, s.p50, s.p99, s.p999, s.max);
+            }
+        }
+        if let Some(h) = &cyclic {
+            println!("{:<18} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}   (1 µs bins, same interval, FIFO {})", "cyclictest", h.min, h.mean(), h.percentile(0.5), h.percentile(0.99), h.percentile(0.999), h.max, args.priority);
+        }
+        println!("\nwake-up latency of hubod:");
+        print!("{}", ascii(&lat, 24, 50));
+    }
+    if let Some(path) = &args.cyclictest_hist {
+        let text = cyclictest_text(&[&lat], &format!("hubo jitter: wake-up latency of hubod '{}', {} cycles at {} µs, bins of {} µs", instance.name(), c.latency_us.len(), period_ns / 1000, args.bin_us));
+        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+        if !args.json {
+            println!("wrote {}", path.display());
+        }
+    }
+    if let Some(path) = &args.plot {
+        let title = format!("wake-up latency, hubod '{}' at {:.0} Hz, {} s", instance.name(), 1e9 / period_ns as f64, args.duration);
+        let mut series = vec![("hubod", &lat)];
+        if let Some(h) = &cyclic {
+            series.push(("cyclictest", h));
+        }
+        write_picture(&svg(&title, &series), path)?;
+        if !args.json {
+            println!("wrote {}", path.display());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn write_picture(svg: &str, path: &Path) -> Result<()> {
+    if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) {
+        super::view::write_png(svg, path)
+    } else {
+        std::fs::write(path, svg).with_context(|| format!("writing {}", path.display()))
+    }
+}
