@@ -4,7 +4,7 @@
 # x.png), can-utils, QEMU and a Debian kernel when this kernel has no vcan (the CAN tests run in
 # a guest then, tests/vcan/run.sh), libclang (qhull's bindings, for the stability crate's hull
 # methods), cyclictest (hubo jitter --vs-cyclictest), systemd-analyze (the units' checks; systemd
-# need not run), cargo-nextest. Safe to run again.
+# need not run), cargo-nextest, and cargo-fuzz with nightly Rust (scripts/fuzz.sh). Safe to run again.
 set -euo pipefail
 need_apt=()
 command -v cc >/dev/null 2>&1 || need_apt+=(build-essential)
@@ -31,4 +31,13 @@ command -v cargo >/dev/null 2>&1 || { echo "setup: cargo not found; install Rust
 if ! cargo nextest --version >/dev/null 2>&1; then
   echo "setup: installing cargo-nextest"
   cargo install cargo-nextest --locked
+fi
+# The fuzz targets (scripts/fuzz.sh): cargo-fuzz, and nightly Rust for libFuzzer's sanitizers.
+if ! cargo fuzz --version >/dev/null 2>&1; then
+  echo "setup: installing cargo-fuzz"
+  cargo install cargo-fuzz --locked
+fi
+if command -v rustup >/dev/null 2>&1 && ! rustup toolchain list | grep -q '^nightly'; then
+  echo "setup: installing the nightly toolchain (for cargo fuzz)"
+  rustup toolchain install nightly --profile minimal || echo "setup: no nightly; scripts/fuzz.sh falls back to stable without ASan" >&2
 fi

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Sets up and runs every test: unit tests, doc tests, the end-to-end tests that start real
 # hubod / hubo processes talking over real iceoryx2 shared memory, and the CAN tests on the
-# kernel's vcan (natively, or in a QEMU guest: tests/vcan/run.sh).
+# kernel's vcan (natively, or in a QEMU guest: tests/vcan/run.sh), then the fuzz targets for 20 s each.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -14,3 +14,5 @@ vcan_tests=$(cargo test -p hubo-tests --test vcan --no-run --locked --message-fo
 [ -x "$vcan_tests" ] || { echo "test.sh: could not build the vcan test binary" >&2; exit 1; }
 bash tests/vcan/run.sh "$vcan_tests" --test-threads=1
 cargo nextest run --workspace --locked --no-fail-fast -E 'not binary(vcan)'
+# Every fuzz target, 20 s each from its seeds (which hold every input that once crashed it).
+bash scripts/fuzz.sh --time 20

@@ -95,6 +95,7 @@ impl Daemon {
         let command = Command::for_table(&table, ctl.command());
 
         let mut frame = StateFrame::zeroed();
+        frame.started_ns = monotonic_ns();
         frame.backend = backend.kind();
         frame.filter_tau_s = cfg.filter.time_constant_s;
         for (slot, lim) in table.slots().iter().enumerate() {
@@ -355,7 +356,7 @@ fn reply_with(id: u64, status: CommandStatus, args: core::fmt::Arguments<'_>) ->
     CommandReply::new(id, status, core::str::from_utf8(&t.buf[..t.len]).unwrap_or(""))
 }
 
-fn board_command(ctl: &mut Controller<SourceId>, backend: &mut dyn Backend, measured: &[f64; NUM_SLOTS], req: &CommandRequest, code: CommandCode) -> CommandReply {
+fn board_command<S: Copy + Eq>(ctl: &mut Controller<S>, backend: &mut dyn Backend, measured: &[f64; NUM_SLOTS], req: &CommandRequest, code: CommandCode) -> CommandReply {
     use hubo_drivers::{BoardCommand, Hold};
     let all = req.joint == hubo_ipc::wire::ALL_JOINTS;
     let slot = if all { None } else { usize::try_from(req.joint).ok().filter(|s| *s < NUM_SLOTS) };
@@ -401,7 +402,9 @@ fn board_command(ctl: &mut Controller<SourceId>, backend: &mut dyn Backend, meas
     }
 }
 
-fn handle_command(ctl: &mut Controller<SourceId>, log: &LogQueue, backend: &mut dyn Backend, measured: &[f64; NUM_SLOTS], req: &CommandRequest) -> CommandReply {
+/// One command from a client, validated (version, code, joint index, e-stop rules) before it
+/// reaches the backend; the reply says what was done or why not. Called by the loop.
+pub fn handle_command<S: Copy + Eq>(ctl: &mut Controller<S>, log: &LogQueue, backend: &mut dyn Backend, measured: &[f64; NUM_SLOTS], req: &CommandRequest) -> CommandReply {
     if req.header.check().is_err() {
         ctl.count(Rejection::WrongVersion);
         return CommandReply::new(req.id, CommandStatus::Invalid, "wrong wire version: rebuild the client from hubod's source");

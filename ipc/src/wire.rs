@@ -12,7 +12,7 @@ pub use crate::slots::NUM_SLOTS;
 /// `"HUBO"` in ASCII; a frame without it was not written by a hubo-rs peer.
 pub const WIRE_MAGIC: u32 = 0x4855_424F;
 /// Version of the types in this file. Peers with another version are refused.
-pub const WIRE_VERSION: u32 = 5;
+pub const WIRE_VERSION: u32 = 6;
 
 /// Start of every frame.
 #[repr(C)]
@@ -572,6 +572,9 @@ pub struct StateFrame {
     pub daemon_flags: u32,
     /// [`backend_kind`] of the backend.
     pub backend: u32,
+    /// CLOCK_MONOTONIC when this hubod started, ns: a restarted daemon has another, so a client
+    /// knows a restart from a stall even when the new `seq` passes the old one.
+    pub started_ns: u64,
     /// Loop figures of this cycle.
     pub timing: LoopTiming,
     /// Counts of refused input since start, by [`Rejection`] index.
@@ -602,6 +605,7 @@ impl StateFrame {
         Self {
             header: Header::new(0, 0),
             robot_time_ns: 0,
+            started_ns: 0,
             daemon_flags: 0,
             backend: 0,
             timing: LoopTiming::default(),

@@ -348,24 +348,32 @@ impl Trajectory {
                     }
                     continue;
                 }
-                let peak = self.segment_peak_speed(t1 - t0, q0, v0, q1, v1);
+                let (peak, lowest, highest) = self.segment_extremes(t1 - t0, q0, v0, q1, v1);
+                let between = || if k == 0 { "from the current position to the first point".to_owned() } else { format!("between t = {t0} and t = {t1}") };
+                // Cubic and quintic segments can overshoot their end points (through velocities).
+                if lowest < l.lower - 1e-9 || highest > l.upper + 1e-9 {
+                    let x = if lowest < l.lower - 1e-9 { lowest } else { highest };
+                    return Err(err(self.lines[k], format!("{name} reaches {x:.4} rad {}: outside its limits [{}, {}] rad (the interpolation overshoots; lower the velocities)", between(), l.lower, l.upper)));
+                }
                 if peak > l.velocity * (1.0 + 1e-9) {
-                    let what = if k == 0 { "from the current position to the first point".to_owned() } else { format!("between t = {t0} and t = {t1}") };
-                    return Err(err(self.lines[k], format!("{name} moves at {peak:.3} rad/s {what}: over its velocity limit {} rad/s (too fast)", l.velocity)));
+                    return Err(err(self.lines[k], format!("{name} moves at {peak:.3} rad/s {}: over its velocity limit {} rad/s (too fast)", between(), l.velocity)));
                 }
             }
         }
         Ok(())
     }
 
-    /// The highest speed on one segment, for this interpolation.
-    fn segment_peak_speed(&self, h: f64, q0: f64, v0: f64, q1: f64, v1: f64) -> f64 {
-        let (v0, v1) = if self.interpolation == Interpolation::Linear { (0.0, 0.0) } else { (v0, v1) };
+    /// The highest speed and the lowest and highest position on one segment, for this
+    /// interpolation.
+    fn segment_extremes(&self, h: f64, q0: f64, v0: f64, q1: f64, v1: f64) -> (f64, f64, f64) {
         match self.interpolation {
-            Interpolation::Linear => ((q1 - q0) / h).abs(),
+            Interpolation::Linear => (((q1 - q0) / h).abs(), q0.min(q1), q0.max(q1)),
             _ => {
-                // Sampled finely: exact enough for a limit check (the speed is a low-order polynomial).
-                (0..=64).map(|i| segment(self.interpolation, h, q0, v0, q1, v1, h * i as f64 / 64.0).1.abs()).fold(0.0, f64::max)
+                // Sampled finely: exact enough for a limit check (low-order polynomials).
+                (0..=64).fold((0.0, q0.min(q1), q0.max(q1)), |(peak, lo, hi), i| {
+                    let (q, v) = segment(self.interpolation, h, q0, v0, q1, v1, h * i as f64 / 64.0);
+                    (f64::max(peak, v.abs()), lo.min(q), hi.max(q))
+                })
             }
         }
     }
@@ -472,6 +480,18 @@ mod tests {
         let json = r#"{"joints": ["RSP"], "point": [{"t": 1.0, "positions": [-0.5], "velocities": [0.0]}]}"#;
         let t = Trajectory::parse(json, "a.json").unwrap();
         assert!(t.velocities_given && t.interpolation == Interpolation::Cubic);
+    }
+
+    #[test]
+    fn a_cubic_path_that_overshoots_a_limit_between_points_is_refused() {
+        // REB ≤ 0.35 rad: leaving 0.3 at +1 rad/s carries the cubic to ≈ 0.53 before it turns.
+        let mut t = Trajectory::parse("t,REB,REB:v\n1.0,0.3,1.0\n3.0,0.0,0.0\n", "o.csv").unwrap();
+        t.interpolation = Interpolation::Cubic;
+        let e = t.validate(&limits(), &[0.0; NUM_SLOTS], "o.csv").unwrap_err().to_string();
+        assert!(e.starts_with("o.csv:3: REB reaches 0.53") && e.contains("between t = 1 and t = 3: outside its limits [-2.66, 0.35] rad"), "{e}");
+        // Linear interpolation of the same points stays between them.
+        t.interpolation = Interpolation::Linear;
+        t.validate(&limits(), &[0.0; NUM_SLOTS], "o.csv").unwrap();
     }
 
     fn refused(text: &str, file: &str, start: f64) -> String {

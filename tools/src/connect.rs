@@ -74,3 +74,90 @@ pub fn check_live(f: &StateFrame, instance: &Instance) -> Result<()> {
     }
     Ok(())
 }
+
+/// What [`Follower::next`] saw.
+#[derive(Debug)]
+pub enum Followed {
+    /// The next frame of the same hubod; `gap` frames came between it and the last one seen.
+    Frame {
+        /// The frame.
+        frame: Box<StateFrame>,
+        /// Frames this reader did not see (the channel keeps only the latest).
+        gap: u64,
+    },
+    /// The first frame seen from a restarted hubod (another `started_ns`).
+    Restarted(Box<StateFrame>),
+    /// Nothing new within the timeout: hubod is stopped, stalled or not started yet.
+    Waiting,
+}
+
+/// A state stream that outlives hubod: when the daemon stops, dies or restarts, it reconnects by
+/// itself and says so. The long-running clients (recorder, jitter, top) read through it.
+pub struct Follower {
+    instance: Instance,
+    role: String,
+    client: Option<Client>,
+    /// `started_ns` and `seq` of the last frame returned.
+    last: Option<(u64, u64)>,
+    /// How often hubod was seen to restart.
+    pub restarts: u64,
+}
+
+/// Errors that waiting does not cure: no permission, another wire format, a bad name.
+fn is_fatal(e: &anyhow::Error) -> bool {
+    use hubo_ipc::IpcError::*;
+    matches!(e.downcast_ref::<hubo_ipc::IpcError>(), Some(PermissionDenied { .. } | WireMismatch { .. } | Frame(_) | BadInstance(_)))
+}
+
+impl Follower {
+    /// A follower of `instance`'s state, joining as `role`; it connects on the first `next`.
+    pub fn new(instance: &Instance, role: &str) -> Self {
+        Self { instance: instance.clone(), role: role.to_owned(), client: None, last: None, restarts: 0 }
+    }
+
+    /// Waits up to `timeout` for a frame newer than the last one, reconnecting while hubod is
+    /// gone. Errors only for what waiting cannot cure (see [`is_fatal`]).
+    pub fn next(&mut self, timeout: Duration) -> Result<Followed> {
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            if self.client.is_none() {
+                match Client::connect(&self.instance, &self.role) {
+                    Ok(c) => self.client = Some(c),
+                    Err(e) if is_fatal(&e) => return Err(e),
+                    Err(_) => {}
+                }
+            }
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            if let Some(c) = &self.client {
+                match c.state.wait(left.min(Duration::from_millis(100))) {
+                    Ok(Some(f)) if check_live(&f, &self.instance).is_ok() => match self.last {
+                        Some((started, seq)) if started == f.started_ns => {
+                            if f.header.seq != seq {
+                                self.last = Some((started, f.header.seq));
+                                return Ok(Followed::Frame { gap: f.header.seq.saturating_sub(seq + 1), frame: Box::new(f) });
+                            }
+                        }
+                        Some(_) => {
+                            self.restarts += 1;
+                            self.last = Some((f.started_ns, f.header.seq));
+                            return Ok(Followed::Restarted(Box::new(f)));
+                        }
+                        None => {
+                            self.last = Some((f.started_ns, f.header.seq));
+                            return Ok(Followed::Frame { frame: Box::new(f), gap: 0 });
+                        }
+                    },
+                    // Stopped, dead (a stale frame) or its channel gone: connect afresh.
+                    Ok(Some(_)) | Err(_) => self.client = None,
+                    Ok(None) => {}
+                }
+            }
+            if left.is_zero() {
+                return Ok(Followed::Waiting);
+            }
+            if self.client.is_none() {
+                std::thread::sleep(left.min(Duration::from_millis(50)));
+            }
+        }
+    }
+}

@@ -247,6 +247,9 @@ impl PcFrame {
     pub fn encode(&self) -> Result<CanFrame, EncodeError> {
         use PcFrame::*;
         let cmd = |b: &[u8]| CanFrame::new(ID_COMMAND, b);
+        let sensor_board = |sensor: u8| {
+            sensor.checked_add(SENSOR_BOARD_OFFSET).ok_or(EncodeError::OutOfRange { field: "sensor", value: i64::from(sensor), limit: i64::from(u8::MAX - SENSOR_BOARD_OFFSET) })
+        };
         Ok(match *self {
             RefJmc { board, counts } => {
                 let (a, b) = (counts24("reference counts ch0", counts[0])?, counts24("reference counts ch1", counts[1])?);
@@ -295,11 +298,11 @@ impl PcFrame {
                 cmd(&[board, code::HOME, ((channel + 1) << 4) | 2, 0, 0, 0, 0, 0])
             }
             InitBoard { board } => cmd(&[board, code::INIT_BOARD]),
-            InitSensor { sensor } => cmd(&[sensor + SENSOR_BOARD_OFFSET, code::INIT_BOARD, 0xAA]),
+            InitSensor { sensor } => cmd(&[sensor_board(sensor)?, code::INIT_BOARD, 0xAA]),
             NullSensor { sensor, kind } => match kind {
-                NullKind::Ft => cmd(&[sensor + SENSOR_BOARD_OFFSET, code::NULL_SENSOR, 0x00]),
-                NullKind::Acc => cmd(&[sensor + SENSOR_BOARD_OFFSET, code::NULL_SENSOR, 0x04]),
-                NullKind::Imu => cmd(&[sensor + SENSOR_BOARD_OFFSET, code::NULL_SENSOR]),
+                NullKind::Ft => cmd(&[sensor_board(sensor)?, code::NULL_SENSOR, 0x00]),
+                NullKind::Acc => cmd(&[sensor_board(sensor)?, code::NULL_SENSOR, 0x04]),
+                NullKind::Imu => cmd(&[sensor_board(sensor)?, code::NULL_SENSOR]),
             },
             PosGain { board, set, kp, ki, kd } => {
                 fit("gain set", i64::from(set), 1)?;
@@ -334,7 +337,8 @@ impl PcFrame {
             ID_COMMAND => {
                 at_least(2)?;
                 let (board, c) = (d[0], d[1]);
-                let sensor = board.wrapping_sub(SENSOR_BOARD_OFFSET);
+                // Sensor commands address board `sensor + 0x2F`; a lower board is no sensor.
+                let sensor = || board.checked_sub(SENSOR_BOARD_OFFSET).ok_or(DecodeError::Impossible { id, field: "sensor board", value: i64::from(board) });
                 Ok(match c {
                     code::GET_ENCODER => {
                         len(3)?;
@@ -350,7 +354,12 @@ impl PcFrame {
                     }
                     code::SET_ENC_ZERO => {
                         len(3)?;
-                        PcFrame::ZeroEncoder { board, channel: if d[2] == 0x0F { Channel::All } else { Channel::One(d[2]) } }
+                        let channel = match d[2] {
+                            0x0F => Channel::All,
+                            c @ 0..=4 => Channel::One(c),
+                            c => return Err(DecodeError::Impossible { id, field: "zero channel", value: i64::from(c) }),
+                        };
+                        PcFrame::ZeroEncoder { board, channel }
                     }
                     code::SWITCH_DRIVER => {
                         len(3)?;
@@ -387,17 +396,21 @@ impl PcFrame {
                         if d[2] & 0x0F != 2 || d[2] >> 4 == 0 {
                             return Err(DecodeError::Impossible { id, field: "home mode byte", value: i64::from(d[2]) });
                         }
-                        PcFrame::Home { board, channel: (d[2] >> 4) - 1 }
+                        let channel = (d[2] >> 4) - 1;
+                        if channel > 4 {
+                            return Err(DecodeError::Impossible { id, field: "home channel", value: i64::from(channel) });
+                        }
+                        PcFrame::Home { board, channel }
                     }
-                    code::INIT_BOARD if f.len == 3 && d[2] == 0xAA => PcFrame::InitSensor { sensor },
+                    code::INIT_BOARD if f.len == 3 && d[2] == 0xAA => PcFrame::InitSensor { sensor: sensor()? },
                     code::INIT_BOARD => {
                         len(2)?;
                         PcFrame::InitBoard { board }
                     }
                     code::NULL_SENSOR => match (f.len, d.get(2)) {
-                        (3, Some(0x00)) => PcFrame::NullSensor { sensor, kind: NullKind::Ft },
-                        (3, Some(0x04)) => PcFrame::NullSensor { sensor, kind: NullKind::Acc },
-                        (2, None) => PcFrame::NullSensor { sensor, kind: NullKind::Imu },
+                        (3, Some(0x00)) => PcFrame::NullSensor { sensor: sensor()?, kind: NullKind::Ft },
+                        (3, Some(0x04)) => PcFrame::NullSensor { sensor: sensor()?, kind: NullKind::Acc },
+                        (2, None) => PcFrame::NullSensor { sensor: sensor()?, kind: NullKind::Imu },
                         (3, Some(v)) => return Err(DecodeError::Impossible { id, field: "sensor null kind", value: i64::from(*v) }),
                         _ => return Err(DecodeError::WrongLength { id, len: f.len, expected: 3 }),
                     },
@@ -409,6 +422,9 @@ impl PcFrame {
                         len(7)?;
                         let upper = c >= code::SET_UPP_POS_LIM;
                         let channel = c - if upper { code::SET_UPP_POS_LIM } else { code::SET_LOW_POS_LIM };
+                        if channel > 4 {
+                            return Err(DecodeError::Impossible { id, field: "limit channel", value: i64::from(channel) });
+                        }
                         PcFrame::PosLimit { board, channel, upper, enable: d[2] & 1 != 0, update: d[2] & 2 != 0, counts: i32_at(d, 3) }
                     }
                     c @ 0x40..=0x44 => {
@@ -802,6 +818,27 @@ mod tests {
 
     fn sensor_exists(s: u8) -> bool {
         (1..=7).contains(&s)
+    }
+
+    /// Found by fuzz/can_decode (seeds/can_decode keeps the inputs). First: a sensor command to a board below 0x2F wrapped to a huge sensor
+    /// number, which then overflowed when encoded again.
+    #[test]
+    fn frames_the_fuzzer_found_are_refused_both_ways() {
+        let null_imu = CanFrame::new(ID_COMMAND, &[0x2A, code::NULL_SENSOR]);
+        assert!(matches!(PcFrame::decode(&null_imu, kind_of), Err(DecodeError::Impossible { field: "sensor board", value: 0x2A, .. })));
+        let init = CanFrame::new(ID_COMMAND, &[0x05, code::INIT_BOARD, 0xAA]);
+        assert!(matches!(PcFrame::decode(&init, kind_of), Err(DecodeError::Impossible { field: "sensor board", .. })));
+        // Found next: an encoder-zero for channel 0x7F decoded, then did not encode.
+        let zero = CanFrame::new(ID_COMMAND, &[0x00, code::SET_ENC_ZERO, 0x7F]);
+        assert!(matches!(PcFrame::decode(&zero, kind_of), Err(DecodeError::Impossible { field: "zero channel", value: 0x7F, .. })));
+        // And a position limit for channel 5 (codes 0x55 / 0x5B; boards have channels 0-4).
+        let limit = CanFrame::new(ID_COMMAND, &[0x00, code::SET_LOW_POS_LIM + 5, 0, 0, 0, 0, 0]);
+        assert!(matches!(PcFrame::decode(&limit, kind_of), Err(DecodeError::Impossible { field: "limit channel", value: 5, .. })));
+        // And homing channel 12 (the mode byte's high nibble is channel + 1, channels 0-4).
+        let home = CanFrame::new(ID_COMMAND, &[0x00, code::HOME, 0xD2, 0, 0, 0, 0, 0]);
+        assert!(matches!(PcFrame::decode(&home, kind_of), Err(DecodeError::Impossible { field: "home channel", value: 12, .. })));
+        let far = PcFrame::NullSensor { sensor: 250, kind: NullKind::Imu };
+        assert!(matches!(far.encode(), Err(EncodeError::OutOfRange { field: "sensor", value: 250, .. })));
     }
 
     fn counts() -> impl Strategy<Value = i32> {

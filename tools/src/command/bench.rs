@@ -255,16 +255,15 @@ fn loop_bench(instance: &Instance, duration: f64, as_json: bool) -> Result<ExitC
     let client = Client::connect(instance, "bench-loop")?;
     let period_ns = client.current(Duration::from_secs(1))?.timing.period_ns;
     let baseline = spawn_baseline_sleeper(period_ns, duration);
-    let c = super::jitter::collect(&client, duration, !as_json)?;
-    let (first, last, gaps) = (c.first, c.last, c.gaps);
+    let c = super::jitter::collect(&mut hubo_tools::connect::Follower::new(instance, "bench-loop"), duration, !as_json)?;
+    let (last, gaps) = (c.first, c.gaps);
     let (mut lat, mut period) = (c.latency_us, c.period_us);
     let frames = lat.len();
     let (mut base, base_fifo) = baseline.join().map_err(|_| anyhow::anyhow!("baseline thread panicked"))?;
     let base_s = Summary::of(&mut base).context("no baseline samples")?;
     let lat_s = Summary::of(&mut lat).context("no frames")?;
     let per_s = Summary::of(&mut period).context("no frames")?;
-    let overruns = last.timing.overruns - first.timing.overruns;
-    let missed = last.timing.missed_deadlines - first.timing.missed_deadlines;
+    let (overruns, missed) = (c.overruns, c.missed_deadlines);
     let flags = hubo_tools::show::daemon_flag_names(last.daemon_flags);
     let v = json!({"instance": instance.name(), "duration_s": duration, "period_ns": last.timing.period_ns,
         "cycles": frames, "frames_missed_by_reader": gaps, "overruns": overruns, "missed_deadlines": missed,

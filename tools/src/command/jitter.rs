@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use hubo_ipc::Instance;
 use hubo_ipc::wire::StateFrame;
-use hubo_tools::connect::Client;
+use hubo_tools::connect::{Client, Followed, Follower};
 use hubo_tools::jitter::{Histogram, ascii, cyclictest_text, parse_cyclictest, svg};
 use hubo_tools::stats::Summary;
 use serde_json::json;
@@ -46,10 +46,8 @@ pub struct Args {
 
 /// Loop figures of every frame seen in an interval.
 pub struct Collected {
-    /// The first and last frame.
+    /// The first frame.
     pub first: StateFrame,
-    /// See `first`.
-    pub last: StateFrame,
     /// Wake-up latency, µs.
     pub latency_us: Vec<f64>,
     /// Cycle period (wake to wake), µs.
@@ -58,19 +56,50 @@ pub struct Collected {
     pub phases_us: [Vec<f64>; 3],
     /// Frames this reader did not see (the state channel keeps only the latest).
     pub gaps: u64,
+    /// Overruns and missed deadlines in the interval (summed over daemon restarts).
+    pub overruns: u64,
+    /// See `overruns`.
+    pub missed_deadlines: u64,
+    /// For each restart of hubod seen: the first cycle of the new daemon that was read (1 = none
+    /// lost).
+    pub resumed_at_seq: Vec<u64>,
 }
 
-/// Reads every state frame for `duration` s (a progress line on stderr when `progress`).
-pub fn collect(client: &Client, duration: f64, progress: bool) -> Result<Collected> {
-    let first = client.current(Duration::from_secs(1))?;
-    let mut c = Collected { first, last: first, latency_us: Vec::new(), period_us: Vec::new(), phases_us: [Vec::new(), Vec::new(), Vec::new()], gaps: 0 };
-    let mut seq = first.header.seq;
+/// Reads every state frame for `duration` s (a progress line on stderr when `progress`),
+/// following hubod through restarts.
+pub fn collect(follower: &mut Follower, duration: f64, progress: bool) -> Result<Collected> {
+    let first = loop {
+        match follower.next(Duration::from_secs(1))? {
+            Followed::Frame { frame, .. } | Followed::Restarted(frame) => break *frame,
+            Followed::Waiting => bail!("no state from hubod within 1 s: is it running?"),
+        }
+    };
+    let mut c = Collected { first, latency_us: Vec::new(), period_us: Vec::new(), phases_us: [Vec::new(), Vec::new(), Vec::new()], gaps: 0, overruns: 0, missed_deadlines: 0, resumed_at_seq: Vec::new() };
+    // Counters are per daemon run: add up each run's increase.
+    let (mut run_first, mut last) = (first.timing, first.timing);
     let start = Instant::now();
     let mut shown = 0u64;
+    let end_run = |c: &mut Collected, a: &hubo_ipc::wire::LoopTiming, b: &hubo_ipc::wire::LoopTiming| {
+        c.overruns += b.overruns - a.overruns;
+        c.missed_deadlines += b.missed_deadlines - a.missed_deadlines;
+    };
     while start.elapsed().as_secs_f64() < duration {
-        let f = client.next(seq, Duration::from_secs(2))?;
-        c.gaps += f.header.seq.saturating_sub(seq + 1);
-        seq = f.header.seq;
+        let f = match follower.next(Duration::from_millis(200))? {
+            Followed::Frame { frame, gap } => {
+                c.gaps += gap;
+                frame
+            }
+            Followed::Restarted(frame) => {
+                end_run(&mut c, &run_first, &last);
+                c.resumed_at_seq.push(frame.header.seq);
+                if progress {
+                    eprintln!("\nhubod restarted: following it from its cycle {}", frame.header.seq);
+                }
+                run_first = frame.timing;
+                frame
+            }
+            Followed::Waiting => continue,
+        };
         let t = &f.timing;
         c.latency_us.push(t.wake_latency_ns as f64 * 1e-3);
         if t.cycle_period_ns > 0 {
@@ -79,13 +108,14 @@ pub fn collect(client: &Client, duration: f64, progress: bool) -> Result<Collect
         for (v, ns) in c.phases_us.iter_mut().zip([t.read_ns, t.update_ns, t.write_ns]) {
             v.push(ns as f64 * 1e-3);
         }
-        c.last = f;
+        last = f.timing;
         let secs = start.elapsed().as_secs();
         if progress && secs > shown {
             shown = secs;
             eprint!("\rrecording: {secs}/{duration:.0} s, {} cycles", c.latency_us.len());
         }
     }
+    end_run(&mut c, &run_first, &last);
     if progress {
         eprintln!();
     }
@@ -115,10 +145,10 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     if !(args.bin_us > 0.0 && args.max_us > args.bin_us && args.max_us / args.bin_us <= 1e7) {
         bail!("--bin-us {} / --max-us {}: need 0 < bin < max and at most 10^7 bins", args.bin_us, args.max_us);
     }
-    let client = Client::connect(instance, "jitter")?;
-    let period_ns = client.current(Duration::from_secs(1))?.timing.period_ns;
+    let mut follower = Follower::new(instance, "jitter");
+    let period_ns = Client::connect(instance, "jitter")?.current(Duration::from_secs(1))?.timing.period_ns;
     let cyclic = if args.vs_cyclictest { Some(spawn_cyclictest(period_ns / 1000, args.duration, args.priority, args.max_us)?) } else { None };
-    let c = collect(&client, args.duration, !args.json)?;
+    let c = collect(&mut follower, args.duration, !args.json)?;
     let bins = (args.max_us / args.bin_us).ceil() as usize;
     let lat = Histogram::of(&c.latency_us, args.bin_us, bins);
     let cyclic = match cyclic {
@@ -133,8 +163,7 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
         }
         None => None,
     };
-    let overruns = c.last.timing.overruns - c.first.timing.overruns;
-    let missed = c.last.timing.missed_deadlines - c.first.timing.missed_deadlines;
+    let (overruns, missed) = (c.overruns, c.missed_deadlines);
     let summary = |v: &[f64]| Summary::of(&mut v.to_vec());
     let rows: Vec<(&str, Option<Summary>)> = vec![
         ("wake-up latency", summary(&c.latency_us)),
@@ -147,7 +176,7 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     let hist_stats = |h: &Histogram| json!({"n": h.n, "min": h.min, "mean": h.mean(), "p50": h.percentile(0.5), "p99": h.percentile(0.99), "p99_9": h.percentile(0.999), "max": h.max, "overflows": h.overflows});
     if args.json {
         let mut v = json!({"instance": instance.name(), "duration_s": args.duration, "period_us": period_ns as f64 * 1e-3, "cycles": c.latency_us.len(),
-            "frames_missed_by_reader": c.gaps, "overruns": overruns, "missed_deadlines": missed, "period_std_dev_us": period_sd,
+            "frames_missed_by_reader": c.gaps, "restarts": c.resumed_at_seq.len(), "resumed_at_seq": c.resumed_at_seq, "overruns": overruns, "missed_deadlines": missed, "period_std_dev_us": period_sd,
             "bin_us": args.bin_us, "histogram": hist_stats(&lat)});
         for (name, s) in &rows {
             v[name.replace([' ', '-'], "_")] = s.map_or(serde_json::Value::Null, |s| s.json());
@@ -158,12 +187,13 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         println!(
-            "hubod '{}' at {:.0} Hz for {} s: {} cycles, {overruns} overruns, {missed} missed deadlines, {} frames not seen by this reader; period std dev {period_sd:.1} µs",
+            "hubod '{}' at {:.0} Hz for {} s: {} cycles, {overruns} overruns, {missed} missed deadlines, {} frames not seen by this reader{}; period std dev {period_sd:.1} µs",
             instance.name(),
             1e9 / period_ns as f64,
             args.duration,
             c.latency_us.len(),
-            c.gaps
+            c.gaps,
+            if c.resumed_at_seq.is_empty() { String::new() } else { format!(", {} restarts of hubod followed", c.resumed_at_seq.len()) }
         );
         println!("{:<18} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}", "µs", "min", "mean", "p50", "p99", "p99.9", "max");
         for (name, s) in &rows {

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use hubo_ipc::{Endpoint, Instance};
-use hubo_tools::connect::Client;
+use hubo_tools::connect::{Client, Followed, Follower};
 use serde_json::{Value, json};
 
 /// `hubo record --out FILE.mcap [--duration S]`, `hubo record export FILE.mcap --csv DIR`
@@ -67,7 +67,7 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
         let stop = stop.clone();
         ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).context("installing the Ctrl-C handler")?;
     }
-    let client = Client::connect(instance, "record")?;
+    let mut follower = Follower::new(instance, "record");
     let endpoint = Endpoint::new(instance, "record-stability")?;
     let file = std::fs::File::create(out).with_context(|| format!("creating {}", out.display()))?;
     // The writer streams compressed chunks to the file: memory stays bounded however long it runs.
@@ -77,19 +77,33 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     let state_ch = w.add_channel(state_schema, STATE_TOPIC, "json", &BTreeMap::new())?;
     let stab_ch = w.add_channel(stab_schema, STABILITY_TOPIC, "json", &BTreeMap::new())?;
     let mut stability = endpoint.stability_reader().ok();
-    let first = client.current(Duration::from_secs(1))?;
-    let (mut seq, first_seq) = (first.header.seq, first.header.seq + 1);
+    // Fails early when no hubod runs; later it follows the daemon through restarts.
+    Client::connect(instance, "record")?.current(Duration::from_secs(1))?;
+    let (mut seq, mut first_seq) = (0u64, None);
     let (mut frames, mut missed, mut results, mut bytes) = (0u64, 0u64, 0u64, 0u64);
+    let mut resumed_at_seq: Vec<u64> = Vec::new();
     let start = Instant::now();
     let mut shown = 0;
     let mut last_stability_seq = 0;
     while !stop.load(Ordering::Relaxed) && args.duration.is_none_or(|d| start.elapsed().as_secs_f64() < d) {
-        let f = match client.next(seq, Duration::from_millis(500)) {
-            Ok(f) => f,
-            Err(_) if stop.load(Ordering::Relaxed) => break,
-            Err(e) => return Err(e),
+        let f = match follower.next(Duration::from_millis(200))? {
+            Followed::Frame { frame, gap } => {
+                // The first frame read is where the recording starts: not a gap.
+                if first_seq.is_some() {
+                    missed += gap;
+                }
+                frame
+            }
+            Followed::Restarted(frame) => {
+                resumed_at_seq.push(frame.header.seq);
+                if !args.json {
+                    eprintln!("\nhubod restarted: recording on from its cycle {}", frame.header.seq);
+                }
+                frame
+            }
+            Followed::Waiting => continue,
         };
-        missed += f.header.seq.saturating_sub(seq + 1);
+        first_seq.get_or_insert(f.header.seq);
         seq = f.header.seq;
         let data = serde_json::to_vec(&hubo_tools::show::json(&f, instance.name(), false))?;
         bytes += data.len() as u64;
@@ -116,11 +130,15 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     if !args.json {
         eprintln!();
     }
-    let meta: BTreeMap<String, String> = [("frames", frames), ("missed", missed), ("first_seq", first_seq), ("last_seq", seq), ("stability_results", results)].iter().map(|(k, v)| ((*k).to_owned(), v.to_string())).collect();
+    let first_seq = first_seq.unwrap_or(0);
+    let restarts: Vec<String> = resumed_at_seq.iter().map(u64::to_string).collect();
+    let mut meta: BTreeMap<String, String> = [("frames", frames), ("missed", missed), ("first_seq", first_seq), ("last_seq", seq), ("stability_results", results), ("restarts", resumed_at_seq.len() as u64)].iter().map(|(k, v)| ((*k).to_owned(), v.to_string())).collect();
+    // The first cycle recorded of each restarted daemon (1: nothing of it lost).
+    meta.insert("resumed_at_seq".into(), restarts.join(","));
     w.write_metadata(&mcap::records::Metadata { name: "hubo.recording".into(), metadata: meta })?;
     w.finish()?;
     if args.json {
-        println!("{}", json!({"file": out.display().to_string(), "frames": frames, "missed": missed, "first_seq": first_seq, "last_seq": seq, "stability_results": results}));
+        println!("{}", json!({"file": out.display().to_string(), "frames": frames, "missed": missed, "first_seq": first_seq, "last_seq": seq, "stability_results": results, "restarts": resumed_at_seq.len(), "resumed_at_seq": resumed_at_seq}));
     } else {
         println!("wrote {}: {frames} states (cycles {first_seq}-{seq}, {missed} missed by the recorder), {results} stability results", out.display());
     }
