@@ -29,8 +29,10 @@ fi
 install -d "$root/usr/local/bin" "$root/etc/systemd/system" "$root/etc/hubo" "$root/etc/tmpfiles.d"
 install -m 0755 "$bin/hubod" "$bin/hubo" "$bin/hubo-stability" "$root/usr/local/bin/"
 install -m 0644 "$here/systemd/hubod.service" "$here/systemd/hubo-stability.service" "$root/etc/systemd/system/"
-# iceoryx2's state directory, shared by the services and the hubo group's clients.
-echo "d /tmp/iceoryx2 0770 hubo hubo -" > "$root/etc/tmpfiles.d/hubo.conf"
+# The shared-memory directory: the services and the hubo group's clients, nobody else (made at
+# every boot; now too).
+echo "d /dev/shm/hubo 0770 hubo hubo -" > "$root/etc/tmpfiles.d/hubo.conf"
+[ -z "$root" ] && { systemd-tmpfiles --create "$root/etc/tmpfiles.d/hubo.conf" 2>/dev/null || install -d -m 0770 -o hubo -g hubo /dev/shm/hubo; }
 conf="$root/etc/hubo/hubod.toml"
 if [ ! -e "$conf" ]; then
   install -m 0640 "$here/daemon/hubod.example.toml" "$conf"

@@ -65,6 +65,8 @@ impl Daemon {
     /// backend, and takes command = measured position.
     pub fn new(cfg: &Config, table: JointTable, mut backend: Box<dyn Backend>, log: LogQueue) -> Result<Self> {
         let instance = Instance::new(&cfg.instance)?;
+        // The group-only directory of all shared memory: made, or checked closed to others.
+        hubo_ipc::access::prepare_dir(&hubo_ipc::access::ipc_dir())?;
         let endpoint = Endpoint::new(&instance, "hubod")?;
         let cleaned = endpoint.clean_dead_nodes();
         if cleaned > 0 {

@@ -27,8 +27,9 @@ use crate::wire::{
     CommandReply, CommandRequest, Header, RefFrame, StabilityFrame, StateFrame, TrajRequest, WIRE_VERSION, WireMismatch,
 };
 
-/// The iceoryx2 service flavour every hubo-rs channel uses (inter-process shared memory).
-pub type Transport = iceoryx2::service::ipc::Service;
+/// The iceoryx2 service flavour every hubo-rs channel uses: inter-process shared memory, all of
+/// it inside the group-only directory of [`crate::access`].
+pub type Transport = crate::access::Service;
 
 /// Environment variable that selects the instance when no `--instance` is given.
 pub const INSTANCE_ENV: &str = "HUBO_INSTANCE";
@@ -84,12 +85,32 @@ pub enum IpcError {
     Frame(#[from] WireMismatch),
     /// The process may not open the shared memory.
     #[error(
-        "permission denied opening '{service}': hubod's shared memory belongs to another user; \
-         run as the user hubod runs as"
+        "permission denied opening '{service}': hubod's shared memory belongs to another user or group; \
+         join the hubo group (the group of {dir})",
+        dir = crate::access::ipc_dir().display()
     )]
     PermissionDenied {
         /// The service.
         service: String,
+    },
+    /// The process may not enter the shared-memory directory.
+    #[error(
+        "permission denied: join the hubo group — hubod's shared memory in {dir} is for its owner and \
+         the group '{group}' only (`sudo usermod -aG {group} $USER`, then log in again)"
+    )]
+    NotInGroup {
+        /// The directory.
+        dir: String,
+        /// Its group.
+        group: String,
+    },
+    /// The shared-memory directory cannot be used.
+    #[error("shared-memory directory {dir}: {reason}")]
+    IpcDir {
+        /// The directory.
+        dir: String,
+        /// Why not.
+        reason: String,
     },
     /// Another hubod already serves this instance.
     #[error("another hubod is already running on instance '{0}' (stop it, or use --instance)")]
@@ -162,6 +183,20 @@ impl Instance {
 pub struct Endpoint {
     node: Node<Transport>,
     instance: Instance,
+    config: Config,
+}
+
+/// iceoryx2's configuration with its root in `dir` (every hubo-rs node uses it, with
+/// [`Transport`]).
+pub fn node_config(dir: &std::path::Path) -> Result<Config, IpcError> {
+    use std::os::unix::ffi::OsStrExt;
+    let bad = |what: &str| IpcError::IpcDir { dir: dir.display().to_string(), reason: what.to_owned() };
+    let mut root = dir.as_os_str().as_bytes().to_vec();
+    root.push(b'/');
+    let path = iceoryx2::prelude::Path::new(&root).map_err(|_| bad("not a usable path (absolute, at most 255 bytes)"))?;
+    let mut config = Config::default();
+    config.global.set_root_path(&path);
+    Ok(config)
 }
 
 impl Endpoint {
@@ -173,7 +208,14 @@ impl Endpoint {
         static QUIET: std::sync::Once = std::sync::Once::new();
         QUIET.call_once(|| iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Fatal));
         let name = instance.service(role);
+        let dir = crate::access::ipc_dir();
+        if !crate::access::check_dir(&dir)? {
+            // hubod makes the directory: none means no hubod has run since boot.
+            return Err(IpcError::NoDaemon { instance: instance.name().to_owned(), service: format!("{} (no {})", instance.service("state"), dir.display()) });
+        }
+        let config = node_config(&dir)?;
         let node = NodeBuilder::new()
+            .config(&config)
             .name(&name.as_str().try_into().map_err(|e| transport("node name")(&e))?)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Transport>()
@@ -183,7 +225,7 @@ impl Endpoint {
                 }
                 e => transport("creating iceoryx2 node")(&e),
             })?;
-        Ok(Self { node, instance: instance.clone() })
+        Ok(Self { node, instance: instance.clone(), config })
     }
 
     /// The instance.
@@ -195,7 +237,7 @@ impl Endpoint {
     /// Returns how many dead nodes were cleaned.
     pub fn clean_dead_nodes(&self) -> usize {
         let mut cleaned = 0;
-        let _ = Node::<Transport>::list(Config::global_config(), |state| {
+        let _ = Node::<Transport>::list(&self.config, |state| {
             if let NodeState::Dead(dead) = state
                 && dead.try_remove_stale_resources().is_ok() {
                     cleaned += 1;

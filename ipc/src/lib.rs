@@ -17,6 +17,7 @@
 
 #![warn(missing_docs)]
 
+pub mod access;
 pub mod channels;
 pub mod slots;
 pub mod wire;

@@ -315,7 +315,10 @@ fn client_of_another_wire_version_is_refused_clearly() {
     use iceoryx2::service::attribute::AttributeVerifier;
     let inst = unique_instance("ver");
     // A "daemon" of another wire version: same service, version attribute 999.
-    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let dir = hubo_ipc::access::ipc_dir();
+    hubo_ipc::access::prepare_dir(&dir).unwrap();
+    let config = hubo_ipc::channels::node_config(&dir).unwrap();
+    let node = NodeBuilder::new().config(&config).create::<hubo_ipc::channels::Transport>().unwrap();
     let verifier = AttributeVerifier::new().require(&"hubo.wire_version".try_into().unwrap(), &"999".try_into().unwrap()).unwrap();
     let _svc = node
         .service_builder(&format!("{inst}/state").as_str().try_into().unwrap())

@@ -106,7 +106,7 @@ pub struct Follower {
 /// Errors that waiting does not cure: no permission, another wire format, a bad name.
 fn is_fatal(e: &anyhow::Error) -> bool {
     use hubo_ipc::IpcError::*;
-    matches!(e.downcast_ref::<hubo_ipc::IpcError>(), Some(PermissionDenied { .. } | WireMismatch { .. } | Frame(_) | BadInstance(_)))
+    matches!(e.downcast_ref::<hubo_ipc::IpcError>(), Some(PermissionDenied { .. } | NotInGroup { .. } | IpcDir { .. } | WireMismatch { .. } | Frame(_) | BadInstance(_)))
 }
 
 impl Follower {

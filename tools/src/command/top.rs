@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::Result;
 use hubo_ipc::wire::{StateFrame, joint_flags as jf, stability_method as m, traj_status};
 use hubo_ipc::{Endpoint, Instance, JOINT_NAMES};
-use hubo_tools::connect::Client;
+use hubo_tools::connect::{Client, Followed, Follower};
 use hubo_tools::show::{daemon_flag_names, joint_flag_names};
 
 /// `hubo top [--interval S] [--iterations N]`
@@ -26,12 +26,13 @@ pub struct Args {
 }
 
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
-    let client = Client::connect(instance, "top")?;
+    // Fails early when no hubod runs; later it follows the daemon through restarts.
+    Client::connect(instance, "top")?.current(Duration::from_secs(1))?;
+    let mut follower = Follower::new(instance, "top");
     let endpoint = Endpoint::new(instance, "top-stability")?;
     let mut stability = endpoint.stability_reader().ok();
     let interval = Duration::from_secs_f64(args.interval.clamp(0.05, 60.0));
     let tty = std::io::IsTerminal::is_terminal(&std::io::stdout());
-    let mut seq = client.current(Duration::from_secs(1))?.header.seq;
     let mut shown = 0u64;
     loop {
         // Every frame of the interval, for the loop figures.
@@ -39,9 +40,16 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
         let mut lat: Vec<f64> = Vec::new();
         let mut last: Option<StateFrame> = None;
         let mut first: Option<StateFrame> = None;
-        while Instant::now() < until {
-            let f = client.next(seq, Duration::from_secs(2))?;
-            seq = f.header.seq;
+        while Instant::now() < until || last.is_none() {
+            let f = match follower.next(Duration::from_millis(100))? {
+                Followed::Frame { frame, .. } => *frame,
+                // A new daemon: its counters start again, so do the interval's figures.
+                Followed::Restarted(frame) => {
+                    (first, lat) = (None, Vec::new());
+                    *frame
+                }
+                Followed::Waiting => continue,
+            };
             lat.push(f.timing.wake_latency_ns as f64 * 1e-3);
             first.get_or_insert(f);
             last = Some(f);
