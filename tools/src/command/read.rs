@@ -2,11 +2,11 @@
 
 use std::io::Write;
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::Result;
 use hubo_ipc::Instance;
-use hubo_tools::connect::{Client, STALE_AFTER, check_live};
+use hubo_tools::connect::{Client, Followed, Follower};
 use hubo_tools::show;
 
 /// `hubo read [--watch] [--json] [--all]`
@@ -35,46 +35,22 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let interval = Duration::from_secs_f64(args.interval.clamp(0.01, 60.0));
+    // The follower reconnects by itself when hubod stops, dies or restarts.
+    let mut follower = Follower::new(instance, "read");
     let mut waiting_said = false;
     loop {
-        match Client::connect(instance, "read") {
-            Ok(client) => {
+        match follower.next(interval.max(Duration::from_millis(200)))? {
+            Followed::Frame { frame, .. } | Followed::Restarted(frame) => {
                 waiting_said = false;
-                watch(&client, instance, &args, interval)?;
-                eprintln!("hubo read: lost hubod on instance '{}'; waiting for it to come back", instance.name());
+                print(&frame, instance, &args)?;
+                std::thread::sleep(interval);
             }
-            Err(e) => {
-                if !waiting_said {
-                    eprintln!("hubo read: {e:#}; waiting for hubod...");
-                    waiting_said = true;
-                }
+            Followed::Waiting if !waiting_said => {
+                eprintln!("hubo read: no state from hubod on instance '{}'; waiting for it...", instance.name());
+                waiting_said = true;
             }
+            Followed::Waiting => {}
         }
-        std::thread::sleep(Duration::from_millis(200));
-    }
-}
-
-/// Shows frames until the daemon is gone; returns then (errors only for output failures).
-fn watch(client: &Client, instance: &Instance, args: &Args, interval: Duration) -> Result<()> {
-    let mut last_frame = Instant::now();
-    let mut last_seq = None;
-    loop {
-        let frame = match client.state.wait(interval) {
-            Ok(f) => f,
-            Err(_) => return Ok(()),
-        };
-        match frame {
-            Some(f) if check_live(&f, instance).is_ok()
-                && last_seq != Some(f.header.seq) => {
-                    last_seq = Some(f.header.seq);
-                    last_frame = Instant::now();
-                    print(&f, instance, args)?;
-                }
-            Some(_) => return Ok(()), // stopping or stale
-            None if last_frame.elapsed() > STALE_AFTER => return Ok(()),
-            None => {}
-        }
-        std::thread::sleep(interval);
     }
 }
 
