@@ -13,6 +13,8 @@ use hubod::logq::LogQueue;
 use libfuzzer_sys::arbitrary::{self, Arbitrary};
 use libfuzzer_sys::fuzz_target;
 
+mod common;
+
 const DT: f64 = 0.01;
 
 #[derive(Arbitrary, Debug)]
@@ -97,18 +99,7 @@ fuzz_target!(|ops: Vec<Op>| {
                 if let Ok((traj, _)) = hubod::traj::from_request(&r) {
                     let limits = ctl.limits();
                     if traj.validate(limits, &measured, "request").is_ok() {
-                        let from: Vec<f64> = traj.joints.iter().map(|s| measured[*s]).collect();
-                        let (mut q, mut qd, mut cursor) = (vec![0.0; from.len()], vec![0.0; from.len()], 0);
-                        // As in trajectory_file: validation's sampling leaves this much slack.
-                        let longest = traj.times.windows(2).map(|w| w[1] - w[0]).fold(traj.times[0], f64::max);
-                        for i in 0..=50 {
-                            traj.sample(traj.duration() * i as f64 / 50.0, &from, &mut cursor, &mut q, &mut qd);
-                            for (c, slot) in traj.joints.iter().enumerate() {
-                                let l = limits[*slot].expect("validated");
-                                let slack = l.velocity * longest / 64.0 + 1e-9;
-                                assert!(q[c].is_finite() && q[c] >= l.lower - slack && q[c] <= l.upper + slack, "slot {slot}: {} outside {l:?}", q[c]);
-                            }
-                        }
+                        common::assert_stays_inside_limits(&traj, limits, &measured, 50);
                     }
                 }
             }

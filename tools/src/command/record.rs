@@ -88,10 +88,7 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     while !stop.load(Ordering::Relaxed) && args.duration.is_none_or(|d| start.elapsed().as_secs_f64() < d) {
         let f = match follower.next(Duration::from_millis(200))? {
             Followed::Frame { frame, gap } => {
-                // The first frame read is where the recording starts: not a gap.
-                if first_seq.is_some() {
-                    missed += gap;
-                }
+                missed += gap; // 0 for the first frame read
                 frame
             }
             Followed::Restarted(frame) => {
