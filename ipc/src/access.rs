@@ -116,10 +116,7 @@ pub fn prepare_dir(dir: &Path) -> Result<(), IpcError> {
             reason: format!("its mode is {mode:04o}: anyone on this machine could reach the robot's shared memory; `chmod 770 {shown}`"),
         });
     }
-    if !may_enter(dir) {
-        return Err(IpcError::NotInGroup { dir: shown, group: group_name(meta.gid()) });
-    }
-    Ok(())
+    check_dir(dir).map(|_| ())
 }
 
 /// For clients: whether this process may use the directory. `Ok(false)`: it does not exist (no
@@ -131,10 +128,7 @@ pub fn check_dir(dir: &Path) -> Result<bool, IpcError> {
             Err(IpcError::NotInGroup { dir: dir.display().to_string(), group: "hubo".into() })
         }
         Err(e) => Err(IpcError::IpcDir { dir: dir.display().to_string(), reason: e.to_string() }),
-        Ok(meta) if may_enter(dir) => {
-            let _ = meta;
-            Ok(true)
-        }
+        Ok(_) if may_enter(dir) => Ok(true),
         Ok(meta) => Err(IpcError::NotInGroup { dir: dir.display().to_string(), group: group_name(meta.gid()) }),
     }
 }
