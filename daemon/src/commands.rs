@@ -15,8 +15,6 @@ use hubo_ipc::wire::{CommandReply, CommandRequest, CommandStatus};
 use crate::worker::Worker;
 
 const QUEUE: usize = 16;
-/// How long the relay waits for the loop before answering "busy".
-const LOOP_TIMEOUT: Duration = Duration::from_secs(1);
 
 /// The loop's end of the relay.
 pub struct CommandInbox {
@@ -38,8 +36,9 @@ impl CommandInbox {
 }
 
 /// Starts the relay thread with its own iceoryx2 node serving `<instance>/cmd`; returns once the
-/// service exists. The relay stops when the worker is dropped.
-pub fn start(instance: &Instance) -> Result<(Worker, CommandInbox)> {
+/// service exists. A request the loop has not answered within `timeout` is refused as unanswered.
+/// The relay stops when the worker is dropped.
+pub fn start(instance: &Instance, timeout: Duration) -> Result<(Worker, CommandInbox)> {
     let requests = Arc::new(ArrayQueue::new(QUEUE));
     let replies = Arc::new(ArrayQueue::new(QUEUE));
     let inbox = CommandInbox { requests: requests.clone(), replies: replies.clone() };
@@ -56,7 +55,7 @@ pub fn start(instance: &Instance) -> Result<(Worker, CommandInbox)> {
             *token += 1;
             let mut forwarded = *req;
             forwarded.header.seq = *token;
-            relay_one(&requests, &replies, forwarded, *token, req.id)
+            relay_one(&requests, &replies, forwarded, *token, req.id, timeout)
         });
     };
     // Requests are polled every millisecond: replies come at the loop rate anyway.
@@ -70,11 +69,12 @@ fn relay_one(
     req: CommandRequest,
     token: u64,
     client_id: u64,
+    timeout: Duration,
 ) -> CommandReply {
     if requests.push(req).is_err() {
         return CommandReply::new(client_id, CommandStatus::Refused, "hubod is busy: too many commands waiting; try again");
     }
-    let deadline = Instant::now() + LOOP_TIMEOUT;
+    let deadline = Instant::now() + timeout;
     while Instant::now() < deadline {
         while let Some(mut r) = replies.pop() {
             if r.header.seq == token {
@@ -85,5 +85,6 @@ fn relay_one(
         }
         std::thread::sleep(Duration::from_micros(200));
     }
-    CommandReply::new(client_id, CommandStatus::Refused, "hubod's loop did not answer within 1 s")
+    // Not the loop: formatting may allocate here.
+    CommandReply::new(client_id, CommandStatus::Refused, &format!("hubod's loop did not answer within {} s (command_timeout_s)", timeout.as_secs_f64()))
 }

@@ -46,6 +46,8 @@ pub struct Config {
     pub clock: ClockMode,
     /// Stop by itself after this much robot time, s; 0 = run until stopped.
     pub duration_s: f64,
+    /// How long a command waits for the loop before it is refused as unanswered, s.
+    pub command_timeout_s: f64,
     /// Scene file for the `sim` backend (TOML); empty = a flat floor, robot standing at home.
     pub scene_file: String,
     /// Simulator settings.
@@ -103,6 +105,7 @@ impl Default for Config {
             limits_file: String::new(),
             clock: ClockMode::Realtime,
             duration_s: 0.0,
+            command_timeout_s: 1.0,
             scene_file: String::new(),
             sim: hubo_sim::SimConfig::default(),
             can_table: "drchubo".into(),
@@ -195,6 +198,14 @@ impl Config {
         range("filter.time_constant_s", self.filter.time_constant_s, 1e-4, 60.0, "must be between 0.0001 and 60 s")?;
         range("safety.ref_timeout_s", self.safety.ref_timeout_s, 0.001, 3600.0, "must be between 0.001 and 3600 s")?;
         range("duration_s", self.duration_s, 0.0, 1e7, "must be between 0 (run until stopped) and 1e7 s")?;
+        range("command_timeout_s", self.command_timeout_s, 0.01, 60.0, "must be between 0.01 and 60 s")?;
+        if self.command_timeout_s < 2.0 * self.period_s {
+            return Err(ConfigError::Range {
+                key: "command_timeout_s",
+                value: self.command_timeout_s.to_string(),
+                limit: "must be at least twice period_s (the loop answers commands once per cycle)",
+            });
+        }
         let steps = self.period_s / self.sim.dt;
         if self.backend == BackendChoice::Sim && (steps.round() < 1.0 || (steps - steps.round()).abs() > 1e-6) {
             return Err(ConfigError::Range {

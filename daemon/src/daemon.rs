@@ -74,7 +74,7 @@ impl Daemon {
         }
         let (publisher, state) = publish::start(&instance)?;
         let refs = endpoint.ref_receiver()?;
-        let (relay, commands) = commands::start(&instance)?;
+        let (relay, commands) = commands::start(&instance, std::time::Duration::from_secs_f64(cfg.command_timeout_s))?;
         let (traj_worker, trajs) = crate::traj::start(&instance, *table.slots())?;
 
         let mut measured = Measured::default();

@@ -67,7 +67,7 @@ impl Daemon {
                 && r.next(Duration::from_millis(500)).is_some() {
                     return (d, r);
                 }
-            assert!(Instant::now() < deadline, "hubod did not publish state within 20 s:\n{}", d.log());
+            assert!(Instant::now() < deadline, "hubod did not publish state within 20 s:\n{}\n{}", d.log(), threads(d.child.id()));
             std::thread::sleep(Duration::from_millis(50));
         }
     }
@@ -106,6 +106,21 @@ impl Drop for Daemon {
         let _ = self.child.wait();
         let _ = std::fs::remove_file(&self.log);
     }
+}
+
+/// What each thread of process `pid` is doing (name, state, kernel wait channel), from /proc:
+/// for a failure message when a process does not get going.
+pub fn threads(pid: u32) -> String {
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else { return format!("process {pid}: gone") };
+    let mut out = format!("threads of process {pid} (name, state, waiting in):");
+    for task in tasks.flatten() {
+        let read = |f: &str| std::fs::read_to_string(task.path().join(f)).unwrap_or_default();
+        let stat = read("stat");
+        // The state is the field after the parenthesised name.
+        let state = stat.rsplit_once(')').and_then(|(_, rest)| rest.split_whitespace().next()).unwrap_or("?").to_owned();
+        out += &format!("\n  {} {state} {}", read("comm").trim(), read("wchan").trim());
+    }
+    out
 }
 
 /// Runs `hubo --instance <instance> args...` to completion.

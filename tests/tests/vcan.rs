@@ -95,6 +95,15 @@ impl Candump {
     }
 }
 
+impl Drop for Candump {
+    /// A test that fails before `stop` must not leave candump running on the bus.
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        let _ = std::fs::remove_file(&self.file);
+    }
+}
+
 /// Parses one line of `candump -L` ("(1700000000.123456) vcan1 013#E80300010080").
 fn parse_candump(line: &str) -> Option<(String, CanFrame)> {
     let mut parts = line.split_whitespace().skip(1);
@@ -271,7 +280,8 @@ const PERIOD_S: f64 = 0.1;
 /// hubod on the can backend with the virtual boards, generous timeouts for an emulated guest.
 fn can_daemon(inst: &str) -> (hubo_tests::Daemon, hubo_tests::Reader, std::path::PathBuf) {
     let config = std::env::temp_dir().join(format!("{inst}.toml"));
-    std::fs::write(&config, format!("period_s = {PERIOD_S}\n[can]\nreply_timeout_s = {}\nfault_after_cycles = 10\n", PERIOD_S / 2.0)).unwrap();
+    // The guest can stall for a second when its host is busy: commands wait up to 10 s for the loop.
+    std::fs::write(&config, format!("period_s = {PERIOD_S}\ncommand_timeout_s = 10.0\n[can]\nreply_timeout_s = {}\nfault_after_cycles = 10\n", PERIOD_S / 2.0)).unwrap();
     let (d, r) = hubo_tests::Daemon::start_with_reader(inst, &["--backend", "can", "--bus", "vcan0,vcan1", "--no-rt", "--config", config.to_str().unwrap()]);
     (d, r, config)
 }
@@ -348,7 +358,7 @@ fn board_commands_put_the_right_frames_on_the_bus_and_ctrl_waits_for_homing() {
     let inst = hubo_tests::unique_instance("cmds");
     let (d, _reader, config) = can_daemon(&inst);
     let cmd = |args: &[&str]| {
-        let mut all = vec!["cmd"];
+        let mut all = vec!["cmd", "--timeout", "20"];
         all.extend_from_slice(args);
         let out = hubo_tests::hubo(&inst, &all);
         (out.status.code(), String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr))

@@ -75,16 +75,17 @@ mount -t proc proc /proc; mount -t sysfs sys /sys; mount -t devtmpfs dev /dev
 for m in virtio_ring virtio virtio_pci_modern_dev virtio_pci_legacy_dev virtio_pci 9pnet 9pnet_virtio netfs fscache 9p can can-raw can-dev vcan; do
   [ -f /lib/modules/$m.ko ] && insmod /lib/modules/$m.ko
 done
-mount -t 9p -o trans=virtio,version=9p2000.L,msize=262144 host /host || { echo "HUBO-VCAN-STATUS 90 (no 9p)"; poweroff -f; }
+# cache=loose: the guest keeps what it read of the host's files, so the test binaries are read
+# over 9p once instead of at every exec (0.5 s -> 0.15 s per start of hubod in the guest).
+mount -t 9p -o trans=virtio,version=9p2000.L,msize=262144,cache=loose host /host || { echo "HUBO-VCAN-STATUS 90 (no 9p)"; poweroff -f; }
 for d in proc sys dev; do mount --bind /$d /host/$d; done
 mkdir -p /host/dev/shm && mount -t tmpfs tmpfs /host/dev/shm && mkdir -p /host/dev/shm/tmp
-# iceoryx2 needs file locks, which 9p does not give: a guest-only tmpfs for its files (only
-# there: the command itself may live under /tmp).
-mkdir -p /host/tmp/iceoryx2 && mount -t tmpfs tmpfs /host/tmp/iceoryx2
 for n in vcan0 vcan1; do ip link add dev $n type vcan && ip link set up $n; done
 job=$(cat /proc/cmdline | sed -n 's/.*hubo_job=\([^ ]*\).*/\1/p')
 chroot /host /usr/bin/env -i PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin HOME=/root /bin/bash "$job"
-echo "HUBO-VCAN-STATUS $?"
+status=$?
+sync # cache=loose holds the guest's writes (the command's output) until written back
+echo "HUBO-VCAN-STATUS $status"
 poweroff -f
 INIT
   chmod +x "$tree/init"

@@ -2,6 +2,7 @@
 
 #![warn(missing_docs)]
 
+pub mod args;
 pub mod connect;
 pub mod jitter;
 pub mod show;

@@ -266,10 +266,14 @@ fn run(args: Args) -> Result<()> {
             if r.at > now {
                 return true;
             }
-            if let Some(bus) = &buses[usize::from(r.bus)] {
-                if let Err(e) = bus.send(&r.frame) {
-                    eprintln!("hubo-vboards: send failed: {e}");
-                }
+            let i = usize::from(r.bus);
+            if let Some(bus) = &buses[i]
+                && let Err(e) = bus.send(&r.frame)
+                && !down[i]
+            {
+                // Once per outage: a line per lost reply would slow the emulator down.
+                down[i] = true;
+                eprintln!("hubo-vboards: send failed: {e}; replies on this bus are dropped until it works again");
             }
             false
         });

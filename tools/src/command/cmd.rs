@@ -17,7 +17,7 @@ pub struct Args {
     #[command(subcommand)]
     what: What,
     /// How long to wait for hubod's reply, s.
-    #[arg(long, default_value_t = 2.0, global = true, value_name = "S")]
+    #[arg(long, default_value_t = 2.0, global = true, value_name = "S", value_parser = hubo_tools::args::seconds(0.01, 60.0))]
     timeout: f64,
 }
 
@@ -78,7 +78,7 @@ fn sensor_arg(name: &str) -> Result<i32> {
 
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     let mut session = Session::new(instance)?;
-    let (ok, text) = session.execute(&args.what, Duration::from_secs_f64(args.timeout.clamp(0.01, 60.0)))?;
+    let (ok, text) = session.execute(&args.what, Duration::from_secs_f64(args.timeout))?;
     println!("{text}");
     Ok(if ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }

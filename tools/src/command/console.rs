@@ -23,7 +23,7 @@ use super::cmd::{Session, What};
 #[command(after_help = "Commands: estop, release, home J|all, ctrl J|all on|off, zero J, null-ft S|all, null-imu,\ninit J|all, fet J on|off, status J|all; help; quit. Tab completes names.\nExample: printf 'status all\\nhome RKN\\n' | hubo console")]
 pub struct Args {
     /// How long to wait for each reply, s.
-    #[arg(long, default_value_t = 2.0, value_name = "S")]
+    #[arg(long, default_value_t = 2.0, value_name = "S", value_parser = hubo_tools::args::seconds(0.01, 60.0))]
     timeout: f64,
 }
 
@@ -68,7 +68,7 @@ impl Validator for Names {}
 impl Helper for Names {}
 
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
-    let timeout = Duration::from_secs_f64(args.timeout.clamp(0.01, 60.0));
+    let timeout = Duration::from_secs_f64(args.timeout);
     let mut session = Session::new(instance)?;
     let mut refused = 0;
     if !std::io::stdin().is_terminal() {

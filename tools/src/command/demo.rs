@@ -13,7 +13,7 @@ use hubo_tools::connect::Client;
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Seconds to hold each pose.
-    #[arg(long, default_value_t = 2.0, value_name = "S")]
+    #[arg(long, default_value_t = 2.0, value_name = "S", value_parser = hubo_tools::args::seconds(0.2, 60.0))]
     hold: f64,
 }
 
@@ -48,7 +48,7 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
         sender.send(&frame)?;
         let start = Instant::now();
         let mut first = true;
-        while start.elapsed().as_secs_f64() < args.hold.clamp(0.2, 60.0) {
+        while start.elapsed().as_secs_f64() < args.hold {
             let f = client.next(seq, Duration::from_secs(1))?;
             seq = f.header.seq;
             if !first {

@@ -30,7 +30,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0.01, value_name = "RAD", requires = "wait")]
     tolerance: f64,
     /// Give up waiting after this long, s.
-    #[arg(long, default_value_t = 10.0, value_name = "S", requires = "wait")]
+    #[arg(long, default_value_t = 10.0, value_name = "S", requires = "wait", value_parser = hubo_tools::args::seconds(0.0, 86400.0))]
     timeout: f64,
 }
 
@@ -93,7 +93,7 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     if !args.wait {
         return Ok(ExitCode::SUCCESS);
     }
-    wait_until_reached(&client, &goals, args.tolerance, Duration::from_secs_f64(args.timeout.clamp(0.0, 86400.0)))
+    wait_until_reached(&client, &goals, args.tolerance, Duration::from_secs_f64(args.timeout))
 }
 
 /// Sends the frame and confirms from the state stream that hubod took it (the goals show up);

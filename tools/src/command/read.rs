@@ -17,7 +17,7 @@ pub struct Args {
     #[arg(long, short)]
     watch: bool,
     /// Refresh interval for --watch, s.
-    #[arg(long, default_value_t = 0.2, value_name = "S")]
+    #[arg(long, default_value_t = 0.2, value_name = "S", value_parser = hubo_tools::args::seconds(0.01, 60.0))]
     interval: f64,
     /// JSON instead of a table.
     #[arg(long)]
@@ -34,7 +34,7 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
         print(&f, instance, &args)?;
         return Ok(ExitCode::SUCCESS);
     }
-    let interval = Duration::from_secs_f64(args.interval.clamp(0.01, 60.0));
+    let interval = Duration::from_secs_f64(args.interval);
     // The follower reconnects by itself when hubod stops, dies or restarts.
     let mut follower = Follower::new(instance, "read");
     let mut waiting_said = false;

@@ -26,7 +26,7 @@ pub struct Args {
     #[arg(long, short)]
     watch: bool,
     /// Refresh interval for --watch, s.
-    #[arg(long, default_value_t = 0.2, value_name = "S")]
+    #[arg(long, default_value_t = 0.2, value_name = "S", value_parser = hubo_tools::args::seconds(0.01, 60.0))]
     interval: f64,
     /// JSON instead of a table (one object per line with --watch).
     #[arg(long)]
@@ -60,7 +60,7 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     let Some(mut f) = reader.wait(Duration::from_secs(2))? else {
         bail!("hubo-stability on instance '{}' published nothing for 2 s (is hubod running?)", instance.name());
     };
-    let interval = Duration::from_secs_f64(args.interval.clamp(0.01, 60.0));
+    let interval = Duration::from_secs_f64(args.interval);
     loop {
         if args.json {
             println!("{}", frame_json(&f));

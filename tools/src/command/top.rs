@@ -18,7 +18,7 @@ use hubo_tools::show::{daemon_flag_names, joint_flag_names};
 #[command(after_help = "q or Ctrl-C quits. Without a terminal (or with --iterations), it prints that many views and exits.")]
 pub struct Args {
     /// Refresh interval, s.
-    #[arg(long, default_value_t = 0.5, value_name = "S")]
+    #[arg(long, default_value_t = 0.5, value_name = "S", value_parser = hubo_tools::args::seconds(0.05, 60.0))]
     interval: f64,
     /// Stop after this many views (default: until interrupted).
     #[arg(long, value_name = "N")]
@@ -31,7 +31,7 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     let mut follower = Follower::new(instance, "top");
     let endpoint = Endpoint::new(instance, "top-stability")?;
     let mut stability = endpoint.stability_reader().ok();
-    let interval = Duration::from_secs_f64(args.interval.clamp(0.05, 60.0));
+    let interval = Duration::from_secs_f64(args.interval);
     let tty = std::io::IsTerminal::is_terminal(&std::io::stdout());
     let mut shown = 0u64;
     loop {
