@@ -11,7 +11,7 @@ use hubo_ipc::Instance;
 use hubo_ipc::wire::StateFrame;
 use hubo_tools::connect::{Client, Followed, Follower};
 use hubo_tools::jitter::{Histogram, ascii, cyclictest_text, parse_cyclictest, svg};
-use hubo_tools::stats::Summary;
+use hubo_tools::stats::Stream;
 use serde_json::json;
 
 /// `hubo jitter [--duration S] [--plot FILE] [--cyclictest-hist FILE] [--vs-cyclictest]`
@@ -44,16 +44,20 @@ pub struct Args {
     json: bool,
 }
 
-/// Loop figures of every frame seen in an interval.
+/// Loop figures of every frame seen in an interval, as streams: memory stays the same however
+/// long the run.
 pub struct Collected {
     /// The first frame.
     pub first: StateFrame,
-    /// Wake-up latency, µs.
-    pub latency_us: Vec<f64>,
-    /// Cycle period (wake to wake), µs.
-    pub period_us: Vec<f64>,
-    /// Phase times, µs: backend read, update, backend write.
-    pub phases_us: [Vec<f64>; 3],
+    /// Wake-up latency.
+    pub latency: Stream,
+    /// The wake-up latency again, in the caller's fixed bins (for the picture and cyclictest's
+    /// format).
+    pub latency_bins: Histogram,
+    /// Cycle period (wake to wake).
+    pub period: Stream,
+    /// Phase times: backend read, update, backend write.
+    pub phases: [Stream; 3],
     /// Frames this reader did not see (the state channel keeps only the latest).
     pub gaps: u64,
     /// Overruns and missed deadlines in the interval (summed over daemon restarts).
@@ -66,15 +70,25 @@ pub struct Collected {
 }
 
 /// Reads every state frame for `duration` s (a progress line on stderr when `progress`),
-/// following hubod through restarts.
-pub fn collect(follower: &mut Follower, duration: f64, progress: bool) -> Result<Collected> {
+/// following hubod through restarts; wake-up latencies also go into `bins`.
+pub fn collect(follower: &mut Follower, duration: f64, progress: bool, bins: Histogram) -> Result<Collected> {
     let first = loop {
         match follower.next(Duration::from_secs(1))? {
             Followed::Frame { frame, .. } | Followed::Restarted(frame) => break *frame,
             Followed::Waiting => bail!("no state from hubod within 1 s: is it running?"),
         }
     };
-    let mut c = Collected { first, latency_us: Vec::new(), period_us: Vec::new(), phases_us: [Vec::new(), Vec::new(), Vec::new()], gaps: 0, overruns: 0, missed_deadlines: 0, resumed_at_seq: Vec::new() };
+    let mut c = Collected {
+        first,
+        latency: Stream::new(),
+        latency_bins: bins,
+        period: Stream::new(),
+        phases: [Stream::new(), Stream::new(), Stream::new()],
+        gaps: 0,
+        overruns: 0,
+        missed_deadlines: 0,
+        resumed_at_seq: Vec::new(),
+    };
     // Counters are per daemon run: add up each run's increase.
     let (mut run_first, mut last) = (first.timing, first.timing);
     let start = Instant::now();
@@ -101,18 +115,19 @@ pub fn collect(follower: &mut Follower, duration: f64, progress: bool) -> Result
             Followed::Waiting => continue,
         };
         let t = &f.timing;
-        c.latency_us.push(t.wake_latency_ns as f64 * 1e-3);
+        c.latency.add_ns(t.wake_latency_ns.max(0) as u64); // never negative: the loop sleeps to absolute deadlines
+        c.latency_bins.add(t.wake_latency_ns as f64 * 1e-3);
         if t.cycle_period_ns > 0 {
-            c.period_us.push(t.cycle_period_ns as f64 * 1e-3);
+            c.period.add_ns(t.cycle_period_ns);
         }
-        for (v, ns) in c.phases_us.iter_mut().zip([t.read_ns, t.update_ns, t.write_ns]) {
-            v.push(ns as f64 * 1e-3);
+        for (s, ns) in c.phases.iter_mut().zip([t.read_ns, t.update_ns, t.write_ns]) {
+            s.add_ns(ns);
         }
         last = f.timing;
         let secs = start.elapsed().as_secs();
         if progress && secs > shown {
             shown = secs;
-            eprint!("\rrecording: {secs}/{duration:.0} s, {} cycles", c.latency_us.len());
+            eprint!("\rrecording: {secs}/{duration:.0} s, {} cycles", c.latency.len());
         }
     }
     end_run(&mut c, &run_first, &last);
@@ -120,12 +135,6 @@ pub fn collect(follower: &mut Follower, duration: f64, progress: bool) -> Result
         eprintln!();
     }
     Ok(c)
-}
-
-fn std_dev(v: &[f64]) -> f64 {
-    let n = v.len() as f64;
-    let mean = v.iter().sum::<f64>() / n;
-    (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt()
 }
 
 /// cyclictest at `period_us` for `duration` s; its histogram (1 µs bins up to `max_us`).
@@ -148,9 +157,9 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     let mut follower = Follower::new(instance, "jitter");
     let period_ns = Client::connect(instance, "jitter")?.current(Duration::from_secs(1))?.timing.period_ns;
     let cyclic = if args.vs_cyclictest { Some(spawn_cyclictest(period_ns / 1000, args.duration, args.priority, args.max_us)?) } else { None };
-    let c = collect(&mut follower, args.duration, !args.json)?;
     let bins = (args.max_us / args.bin_us).ceil() as usize;
-    let lat = Histogram::of(&c.latency_us, args.bin_us, bins);
+    let c = collect(&mut follower, args.duration, !args.json, Histogram::new(args.bin_us, bins))?;
+    let lat = &c.latency_bins;
     let cyclic = match cyclic {
         Some(child) => {
             let out = child.wait_with_output()?;
@@ -164,20 +173,19 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
         None => None,
     };
     let (overruns, missed) = (c.overruns, c.missed_deadlines);
-    let summary = |v: &[f64]| Summary::of(&mut v.to_vec());
-    let rows: Vec<(&str, Option<Summary>)> = vec![
-        ("wake-up latency", summary(&c.latency_us)),
-        ("cycle period", summary(&c.period_us)),
-        ("backend read", summary(&c.phases_us[0])),
-        ("update", summary(&c.phases_us[1])),
-        ("backend write", summary(&c.phases_us[2])),
+    let rows = [
+        ("wake-up latency", c.latency.summary_us()),
+        ("cycle period", c.period.summary_us()),
+        ("backend read", c.phases[0].summary_us()),
+        ("update", c.phases[1].summary_us()),
+        ("backend write", c.phases[2].summary_us()),
     ];
-    let period_sd = if c.period_us.is_empty() { f64::NAN } else { std_dev(&c.period_us) };
+    let period_sd = c.period.std_dev_us();
     let hist_stats = |h: &Histogram| json!({"n": h.n, "min": h.min, "mean": h.mean(), "p50": h.percentile(0.5), "p99": h.percentile(0.99), "p99_9": h.percentile(0.999), "max": h.max, "overflows": h.overflows});
     if args.json {
-        let mut v = json!({"instance": instance.name(), "duration_s": args.duration, "period_us": period_ns as f64 * 1e-3, "cycles": c.latency_us.len(),
+        let mut v = json!({"instance": instance.name(), "duration_s": args.duration, "period_us": period_ns as f64 * 1e-3, "cycles": c.latency.len(),
             "frames_missed_by_reader": c.gaps, "restarts": c.resumed_at_seq.len(), "resumed_at_seq": c.resumed_at_seq, "overruns": overruns, "missed_deadlines": missed, "period_std_dev_us": period_sd,
-            "bin_us": args.bin_us, "histogram": hist_stats(&lat)});
+            "bin_us": args.bin_us, "histogram": hist_stats(lat)});
         for (name, s) in &rows {
             v[name.replace([' ', '-'], "_")] = s.map_or(serde_json::Value::Null, |s| s.json());
         }
@@ -191,7 +199,7 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
             instance.name(),
             1e9 / period_ns as f64,
             args.duration,
-            c.latency_us.len(),
+            c.latency.len(),
             c.gaps,
             if c.resumed_at_seq.is_empty() { String::new() } else { format!(", {} restarts of hubod followed", c.resumed_at_seq.len()) }
         );
@@ -205,10 +213,10 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
             println!("{:<18} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}   (1 µs bins, same interval, FIFO {})", "cyclictest", h.min, h.mean(), h.percentile(0.5), h.percentile(0.99), h.percentile(0.999), h.max, args.priority);
         }
         println!("\nwake-up latency of hubod:");
-        print!("{}", ascii(&lat, 24, 50));
+        print!("{}", ascii(lat, 24, 50));
     }
     if let Some(path) = &args.cyclictest_hist {
-        let text = cyclictest_text(&[&lat], &format!("hubo jitter: wake-up latency of hubod '{}', {} cycles at {} µs, bins of {} µs", instance.name(), c.latency_us.len(), period_ns / 1000, args.bin_us));
+        let text = cyclictest_text(&[lat], &format!("hubo jitter: wake-up latency of hubod '{}', {} cycles at {} µs, bins of {} µs", instance.name(), c.latency.len(), period_ns / 1000, args.bin_us));
         std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
         if !args.json {
             println!("wrote {}", path.display());
@@ -216,7 +224,7 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     }
     if let Some(path) = &args.plot {
         let title = format!("wake-up latency, hubod '{}' at {:.0} Hz, {} s", instance.name(), 1e9 / period_ns as f64, args.duration);
-        let mut series = vec![("hubod", &lat)];
+        let mut series = vec![("hubod", lat)];
         if let Some(h) = &cyclic {
             series.push(("cyclictest", h));
         }
