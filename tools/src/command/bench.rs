@@ -39,8 +39,8 @@ enum What {
     },
     /// Wake-up latency and cycle period of a running hubod, from its state frames.
     Loop {
-        /// How long to record, s.
-        #[arg(long, default_value_t = 60.0)]
+        /// How long to record, s (at most an hour: the baseline keeps its samples).
+        #[arg(long, default_value_t = 60.0, value_name = "S", value_parser = hubo_tools::args::seconds(0.1, 3600.0))]
         duration: f64,
         /// Print JSON.
         #[arg(long)]
