@@ -297,6 +297,11 @@ mod tests {
         let e = Config::parse("backend = \"can\"\n[can]\nreply_timeout_s = 0.006\n", "c.toml").unwrap_err();
         assert_eq!(e.to_string(), "can.reply_timeout_s = 0.006: must be at most half of period_s (replies are awaited inside the cycle)");
         assert!(Config::parse("backend = \"can\"\nperiod_s = 0.1\n[can]\nreply_timeout_s = 0.05\n", "c.toml").is_ok());
+        let e = Config::parse("command_timeout_s = 0\n", "c.toml").unwrap_err();
+        assert_eq!(e.to_string(), "command_timeout_s = 0: must be between 0.01 and 60 s");
+        let e = Config::parse("period_s = 0.5\ncommand_timeout_s = 0.9\n", "c.toml").unwrap_err();
+        assert_eq!(e.to_string(), "command_timeout_s = 0.9: must be at least twice period_s (the loop answers commands once per cycle)");
+        assert!(Config::parse("period_s = 0.5\ncommand_timeout_s = 1.0\n", "c.toml").is_ok());
         let e = Config::parse("[can]\ndrc_finger_gain_a_per_rad = -1\n", "c.toml").unwrap_err();
         assert!(e.to_string().starts_with("can.drc_finger_gain_a_per_rad = -1"), "{e}");
         let e = Config::parse("[can]\nbuses = [\"can0\", \"\"]\n", "c.toml").unwrap_err();

@@ -339,3 +339,36 @@ fn board_commands_are_refused_by_a_backend_without_boards() {
     assert_eq!(out.status.code(), Some(1), "{}", text(&out.stdout));
     assert!(text(&out.stdout).contains("no boards"), "{}", text(&out.stdout));
 }
+
+#[test]
+fn a_command_the_stalled_loop_cannot_answer_is_refused_after_command_timeout_s() {
+    let inst = unique_instance("cmdstall");
+    let config = std::env::temp_dir().join(format!("{inst}.toml"));
+    std::fs::write(&config, "command_timeout_s = 0.3\n").unwrap();
+    // The test-only fault switch: the loop stops after 100 cycles (1 s); the command relay runs on.
+    let mut child = Command::new(bin("hubod"))
+        .args(["--instance", &inst, "--config", config.to_str().unwrap()])
+        .env("HUBOD_TEST_STALL_AFTER_CYCLES", "100")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let reader = loop {
+        if let Ok(r) = Reader::connect(&inst) {
+            break r;
+        }
+        assert!(Instant::now() < deadline, "hubod did not start");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    // Wait until the frames stop: the loop has stalled.
+    while reader.next(Duration::from_millis(500)).is_some() {
+        assert!(Instant::now() < deadline, "the loop did not stall");
+    }
+    let out = hubo(&inst, &["cmd", "--timeout", "5", "estop"]);
+    let _ = child.kill();
+    let _ = child.wait();
+    let _ = std::fs::remove_file(&config);
+    assert_eq!(out.status.code(), Some(1), "{}{}", text(&out.stdout), text(&out.stderr));
+    assert!(text(&out.stdout).contains("did not answer within 0.3 s (command_timeout_s)"), "{}", text(&out.stdout));
+}
