@@ -12,12 +12,23 @@ use hubo_tests::{Daemon, unique_instance};
 /// hubo-stability on `inst`, killed when dropped.
 struct Stability(Child);
 
+fn log_path(inst: &str) -> std::path::PathBuf {
+    std::env::temp_dir().join(format!("{inst}-stability.log"))
+}
+
 impl Stability {
+    /// Started at nice 10 instead of its default SCHED_IDLE: these tests share 2 cores with others,
+    /// and an idle-class process can get no CPU for seconds then. (The default is checked by
+    /// `by_default_it_runs_in_the_idle_scheduling_class`.)
     fn start(inst: &str, extra: &[&str]) -> Self {
-        let log = std::env::temp_dir().join(format!("{inst}-stability.log"));
+        Self::start_with(inst, &[&["--priority", "nice:10"], extra].concat())
+    }
+
+    fn start_with(inst: &str, args: &[&str]) -> Self {
+        let log = log_path(inst);
         let child = Command::new(hubo_tests::bin("hubo-stability"))
             .args(["--instance", inst])
-            .args(extra)
+            .args(args)
             .stdout(Stdio::null())
             .stderr(std::fs::File::create(log).unwrap())
             .spawn()
@@ -52,7 +63,7 @@ fn result_after(inst: &str, after: u64) -> StabilityFrame {
         {
             return f;
         }
-        assert!(Instant::now() < deadline, "no stability result after state {after} within 10 s");
+        assert!(Instant::now() < deadline, "no stability result after state {after} within 10 s; hubo-stability:\n{}", std::fs::read_to_string(log_path(inst)).unwrap_or_default());
         std::thread::sleep(Duration::from_millis(50));
     }
 }
@@ -165,4 +176,22 @@ fn on_the_ladder_palms_and_a_closed_thumb_are_contacts_each_with_its_own_limit()
     assert!(fingers.iter().all(|b| (b.force_limit - 30.0).abs() < 1e-9 && b.name.contains("thumb")), "{fingers:?}");
     let s = hubo_stability::Exact::new().check(&e.stance, &e.required, hubo_stability::Caps::PerBody);
     assert!(s.stable, "the ladder start pose holds: {s:?}");
+}
+
+#[test]
+fn by_default_it_runs_in_the_idle_scheduling_class() {
+    let inst = unique_instance("stabidle");
+    let _d = Daemon::start(&inst, &[]);
+    let s = Stability::start_with(&inst, &[]);
+    let pid = s.0.id() as libc::pid_t;
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        // SAFETY: a query about our own child's scheduling policy.
+        let policy = unsafe { libc::sched_getscheduler(pid) };
+        if policy == libc::SCHED_IDLE {
+            break;
+        }
+        assert!(Instant::now() < deadline, "hubo-stability's policy is {policy}, not SCHED_IDLE ({}):\n{}", libc::SCHED_IDLE, std::fs::read_to_string(log_path(&inst)).unwrap_or_default());
+        std::thread::sleep(Duration::from_millis(50));
+    }
 }
