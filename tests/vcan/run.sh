@@ -76,7 +76,8 @@ for m in virtio_ring virtio virtio_pci_modern_dev virtio_pci_legacy_dev virtio_p
   [ -f /lib/modules/$m.ko ] && insmod /lib/modules/$m.ko
 done
 # cache=loose: the guest keeps what it read of the host's files, so the test binaries are read
-# over 9p once instead of at every exec (0.5 s -> 0.15 s per start of hubod in the guest).
+# over 9p once instead of at every exec (`/usr/bin/time target/debug/hubod --help` run through
+# this script: 0.5 s -> 0.15 s).
 mount -t 9p -o trans=virtio,version=9p2000.L,msize=262144,cache=loose host /host || { echo "HUBO-VCAN-STATUS 90 (no 9p)"; poweroff -f; }
 for d in proc sys dev; do mount --bind /$d /host/$d; done
 mkdir -p /host/dev/shm && mount -t tmpfs tmpfs /host/dev/shm && mkdir -p /host/dev/shm/tmp

@@ -255,8 +255,7 @@ fn loop_bench(instance: &Instance, duration: f64, as_json: bool) -> Result<ExitC
     let client = Client::connect(instance, "bench-loop")?;
     let period_ns = client.current(Duration::from_secs(1))?.timing.period_ns;
     let baseline = spawn_baseline_sleeper(period_ns, duration);
-    let bins = hubo_tools::jitter::Histogram::new(1.0, 1); // unused: only the summaries are shown
-    let c = super::jitter::collect(&mut hubo_tools::connect::Follower::new(instance, "bench-loop"), duration, !as_json, bins)?;
+    let c = super::jitter::collect(&mut hubo_tools::connect::Follower::new(instance, "bench-loop"), duration, !as_json, None)?;
     let (last, gaps) = (c.first, c.gaps);
     let frames = c.latency.len();
     let (mut base, base_fifo) = baseline.join().map_err(|_| anyhow::anyhow!("baseline thread panicked"))?;

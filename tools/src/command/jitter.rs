@@ -51,9 +51,9 @@ pub struct Collected {
     pub first: StateFrame,
     /// Wake-up latency.
     pub latency: Stream,
-    /// The wake-up latency again, in the caller's fixed bins (for the picture and cyclictest's
-    /// format).
-    pub latency_bins: Histogram,
+    /// The wake-up latency again, in the caller's fixed bins if it gave some (for the picture and
+    /// cyclictest's format).
+    pub latency_bins: Option<Histogram>,
     /// Cycle period (wake to wake).
     pub period: Stream,
     /// Phase times: backend read, update, backend write.
@@ -70,8 +70,8 @@ pub struct Collected {
 }
 
 /// Reads every state frame for `duration` s (a progress line on stderr when `progress`),
-/// following hubod through restarts; wake-up latencies also go into `bins`.
-pub fn collect(follower: &mut Follower, duration: f64, progress: bool, bins: Histogram) -> Result<Collected> {
+/// following hubod through restarts; wake-up latencies also go into `bins` when given.
+pub fn collect(follower: &mut Follower, duration: f64, progress: bool, bins: Option<Histogram>) -> Result<Collected> {
     let first = loop {
         match follower.next(Duration::from_secs(1))? {
             Followed::Frame { frame, .. } | Followed::Restarted(frame) => break *frame,
@@ -116,7 +116,9 @@ pub fn collect(follower: &mut Follower, duration: f64, progress: bool, bins: His
         };
         let t = &f.timing;
         c.latency.add_ns(t.wake_latency_ns.max(0) as u64); // never negative: the loop sleeps to absolute deadlines
-        c.latency_bins.add(t.wake_latency_ns as f64 * 1e-3);
+        if let Some(h) = &mut c.latency_bins {
+            h.add(t.wake_latency_ns as f64 * 1e-3);
+        }
         if t.cycle_period_ns > 0 {
             c.period.add_ns(t.cycle_period_ns);
         }
@@ -158,8 +160,8 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     let period_ns = Client::connect(instance, "jitter")?.current(Duration::from_secs(1))?.timing.period_ns;
     let cyclic = if args.vs_cyclictest { Some(spawn_cyclictest(period_ns / 1000, args.duration, args.priority, args.max_us)?) } else { None };
     let bins = (args.max_us / args.bin_us).ceil() as usize;
-    let c = collect(&mut follower, args.duration, !args.json, Histogram::new(args.bin_us, bins))?;
-    let lat = &c.latency_bins;
+    let c = collect(&mut follower, args.duration, !args.json, Some(Histogram::new(args.bin_us, bins)))?;
+    let lat = c.latency_bins.as_ref().expect("collect fills the bins it was given");
     let cyclic = match cyclic {
         Some(child) => {
             let out = child.wait_with_output()?;
