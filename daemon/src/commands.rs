@@ -26,7 +26,9 @@ impl CommandInbox {
     /// Answers at most `limit` waiting requests with `handle`. Real-time safe.
     pub fn serve(&self, limit: usize, mut handle: impl FnMut(&CommandRequest) -> CommandReply) {
         for _ in 0..limit {
-            let Some(req) = self.requests.pop() else { return };
+            let Some(req) = self.requests.pop() else {
+                return;
+            };
             let mut reply = handle(&req);
             // The relay matches replies by its own token, carried in header.seq.
             reply.header.seq = req.header.seq;
@@ -41,7 +43,10 @@ impl CommandInbox {
 pub fn start(instance: &Instance, timeout: Duration) -> Result<(Worker, CommandInbox)> {
     let requests = Arc::new(ArrayQueue::new(QUEUE));
     let replies = Arc::new(ArrayQueue::new(QUEUE));
-    let inbox = CommandInbox { requests: requests.clone(), replies: replies.clone() };
+    let inbox = CommandInbox {
+        requests: requests.clone(),
+        replies: replies.clone(),
+    };
     let setup = {
         let instance = instance.clone();
         move || {
@@ -72,7 +77,11 @@ fn relay_one(
     timeout: Duration,
 ) -> CommandReply {
     if requests.push(req).is_err() {
-        return CommandReply::new(client_id, CommandStatus::Refused, "hubod is busy: too many commands waiting; try again");
+        return CommandReply::new(
+            client_id,
+            CommandStatus::Refused,
+            "hubod is busy: too many commands waiting; try again",
+        );
     }
     let deadline = Instant::now() + timeout;
     while Instant::now() < deadline {
@@ -86,5 +95,12 @@ fn relay_one(
         std::thread::sleep(Duration::from_micros(200));
     }
     // Not the loop: formatting may allocate here.
-    CommandReply::new(client_id, CommandStatus::Refused, &format!("hubod's loop did not answer within {} s (command_timeout_s)", timeout.as_secs_f64()))
+    CommandReply::new(
+        client_id,
+        CommandStatus::Refused,
+        &format!(
+            "hubod's loop did not answer within {} s (command_timeout_s)",
+            timeout.as_secs_f64()
+        ),
+    )
 }

@@ -119,7 +119,9 @@ impl Default for Config {
 
 impl Default for FilterConfig {
     fn default() -> Self {
-        Self { time_constant_s: 0.2 }
+        Self {
+            time_constant_s: 0.2,
+        }
     }
 }
 
@@ -131,7 +133,13 @@ impl Default for SafetyConfig {
 
 impl Default for RealtimeConfig {
     fn default() -> Self {
-        Self { sched_fifo: true, priority: 49, lock_memory: true, cpu_dma_latency: true, required: false }
+        Self {
+            sched_fifo: true,
+            priority: 49,
+            lock_memory: true,
+            cpu_dma_latency: true,
+            required: false,
+        }
     }
 }
 
@@ -174,7 +182,10 @@ impl Config {
     /// Reads and checks a file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io { file: file.clone(), message: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
+            file: file.clone(),
+            message: e.to_string(),
+        })?;
         Self::parse(&text, &file)
     }
 
@@ -182,8 +193,17 @@ impl Config {
     pub fn parse(text: &str, file: &str) -> Result<Self, ConfigError> {
         let cfg: Config = toml::from_str(text).map_err(|e| {
             let offset = e.span().map_or(0, |s| s.start);
-            let line = text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1;
-            ConfigError::Parse { file: file.to_owned(), line, key: key_near(text, offset, e.message()), message: e.message().to_owned() }
+            let line = text[..offset.min(text.len())]
+                .bytes()
+                .filter(|b| *b == b'\n')
+                .count()
+                + 1;
+            ConfigError::Parse {
+                file: file.to_owned(),
+                line,
+                key: key_near(text, offset, e.message()),
+                message: e.message().to_owned(),
+            }
         })?;
         cfg.validate()?;
         Ok(cfg)
@@ -191,14 +211,58 @@ impl Config {
 
     /// Checks ranges (also after flags changed values).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        fn range(key: &'static str, v: f64, lo: f64, hi: f64, limit: &'static str) -> Result<(), ConfigError> {
-            if v.is_finite() && v >= lo && v <= hi { Ok(()) } else { Err(ConfigError::Range { key, value: v.to_string(), limit }) }
+        fn range(
+            key: &'static str,
+            v: f64,
+            lo: f64,
+            hi: f64,
+            limit: &'static str,
+        ) -> Result<(), ConfigError> {
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err(ConfigError::Range {
+                    key,
+                    value: v.to_string(),
+                    limit,
+                })
+            }
         }
-        range("period_s", self.period_s, 0.0005, 1.0, "must be between 0.0005 and 1.0 s")?;
-        range("filter.time_constant_s", self.filter.time_constant_s, 1e-4, 60.0, "must be between 0.0001 and 60 s")?;
-        range("safety.ref_timeout_s", self.safety.ref_timeout_s, 0.001, 3600.0, "must be between 0.001 and 3600 s")?;
-        range("duration_s", self.duration_s, 0.0, 1e7, "must be between 0 (run until stopped) and 1e7 s")?;
-        range("command_timeout_s", self.command_timeout_s, 0.01, 60.0, "must be between 0.01 and 60 s")?;
+        range(
+            "period_s",
+            self.period_s,
+            0.0005,
+            1.0,
+            "must be between 0.0005 and 1.0 s",
+        )?;
+        range(
+            "filter.time_constant_s",
+            self.filter.time_constant_s,
+            1e-4,
+            60.0,
+            "must be between 0.0001 and 60 s",
+        )?;
+        range(
+            "safety.ref_timeout_s",
+            self.safety.ref_timeout_s,
+            0.001,
+            3600.0,
+            "must be between 0.001 and 3600 s",
+        )?;
+        range(
+            "duration_s",
+            self.duration_s,
+            0.0,
+            1e7,
+            "must be between 0 (run until stopped) and 1e7 s",
+        )?;
+        range(
+            "command_timeout_s",
+            self.command_timeout_s,
+            0.01,
+            60.0,
+            "must be between 0.01 and 60 s",
+        )?;
         if self.command_timeout_s < 2.0 * self.period_s {
             return Err(ConfigError::Range {
                 key: "command_timeout_s",
@@ -207,7 +271,9 @@ impl Config {
             });
         }
         let steps = self.period_s / self.sim.dt;
-        if self.backend == BackendChoice::Sim && (steps.round() < 1.0 || (steps - steps.round()).abs() > 1e-6) {
+        if self.backend == BackendChoice::Sim
+            && (steps.round() < 1.0 || (steps - steps.round()).abs() > 1e-6)
+        {
             return Err(ConfigError::Range {
                 key: "sim.dt",
                 value: self.sim.dt.to_string(),
@@ -215,7 +281,11 @@ impl Config {
             });
         }
         if let Err(e) = self.can.validate() {
-            return Err(ConfigError::Range { key: e.key, value: e.value, limit: e.limit });
+            return Err(ConfigError::Range {
+                key: e.key,
+                value: e.value,
+                limit: e.limit,
+            });
         }
         // The replies are awaited inside the cycle: waiting longer than half of it would break the period.
         if self.backend == BackendChoice::Can && self.can.reply_timeout_s > 0.5 * self.period_s {
@@ -226,10 +296,17 @@ impl Config {
             });
         }
         if !(1..=99).contains(&self.realtime.priority) {
-            return Err(ConfigError::Range { key: "realtime.priority", value: self.realtime.priority.to_string(), limit: "must be 1-99" });
+            return Err(ConfigError::Range {
+                key: "realtime.priority",
+                value: self.realtime.priority.to_string(),
+                limit: "must be 1-99",
+            });
         }
-        hubo_ipc::Instance::new(&self.instance)
-            .map_err(|_| ConfigError::Range { key: "instance", value: self.instance.clone(), limit: "must be 1-32 letters, digits, '_' or '-'" })?;
+        hubo_ipc::Instance::new(&self.instance).map_err(|_| ConfigError::Range {
+            key: "instance",
+            value: self.instance.clone(),
+            limit: "must be 1-32 letters, digits, '_' or '-'",
+        })?;
         Ok(())
     }
 
@@ -247,12 +324,20 @@ impl Config {
 /// The key an error is about: named in the message (unknown field `x`), or the key on the line.
 fn key_near(text: &str, offset: usize, message: &str) -> String {
     if let Some(rest) = message.strip_prefix("unknown field `")
-        && let Some(end) = rest.find('`') {
-            return rest[..end].to_owned();
-        }
-    let start = text[..offset.min(text.len())].rfind('\n').map_or(0, |i| i + 1);
+        && let Some(end) = rest.find('`')
+    {
+        return rest[..end].to_owned();
+    }
+    let start = text[..offset.min(text.len())]
+        .rfind('\n')
+        .map_or(0, |i| i + 1);
     let line = text[start..].lines().next().unwrap_or("");
-    line.split('=').next().unwrap_or("").trim().trim_matches(['[', ']']).to_owned()
+    line.split('=')
+        .next()
+        .unwrap_or("")
+        .trim()
+        .trim_matches(['[', ']'])
+        .to_owned()
 }
 
 #[cfg(test)]
@@ -262,21 +347,34 @@ mod tests {
     #[test]
     fn example_file_is_the_defaults() {
         let text = include_str!("../hubod.example.toml");
-        assert_eq!(Config::parse(text, "hubod.example.toml").unwrap(), Config::default());
+        assert_eq!(
+            Config::parse(text, "hubod.example.toml").unwrap(),
+            Config::default()
+        );
     }
 
     #[test]
     fn unknown_key_is_named() {
         let e = Config::parse("perod_s = 0.01\n", "c.toml").unwrap_err();
-        assert!(matches!(&e, ConfigError::Parse { key, line: 1, .. } if key == "perod_s"), "{e}");
+        assert!(
+            matches!(&e, ConfigError::Parse { key, line: 1, .. } if key == "perod_s"),
+            "{e}"
+        );
         let e = Config::parse("[filter]\ntau = 0.1\n", "c.toml").unwrap_err();
-        assert!(matches!(&e, ConfigError::Parse { key, line: 2, .. } if key == "tau"), "{e}");
+        assert!(
+            matches!(&e, ConfigError::Parse { key, line: 2, .. } if key == "tau"),
+            "{e}"
+        );
     }
 
     #[test]
     fn wrong_type_is_named() {
-        let e = Config::parse("backend = \"kinematic\"\nperiod_s = \"fast\"\n", "c.toml").unwrap_err();
-        assert!(matches!(&e, ConfigError::Parse { key, line: 2, .. } if key == "period_s"), "{e}");
+        let e =
+            Config::parse("backend = \"kinematic\"\nperiod_s = \"fast\"\n", "c.toml").unwrap_err();
+        assert!(
+            matches!(&e, ConfigError::Parse { key, line: 2, .. } if key == "period_s"),
+            "{e}"
+        );
         assert!(e.to_string().contains("period_s"), "{e}");
         let e = Config::parse("backend = \"warp\"\n", "c.toml").unwrap_err();
         assert!(e.to_string().contains("backend"), "{e}");
@@ -285,25 +383,57 @@ mod tests {
     #[test]
     fn out_of_range_names_key_value_and_limit() {
         let e = Config::parse("period_s = -0.01\n", "c.toml").unwrap_err();
-        assert_eq!(e.to_string(), "period_s = -0.01: must be between 0.0005 and 1.0 s");
+        assert_eq!(
+            e.to_string(),
+            "period_s = -0.01: must be between 0.0005 and 1.0 s"
+        );
         let e = Config::parse("[filter]\ntime_constant_s = 0\n", "c.toml").unwrap_err();
-        assert!(e.to_string().starts_with("filter.time_constant_s = 0"), "{e}");
+        assert!(
+            e.to_string().starts_with("filter.time_constant_s = 0"),
+            "{e}"
+        );
         let e = Config::parse("[realtime]\npriority = 120\n", "c.toml").unwrap_err();
         assert!(e.to_string().starts_with("realtime.priority = 120"), "{e}");
         let e = Config::parse("instance = \"a b\"\n", "c.toml").unwrap_err();
         assert!(e.to_string().starts_with("instance = a b"), "{e}");
         let e = Config::parse("[can]\nreply_timeout_s = 2.0\n", "c.toml").unwrap_err();
-        assert_eq!(e.to_string(), "can.reply_timeout_s = 2: must be between 0.0001 and 0.5 s");
-        let e = Config::parse("backend = \"can\"\n[can]\nreply_timeout_s = 0.006\n", "c.toml").unwrap_err();
-        assert_eq!(e.to_string(), "can.reply_timeout_s = 0.006: must be at most half of period_s (replies are awaited inside the cycle)");
-        assert!(Config::parse("backend = \"can\"\nperiod_s = 0.1\n[can]\nreply_timeout_s = 0.05\n", "c.toml").is_ok());
+        assert_eq!(
+            e.to_string(),
+            "can.reply_timeout_s = 2: must be between 0.0001 and 0.5 s"
+        );
+        let e = Config::parse(
+            "backend = \"can\"\n[can]\nreply_timeout_s = 0.006\n",
+            "c.toml",
+        )
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "can.reply_timeout_s = 0.006: must be at most half of period_s (replies are awaited inside the cycle)"
+        );
+        assert!(
+            Config::parse(
+                "backend = \"can\"\nperiod_s = 0.1\n[can]\nreply_timeout_s = 0.05\n",
+                "c.toml"
+            )
+            .is_ok()
+        );
         let e = Config::parse("command_timeout_s = 0\n", "c.toml").unwrap_err();
-        assert_eq!(e.to_string(), "command_timeout_s = 0: must be between 0.01 and 60 s");
+        assert_eq!(
+            e.to_string(),
+            "command_timeout_s = 0: must be between 0.01 and 60 s"
+        );
         let e = Config::parse("period_s = 0.5\ncommand_timeout_s = 0.9\n", "c.toml").unwrap_err();
-        assert_eq!(e.to_string(), "command_timeout_s = 0.9: must be at least twice period_s (the loop answers commands once per cycle)");
+        assert_eq!(
+            e.to_string(),
+            "command_timeout_s = 0.9: must be at least twice period_s (the loop answers commands once per cycle)"
+        );
         assert!(Config::parse("period_s = 0.5\ncommand_timeout_s = 1.0\n", "c.toml").is_ok());
         let e = Config::parse("[can]\ndrc_finger_gain_a_per_rad = -1\n", "c.toml").unwrap_err();
-        assert!(e.to_string().starts_with("can.drc_finger_gain_a_per_rad = -1"), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("can.drc_finger_gain_a_per_rad = -1"),
+            "{e}"
+        );
         let e = Config::parse("[can]\nbuses = [\"can0\", \"\"]\n", "c.toml").unwrap_err();
         assert!(e.to_string().starts_with("can.buses = ''"), "{e}");
     }

@@ -69,7 +69,11 @@ impl<S: Copy + Eq> Controller<S> {
         };
         for slot in 0..NUM_SLOTS {
             if let Some(l) = &limits[slot] {
-                let p = if position[slot].is_finite() { l.clamp(position[slot]) } else { l.clamp(0.0) };
+                let p = if position[slot].is_finite() {
+                    l.clamp(position[slot])
+                } else {
+                    l.clamp(0.0)
+                };
                 c.goal[slot] = p;
                 c.command[slot] = p;
                 c.flags[slot] = joint_flags::ACTIVE;
@@ -163,7 +167,10 @@ impl<S: Copy + Eq> Controller<S> {
     /// The source table slot of `id`, marking it seen; a new source takes a free slot or the
     /// slot of the longest-silent stale source.
     fn source_index(&mut self, id: S, now_ns: u64) -> Option<usize> {
-        let found = self.sources.iter().position(|s| s.is_some_and(|s| s.id == id));
+        let found = self
+            .sources
+            .iter()
+            .position(|s| s.is_some_and(|s| s.id == id));
         let index = found
             .or_else(|| self.sources.iter().position(Option::is_none))
             .or_else(|| {
@@ -179,7 +186,11 @@ impl<S: Copy + Eq> Controller<S> {
                 }
             }
         }
-        self.sources[index] = Some(Source { id, last_seen_ns: now_ns, stale: false });
+        self.sources[index] = Some(Source {
+            id,
+            last_seen_ns: now_ns,
+            stale: false,
+        });
         Some(index)
     }
 
@@ -189,7 +200,11 @@ impl<S: Copy + Eq> Controller<S> {
         self.estop = true;
         for slot in 0..NUM_SLOTS {
             if let Some(l) = &self.limits[slot] {
-                let p = if measured[slot].is_finite() { l.clamp(measured[slot]) } else { self.command[slot] };
+                let p = if measured[slot].is_finite() {
+                    l.clamp(measured[slot])
+                } else {
+                    self.command[slot]
+                };
                 self.goal[slot] = p;
                 self.mode[slot] = RefMode::Direct;
                 self.owner[slot] = None;
@@ -202,7 +217,9 @@ impl<S: Copy + Eq> Controller<S> {
     /// is): goal and command become `position` at once (clamped), no stream drives the joint.
     /// The board itself moves the joint meanwhile, so this is no jump of the motor's reference.
     pub fn hold_at(&mut self, slot: usize, position: f64) {
-        let Some(l) = self.limits.get(slot).copied().flatten() else { return };
+        let Some(l) = self.limits.get(slot).copied().flatten() else {
+            return;
+        };
         if !position.is_finite() {
             return;
         }
@@ -217,7 +234,9 @@ impl<S: Copy + Eq> Controller<S> {
     /// still slew-limits and clamps it). Ignored during e-stop and for non-finite values, joints
     /// the robot does not have, or values outside the limits (clamped, counted).
     pub fn drive(&mut self, slot: usize, position: f64) {
-        let Some(l) = self.limits.get(slot).copied().flatten() else { return };
+        let Some(l) = self.limits.get(slot).copied().flatten() else {
+            return;
+        };
         if self.estop || !position.is_finite() {
             return;
         }
@@ -247,9 +266,15 @@ impl<S: Copy + Eq> Controller<S> {
     /// One control step of `dt` seconds: hold silent streams, filter, slew-limit, clamp.
     pub fn update(&mut self, now_ns: u64, dt: f64) {
         self.hold_silent_streams(now_ns);
-        let alpha = if dt > 0.0 { 1.0 - (-dt / self.settings.filter_tau_s).exp() } else { 0.0 };
+        let alpha = if dt > 0.0 {
+            1.0 - (-dt / self.settings.filter_tau_s).exp()
+        } else {
+            0.0
+        };
         for slot in 0..NUM_SLOTS {
-            let Some(lim) = self.limits[slot] else { continue };
+            let Some(lim) = self.limits[slot] else {
+                continue;
+            };
             let prev = self.command[slot];
             let wanted = match self.mode[slot] {
                 RefMode::Filter => prev + alpha * (self.goal[slot] - prev),
@@ -274,8 +299,11 @@ impl<S: Copy + Eq> Controller<S> {
 
     fn hold_silent_streams(&mut self, now_ns: u64) {
         for i in 0..MAX_SOURCES {
-            let Some(src) = &mut self.sources[i] else { continue };
-            if src.stale || now_ns.saturating_sub(src.last_seen_ns) <= self.settings.ref_timeout_ns {
+            let Some(src) = &mut self.sources[i] else {
+                continue;
+            };
+            if src.stale || now_ns.saturating_sub(src.last_seen_ns) <= self.settings.ref_timeout_ns
+            {
                 continue;
             }
             src.stale = true;
@@ -356,7 +384,10 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     fn ctl() -> Controller<u32> {
-        let s = ControlSettings { filter_tau_s: 0.2, ref_timeout_ns: 500 * MS };
+        let s = ControlSettings {
+            filter_tau_s: 0.2,
+            ref_timeout_ns: 500 * MS,
+        };
         Controller::new(&JointTable::drchubo(), s, &[0.0; NUM_SLOTS])
     }
 
@@ -383,8 +414,14 @@ mod tests {
         for (slot, lim) in c.limits().iter().enumerate() {
             let Some(l) = lim else { continue };
             let x = c.command()[slot];
-            assert!(x.is_finite() && l.contains(x), "slot {slot}: {x} outside {l:?}");
-            assert!((x - before[slot]).abs() <= l.velocity * DT + 1e-12, "slot {slot} jumped");
+            assert!(
+                x.is_finite() && l.contains(x),
+                "slot {slot}: {x} outside {l:?}"
+            );
+            assert!(
+                (x - before[slot]).abs() <= l.velocity * DT + 1e-12,
+                "slot {slot} jumped"
+            );
         }
     }
 
@@ -392,7 +429,11 @@ mod tests {
     fn direct_mode_reaches_goal_at_velocity_limit() {
         let mut c = ctl();
         let reb = slot_of("REB").unwrap();
-        assert!(c.accept(1, 0, &frame(RefKind::Setpoint, &[("REB", -1.5)], RefMode::Direct)));
+        assert!(c.accept(
+            1,
+            0,
+            &frame(RefKind::Setpoint, &[("REB", -1.5)], RefMode::Direct)
+        ));
         run(&mut c, 0, 1);
         assert!((c.command()[reb] + 3.0 * DT).abs() < 1e-12); // REB limit 3 rad/s
         assert!(c.flags()[reb] & joint_flags::SLEW_LIMITED != 0);
@@ -404,7 +445,11 @@ mod tests {
     fn filter_mode_is_first_order_with_its_time_constant() {
         let mut c = ctl();
         let wst = slot_of("WST").unwrap();
-        c.accept(1, 0, &frame(RefKind::Setpoint, &[("WST", 0.1)], RefMode::Filter));
+        c.accept(
+            1,
+            0,
+            &frame(RefKind::Setpoint, &[("WST", 0.1)], RefMode::Filter),
+        );
         run(&mut c, 0, 20); // one time constant (0.2 s)
         let x = c.command()[wst];
         assert!((x - 0.1 * (1.0 - (-1.0f64).exp())).abs() < 1e-9, "{x}");
@@ -413,8 +458,16 @@ mod tests {
     #[test]
     fn masks_do_not_overwrite_each_other() {
         let mut c = ctl();
-        c.accept(1, 0, &frame(RefKind::Setpoint, &[("REB", -1.0)], RefMode::Direct));
-        c.accept(2, 0, &frame(RefKind::Setpoint, &[("LEB", -0.5)], RefMode::Direct));
+        c.accept(
+            1,
+            0,
+            &frame(RefKind::Setpoint, &[("REB", -1.0)], RefMode::Direct),
+        );
+        c.accept(
+            2,
+            0,
+            &frame(RefKind::Setpoint, &[("LEB", -0.5)], RefMode::Direct),
+        );
         run(&mut c, 0, 100);
         assert_eq!(c.command()[slot_of("REB").unwrap()], -1.0);
         assert_eq!(c.command()[slot_of("LEB").unwrap()], -0.5);
@@ -424,21 +477,63 @@ mod tests {
     fn bad_frames_change_nothing_and_are_counted() {
         let mut c = ctl();
         let reb = slot_of("REB").unwrap();
-        c.accept(1, 0, &frame(RefKind::Setpoint, &[("REB", -1.0)], RefMode::Direct));
+        c.accept(
+            1,
+            0,
+            &frame(RefKind::Setpoint, &[("REB", -1.0)], RefMode::Direct),
+        );
         let cases: [(RefFrame, Rejection); 6] = [
-            (frame(RefKind::Setpoint, &[("REB", f64::NAN)], RefMode::Direct), Rejection::NotANumber),
-            (frame(RefKind::Setpoint, &[("LEB", 0.1), ("REB", f64::INFINITY)], RefMode::Direct), Rejection::Infinite),
-            (frame(RefKind::Setpoint, &[("REB", f64::NEG_INFINITY)], RefMode::Direct), Rejection::Infinite),
-            (frame(RefKind::Setpoint, &[("RF3", 0.1)], RefMode::Direct), Rejection::InactiveJoint),
-            ({ let mut f = frame(RefKind::Setpoint, &[("REB", 0.1)], RefMode::Direct); f.mask |= 1 << 50; f }, Rejection::BadSlot),
-            ({ let mut f = frame(RefKind::Setpoint, &[("REB", 0.1)], RefMode::Direct); f.header.version = WIRE_VERSION + 1; f }, Rejection::WrongVersion),
+            (
+                frame(RefKind::Setpoint, &[("REB", f64::NAN)], RefMode::Direct),
+                Rejection::NotANumber,
+            ),
+            (
+                frame(
+                    RefKind::Setpoint,
+                    &[("LEB", 0.1), ("REB", f64::INFINITY)],
+                    RefMode::Direct,
+                ),
+                Rejection::Infinite,
+            ),
+            (
+                frame(
+                    RefKind::Setpoint,
+                    &[("REB", f64::NEG_INFINITY)],
+                    RefMode::Direct,
+                ),
+                Rejection::Infinite,
+            ),
+            (
+                frame(RefKind::Setpoint, &[("RF3", 0.1)], RefMode::Direct),
+                Rejection::InactiveJoint,
+            ),
+            (
+                {
+                    let mut f = frame(RefKind::Setpoint, &[("REB", 0.1)], RefMode::Direct);
+                    f.mask |= 1 << 50;
+                    f
+                },
+                Rejection::BadSlot,
+            ),
+            (
+                {
+                    let mut f = frame(RefKind::Setpoint, &[("REB", 0.1)], RefMode::Direct);
+                    f.header.version = WIRE_VERSION + 1;
+                    f
+                },
+                Rejection::WrongVersion,
+            ),
         ];
         for (f, why) in cases {
             let before = c.rejections()[why as usize];
             assert!(!c.accept(1, 0, &f), "{why:?}");
             assert_eq!(c.rejections()[why as usize], before + 1, "{why:?}");
             assert_eq!(c.goal()[reb], -1.0, "{why:?} changed the goal");
-            assert_eq!(c.goal()[slot_of("LEB").unwrap()], 0.0, "{why:?} applied part of a frame");
+            assert_eq!(
+                c.goal()[slot_of("LEB").unwrap()],
+                0.0,
+                "{why:?} applied part of a frame"
+            );
         }
         let mut f = frame(RefKind::Setpoint, &[("REB", 0.1)], RefMode::Direct);
         f.mode[reb] = 9;
@@ -450,7 +545,11 @@ mod tests {
     fn values_beyond_limits_are_clamped_and_counted() {
         let mut c = ctl();
         let reb = slot_of("REB").unwrap();
-        assert!(c.accept(1, 0, &frame(RefKind::Setpoint, &[("REB", -1e9)], RefMode::Direct)));
+        assert!(c.accept(
+            1,
+            0,
+            &frame(RefKind::Setpoint, &[("REB", -1e9)], RefMode::Direct)
+        ));
         assert_eq!(c.goal()[reb], -2.66);
         assert!(c.flags()[reb] & joint_flags::CLAMPED != 0);
         assert_eq!(c.rejections()[Rejection::OutsideLimits as usize], 1);
@@ -463,8 +562,16 @@ mod tests {
         let mut c = ctl();
         let reb = slot_of("REB").unwrap();
         let leb = slot_of("LEB").unwrap();
-        c.accept(7, 0, &frame(RefKind::Stream, &[("REB", -2.0)], RefMode::Direct));
-        c.accept(8, 0, &frame(RefKind::Setpoint, &[("LEB", -2.0)], RefMode::Direct));
+        c.accept(
+            7,
+            0,
+            &frame(RefKind::Stream, &[("REB", -2.0)], RefMode::Direct),
+        );
+        c.accept(
+            8,
+            0,
+            &frame(RefKind::Setpoint, &[("LEB", -2.0)], RefMode::Direct),
+        );
         let t = run(&mut c, 0, 20); // 0.2 s: REB moved 0.6 rad toward -2.0
         let held = c.command()[reb];
         assert!(held < -0.5 && held > -2.0);
@@ -473,10 +580,18 @@ mod tests {
         assert_eq!(c.rejections()[Rejection::StaleSource as usize], 1);
         let at_stale = c.command()[reb];
         run(&mut c, t, 100);
-        assert_eq!(c.command()[reb], at_stale, "a stale stream's joint must hold");
+        assert_eq!(
+            c.command()[reb],
+            at_stale,
+            "a stale stream's joint must hold"
+        );
         assert_eq!(c.command()[leb], -2.0, "a set-point is held, not dropped");
         // The stream comes back: it drives again.
-        c.accept(7, t + 2_000 * MS, &frame(RefKind::Stream, &[("REB", -2.0)], RefMode::Direct));
+        c.accept(
+            7,
+            t + 2_000 * MS,
+            &frame(RefKind::Stream, &[("REB", -2.0)], RefMode::Direct),
+        );
         assert_eq!(c.flags()[reb] & joint_flags::STALE_HOLD, 0);
     }
 
@@ -484,19 +599,35 @@ mod tests {
     fn estop_holds_measured_position_until_release() {
         let mut c = ctl();
         let reb = slot_of("REB").unwrap();
-        c.accept(1, 0, &frame(RefKind::Setpoint, &[("REB", -2.0)], RefMode::Direct));
+        c.accept(
+            1,
+            0,
+            &frame(RefKind::Setpoint, &[("REB", -2.0)], RefMode::Direct),
+        );
         let t = run(&mut c, 0, 10);
         let mut measured = *c.command();
         measured[reb] = -0.25;
         c.estop(&measured);
-        assert!(!c.accept(1, t, &frame(RefKind::Setpoint, &[("REB", 0.3)], RefMode::Direct)));
+        assert!(!c.accept(
+            1,
+            t,
+            &frame(RefKind::Setpoint, &[("REB", 0.3)], RefMode::Direct)
+        ));
         assert_eq!(c.rejections()[Rejection::EStopActive as usize], 1);
         let t = run(&mut c, t, 100);
         assert_eq!(c.command()[reb], -0.25);
         assert!(c.release());
         run(&mut c, t, 10);
-        assert_eq!(c.command()[reb], -0.25, "release must not jump back to the old goal");
-        assert!(c.accept(1, t, &frame(RefKind::Setpoint, &[("REB", 0.3)], RefMode::Direct)));
+        assert_eq!(
+            c.command()[reb],
+            -0.25,
+            "release must not jump back to the old goal"
+        );
+        assert!(c.accept(
+            1,
+            t,
+            &frame(RefKind::Setpoint, &[("REB", 0.3)], RefMode::Direct)
+        ));
     }
 
     #[test]
@@ -504,7 +635,10 @@ mod tests {
         let mut pos = [0.0; NUM_SLOTS];
         pos[slot_of("REB").unwrap()] = -0.7;
         pos[slot_of("RKN").unwrap()] = -0.3; // below the knee's lower limit 0
-        let s = ControlSettings { filter_tau_s: 0.2, ref_timeout_ns: 500 * MS };
+        let s = ControlSettings {
+            filter_tau_s: 0.2,
+            ref_timeout_ns: 500 * MS,
+        };
         let c: Controller<u32> = Controller::new(&JointTable::drchubo(), s, &pos);
         assert_eq!(c.command()[slot_of("REB").unwrap()], -0.7);
         assert_eq!(c.command()[slot_of("RKN").unwrap()], 0.0);
@@ -514,11 +648,23 @@ mod tests {
     fn sources_beyond_capacity_are_refused_until_one_goes_stale() {
         let mut c = ctl();
         for id in 0..MAX_SOURCES as u32 {
-            assert!(c.accept(id, 0, &frame(RefKind::Stream, &[("WST", 0.0)], RefMode::Filter)));
+            assert!(c.accept(
+                id,
+                0,
+                &frame(RefKind::Stream, &[("WST", 0.0)], RefMode::Filter)
+            ));
         }
-        assert!(!c.accept(99, 0, &frame(RefKind::Stream, &[("WST", 0.0)], RefMode::Filter)));
+        assert!(!c.accept(
+            99,
+            0,
+            &frame(RefKind::Stream, &[("WST", 0.0)], RefMode::Filter)
+        ));
         assert_eq!(c.rejections()[Rejection::TooManySources as usize], 1);
         c.update(600 * MS, DT); // every source is now stale
-        assert!(c.accept(99, 600 * MS, &frame(RefKind::Stream, &[("WST", 0.0)], RefMode::Filter)));
+        assert!(c.accept(
+            99,
+            600 * MS,
+            &frame(RefKind::Stream, &[("WST", 0.0)], RefMode::Filter)
+        ));
     }
 }

@@ -9,8 +9,8 @@ use anyhow::{Context, Result};
 use hubo_drivers::{Backend, Command, Measured};
 use hubo_ipc::channels::{Endpoint, Instance, RefReceiver, SourceId};
 use hubo_ipc::wire::{
-    CommandCode, CommandReply, CommandRequest, CommandStatus, Header, LoopTiming, NUM_SLOTS, Rejection,
-    StateFrame, daemon_flags, joint_flags,
+    CommandCode, CommandReply, CommandRequest, CommandStatus, Header, LoopTiming, NUM_SLOTS,
+    Rejection, StateFrame, daemon_flags, joint_flags,
 };
 use hubo_model::JointTable;
 
@@ -19,8 +19,8 @@ use crate::config::{ClockMode, Config};
 use crate::control::{ControlSettings, Controller};
 use crate::logq::{LogQueue, LogRecord};
 use crate::publish::{self, StateOutbox};
-use crate::worker::Worker;
 use crate::timing::{Schedule, monotonic_ns, sleep_until};
+use crate::worker::Worker;
 
 /// Most reference frames taken per cycle (bounded work: 16 publishers × 4 buffered).
 const MAX_REFS_PER_CYCLE: usize = 64;
@@ -63,7 +63,12 @@ pub struct Daemon {
 impl Daemon {
     /// Sets everything up: cleans what a crashed daemon left, opens the channels, starts the
     /// backend, and takes command = measured position.
-    pub fn new(cfg: &Config, table: JointTable, mut backend: Box<dyn Backend>, log: LogQueue) -> Result<Self> {
+    pub fn new(
+        cfg: &Config,
+        table: JointTable,
+        mut backend: Box<dyn Backend>,
+        log: LogQueue,
+    ) -> Result<Self> {
         let instance = Instance::new(&cfg.instance)?;
         // The group-only directory of all shared memory: made, or checked closed to others.
         hubo_ipc::access::prepare_dir(&hubo_ipc::access::ipc_dir())?;
@@ -74,20 +79,28 @@ impl Daemon {
         }
         let (publisher, state) = publish::start(&instance)?;
         let refs = endpoint.ref_receiver()?;
-        let (relay, commands) = commands::start(&instance, std::time::Duration::from_secs_f64(cfg.command_timeout_s))?;
+        let (relay, commands) = commands::start(
+            &instance,
+            std::time::Duration::from_secs_f64(cfg.command_timeout_s),
+        )?;
         let (traj_worker, trajs) = crate::traj::start(&instance, *table.slots())?;
 
         let mut measured = Measured::default();
-        backend.start(&mut measured).context("starting the backend")?;
+        backend
+            .start(&mut measured)
+            .context("starting the backend")?;
         for (slot, lim) in table.slots().iter().enumerate() {
             if let Some(l) = lim
-                && !l.contains(measured.position[slot]) {
-                    tracing::warn!(
-                        joint = hubo_ipc::JOINT_NAMES[slot],
-                        "measured position {:.4} is outside the limits [{}, {}]; commanding the nearest limit",
-                        measured.position[slot], l.lower, l.upper
-                    );
-                }
+                && !l.contains(measured.position[slot])
+            {
+                tracing::warn!(
+                    joint = hubo_ipc::JOINT_NAMES[slot],
+                    "measured position {:.4} is outside the limits [{}, {}]; commanding the nearest limit",
+                    measured.position[slot],
+                    l.lower,
+                    l.upper
+                );
+            }
         }
         let settings = ControlSettings {
             filter_tau_s: cfg.filter.time_constant_s,
@@ -108,7 +121,11 @@ impl Daemon {
                 j.max_velocity = l.velocity;
             }
         }
-        let static_flags = if cfg.clock == ClockMode::Lockstep { daemon_flags::LOCKSTEP } else { 0 };
+        let static_flags = if cfg.clock == ClockMode::Lockstep {
+            daemon_flags::LOCKSTEP
+        } else {
+            0
+        };
         Ok(Self {
             state,
             refs,
@@ -182,7 +199,12 @@ impl Daemon {
     /// then publishes a last frame marked STOPPING. Allocation-free with the kinematic backend;
     /// rapier 0.36, inside the sim backend's `read`, allocates about 15 times per physics step
     /// (`cargo run --release -p hubo-sim --example alloc_count`).
-    pub fn run(&mut self, stop: &AtomicBool, max_cycles: Option<u64>, max_robot_time_ns: Option<u64>) {
+    pub fn run(
+        &mut self,
+        stop: &AtomicBool,
+        max_cycles: Option<u64>,
+        max_robot_time_ns: Option<u64>,
+    ) {
         let start = monotonic_ns();
         let mut schedule = Schedule::new(self.period_ns, start);
         self.last_wake_ns = start;
@@ -201,7 +223,11 @@ impl Daemon {
                 }
                 ClockMode::Lockstep => (monotonic_ns(), 0, self.period_ns),
             };
-            let cycle_period = if cycles == 0 { 0 } else { wake - self.last_wake_ns };
+            let cycle_period = if cycles == 0 {
+                0
+            } else {
+                wake - self.last_wake_ns
+            };
             self.last_wake_ns = wake;
             // The backend advances at most two periods per cycle (so commands move gently after a
             // stall); robot time is the time it was advanced by.
@@ -220,12 +246,16 @@ impl Daemon {
             if self.clock == ClockMode::Realtime {
                 let skipped = schedule.advance(monotonic_ns());
                 if skipped > 0 && is_power_of_two(schedule.overruns) {
-                    self.log.push(LogRecord::Overrun { seq: self.seq, skipped });
+                    self.log.push(LogRecord::Overrun {
+                        seq: self.seq,
+                        skipped,
+                    });
                 }
             }
             cycles += 1;
         }
-        self.frame.daemon_flags = (self.frame.daemon_flags & !daemon_flags::RUNNING) | daemon_flags::STOPPING;
+        self.frame.daemon_flags =
+            (self.frame.daemon_flags & !daemon_flags::RUNNING) | daemon_flags::STOPPING;
         self.frame.header = Header::new(self.seq + 1, monotonic_ns());
         self.state.send(&self.frame);
     }
@@ -251,8 +281,15 @@ impl Daemon {
         let measured = &self.measured.position;
         let log = &self.log;
         let backend = &mut self.backend;
-        self.commands.serve(MAX_COMMANDS_PER_CYCLE, |req| handle_command(ctl, log, backend.as_mut(), measured, req));
-        self.runner.cycle(&self.trajs, &mut self.ctl, &self.measured.position, self.robot_time_ns);
+        self.commands.serve(MAX_COMMANDS_PER_CYCLE, |req| {
+            handle_command(ctl, log, backend.as_mut(), measured, req)
+        });
+        self.runner.cycle(
+            &self.trajs,
+            &mut self.ctl,
+            &self.measured.position,
+            self.robot_time_ns,
+        );
         self.ctl.update(t1, dt);
         self.command.position = *self.ctl.command();
         for why in Rejection::ALL {
@@ -269,20 +306,18 @@ impl Daemon {
         }
         let t3 = monotonic_ns();
 
-        self.fill_frame(
-            LoopTiming {
-                period_ns: self.period_ns,
-                wake_latency_ns: latency_ns,
-                read_ns: t1 - t0,
-                update_ns: t2 - t1,
-                write_ns: t3 - t2,
-                cycle_period_ns,
-                overruns: schedule.overruns,
-                missed_deadlines: schedule.missed,
-                log_dropped: self.log.dropped(),
-                state_dropped: self.state.dropped(),
-            },
-        );
+        self.fill_frame(LoopTiming {
+            period_ns: self.period_ns,
+            wake_latency_ns: latency_ns,
+            read_ns: t1 - t0,
+            update_ns: t2 - t1,
+            write_ns: t3 - t2,
+            cycle_period_ns,
+            overruns: schedule.overruns,
+            missed_deadlines: schedule.missed,
+            log_dropped: self.log.dropped(),
+            state_dropped: self.state.dropped(),
+        });
         self.state.send(&self.frame);
     }
 
@@ -310,7 +345,13 @@ impl Daemon {
             j.velocity = self.measured.velocity[slot];
             j.current = self.measured.current[slot];
             j.temperature = self.measured.temperature[slot];
-            j.flags = flags[slot] | if self.measured.fault[slot] { joint_flags::FAULT } else { 0 } | (self.measured.board_flags[slot] & joint_flags::FROM_BACKEND);
+            j.flags = flags[slot]
+                | if self.measured.fault[slot] {
+                    joint_flags::FAULT
+                } else {
+                    0
+                }
+                | (self.measured.board_flags[slot] & joint_flags::FROM_BACKEND);
         }
         f.ft = self.measured.ft;
         f.imu = self.measured.imu;
@@ -353,15 +394,32 @@ impl core::fmt::Write for ReplyText {
 }
 
 fn reply_with(id: u64, status: CommandStatus, args: core::fmt::Arguments<'_>) -> CommandReply {
-    let mut t = ReplyText { buf: [0; hubo_ipc::wire::REPLY_MESSAGE_LEN], len: 0 };
+    let mut t = ReplyText {
+        buf: [0; hubo_ipc::wire::REPLY_MESSAGE_LEN],
+        len: 0,
+    };
     let _ = core::fmt::write(&mut t, args);
-    CommandReply::new(id, status, core::str::from_utf8(&t.buf[..t.len]).unwrap_or(""))
+    CommandReply::new(
+        id,
+        status,
+        core::str::from_utf8(&t.buf[..t.len]).unwrap_or(""),
+    )
 }
 
-fn board_command<S: Copy + Eq>(ctl: &mut Controller<S>, backend: &mut dyn Backend, measured: &[f64; NUM_SLOTS], req: &CommandRequest, code: CommandCode) -> CommandReply {
+fn board_command<S: Copy + Eq>(
+    ctl: &mut Controller<S>,
+    backend: &mut dyn Backend,
+    measured: &[f64; NUM_SLOTS],
+    req: &CommandRequest,
+    code: CommandCode,
+) -> CommandReply {
     use hubo_drivers::{BoardCommand, Hold};
     let all = req.joint == hubo_ipc::wire::ALL_JOINTS;
-    let slot = if all { None } else { usize::try_from(req.joint).ok().filter(|s| *s < NUM_SLOTS) };
+    let slot = if all {
+        None
+    } else {
+        usize::try_from(req.joint).ok().filter(|s| *s < NUM_SLOTS)
+    };
     let (what, needs_joint) = match code {
         CommandCode::NullFt => ("FT sensor", false),
         CommandCode::NullImu => ("", false),
@@ -369,7 +427,15 @@ fn board_command<S: Copy + Eq>(ctl: &mut Controller<S>, backend: &mut dyn Backen
     };
     if !all && slot.is_none() && code != CommandCode::NullImu {
         ctl.count(Rejection::BadCommand);
-        return reply_with(req.id, CommandStatus::Invalid, format_args!("{what} index {} is not valid (0-{} or all)", req.joint, if needs_joint { NUM_SLOTS - 1 } else { 3 }));
+        return reply_with(
+            req.id,
+            CommandStatus::Invalid,
+            format_args!(
+                "{what} index {} is not valid (0-{} or all)",
+                req.joint,
+                if needs_joint { NUM_SLOTS - 1 } else { 3 }
+            ),
+        );
     }
     let cmd = match code {
         CommandCode::Home => BoardCommand::Home { slot },
@@ -377,15 +443,32 @@ fn board_command<S: Copy + Eq>(ctl: &mut Controller<S>, backend: &mut dyn Backen
         CommandCode::CtrlOff => BoardCommand::Ctrl { slot, on: false },
         CommandCode::ZeroEncoder => match slot {
             Some(s) => BoardCommand::ZeroEncoder { slot: s },
-            None => return reply_with(req.id, CommandStatus::Invalid, format_args!("zero takes one joint, not all")),
+            None => {
+                return reply_with(
+                    req.id,
+                    CommandStatus::Invalid,
+                    format_args!("zero takes one joint, not all"),
+                );
+            }
         },
         CommandCode::NullFt => match slot {
-            Some(s) if s >= 4 => return reply_with(req.id, CommandStatus::Invalid, format_args!("FT sensor index {s} is not valid (0-3: RHFT LHFT RFFT LFFT, or all)")),
+            Some(s) if s >= 4 => {
+                return reply_with(
+                    req.id,
+                    CommandStatus::Invalid,
+                    format_args!(
+                        "FT sensor index {s} is not valid (0-3: RHFT LHFT RFFT LFFT, or all)"
+                    ),
+                );
+            }
             s => BoardCommand::NullFt { sensor: s },
         },
         CommandCode::NullImu => BoardCommand::NullImu,
         CommandCode::InitBoard => BoardCommand::InitBoard { slot },
-        CommandCode::Fet => BoardCommand::Fet { slot, on: req.args[0] != 0.0 },
+        CommandCode::Fet => BoardCommand::Fet {
+            slot,
+            on: req.args[0] != 0.0,
+        },
         CommandCode::EStop | CommandCode::Release => unreachable!("not a board command"),
     };
     let name = |s: Option<usize>| s.map_or("all", |s| hubo_ipc::JOINT_NAMES[s]);
@@ -398,18 +481,48 @@ fn board_command<S: Copy + Eq>(ctl: &mut Controller<S>, backend: &mut dyn Backen
                     Hold::At(v) => ctl.hold_at(s, *v),
                 }
             }
-            reply_with(req.id, CommandStatus::Ok, format_args!("{code:?} {}: sent", if code == CommandCode::NullImu { "IMU" } else { name(slot) }))
+            reply_with(
+                req.id,
+                CommandStatus::Ok,
+                format_args!(
+                    "{code:?} {}: sent",
+                    if code == CommandCode::NullImu {
+                        "IMU"
+                    } else {
+                        name(slot)
+                    }
+                ),
+            )
         }
-        Err(r) => reply_with(req.id, CommandStatus::Refused, format_args!("{code:?} refused{}{}: {}", if r.slot.is_some() { " for " } else { "" }, r.slot.map_or("", |s| hubo_ipc::JOINT_NAMES[s]), r.reason)),
+        Err(r) => reply_with(
+            req.id,
+            CommandStatus::Refused,
+            format_args!(
+                "{code:?} refused{}{}: {}",
+                if r.slot.is_some() { " for " } else { "" },
+                r.slot.map_or("", |s| hubo_ipc::JOINT_NAMES[s]),
+                r.reason
+            ),
+        ),
     }
 }
 
 /// One command from a client, validated (version, code, joint index, e-stop rules) before it
 /// reaches the backend; the reply says what was done or why not. Called by the loop.
-pub fn handle_command<S: Copy + Eq>(ctl: &mut Controller<S>, log: &LogQueue, backend: &mut dyn Backend, measured: &[f64; NUM_SLOTS], req: &CommandRequest) -> CommandReply {
+pub fn handle_command<S: Copy + Eq>(
+    ctl: &mut Controller<S>,
+    log: &LogQueue,
+    backend: &mut dyn Backend,
+    measured: &[f64; NUM_SLOTS],
+    req: &CommandRequest,
+) -> CommandReply {
     if req.header.check().is_err() {
         ctl.count(Rejection::WrongVersion);
-        return CommandReply::new(req.id, CommandStatus::Invalid, "wrong wire version: rebuild the client from hubod's source");
+        return CommandReply::new(
+            req.id,
+            CommandStatus::Invalid,
+            "wrong wire version: rebuild the client from hubod's source",
+        );
     }
     match CommandCode::from_wire(req.code) {
         Some(CommandCode::EStop) => {
@@ -418,19 +531,43 @@ pub fn handle_command<S: Copy + Eq>(ctl: &mut Controller<S>, log: &LogQueue, bac
             if !already {
                 log.push(LogRecord::EStop { engaged: true });
             }
-            CommandReply::new(req.id, CommandStatus::Ok, "e-stop engaged: holding position; references are refused until release")
+            CommandReply::new(
+                req.id,
+                CommandStatus::Ok,
+                "e-stop engaged: holding position; references are refused until release",
+            )
         }
         Some(CommandCode::Release) => {
             if ctl.release() {
                 log.push(LogRecord::EStop { engaged: false });
-                CommandReply::new(req.id, CommandStatus::Ok, "e-stop released: joints hold until a new reference arrives")
+                CommandReply::new(
+                    req.id,
+                    CommandStatus::Ok,
+                    "e-stop released: joints hold until a new reference arrives",
+                )
             } else {
-                CommandReply::new(req.id, CommandStatus::Ok, "e-stop was not engaged; nothing to release")
+                CommandReply::new(
+                    req.id,
+                    CommandStatus::Ok,
+                    "e-stop was not engaged; nothing to release",
+                )
             }
         }
         Some(code) => {
-            if ctl.estopped() && matches!(code, CommandCode::Home | CommandCode::CtrlOn | CommandCode::ZeroEncoder | CommandCode::Fet) {
-                return CommandReply::new(req.id, CommandStatus::Refused, "in e-stop: `hubo cmd release` first (only ctrl off, null and init are taken during e-stop)");
+            if ctl.estopped()
+                && matches!(
+                    code,
+                    CommandCode::Home
+                        | CommandCode::CtrlOn
+                        | CommandCode::ZeroEncoder
+                        | CommandCode::Fet
+                )
+            {
+                return CommandReply::new(
+                    req.id,
+                    CommandStatus::Refused,
+                    "in e-stop: `hubo cmd release` first (only ctrl off, null and init are taken during e-stop)",
+                );
             }
             board_command(ctl, backend, measured, req, code)
         }

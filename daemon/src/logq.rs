@@ -51,7 +51,10 @@ pub struct LogQueue {
 impl LogQueue {
     /// A queue of `capacity` records.
     pub fn new(capacity: usize) -> Self {
-        Self { queue: Arc::new(ArrayQueue::new(capacity)), dropped: Arc::new(AtomicU64::new(0)) }
+        Self {
+            queue: Arc::new(ArrayQueue::new(capacity)),
+            dropped: Arc::new(AtomicU64::new(0)),
+        }
     }
 
     /// Real-time safe: never blocks, never allocates.
@@ -70,10 +73,23 @@ impl LogQueue {
     pub fn drain(&self) {
         while let Some(r) = self.queue.pop() {
             match r {
-                LogRecord::Overrun { seq, skipped } => tracing::warn!(cycle = seq, skipped, "loop overrun: missed {skipped} deadline(s)"),
-                LogRecord::Backend { op, error } => tracing::error!(op, "backend {op} failed: {error}"),
-                LogRecord::Rejected { why, total } => tracing::warn!(reason = why.name(), total, "refused input: {} (total {total})", why.name()),
-                LogRecord::EStop { engaged: true } => tracing::warn!("e-stop engaged: holding position, references refused"),
+                LogRecord::Overrun { seq, skipped } => tracing::warn!(
+                    cycle = seq,
+                    skipped,
+                    "loop overrun: missed {skipped} deadline(s)"
+                ),
+                LogRecord::Backend { op, error } => {
+                    tracing::error!(op, "backend {op} failed: {error}")
+                }
+                LogRecord::Rejected { why, total } => tracing::warn!(
+                    reason = why.name(),
+                    total,
+                    "refused input: {} (total {total})",
+                    why.name()
+                ),
+                LogRecord::EStop { engaged: true } => {
+                    tracing::warn!("e-stop engaged: holding position, references refused")
+                }
                 LogRecord::EStop { engaged: false } => tracing::info!("e-stop released"),
             }
         }

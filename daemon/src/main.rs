@@ -127,7 +127,12 @@ fn effective_config(args: &Args) -> Result<Config> {
         cfg.can.reply_timeout_s = v;
     }
     if let Some(v) = &args.bus {
-        let [a, b] = v.as_slice() else { anyhow::bail!("--bus takes two interfaces (bus 0, bus 1), e.g. vcan0,vcan1; got {}", v.len()) };
+        let [a, b] = v.as_slice() else {
+            anyhow::bail!(
+                "--bus takes two interfaces (bus 0, bus 1), e.g. vcan0,vcan1; got {}",
+                v.len()
+            )
+        };
         cfg.can.buses = [a.clone(), b.clone()];
     }
     if let Some(v) = &args.limits {
@@ -179,7 +184,12 @@ fn run(args: Args) -> Result<()> {
                 Some(p) => Scene::load(&p)?,
                 None => Scene::default(),
             };
-            Box::new(hubo_sim::SimBackend::new(&Robot::drchubo(), &table, &scene, cfg.sim.clone())?)
+            Box::new(hubo_sim::SimBackend::new(
+                &Robot::drchubo(),
+                &table,
+                &scene,
+                cfg.sim.clone(),
+            )?)
         }
         BackendChoice::Can => {
             let can_table = match hubo_drivers::can::CanTable::builtin(&cfg.can_table) {
@@ -188,31 +198,45 @@ fn run(args: Args) -> Result<()> {
             };
             // Every joint the safety layer knows must have a board, and the other way round.
             for slot in 0..hubo_ipc::NUM_SLOTS {
-                let (limits, board) = (table.limits(slot).is_some(), can_table.joint(slot).is_some_and(|j| j.active));
+                let (limits, board) = (
+                    table.limits(slot).is_some(),
+                    can_table.joint(slot).is_some_and(|j| j.active),
+                );
                 if limits != board {
                     anyhow::bail!(
                         "joint {}: {} in the joint table but {} in the CAN table '{}'",
                         hubo_ipc::JOINT_NAMES[slot],
-                        if limits { "has limits" } else { "has no limits" },
+                        if limits {
+                            "has limits"
+                        } else {
+                            "has no limits"
+                        },
                         if board { "active" } else { "not active" },
                         cfg.can_table
                     );
                 }
             }
-            Box::new(hubo_drivers::can::CanBackend::new(can_table, cfg.can.clone()))
+            Box::new(hubo_drivers::can::CanBackend::new(
+                can_table,
+                cfg.can.clone(),
+            ))
         }
     };
 
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).context("installing the SIGINT/SIGTERM handler")?;
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
+            .context("installing the SIGINT/SIGTERM handler")?;
     }
 
     let health = Arc::new(hubod::notify::Health::default());
     let notifier = hubod::notify::spawn(health.clone(), stop.clone());
     let stall_after: Option<u64> = match std::env::var("HUBOD_TEST_STALL_AFTER_CYCLES") {
-        Ok(v) => Some(v.parse().context("HUBOD_TEST_STALL_AFTER_CYCLES must be a number of cycles")?),
+        Ok(v) => Some(
+            v.parse()
+                .context("HUBOD_TEST_STALL_AFTER_CYCLES must be a number of cycles")?,
+        ),
         Err(_) => None,
     };
     let rt_state = rt::setup_process(&cfg.realtime);
@@ -277,7 +301,9 @@ fn run(args: Args) -> Result<()> {
                 daemon.shutdown()
             }
         })?;
-    let outcome = loop_thread.join().map_err(|_| anyhow::anyhow!("the loop thread panicked"))?;
+    let outcome = loop_thread
+        .join()
+        .map_err(|_| anyhow::anyhow!("the loop thread panicked"))?;
     stop.store(true, Ordering::Relaxed); // also when the loop ended by itself: STOPPING=1
     if let Some(n) = notifier {
         let _ = n.join();
@@ -293,7 +319,10 @@ fn run(args: Args) -> Result<()> {
 
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("HUBO_LOG").unwrap_or_else(|_| "info".into()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("HUBO_LOG")
+                .unwrap_or_else(|_| "info".into()),
+        )
         .with_writer(std::io::stderr)
         .init();
     match run(Args::parse()) {

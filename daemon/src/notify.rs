@@ -28,28 +28,32 @@ impl Health {
 pub fn spawn(health: Arc<Health>, stop: Arc<AtomicBool>) -> Option<JoinHandle<()>> {
     std::env::var_os("NOTIFY_SOCKET")?;
     let watchdog = sd_notify::watchdog_enabled();
-    let thread = std::thread::Builder::new().name("hubod-notify".into()).spawn(move || {
-        // Ping three times per watchdog interval while the loop cycled in the last half of one.
-        let tick = watchdog.map_or(Duration::from_millis(100), |w| (w / 3).max(Duration::from_millis(1)));
-        let fresh = watchdog.map_or(u64::MAX, |w| (w / 2).as_nanos() as u64);
-        let mut ready = false;
-        loop {
-            if stop.load(Ordering::Relaxed) {
-                let _ = sd_notify::notify(&[NotifyState::Stopping]);
-                return;
-            }
-            let last = health.last_cycle_ns.load(Ordering::Relaxed);
-            if last != 0 {
-                if !ready {
-                    let _ = sd_notify::notify(&[NotifyState::Ready]);
-                    ready = true;
+    let thread = std::thread::Builder::new()
+        .name("hubod-notify".into())
+        .spawn(move || {
+            // Ping three times per watchdog interval while the loop cycled in the last half of one.
+            let tick = watchdog.map_or(Duration::from_millis(100), |w| {
+                (w / 3).max(Duration::from_millis(1))
+            });
+            let fresh = watchdog.map_or(u64::MAX, |w| (w / 2).as_nanos() as u64);
+            let mut ready = false;
+            loop {
+                if stop.load(Ordering::Relaxed) {
+                    let _ = sd_notify::notify(&[NotifyState::Stopping]);
+                    return;
                 }
-                if watchdog.is_some() && hubo_ipc::monotonic_ns().saturating_sub(last) < fresh {
-                    let _ = sd_notify::notify(&[NotifyState::Watchdog]);
+                let last = health.last_cycle_ns.load(Ordering::Relaxed);
+                if last != 0 {
+                    if !ready {
+                        let _ = sd_notify::notify(&[NotifyState::Ready]);
+                        ready = true;
+                    }
+                    if watchdog.is_some() && hubo_ipc::monotonic_ns().saturating_sub(last) < fresh {
+                        let _ = sd_notify::notify(&[NotifyState::Watchdog]);
+                    }
                 }
+                std::thread::sleep(tick.min(Duration::from_millis(100)));
             }
-            std::thread::sleep(tick.min(Duration::from_millis(100)));
-        }
-    });
+        });
     thread.ok()
 }

@@ -67,5 +67,12 @@ pub fn start(instance: &Instance) -> Result<(Worker, StateOutbox)> {
     };
     // Woken by the loop every cycle; the timeout only bounds how long a stop request waits.
     let (worker, thread) = Worker::spawn("hubod-state", Duration::from_millis(100), setup, step)?;
-    Ok((worker, StateOutbox { queue, publisher: thread, dropped: 0 }))
+    Ok((
+        worker,
+        StateOutbox {
+            queue,
+            publisher: thread,
+            dropped: 0,
+        },
+    ))
 }

@@ -63,7 +63,9 @@ pub fn setup_loop_thread(cfg: &RealtimeConfig) -> Result<(), String> {
     if !cfg.sched_fifo {
         return Ok(());
     }
-    let param = libc::sched_param { sched_priority: cfg.priority };
+    let param = libc::sched_param {
+        sched_priority: cfg.priority,
+    };
     // SAFETY: pthread_self() is the calling thread; param is a valid pointer.
     let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
     if rc == 0 {

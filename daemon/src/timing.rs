@@ -4,10 +4,20 @@ pub use hubo_ipc::monotonic_ns;
 
 /// Sleeps until CLOCK_MONOTONIC reaches `deadline_ns` (absolute, so delays do not accumulate).
 pub fn sleep_until(deadline_ns: u64) {
-    let ts = libc::timespec { tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t, tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long };
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
     loop {
         // SAFETY: valid timespec; null remainder is allowed with TIMER_ABSTIME.
-        let rc = unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+        let rc = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
         if rc != libc::EINTR {
             return;
         }
@@ -29,7 +39,12 @@ pub struct Schedule {
 impl Schedule {
     /// First deadline one period after `now_ns`.
     pub fn new(period_ns: u64, now_ns: u64) -> Self {
-        Self { period_ns, next_ns: now_ns + period_ns, overruns: 0, missed: 0 }
+        Self {
+            period_ns,
+            next_ns: now_ns + period_ns,
+            overruns: 0,
+            missed: 0,
+        }
     }
 
     /// The deadline to sleep to.

@@ -12,7 +12,10 @@ use std::time::Duration;
 
 use anyhow::Result;
 use crossbeam::queue::ArrayQueue;
-use hubo_ipc::wire::{CommandReply, CommandStatus, MAX_TRAJ_POINTS, MAX_TRAJS, NUM_SLOTS, TrajRequest, TrajState, traj_op, traj_status};
+use hubo_ipc::wire::{
+    CommandReply, CommandStatus, MAX_TRAJ_POINTS, MAX_TRAJS, NUM_SLOTS, TrajRequest, TrajState,
+    traj_op, traj_status,
+};
 use hubo_ipc::{Endpoint, Instance, JOINT_NAMES};
 use hubo_model::trajectory::{DEFAULT_GOAL_TOLERANCE, DEFAULT_PATH_TOLERANCE};
 use hubo_model::{Interpolation, JointLimits, Trajectory};
@@ -68,40 +71,87 @@ pub fn from_request(r: &TrajRequest) -> Result<(Trajectory, f64), String> {
         0 => Interpolation::Linear,
         1 => Interpolation::Cubic,
         2 => Interpolation::Quintic,
-        v => return Err(format!("interpolation = {v}: must be 0 (linear), 1 (cubic) or 2 (quintic)")),
+        v => {
+            return Err(format!(
+                "interpolation = {v}: must be 0 (linear), 1 (cubic) or 2 (quintic)"
+            ));
+        }
     };
     let tol = |v: &[f64], default: f64, what: &str| -> Result<Vec<f64>, String> {
-        v[..joints].iter().enumerate().map(|(j, x)| if *x == 0.0 { Ok(default) } else if x.is_finite() && *x > 0.0 { Ok(*x) } else { Err(format!("{what} of {} = {x}: must be > 0 rad", JOINT_NAMES[slots[j]])) }).collect()
+        v[..joints]
+            .iter()
+            .enumerate()
+            .map(|(j, x)| {
+                if *x == 0.0 {
+                    Ok(default)
+                } else if x.is_finite() && *x > 0.0 {
+                    Ok(*x)
+                } else {
+                    Err(format!(
+                        "{what} of {} = {x}: must be > 0 rad",
+                        JOINT_NAMES[slots[j]]
+                    ))
+                }
+            })
+            .collect()
     };
     let path_tolerance = tol(&r.path_tolerance, DEFAULT_PATH_TOLERANCE, "path tolerance")?;
     let goal_tolerance = tol(&r.goal_tolerance, DEFAULT_GOAL_TOLERANCE, "goal tolerance")?;
     if !(r.goal_time_tolerance.is_finite() && (0.0..=60.0).contains(&r.goal_time_tolerance)) {
-        return Err(format!("goal time tolerance = {}: must be 0-60 s", r.goal_time_tolerance));
+        return Err(format!(
+            "goal time tolerance = {}: must be 0-60 s",
+            r.goal_time_tolerance
+        ));
     }
     let mut times = Vec::with_capacity(points);
     let (mut positions, mut velocities) = (Vec::with_capacity(points), Vec::with_capacity(points));
     for k in 0..points {
-        let (t, p, v) = (r.times[k], &r.positions[k][..joints], &r.velocities[k][..joints]);
+        let (t, p, v) = (
+            r.times[k],
+            &r.positions[k][..joints],
+            &r.velocities[k][..joints],
+        );
         if !t.is_finite() || p.iter().chain(v).any(|x| !x.is_finite()) {
             return Err(format!("point {}: values must be finite", k + 1));
         }
         if t < 0.0 || (k > 0 && t <= times[k - 1]) {
-            return Err(format!("point {}: t = {t}: times must start at 0 or later and increase strictly", k + 1));
+            return Err(format!(
+                "point {}: t = {t}: times must start at 0 or later and increase strictly",
+                k + 1
+            ));
         }
         times.push(t);
         positions.push(p.to_vec());
         velocities.push(v.to_vec());
     }
-    let traj = Trajectory { joints: slots, times, positions, velocities, velocities_given: true, interpolation, path_tolerance, goal_tolerance, lines: (1..=points).collect() };
+    let traj = Trajectory {
+        joints: slots,
+        times,
+        positions,
+        velocities,
+        velocities_given: true,
+        interpolation,
+        path_tolerance,
+        goal_tolerance,
+        lines: (1..=points).collect(),
+    };
     Ok((traj, r.goal_time_tolerance))
 }
 
 /// Starts the worker serving `<instance>/traj`, validating against `limits`.
-pub fn start(instance: &Instance, limits: [Option<JointLimits>; NUM_SLOTS]) -> Result<(Worker, TrajInbox)> {
+pub fn start(
+    instance: &Instance,
+    limits: [Option<JointLimits>; NUM_SLOTS],
+) -> Result<(Worker, TrajInbox)> {
     let to_loop = Arc::new(ArrayQueue::new(2));
     let retired = Arc::new(ArrayQueue::new(2 * MAX_TRAJS));
-    let positions: Arc<[AtomicU64; NUM_SLOTS]> = Arc::new(std::array::from_fn(|_| AtomicU64::new(0)));
-    let inbox = TrajInbox { to_loop: to_loop.clone(), retired: retired.clone(), positions: positions.clone() };
+    let positions: Arc<[AtomicU64; NUM_SLOTS]> =
+        Arc::new(std::array::from_fn(|_| AtomicU64::new(0)));
+    let inbox = TrajInbox {
+        to_loop: to_loop.clone(),
+        retired: retired.clone(),
+        positions: positions.clone(),
+    };
     let setup = {
         let instance = instance.clone();
         move || {
@@ -124,29 +174,60 @@ pub fn start(instance: &Instance, limits: [Option<JointLimits>; NUM_SLOTS]) -> R
                     if to_loop.push(ToLoop::Cancel).is_err() {
                         return reply(CommandStatus::Refused, "busy: try again");
                     }
-                    reply(CommandStatus::Ok, "cancelled: the joints hold where they are")
+                    reply(
+                        CommandStatus::Ok,
+                        "cancelled: the joints hold where they are",
+                    )
                 }
                 traj_op::RUN | traj_op::CHECK => {
                     let (traj, goal_time_tolerance) = match from_request(req) {
                         Ok(t) => t,
                         Err(e) => return reply(CommandStatus::Invalid, &e),
                     };
-                    let start: [f64; NUM_SLOTS] = std::array::from_fn(|s| f64::from_bits(positions[s].load(Ordering::Relaxed)));
+                    let start: [f64; NUM_SLOTS] = std::array::from_fn(|s| {
+                        f64::from_bits(positions[s].load(Ordering::Relaxed))
+                    });
                     if let Err(e) = traj.validate(&limits, &start, "point") {
-                        return reply(CommandStatus::Refused, &format!("point {}: {}", e.line, e.reason));
+                        return reply(
+                            CommandStatus::Refused,
+                            &format!("point {}: {}", e.line, e.reason),
+                        );
                     }
-                    let summary = format!("{} points, {} joints, {:.2} s", traj.times.len(), traj.joints.len(), traj.duration());
+                    let summary = format!(
+                        "{} points, {} joints, {:.2} s",
+                        traj.times.len(),
+                        traj.joints.len(),
+                        traj.duration()
+                    );
                     if req.op == traj_op::CHECK {
                         return reply(CommandStatus::Ok, &format!("valid: {summary}"));
                     }
                     let n = traj.joints.len();
-                    let active = Box::new(Active { id: req.id, traj, goal_time_tolerance, start: vec![0.0; n], q: vec![0.0; n], qd: vec![0.0; n], cursor: 0, started_ns: None });
+                    let active = Box::new(Active {
+                        id: req.id,
+                        traj,
+                        goal_time_tolerance,
+                        start: vec![0.0; n],
+                        q: vec![0.0; n],
+                        qd: vec![0.0; n],
+                        cursor: 0,
+                        started_ns: None,
+                    });
                     if to_loop.push(ToLoop::Run(active)).is_err() {
-                        return reply(CommandStatus::Refused, "busy: a trajectory is being handed over; try again");
+                        return reply(
+                            CommandStatus::Refused,
+                            "busy: a trajectory is being handed over; try again",
+                        );
                     }
-                    reply(CommandStatus::Ok, &format!("running trajectory {}: {summary}", req.id))
+                    reply(
+                        CommandStatus::Ok,
+                        &format!("running trajectory {}: {summary}", req.id),
+                    )
                 }
-                op => reply(CommandStatus::Invalid, &format!("op = {op}: must be 1 (run), 2 (cancel) or 3 (check)")),
+                op => reply(
+                    CommandStatus::Invalid,
+                    &format!("op = {op}: must be 1 (run), 2 (cancel) or 3 (check)"),
+                ),
             }
         });
     };
@@ -165,7 +246,13 @@ pub struct Runner {
 impl Runner {
     /// One cycle: takes what the worker sent, drives the joints toward each trajectory's
     /// positions at `now_ns` and checks the tolerances against `measured`. Allocation-free.
-    pub fn cycle<S: Copy + Eq>(&mut self, inbox: &TrajInbox, ctl: &mut Controller<S>, measured: &[f64; NUM_SLOTS], now_ns: u64) {
+    pub fn cycle<S: Copy + Eq>(
+        &mut self,
+        inbox: &TrajInbox,
+        ctl: &mut Controller<S>,
+        measured: &[f64; NUM_SLOTS],
+        now_ns: u64,
+    ) {
         for (p, a) in measured.iter().zip(inbox.positions.iter()) {
             a.store(p.to_bits(), Ordering::Relaxed);
         }
@@ -176,21 +263,36 @@ impl Runner {
                     // slot of the one that started first).
                     let mut replaced = [false; MAX_TRAJS];
                     for k in 0..MAX_TRAJS {
-                        if self.active[k].as_ref().is_some_and(|a| a.traj.joints.iter().any(|j| next.traj.joints.contains(j))) {
+                        if self.active[k].as_ref().is_some_and(|a| {
+                            a.traj.joints.iter().any(|j| next.traj.joints.contains(j))
+                        }) {
                             self.finish(k, inbox, traj_status::REPLACED, None);
                             replaced[k] = true;
                         }
                     }
                     // A free slot, sparing those just replaced (their status stays readable).
-                    let free = |spare: bool| (0..MAX_TRAJS).find(|k| self.active[*k].is_none() && !(spare && replaced[*k]));
-                    let k = free(true).or_else(|| free(false)).unwrap_or_else(|| (0..MAX_TRAJS).min_by_key(|k| self.active[*k].as_ref().and_then(|a| a.started_ns)).unwrap_or(0));
+                    let free = |spare: bool| {
+                        (0..MAX_TRAJS)
+                            .find(|k| self.active[*k].is_none() && !(spare && replaced[*k]))
+                    };
+                    let k = free(true).or_else(|| free(false)).unwrap_or_else(|| {
+                        (0..MAX_TRAJS)
+                            .min_by_key(|k| self.active[*k].as_ref().and_then(|a| a.started_ns))
+                            .unwrap_or(0)
+                    });
                     self.finish(k, inbox, traj_status::REPLACED, None);
                     // It starts from where the joints are commanded now.
                     for (j, slot) in next.traj.joints.iter().enumerate() {
                         next.start[j] = ctl.command()[*slot];
                     }
                     next.started_ns = Some(now_ns);
-                    self.state[k] = TrajState { id: next.id, status: traj_status::RUNNING, duration_s: next.traj.duration(), error_slot: -1, ..TrajState::default() };
+                    self.state[k] = TrajState {
+                        id: next.id,
+                        status: traj_status::RUNNING,
+                        duration_s: next.traj.duration(),
+                        error_slot: -1,
+                        ..TrajState::default()
+                    };
                     self.active[k] = Some(next);
                 }
                 ToLoop::Cancel => {
@@ -210,13 +312,24 @@ impl Runner {
         }
     }
 
-    fn step<S: Copy + Eq>(&mut self, k: usize, inbox: &TrajInbox, ctl: &mut Controller<S>, measured: &[f64; NUM_SLOTS], now_ns: u64) {
-        let Some(a) = self.active[k].as_mut() else { return };
+    fn step<S: Copy + Eq>(
+        &mut self,
+        k: usize,
+        inbox: &TrajInbox,
+        ctl: &mut Controller<S>,
+        measured: &[f64; NUM_SLOTS],
+        now_ns: u64,
+    ) {
+        let Some(a) = self.active[k].as_mut() else {
+            return;
+        };
         let t = now_ns.saturating_sub(a.started_ns.unwrap_or(now_ns)) as f64 * 1e-9;
-        a.traj.sample(t, &a.start, &mut a.cursor, &mut a.q, &mut a.qd);
+        a.traj
+            .sample(t, &a.start, &mut a.cursor, &mut a.q, &mut a.qd);
         self.state[k].time_s = t;
         // Waypoints passed: those before the cursor's segment, and its end once reached.
-        self.state[k].point = (a.cursor + usize::from(a.traj.times.get(a.cursor).is_some_and(|x| *x <= t))) as u32;
+        self.state[k].point =
+            (a.cursor + usize::from(a.traj.times.get(a.cursor).is_some_and(|x| *x <= t))) as u32;
         let duration = a.traj.duration();
         // Path tolerance while it runs (the measured position lags the command by about a cycle).
         let mut broken = None;
@@ -240,10 +353,31 @@ impl Runner {
         if t >= duration {
             // The goal: every joint within its tolerance of the last point, in time.
             let last = a.traj.positions.len() - 1;
-            let worst = a.traj.joints.iter().enumerate().map(|(j, s)| (*s, (measured[*s] - a.traj.positions[last][j]).abs(), a.traj.goal_tolerance[j])).filter(|(_, e, tol)| e > tol).fold(None, |w: Option<(usize, f64, f64)>, x| if w.is_none_or(|w| x.1 > w.1) { Some(x) } else { w });
+            let worst = a
+                .traj
+                .joints
+                .iter()
+                .enumerate()
+                .map(|(j, s)| {
+                    (
+                        *s,
+                        (measured[*s] - a.traj.positions[last][j]).abs(),
+                        a.traj.goal_tolerance[j],
+                    )
+                })
+                .filter(|(_, e, tol)| e > tol)
+                .fold(None, |w: Option<(usize, f64, f64)>, x| {
+                    if w.is_none_or(|w| x.1 > w.1) {
+                        Some(x)
+                    } else {
+                        w
+                    }
+                });
             match worst {
                 None => self.finish(k, inbox, traj_status::SUCCEEDED, None),
-                Some((slot, e, _)) if t > duration + a.goal_time_tolerance => self.finish(k, inbox, traj_status::ABORTED, Some((slot, e))),
+                Some((slot, e, _)) if t > duration + a.goal_time_tolerance => {
+                    self.finish(k, inbox, traj_status::ABORTED, Some((slot, e)))
+                }
                 Some(_) => {}
             }
         }

@@ -50,9 +50,18 @@ impl Worker {
                 }
             }
         })?;
-        ready_rx.recv().with_context(|| format!("thread {name} died during set-up"))?.map_err(anyhow::Error::msg)?;
+        ready_rx
+            .recv()
+            .with_context(|| format!("thread {name} died during set-up"))?
+            .map_err(anyhow::Error::msg)?;
         let handle = thread.thread().clone();
-        Ok((Self { stop, thread: Some(thread) }, handle))
+        Ok((
+            Self {
+                stop,
+                thread: Some(thread),
+            },
+            handle,
+        ))
     }
 }
 

@@ -12,9 +12,9 @@ use hubo_drivers::KinematicBackend;
 use hubo_ipc::wire::{ALL_JOINTS, CommandCode, CommandRequest, RefFrame, RefKind, RefMode};
 use hubo_ipc::{Endpoint, Instance, slot_of};
 use hubo_model::JointTable;
+use hubod::Daemon;
 use hubod::config::{ClockMode, Config};
 use hubod::logq::LogQueue;
-use hubod::Daemon;
 
 struct Counting;
 
@@ -55,10 +55,21 @@ static GLOBAL: Counting = Counting;
 #[test]
 fn loop_allocates_nothing_over_1000_cycles() {
     let instance = format!("tnoalloc{}", std::process::id());
-    let cfg = Config { instance: instance.clone(), period_s: 0.001, clock: ClockMode::Realtime, ..Config::default() };
+    let cfg = Config {
+        instance: instance.clone(),
+        period_s: 0.001,
+        clock: ClockMode::Realtime,
+        ..Config::default()
+    };
     let table = JointTable::drchubo();
     let log = LogQueue::new(1024);
-    let mut daemon = Daemon::new(&cfg, table.clone(), Box::new(KinematicBackend::new(&table)), log.clone()).unwrap();
+    let mut daemon = Daemon::new(
+        &cfg,
+        table.clone(),
+        Box::new(KinematicBackend::new(&table)),
+        log.clone(),
+    )
+    .unwrap();
 
     // A client in another thread: streams references (some of them bad, so that the refusal and
     // logging paths run too), a set-point, and e-stop / release commands.
@@ -73,7 +84,11 @@ fn loop_allocates_nothing_over_1000_cycles() {
             let reb = slot_of("REB").unwrap();
             let mut i = 0u64;
             while !stop.load(Ordering::Relaxed) {
-                let mut f = RefFrame::empty(if i.is_multiple_of(2) { RefKind::Stream } else { RefKind::Setpoint });
+                let mut f = RefFrame::empty(if i.is_multiple_of(2) {
+                    RefKind::Stream
+                } else {
+                    RefKind::Setpoint
+                });
                 let v = match i % 5 {
                     0 => f64::NAN,
                     1 => 1e9,
@@ -82,8 +97,16 @@ fn loop_allocates_nothing_over_1000_cycles() {
                 f.set(reb, v, RefMode::Direct);
                 tx.send(&f).unwrap();
                 if i % 100 == 50 {
-                    let code = if (i / 100).is_multiple_of(2) { CommandCode::EStop } else { CommandCode::Release };
-                    cmd.call(CommandRequest::new(0, code, ALL_JOINTS), Duration::from_secs(2)).unwrap();
+                    let code = if (i / 100).is_multiple_of(2) {
+                        CommandCode::EStop
+                    } else {
+                        CommandCode::Release
+                    };
+                    cmd.call(
+                        CommandRequest::new(0, code, ALL_JOINTS),
+                        Duration::from_secs(2),
+                    )
+                    .unwrap();
                 }
                 sent.fetch_add(1, Ordering::Relaxed);
                 i += 1;
@@ -106,6 +129,12 @@ fn loop_allocates_nothing_over_1000_cycles() {
     stop.store(true, Ordering::Relaxed);
     client.join().unwrap();
     log.drain();
-    assert!(sent.load(Ordering::Relaxed) > 1000, "the client barely sent anything");
-    assert_eq!(allocations, 0, "the loop allocated {allocations} times in 1500 cycles");
+    assert!(
+        sent.load(Ordering::Relaxed) > 1000,
+        "the client barely sent anything"
+    );
+    assert_eq!(
+        allocations, 0,
+        "the loop allocated {allocations} times in 1500 cycles"
+    );
 }

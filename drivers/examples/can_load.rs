@@ -28,11 +28,20 @@ fn main() {
     let variant = rest.first().map_or("drchubo", |s| s.as_str());
     let cycles: u32 = rest.get(1).map_or(200, |s| s.parse().expect("cycles"));
     let table = CanTable::builtin(variant).expect("drchubo or huboplus");
-    let settings = CanSettings { buses: ["vcan0".into(), "vcan1".into()], reply_timeout_s: 0.05, ..CanSettings::default() };
+    let settings = CanSettings {
+        buses: ["vcan0".into(), "vcan1".into()],
+        reply_timeout_s: 0.05,
+        ..CanSettings::default()
+    };
     let mut backend = CanBackend::new(table.clone(), settings);
     let mut m = Measured::default();
-    backend.start(&mut m).expect("open vcan0/vcan1 (run through tests/vcan/run.sh)");
-    let taps = [CanBus::open("vcan0").unwrap(), CanBus::open("vcan1").unwrap()];
+    backend
+        .start(&mut m)
+        .expect("open vcan0/vcan1 (run through tests/vcan/run.sh)");
+    let taps = [
+        CanBus::open("vcan0").unwrap(),
+        CanBus::open("vcan1").unwrap(),
+    ];
     // Drain what start-up put on the bus.
     for t in &taps {
         while t.recv(Duration::from_millis(20)).unwrap().is_some() {}
@@ -70,16 +79,32 @@ fn main() {
     if json {
         println!(
             "{{\"table\": \"{variant}\", \"cycles\": {cycles}, \"frames_per_cycle\": [{:.2}, {:.2}], \"bits_per_cycle\": [{:.0}, {:.0}], \"load_percent_100hz\": [{:.1}, {:.1}], \"load_percent_200hz\": [{:.1}, {:.1}], \"missed_replies\": {}, \"wall_ms_per_cycle\": {:.3}}}",
-            per_cycle(frames[0]), per_cycle(frames[1]), per_cycle(bits[0]), per_cycle(bits[1]), load(0, 100.0), load(1, 100.0), load(0, 200.0), load(1, 200.0), c.missed_replies, wall * 1e3 / f64::from(cycles)
+            per_cycle(frames[0]),
+            per_cycle(frames[1]),
+            per_cycle(bits[0]),
+            per_cycle(bits[1]),
+            load(0, 100.0),
+            load(1, 100.0),
+            load(0, 200.0),
+            load(1, 200.0),
+            c.missed_replies,
+            wall * 1e3 / f64::from(cycles)
         );
     } else {
         println!("{variant}: {cycles} cycles");
         for (b, name) in ["can0", "can1"].iter().enumerate() {
             println!(
                 "  {name}: {:.2} frames/cycle, {:.0} bits/cycle (worst-case stuffing): {:.1} % of 1 Mbit/s at 100 Hz, {:.1} % at 200 Hz",
-                per_cycle(frames[b]), per_cycle(bits[b]), load(b, 100.0), load(b, 200.0)
+                per_cycle(frames[b]),
+                per_cycle(bits[b]),
+                load(b, 100.0),
+                load(b, 200.0)
             );
         }
-        println!("  missed replies {} (the boards' emulator, not the bus); {:.3} ms per cycle wall (an emulated guest: not a timing figure)", c.missed_replies, wall * 1e3 / f64::from(cycles));
+        println!(
+            "  missed replies {} (the boards' emulator, not the bus); {:.3} ms per cycle wall (an emulated guest: not a timing figure)",
+            c.missed_replies,
+            wall * 1e3 / f64::from(cycles)
+        );
     }
 }

@@ -61,7 +61,10 @@ pub struct Command {
 
 impl Default for Command {
     fn default() -> Self {
-        Self { position: [0.0; NUM_SLOTS], active: [false; NUM_SLOTS] }
+        Self {
+            position: [0.0; NUM_SLOTS],
+            active: [false; NUM_SLOTS],
+        }
     }
 }
 
@@ -72,13 +75,18 @@ impl Command {
         for (slot, lim) in table.slots().iter().enumerate() {
             active[slot] = lim.is_some();
         }
-        Self { position: *position, active }
+        Self {
+            position: *position,
+            active,
+        }
     }
 
     /// Copies the active slots' positions into `target`, after checking that every one is finite
     /// (defence in depth behind hubod's safety layer): a bad command changes nothing.
     pub fn store_into(&self, target: &mut [f64; NUM_SLOTS]) -> Result<(), BackendError> {
-        if let Some(slot) = (0..NUM_SLOTS).find(|s| self.active[*s] && !self.position[*s].is_finite()) {
+        if let Some(slot) =
+            (0..NUM_SLOTS).find(|s| self.active[*s] && !self.position[*s].is_finite())
+        {
             return Err(BackendError::InvalidCommand { slot: slot as u8 });
         }
         for slot in (0..NUM_SLOTS).filter(|s| self.active[*s]) {
@@ -94,7 +102,11 @@ pub fn follow(position: &mut f64, target: f64, max_velocity: f64, dt: f64) -> f6
     let step = max_velocity * dt;
     let before = *position;
     *position = before + (target - before).clamp(-step, step);
-    if dt > 0.0 { (*position - before) / dt } else { 0.0 }
+    if dt > 0.0 {
+        (*position - before) / dt
+    } else {
+        0.0
+    }
 }
 
 /// A backend failure. `Copy` and allocation-free, because it is made inside the loop.
@@ -168,7 +180,10 @@ pub trait Backend: Send {
     /// (`Some(value)`: that value; `None`: the measured position) — e.g. 0 after homing.
     fn board_command(&mut self, cmd: BoardCommand) -> Result<HoldAt, Refusal> {
         let _ = cmd;
-        Err(Refusal { reason: "this backend has no boards: home, ctrl, zero, null, init and fet are for the can backend", slot: None })
+        Err(Refusal {
+            reason: "this backend has no boards: home, ctrl, zero, null, init and fet are for the can backend",
+            slot: None,
+        })
     }
 }
 

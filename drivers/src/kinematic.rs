@@ -26,7 +26,12 @@ impl KinematicBackend {
                 position[slot] = l.clamp(0.0);
             }
         }
-        Self { max_velocity, position, target: position, started: false }
+        Self {
+            max_velocity,
+            position,
+            target: position,
+            started: false,
+        }
     }
 
     /// Starts from the given positions instead of 0 (e.g. to test start-up from a bent pose).
@@ -65,7 +70,12 @@ impl Backend for KinematicBackend {
             return Err(BackendError::NotStarted);
         }
         for slot in 0..NUM_SLOTS {
-            out.velocity[slot] = follow(&mut self.position[slot], self.target[slot], self.max_velocity[slot], dt);
+            out.velocity[slot] = follow(
+                &mut self.position[slot],
+                self.target[slot],
+                self.max_velocity[slot],
+                dt,
+            );
         }
         self.fill(out);
         Ok(())
@@ -131,6 +141,9 @@ mod tests {
     #[test]
     fn not_started_is_an_error() {
         let mut b = KinematicBackend::new(&JointTable::drchubo());
-        assert_eq!(b.read(0.01, &mut Measured::default()), Err(BackendError::NotStarted));
+        assert_eq!(
+            b.read(0.01, &mut Measured::default()),
+            Err(BackendError::NotStarted)
+        );
     }
 }

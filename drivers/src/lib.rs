@@ -11,5 +11,7 @@ mod backend;
 pub mod can;
 pub mod kinematic;
 
-pub use backend::{Backend, BackendError, BoardCommand, Command, Hold, HoldAt, Measured, Refusal, follow};
+pub use backend::{
+    Backend, BackendError, BoardCommand, Command, Hold, HoldAt, Measured, Refusal, follow,
+};
 pub use kinematic::KinematicBackend;

@@ -5,7 +5,9 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let Ok(text) = std::str::from_utf8(data) else { return };
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
     if let Ok(config) = hubod::Config::parse(text, "fuzz.toml") {
         let _ = config.validate();
     }
@@ -15,10 +17,21 @@ fuzz_target!(|data: &[u8]| {
     // A stance that parses is solved: the exact LP ends, with finite forces.
     if let Ok(file) = hubo_stability::file::StanceFile::parse(text, "fuzz.toml") {
         let mut exact = hubo_stability::Exact::new();
-        for caps in [hubo_stability::Caps::PerContact, hubo_stability::Caps::PerBody] {
+        for caps in [
+            hubo_stability::Caps::PerContact,
+            hubo_stability::Caps::PerBody,
+        ] {
             let s = exact.check(&file.stance, &file.required(), caps);
-            assert!(s.scale.is_none_or(|k| k.is_finite() && k >= 0.0), "scale {:?}", s.scale);
-            assert!(s.forces.iter().all(|f| f.iter().all(|v| v.is_finite())), "{:?}", s.forces);
+            assert!(
+                s.scale.is_none_or(|k| k.is_finite() && k >= 0.0),
+                "scale {:?}",
+                s.scale
+            );
+            assert!(
+                s.forces.iter().all(|f| f.iter().all(|v| v.is_finite())),
+                "{:?}",
+                s.forces
+            );
         }
     }
 });

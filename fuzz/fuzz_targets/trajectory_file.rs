@@ -16,10 +16,14 @@ static LIMITS: LazyLock<[Option<JointLimits>; NUM_SLOTS]> = LazyLock::new(|| {
 });
 
 fuzz_target!(|data: &[u8]| {
-    let Ok(text) = std::str::from_utf8(data) else { return };
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
     let start = [0.0; NUM_SLOTS];
     for file in ["fuzz.csv", "fuzz.toml", "fuzz.json"] {
-        let Ok(traj) = Trajectory::parse(text, file) else { continue };
+        let Ok(traj) = Trajectory::parse(text, file) else {
+            continue;
+        };
         if traj.validate(&LIMITS, &start, file).is_err() {
             continue;
         }

@@ -40,19 +40,32 @@ type FileStorage<T> = dynamic_storage::file::Storage<T>;
 impl iceoryx2::service::Service for Service {
     type StaticStorage = static_storage::file::Storage;
     type ConfigSerializer = serialize::recommended::Recommended;
-    type PersistentDynamicStorage<T: core::fmt::Debug + Send + Sync + iceoryx2::prelude::ZeroCopySend + 'static> = FileStorage<T>;
+    type PersistentDynamicStorage<
+        T: core::fmt::Debug + Send + Sync + iceoryx2::prelude::ZeroCopySend + 'static,
+    > = FileStorage<T>;
     type Bag = bag::recommended::Recommended;
-    type DynamicStorage<T: core::fmt::Debug + Send + Sync + iceoryx2::prelude::ZeroCopySend + 'static> = FileStorage<T>;
+    type DynamicStorage<
+        T: core::fmt::Debug + Send + Sync + iceoryx2::prelude::ZeroCopySend + 'static,
+    > = FileStorage<T>;
     type ServiceNameHasher = hash::recommended::Recommended;
     type SharedMemory = shared_memory::file::Memory<PoolAllocator>;
-    type ResizableSharedMemory = resizable_shared_memory::dynamic::DynamicMemory<PoolAllocator, shared_memory::file::Memory<PoolAllocator>>;
+    type ResizableSharedMemory = resizable_shared_memory::dynamic::DynamicMemory<
+        PoolAllocator,
+        shared_memory::file::Memory<PoolAllocator>,
+    >;
     type Connection = zero_copy_connection::file::Connection;
-    type Event = GenericUnixDatagramSocketTrigger<RelocatableCountingBitSet, FileStorage<State<RelocatableCountingBitSet, ()>>>;
+    type Event = GenericUnixDatagramSocketTrigger<
+        RelocatableCountingBitSet,
+        FileStorage<State<RelocatableCountingBitSet, ()>>,
+    >;
     type Monitoring = monitoring::recommended::Ipc;
     type Reactor = reactor::recommended::Ipc;
-    type ArcThreadSafetyPolicy<T: Send + core::fmt::Debug + iceoryx2_bb_elementary_traits::testing::abandonable::Abandonable> =
-        arc_sync_policy::single_threaded::SingleThreaded<T>;
-    type BlackboardMgmt<K: Send + Sync + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static> = FileStorage<K>;
+    type ArcThreadSafetyPolicy<
+        T: Send + core::fmt::Debug + iceoryx2_bb_elementary_traits::testing::abandonable::Abandonable,
+    > = arc_sync_policy::single_threaded::SingleThreaded<T>;
+    type BlackboardMgmt<
+        K: Send + Sync + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static,
+    > = FileStorage<K>;
     type BlackboardPayload = shared_memory::file::Memory<BumpAllocator>;
     type UniqueId = iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId;
 }
@@ -74,29 +87,46 @@ fn group_name(gid: u32) -> String {
         if g.is_null() || (*g).gr_name.is_null() {
             return gid.to_string();
         }
-        std::ffi::CStr::from_ptr((*g).gr_name).to_string_lossy().into_owned()
+        std::ffi::CStr::from_ptr((*g).gr_name)
+            .to_string_lossy()
+            .into_owned()
     }
 }
 
 /// Whether this process (effective ids) may read, write and enter `dir`.
 fn may_enter(dir: &Path) -> bool {
-    let Ok(c) = CString::new(dir.as_os_str().as_bytes()) else { return false };
+    let Ok(c) = CString::new(dir.as_os_str().as_bytes()) else {
+        return false;
+    };
     // SAFETY: a valid C string; AT_EACCESS checks the effective ids, as open() would.
-    unsafe { libc::faccessat(libc::AT_FDCWD, c.as_ptr(), libc::R_OK | libc::W_OK | libc::X_OK, libc::AT_EACCESS) == 0 }
+    unsafe {
+        libc::faccessat(
+            libc::AT_FDCWD,
+            c.as_ptr(),
+            libc::R_OK | libc::W_OK | libc::X_OK,
+            libc::AT_EACCESS,
+        ) == 0
+    }
 }
 
 /// For hubod: creates the directory (mode 0770, this process's group) or checks that the one
 /// there is a directory closed to others. Refuses one that anyone could enter.
 pub fn prepare_dir(dir: &Path) -> Result<(), IpcError> {
     let shown = dir.display().to_string();
-    let io = |e: std::io::Error| IpcError::IpcDir { dir: shown.clone(), reason: e.to_string() };
+    let io = |e: std::io::Error| IpcError::IpcDir {
+        dir: shown.clone(),
+        reason: e.to_string(),
+    };
     match std::fs::symlink_metadata(dir) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             if let Some(parent) = dir.parent() {
                 std::fs::create_dir_all(parent).map_err(io)?;
             }
             match std::fs::create_dir(dir) {
-                Ok(()) => std::fs::set_permissions(dir, std::fs::Permissions::from_mode(IPC_DIR_MODE)).map_err(io)?,
+                Ok(()) => {
+                    std::fs::set_permissions(dir, std::fs::Permissions::from_mode(IPC_DIR_MODE))
+                        .map_err(io)?
+                }
                 // Another hubod (other instance) made it meanwhile: check it like any other.
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
                 Err(e) => return Err(io(e)),
@@ -107,13 +137,18 @@ pub fn prepare_dir(dir: &Path) -> Result<(), IpcError> {
     }
     let meta = std::fs::symlink_metadata(dir).map_err(io)?;
     if !meta.file_type().is_dir() {
-        return Err(IpcError::IpcDir { dir: shown, reason: "not a directory (a symlink or file is not accepted)".into() });
+        return Err(IpcError::IpcDir {
+            dir: shown,
+            reason: "not a directory (a symlink or file is not accepted)".into(),
+        });
     }
     let mode = meta.mode() & 0o7777;
     if mode & 0o007 != 0 {
         return Err(IpcError::IpcDir {
             dir: shown.clone(),
-            reason: format!("its mode is {mode:04o}: anyone on this machine could reach the robot's shared memory; `chmod 770 {shown}`"),
+            reason: format!(
+                "its mode is {mode:04o}: anyone on this machine could reach the robot's shared memory; `chmod 770 {shown}`"
+            ),
         });
     }
     check_dir(dir).map(|_| ())
@@ -124,12 +159,19 @@ pub fn prepare_dir(dir: &Path) -> Result<(), IpcError> {
 pub fn check_dir(dir: &Path) -> Result<bool, IpcError> {
     match std::fs::symlink_metadata(dir) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
-        Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
-            Err(IpcError::NotInGroup { dir: dir.display().to_string(), group: "hubo".into() })
-        }
-        Err(e) => Err(IpcError::IpcDir { dir: dir.display().to_string(), reason: e.to_string() }),
+        Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => Err(IpcError::NotInGroup {
+            dir: dir.display().to_string(),
+            group: "hubo".into(),
+        }),
+        Err(e) => Err(IpcError::IpcDir {
+            dir: dir.display().to_string(),
+            reason: e.to_string(),
+        }),
         Ok(_) if may_enter(dir) => Ok(true),
-        Ok(meta) => Err(IpcError::NotInGroup { dir: dir.display().to_string(), group: group_name(meta.gid()) }),
+        Ok(meta) => Err(IpcError::NotInGroup {
+            dir: dir.display().to_string(),
+            group: group_name(meta.gid()),
+        }),
     }
 }
 

@@ -24,7 +24,8 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::attribute::AttributeVerifier;
 
 use crate::wire::{
-    CommandReply, CommandRequest, Header, RefFrame, StabilityFrame, StateFrame, TrajRequest, WIRE_VERSION, WireMismatch,
+    CommandReply, CommandRequest, Header, RefFrame, StabilityFrame, StateFrame, TrajRequest,
+    WIRE_VERSION, WireMismatch,
 };
 
 /// The iceoryx2 service flavour every hubo-rs channel uses: inter-process shared memory, all of
@@ -132,12 +133,18 @@ pub enum IpcError {
 }
 
 fn transport(what: &'static str) -> impl FnOnce(&dyn core::fmt::Debug) -> IpcError {
-    move |e| IpcError::Transport { what, detail: format!("{e:?}") }
+    move |e| IpcError::Transport {
+        what,
+        detail: format!("{e:?}"),
+    }
 }
 
 /// CLOCK_MONOTONIC now, ns. The daemon's stamps use the same clock, so ages can be compared.
 pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: `ts` is a valid out-pointer; CLOCK_MONOTONIC always exists on Linux.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -153,8 +160,14 @@ impl Instance {
     pub fn new(name: &str) -> Result<Self, IpcError> {
         let ok = !name.is_empty()
             && name.len() <= 32
-            && name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
-        if ok { Ok(Self(name.to_owned())) } else { Err(IpcError::BadInstance(name.to_owned())) }
+            && name
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+        if ok {
+            Ok(Self(name.to_owned()))
+        } else {
+            Err(IpcError::BadInstance(name.to_owned()))
+        }
     }
 
     /// `name` if given, else `$HUBO_INSTANCE`, else `hubo`.
@@ -190,10 +203,14 @@ pub struct Endpoint {
 /// [`Transport`]).
 pub fn node_config(dir: &std::path::Path) -> Result<Config, IpcError> {
     use std::os::unix::ffi::OsStrExt;
-    let bad = |what: &str| IpcError::IpcDir { dir: dir.display().to_string(), reason: what.to_owned() };
+    let bad = |what: &str| IpcError::IpcDir {
+        dir: dir.display().to_string(),
+        reason: what.to_owned(),
+    };
     let mut root = dir.as_os_str().as_bytes().to_vec();
     root.push(b'/');
-    let path = iceoryx2::prelude::Path::new(&root).map_err(|_| bad("not a usable path (absolute, at most 255 bytes)"))?;
+    let path = iceoryx2::prelude::Path::new(&root)
+        .map_err(|_| bad("not a usable path (absolute, at most 255 bytes)"))?;
     let mut config = Config::default();
     config.global.set_root_path(&path);
     Ok(config)
@@ -206,26 +223,42 @@ impl Endpoint {
         // iceoryx2 logs to stderr itself; our errors say the same in words. IOX2_LOG_LEVEL=Debug
         // brings its messages back.
         static QUIET: std::sync::Once = std::sync::Once::new();
-        QUIET.call_once(|| iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Fatal));
+        QUIET.call_once(|| {
+            iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Fatal)
+        });
         let name = instance.service(role);
         let dir = crate::access::ipc_dir();
         if !crate::access::check_dir(&dir)? {
             // hubod makes the directory: none means no hubod has run since boot.
-            return Err(IpcError::NoDaemon { instance: instance.name().to_owned(), service: format!("{} (no {})", instance.service("state"), dir.display()) });
+            return Err(IpcError::NoDaemon {
+                instance: instance.name().to_owned(),
+                service: format!("{} (no {})", instance.service("state"), dir.display()),
+            });
         }
         let config = node_config(&dir)?;
         let node = NodeBuilder::new()
             .config(&config)
-            .name(&name.as_str().try_into().map_err(|e| transport("node name")(&e))?)
+            .name(
+                &name
+                    .as_str()
+                    .try_into()
+                    .map_err(|e| transport("node name")(&e))?,
+            )
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Transport>()
             .map_err(|e| match e {
                 iceoryx2::node::NodeCreationFailure::InsufficientPermissions => {
-                    IpcError::PermissionDenied { service: name.clone() }
+                    IpcError::PermissionDenied {
+                        service: name.clone(),
+                    }
                 }
                 e => transport("creating iceoryx2 node")(&e),
             })?;
-        Ok(Self { node, instance: instance.clone(), config })
+        Ok(Self {
+            node,
+            instance: instance.clone(),
+            config,
+        })
     }
 
     /// The instance.
@@ -239,9 +272,10 @@ impl Endpoint {
         let mut cleaned = 0;
         let _ = Node::<Transport>::list(&self.config, |state| {
             if let NodeState::Dead(dead) = state
-                && dead.try_remove_stale_resources().is_ok() {
-                    cleaned += 1;
-                }
+                && dead.try_remove_stale_resources().is_ok()
+            {
+                cleaned += 1;
+            }
             CallbackProgression::Continue
         });
         cleaned
@@ -249,7 +283,10 @@ impl Endpoint {
 
     fn service_name(&self, suffix: &str) -> Result<(String, ServiceName), IpcError> {
         let full = self.instance.service(suffix);
-        let name = full.as_str().try_into().map_err(|e| transport("service name")(&e))?;
+        let name = full
+            .as_str()
+            .try_into()
+            .map_err(|e| transport("service name")(&e))?;
         Ok((full, name))
     }
 
@@ -257,19 +294,28 @@ impl Endpoint {
         // iceoryx2's open errors are one enum per pattern; their variant names say the same.
         let text = format!("{e:?}");
         if text.contains("DoesNotExist") {
-            IpcError::NoDaemon { instance: self.instance.name().to_owned(), service }
+            IpcError::NoDaemon {
+                instance: self.instance.name().to_owned(),
+                service,
+            }
         } else if text.contains("IncompatibleTypes") || text.contains("IncompatibleAttributes") {
             IpcError::WireMismatch { service }
         } else if text.contains("InsufficientPermissions") {
             IpcError::PermissionDenied { service }
         } else {
-            IpcError::Transport { what: "opening service", detail: format!("{service}: {text}") }
+            IpcError::Transport {
+                what: "opening service",
+                detail: format!("{service}: {text}"),
+            }
         }
     }
 
     fn version_req() -> AttributeVerifier {
         AttributeVerifier::new()
-            .require(&WIRE_VERSION_KEY.try_into().unwrap(), &WIRE_VERSION.to_string().as_str().try_into().unwrap())
+            .require(
+                &WIRE_VERSION_KEY.try_into().unwrap(),
+                &WIRE_VERSION.to_string().as_str().try_into().unwrap(),
+            )
             .expect("one attribute fits")
     }
 
@@ -277,12 +323,18 @@ impl Endpoint {
 
     /// hubod's end of `<instance>/state`: publishes a frame and wakes waiting readers.
     pub fn state_publisher(&self) -> Result<StatePublisher, IpcError> {
-        self.latest_publisher("state", || IpcError::AlreadyRunning(self.instance.name().to_owned()))
+        self.latest_publisher("state", || {
+            IpcError::AlreadyRunning(self.instance.name().to_owned())
+        })
     }
 
     /// A latest-value channel's one publisher (and its wake-up event); `taken` is the error when
     /// another process already publishes.
-    fn latest_publisher<T: Framed>(&self, suffix: &str, taken: impl FnOnce() -> IpcError) -> Result<LatestPublisher<T>, IpcError> {
+    fn latest_publisher<T: Framed>(
+        &self,
+        suffix: &str,
+        taken: impl FnOnce() -> IpcError,
+    ) -> Result<LatestPublisher<T>, IpcError> {
         let (full, name) = self.service_name(suffix)?;
         let ps = self
             .node
@@ -296,7 +348,9 @@ impl Endpoint {
             .open_or_create_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full.clone(), &e))?;
         let publisher = ps.publisher_builder().create().map_err(|e| match e {
-            iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => taken(),
+            iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                taken()
+            }
             e => transport("publisher")(&e),
         })?;
         let (full_ev, ev_name) = self.service_name(&format!("{suffix}/event"))?;
@@ -307,8 +361,16 @@ impl Endpoint {
             .max_listeners(MAX_STATE_SUBSCRIBERS)
             .open_or_create_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full_ev, &e))?;
-        let notifier = ev.notifier_builder().create().map_err(|e| transport("notifier")(&e))?;
-        Ok(LatestPublisher { publisher, notifier, _ps: ps, _ev: ev })
+        let notifier = ev
+            .notifier_builder()
+            .create()
+            .map_err(|e| transport("notifier")(&e))?;
+        Ok(LatestPublisher {
+            publisher,
+            notifier,
+            _ps: ps,
+            _ev: ev,
+        })
     }
 
     /// hubod's end of `<instance>/ref`: receives masked frames from every client.
@@ -330,7 +392,10 @@ impl Endpoint {
             .buffer_size(REF_BUFFER_PER_PUBLISHER)
             .create()
             .map_err(|e| transport("ref subscriber")(&e))?;
-        Ok(RefReceiver { subscriber, _ps: ps })
+        Ok(RefReceiver {
+            subscriber,
+            _ps: ps,
+        })
     }
 
     /// hubod's end of `<instance>/cmd`.
@@ -354,7 +419,10 @@ impl Endpoint {
             .max_active_requests_per_client(2)
             .open_or_create_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full, &e))?;
-        let server = rr.server_builder().create().map_err(|e| transport("request server")(&e))?;
+        let server = rr
+            .server_builder()
+            .create()
+            .map_err(|e| transport("request server")(&e))?;
         Ok(RequestServer { server, _rr: rr })
     }
 
@@ -364,7 +432,10 @@ impl Endpoint {
     pub fn stability_publisher(&self) -> Result<StabilityPublisher, IpcError> {
         self.latest_publisher("stability", || IpcError::Transport {
             what: "stability publisher",
-            detail: format!("another hubo-stability already publishes on instance '{}'", self.instance.name()),
+            detail: format!(
+                "another hubo-stability already publishes on instance '{}'",
+                self.instance.name()
+            ),
         })
     }
 
@@ -384,7 +455,11 @@ impl Endpoint {
             .publish_subscribe::<T>()
             .open_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full, &e))?;
-        let subscriber = ps.subscriber_builder().buffer_size(1).create().map_err(|e| transport("subscriber")(&e))?;
+        let subscriber = ps
+            .subscriber_builder()
+            .buffer_size(1)
+            .create()
+            .map_err(|e| transport("subscriber")(&e))?;
         let (full_ev, ev_name) = self.service_name(&format!("{suffix}/event"))?;
         let ev = self
             .node
@@ -392,8 +467,16 @@ impl Endpoint {
             .event()
             .open_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full_ev, &e))?;
-        let listener = ev.listener_builder().create().map_err(|e| transport("listener")(&e))?;
-        Ok(LatestReader { subscriber, listener, _ps: ps, _ev: ev })
+        let listener = ev
+            .listener_builder()
+            .create()
+            .map_err(|e| transport("listener")(&e))?;
+        Ok(LatestReader {
+            subscriber,
+            listener,
+            _ps: ps,
+            _ev: ev,
+        })
     }
 
     // ----- client side ---------------------------------------------------------------------
@@ -416,7 +499,11 @@ impl Endpoint {
             .publisher_builder()
             .create()
             .map_err(|e| transport("ref publisher (too many clients?)")(&e))?;
-        Ok(RefSender { publisher, seq: 0, _ps: ps })
+        Ok(RefSender {
+            publisher,
+            seq: 0,
+            _ps: ps,
+        })
     }
 
     /// A client of `<instance>/cmd`.
@@ -437,9 +524,16 @@ impl Endpoint {
             .request_response::<Q, CommandReply>()
             .open_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full, &e))?;
-        let client = rr.client_builder().create().map_err(|e| transport("request client")(&e))?;
+        let client = rr
+            .client_builder()
+            .create()
+            .map_err(|e| transport("request client")(&e))?;
         // Ids unique across clients too (a trajectory's id shows in every state frame).
-        Ok(RequestClient { client, next_id: (u64::from(std::process::id()) << 32) | 1, _rr: rr })
+        Ok(RequestClient {
+            client,
+            next_id: (u64::from(std::process::id()) << 32) | 1,
+            _rr: rr,
+        })
     }
 }
 
@@ -448,9 +542,16 @@ impl Endpoint {
 #[error("shared-memory send failed")]
 pub struct SendFailed;
 
-type PsFactory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Transport, T, ()>;
+type PsFactory<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Transport, T, ()>;
 type EvFactory = iceoryx2::service::port_factory::event::PortFactory<Transport>;
-type RrFactory<Q> = iceoryx2::service::port_factory::request_response::PortFactory<Transport, Q, (), CommandReply, ()>;
+type RrFactory<Q> = iceoryx2::service::port_factory::request_response::PortFactory<
+    Transport,
+    Q,
+    (),
+    CommandReply,
+    (),
+>;
 
 /// A request hubod answers with a [`CommandReply`]: commands and trajectories.
 pub trait Request: Copy + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static {
@@ -494,7 +595,10 @@ impl<T: Framed> LatestPublisher<T> {
     /// copies into a preallocated shared-memory slot.
     pub fn publish(&self, frame: &T) -> Result<(), SendFailed> {
         let sample = self.publisher.loan_uninit().map_err(|_| SendFailed)?;
-        sample.write_payload(*frame).send().map_err(|_| SendFailed)?;
+        sample
+            .write_payload(*frame)
+            .send()
+            .map_err(|_| SendFailed)?;
         self.notifier.notify().map_err(|_| SendFailed)?;
         Ok(())
     }
@@ -598,7 +702,11 @@ impl<T: Framed> LatestReader<T> {
     /// The newest frame that arrived since the last call, without waiting.
     pub fn latest(&self) -> Result<Option<T>, IpcError> {
         let mut newest = None;
-        while let Some(sample) = self.subscriber.receive().map_err(|e| transport("receiving")(&e))? {
+        while let Some(sample) = self
+            .subscriber
+            .receive()
+            .map_err(|e| transport("receiving")(&e))?
+        {
             newest = Some(*sample.payload());
         }
         if let Some(f) = &newest {
@@ -619,7 +727,9 @@ impl<T: Framed> LatestReader<T> {
                 return Ok(None);
             }
             // An event may be left over from a frame already taken: then wait again.
-            self.listener.timed_wait(|_| {}, left).map_err(|e| transport("waiting")(&e))?;
+            self.listener
+                .timed_wait(|_| {}, left)
+                .map_err(|e| transport("waiting")(&e))?;
         }
     }
 
@@ -653,8 +763,14 @@ impl RefSender {
     /// Sends a frame exactly as given, header included. For tests of hubod's validation.
     pub fn send_raw(&mut self, frame: &RefFrame) -> Result<(), IpcError> {
         let _ = self.publisher.update_connections();
-        let sample = self.publisher.loan_uninit().map_err(|e| transport("loaning ref sample")(&e))?;
-        sample.write_payload(*frame).send().map_err(|e| transport("sending ref")(&e))?;
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| transport("loaning ref sample")(&e))?;
+        sample
+            .write_payload(*frame)
+            .send()
+            .map_err(|e| transport("sending ref")(&e))?;
         Ok(())
     }
 }
@@ -677,10 +793,16 @@ impl<Q: Request> RequestClient<Q> {
         let id = self.next_id;
         request.stamp(id);
         self.next_id += 1;
-        let pending = self.client.send_copy(request).map_err(|e| transport("sending request")(&e))?;
+        let pending = self
+            .client
+            .send_copy(request)
+            .map_err(|e| transport("sending request")(&e))?;
         let deadline = std::time::Instant::now() + timeout;
         loop {
-            if let Some(reply) = pending.receive().map_err(|e| transport("receiving reply")(&e))? {
+            if let Some(reply) = pending
+                .receive()
+                .map_err(|e| transport("receiving reply")(&e))?
+            {
                 let reply = *reply.payload();
                 reply.header.check()?;
                 if reply.id == id {

@@ -25,9 +25,10 @@ pub mod wire;
 pub mod pose;
 
 pub use channels::{
-    CommandClient, CommandServer, Endpoint, Framed, Instance, IpcError, LatestPublisher, LatestReader, RefReceiver, RefSender,
-    Request, RequestClient, RequestServer, SendFailed, SourceId, StabilityPublisher, StabilityReader, StatePublisher,
-    StateReader, TrajClient, TrajServer, monotonic_ns,
+    CommandClient, CommandServer, Endpoint, Framed, Instance, IpcError, LatestPublisher,
+    LatestReader, RefReceiver, RefSender, Request, RequestClient, RequestServer, SendFailed,
+    SourceId, StabilityPublisher, StabilityReader, StatePublisher, StateReader, TrajClient,
+    TrajServer, monotonic_ns,
 };
 pub use pose::Pose;
 pub use slots::{JOINT_NAMES, NUM_SLOTS, slot_of};

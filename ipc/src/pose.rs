@@ -27,7 +27,12 @@ impl Pose {
     pub fn connect_as(instance: &Instance, kind: RefKind) -> Result<Self, IpcError> {
         let endpoint = Endpoint::new(instance, &format!("pose-{}", std::process::id()))?;
         let sender = endpoint.ref_sender()?;
-        Ok(Self { _endpoint: endpoint, sender, frame: RefFrame::empty(kind), mode: RefMode::Filter })
+        Ok(Self {
+            _endpoint: endpoint,
+            sender,
+            frame: RefFrame::empty(kind),
+            mode: RefMode::Filter,
+        })
     }
 
     /// Mode for joints set from now on (default: filter).
@@ -71,7 +76,10 @@ pub struct UnknownJoint {
 impl UnknownJoint {
     /// The error for `name`, with suggestions.
     pub fn new(name: &str) -> Self {
-        Self { name: name.to_owned(), closest: crate::slots::closest_names(name, 4) }
+        Self {
+            name: name.to_owned(),
+            closest: crate::slots::closest_names(name, 4),
+        }
     }
 }
 

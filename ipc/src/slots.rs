@@ -15,9 +15,9 @@ pub const UNUSED: &str = "N/A";
 pub const JOINT_NAMES: [&str; NUM_SLOTS] = [
     "WST", "NKY", "NK1", "NK2", // 0-3 waist, neck
     "LSP", "LSR", "LSY", "LEB", "LWY", "LWR", "LWP", // 4-10 left arm
-    "RSP", "RSR", "RSY", "REB", "RWY", "RWR", "RWP", // 11-17 right arm
+    "RSP", "RSR", "RSY", "REB", "RWY", "RWR", "RWP",  // 11-17 right arm
     UNUSED, // 18
-    "LHY", "LHR", "LHP", "LKN", "LAP", "LAR", // 19-24 left leg
+    "LHY", "LHR", "LHP", "LKN", "LAP", "LAR",  // 19-24 left leg
     UNUSED, // 25
     "RHY", "RHR", "RHP", "RKN", "RAP", "RAR", // 26-31 right leg
     "RF1", "RF2", "RF3", "RF4", "RF5", // 32-36 right fingers
@@ -46,7 +46,9 @@ pub fn slot_of(name: &str) -> Option<usize> {
         .iter()
         .find(|(alias, _)| alias.eq_ignore_ascii_case(name))
         .map_or(name, |(_, canonical)| *canonical);
-    JOINT_NAMES.iter().position(|n| n.eq_ignore_ascii_case(canonical))
+    JOINT_NAMES
+        .iter()
+        .position(|n| n.eq_ignore_ascii_case(canonical))
 }
 
 /// The known names (canonical and aliases) closest to a mistyped one, best first, at most `max`.

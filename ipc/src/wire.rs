@@ -31,13 +31,21 @@ pub struct Header {
 impl Header {
     /// A header of this build's version.
     pub fn new(seq: u64, stamp_ns: u64) -> Self {
-        Self { magic: WIRE_MAGIC, version: WIRE_VERSION, seq, stamp_ns }
+        Self {
+            magic: WIRE_MAGIC,
+            version: WIRE_VERSION,
+            seq,
+            stamp_ns,
+        }
     }
 
     /// Whether the frame was written by a peer with this build's wire format.
     pub fn check(&self) -> Result<(), WireMismatch> {
         if self.magic != WIRE_MAGIC || self.version != WIRE_VERSION {
-            return Err(WireMismatch { magic: self.magic, version: self.version });
+            return Err(WireMismatch {
+                magic: self.magic,
+                version: self.version,
+            });
         }
         Ok(())
     }
@@ -428,7 +436,14 @@ pub struct ContactPoint {
 }
 
 /// The phalanges of a hand whose contacts a palm pad also reports (`ContactPoint::part` − 1).
-pub const FINGER_PARTS: [&str; 6] = ["finger_a_proximal", "finger_a_distal", "finger_b_proximal", "finger_b_distal", "thumb_proximal", "thumb_distal"];
+pub const FINGER_PARTS: [&str; 6] = [
+    "finger_a_proximal",
+    "finger_a_distal",
+    "finger_b_proximal",
+    "finger_b_distal",
+    "thumb_proximal",
+    "thumb_distal",
+];
 
 /// The active contact points of one pad.
 #[repr(C)]
@@ -507,7 +522,14 @@ pub mod traj_status {
     /// A newer trajectory took over.
     pub const REPLACED: u32 = 5;
     /// Names by value.
-    pub const NAMES: [&str; 6] = ["none", "running", "succeeded", "aborted", "cancelled", "replaced"];
+    pub const NAMES: [&str; 6] = [
+        "none",
+        "running",
+        "succeeded",
+        "aborted",
+        "cancelled",
+        "replaced",
+    ];
 }
 
 /// Most trajectories running at once (on disjoint joints).
@@ -785,7 +807,13 @@ pub struct CommandRequest {
 impl CommandRequest {
     /// A request of this build's version.
     pub fn new(id: u64, code: CommandCode, joint: i32) -> Self {
-        Self { header: Header::new(id, 0), id, code: code as u32, joint, args: [0.0; 4] }
+        Self {
+            header: Header::new(id, 0),
+            id,
+            code: code as u32,
+            joint,
+            args: [0.0; 4],
+        }
     }
 }
 
@@ -829,7 +857,13 @@ impl CommandReply {
             len -= 1;
         }
         buf[..len].copy_from_slice(&message.as_bytes()[..len]);
-        Self { header: Header::new(id, 0), id, status: status as u32, message_len: len as u32, message: buf }
+        Self {
+            header: Header::new(id, 0),
+            id,
+            status: status as u32,
+            message_len: len as u32,
+            message: buf,
+        }
     }
 
     /// The message text (empty if it is not valid UTF-8).
@@ -869,7 +903,11 @@ mod tests {
         let mut h = Header::new(1, 2);
         h.version = WIRE_VERSION + 1;
         let e = h.check().unwrap_err();
-        assert!(e.to_string().contains(&format!("wire version {}", WIRE_VERSION + 1)), "{e}");
+        assert!(
+            e.to_string()
+                .contains(&format!("wire version {}", WIRE_VERSION + 1)),
+            "{e}"
+        );
         h = Header::new(1, 2);
         h.magic = 0;
         assert!(h.check().is_err());

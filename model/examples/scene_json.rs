@@ -27,5 +27,8 @@ fn main() {
             json!({ "part": format!("{:?}", s.part), "geometry": geometry, "pos": [t.x, t.y, t.z], "quat_wxyz": [q.w, q.i, q.j, q.k], "friction": s.friction })
         })
         .collect();
-    println!("{}", json!({ "shapes": shapes, "start": { "base": scene.start.base, "joints": scene.start.joints } }));
+    println!(
+        "{}",
+        json!({ "shapes": shapes, "start": { "base": scene.start.base, "joints": scene.start.joints } })
+    );
 }

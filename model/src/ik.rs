@@ -18,7 +18,9 @@ pub struct Goal {
 
 /// IK that did not reach its goals.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("inverse kinematics stopped {position_m:.4} m and {angle_rad:.4} rad from its goals (out of reach or against a joint limit)")]
+#[error(
+    "inverse kinematics stopped {position_m:.4} m and {angle_rad:.4} rad from its goals (out of reach or against a joint limit)"
+)]
 pub struct IkError {
     /// Largest position error over the goals, m.
     pub position_m: f64,
@@ -27,7 +29,12 @@ pub struct IkError {
 }
 
 /// Position (3) and orientation (3, rotation vector) error of each goal, stacked.
-fn errors(robot: &Robot, base: &Isometry3<f64>, q: &[f64; NUM_SLOTS], goals: &[Goal]) -> DVector<f64> {
+fn errors(
+    robot: &Robot,
+    base: &Isometry3<f64>,
+    q: &[f64; NUM_SLOTS],
+    goals: &[Goal],
+) -> DVector<f64> {
     let poses = robot.forward_kinematics(q, base);
     let mut e = DVector::zeros(6 * goals.len());
     for (i, g) in goals.iter().enumerate() {
@@ -43,7 +50,13 @@ fn errors(robot: &Robot, base: &Isometry3<f64>, q: &[f64; NUM_SLOTS], goals: &[G
 /// Joint angles, starting from `start`, that put every goal's link at its pose with the base at
 /// `base`, moving only the joints in `slots` and keeping them inside the model's joint limits.
 /// Succeeds when every goal is within 0.1 mm and 0.001 rad.
-pub fn solve(robot: &Robot, base: &Isometry3<f64>, start: &[f64; NUM_SLOTS], slots: &[usize], goals: &[Goal]) -> Result<[f64; NUM_SLOTS], IkError> {
+pub fn solve(
+    robot: &Robot,
+    base: &Isometry3<f64>,
+    start: &[f64; NUM_SLOTS],
+    slots: &[usize],
+    goals: &[Goal],
+) -> Result<[f64; NUM_SLOTS], IkError> {
     let limits: Vec<(f64, f64)> = slots
         .iter()
         .map(|&s| {
@@ -79,7 +92,9 @@ pub fn solve(robot: &Robot, base: &Isometry3<f64>, start: &[f64; NUM_SLOTS], slo
             jac.set_column(c, &((&e - errors(robot, base, &qh, goals)) / h));
         }
         let jjt = &jac * jac.transpose() + DMatrix::identity(e.len(), e.len()) * damping;
-        let Some(step) = jjt.lu().solve(&e).map(|y| jac.transpose() * y) else { break };
+        let Some(step) = jjt.lu().solve(&e).map(|y| jac.transpose() * y) else {
+            break;
+        };
         // At most 0.2 rad per joint per iteration keeps the linearisation honest.
         let scale = (0.2 / step.amax()).min(1.0);
         for (c, &s) in slots.iter().enumerate() {
@@ -87,7 +102,10 @@ pub fn solve(robot: &Robot, base: &Isometry3<f64>, start: &[f64; NUM_SLOTS], slo
         }
     }
     let (position_m, angle_rad) = worst(&errors(robot, base, &q, goals));
-    Err(IkError { position_m, angle_rad })
+    Err(IkError {
+        position_m,
+        angle_rad,
+    })
 }
 
 #[cfg(test)]
@@ -109,7 +127,10 @@ mod tests {
             truth[*s] = v;
         }
         let foot = robot.link("r_foot_pad").unwrap();
-        let goal = Goal { link: foot, pose: robot.forward_kinematics(&truth, &base)[foot] };
+        let goal = Goal {
+            link: foot,
+            pose: robot.forward_kinematics(&truth, &base)[foot],
+        };
         let q = solve(&robot, &base, &[0.0; NUM_SLOTS], &leg, &[goal]).unwrap();
         let reached = robot.forward_kinematics(&q, &base)[foot];
         assert!((reached.translation.vector - goal.pose.translation.vector).norm() < 1e-4);
@@ -121,8 +142,18 @@ mod tests {
         let robot = Robot::drchubo();
         let base = Isometry3::translation(0.0, 0.0, 0.9);
         let foot = robot.link("r_foot_pad").unwrap();
-        let goal = Goal { link: foot, pose: Isometry3::translation(0.0, -0.1, -1.0) };
-        let e = solve(&robot, &base, &[0.0; NUM_SLOTS], &slots(&["RHY", "RHR", "RHP", "RKN", "RAP", "RAR"]), &[goal]).unwrap_err();
+        let goal = Goal {
+            link: foot,
+            pose: Isometry3::translation(0.0, -0.1, -1.0),
+        };
+        let e = solve(
+            &robot,
+            &base,
+            &[0.0; NUM_SLOTS],
+            &slots(&["RHY", "RHR", "RHP", "RKN", "RAP", "RAR"]),
+            &[goal],
+        )
+        .unwrap_err();
         assert!(e.position_m > 0.5, "{e}");
     }
 }

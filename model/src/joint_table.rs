@@ -100,7 +100,11 @@ const DRCHUBO: &str = include_str!("../data/drchubo.toml");
 /// The 1-based line of byte `offset` in `text` (for errors on TOML entries; shared by the other
 /// table parsers).
 pub fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1
+    text[..offset.min(text.len())]
+        .bytes()
+        .filter(|b| *b == b'\n')
+        .count()
+        + 1
 }
 
 impl JointTable {
@@ -112,7 +116,10 @@ impl JointTable {
     /// Loads a table from a file.
     pub fn load(path: &Path) -> Result<Self, ModelError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ModelError::Io { file: file.clone(), message: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| ModelError::Io {
+            file: file.clone(),
+            message: e.to_string(),
+        })?;
         Self::parse(&text, &file)
     }
 
@@ -141,16 +148,30 @@ impl JointTable {
             if joints[slot].is_some() {
                 return Err(err("name", format!("'{}' is listed twice", j.name)));
             }
-            for (field, v) in [("lower", j.lower), ("upper", j.upper), ("velocity", j.velocity), ("torque", j.torque)] {
+            for (field, v) in [
+                ("lower", j.lower),
+                ("upper", j.upper),
+                ("velocity", j.velocity),
+                ("torque", j.torque),
+            ] {
                 if !v.is_finite() {
                     return Err(err(field, format!("{v} is not a finite number")));
                 }
             }
             if j.lower >= j.upper {
-                return Err(err("upper", format!("{} must be greater than lower ({})", j.upper, j.lower)));
+                return Err(err(
+                    "upper",
+                    format!("{} must be greater than lower ({})", j.upper, j.lower),
+                ));
             }
             if j.lower < -2.0 * std::f64::consts::PI || j.upper > 2.0 * std::f64::consts::PI {
-                return Err(err("lower", format!("[{}, {}] exceeds one turn either way (±6.283 rad)", j.lower, j.upper)));
+                return Err(err(
+                    "lower",
+                    format!(
+                        "[{}, {}] exceeds one turn either way (±6.283 rad)",
+                        j.lower, j.upper
+                    ),
+                ));
             }
             if j.velocity <= 0.0 {
                 return Err(err("velocity", format!("{} must be > 0 rad/s", j.velocity)));
@@ -158,9 +179,17 @@ impl JointTable {
             if j.torque <= 0.0 {
                 return Err(err("torque", format!("{} must be > 0 N·m", j.torque)));
             }
-            joints[slot] = Some(JointLimits { lower: j.lower, upper: j.upper, velocity: j.velocity, torque: j.torque });
+            joints[slot] = Some(JointLimits {
+                lower: j.lower,
+                upper: j.upper,
+                velocity: j.velocity,
+                torque: j.torque,
+            });
         }
-        Ok(Self { variant: repr.variant, joints })
+        Ok(Self {
+            variant: repr.variant,
+            joints,
+        })
     }
 
     /// The variant's name (`drchubo`, ...).
@@ -205,16 +234,38 @@ mod tests {
 
     #[test]
     fn bad_files_name_line_and_field() {
-        let e = JointTable::parse(&one("name = \"REB\"\nlower = 1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0"), "f.toml").unwrap_err();
-        assert_eq!(e.to_string(), "f.toml:3: joint 'REB', field 'upper': 0.5 must be greater than lower (1)");
+        let e = JointTable::parse(
+            &one("name = \"REB\"\nlower = 1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0"),
+            "f.toml",
+        )
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "f.toml:3: joint 'REB', field 'upper': 0.5 must be greater than lower (1)"
+        );
 
-        let e = JointTable::parse(&one("name = \"RBE\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0"), "f.toml").unwrap_err();
+        let e = JointTable::parse(
+            &one("name = \"RBE\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0"),
+            "f.toml",
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("field 'name'"), "{e}");
 
-        let e = JointTable::parse(&one("name = \"REB\"\nlower = -1.0\nupper = 0.5\nvelocity = -1.0\ntorque = 1.0"), "f.toml").unwrap_err();
-        assert!(e.to_string().contains("field 'velocity': -1 must be > 0"), "{e}");
+        let e = JointTable::parse(
+            &one("name = \"REB\"\nlower = -1.0\nupper = 0.5\nvelocity = -1.0\ntorque = 1.0"),
+            "f.toml",
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("field 'velocity': -1 must be > 0"),
+            "{e}"
+        );
 
-        let e = JointTable::parse(&one("name = \"REB\"\nlower = -1.0\nupper = \"high\"\nvelocity = 1.0\ntorque = 1.0"), "f.toml").unwrap_err();
+        let e = JointTable::parse(
+            &one("name = \"REB\"\nlower = -1.0\nupper = \"high\"\nvelocity = 1.0\ntorque = 1.0"),
+            "f.toml",
+        )
+        .unwrap_err();
         match &e {
             ModelError::Syntax { line, message, .. } => {
                 assert_eq!(*line, 6, "{e}");
@@ -226,8 +277,10 @@ mod tests {
         let e = JointTable::parse(&one("name = \"REB\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0\nspeed = 3"), "f.toml").unwrap_err();
         assert!(e.to_string().contains("speed"), "{e}");
 
-        let text = format!("{}\n[[joint]]\nname = \"REB\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0\n",
-            one("name = \"REB\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0"));
+        let text = format!(
+            "{}\n[[joint]]\nname = \"REB\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0\n",
+            one("name = \"REB\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0")
+        );
         let e = JointTable::parse(&text, "f.toml").unwrap_err();
         assert!(e.to_string().contains("listed twice"), "{e}");
     }

@@ -2,7 +2,9 @@
 //! joints with their axis, limits and the Hubo-ACH slot that drives them. Forward kinematics,
 //! centre of mass and total mass, shared by the simulator and the stability estimator.
 
-use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{
+    Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3,
+};
 
 use hubo_ipc::slots::{NUM_SLOTS, slot_of};
 
@@ -134,17 +136,27 @@ impl Robot {
 
     /// Parses URDF text; `file` names it in errors.
     pub fn from_urdf(text: &str, file: &str) -> Result<Self, ModelError> {
-        let err = |message: String| ModelError::Io { file: file.to_owned(), message };
-        let urdf = urdf_rs::read_from_string(text).map_err(|e| err(format!("not valid URDF: {e}")))?;
+        let err = |message: String| ModelError::Io {
+            file: file.to_owned(),
+            message,
+        };
+        let urdf =
+            urdf_rs::read_from_string(text).map_err(|e| err(format!("not valid URDF: {e}")))?;
         let mut links = Vec::with_capacity(urdf.links.len());
         for l in &urdf.links {
             let i = &l.inertial;
             let frame = iso(&i.origin.xyz, &i.origin.rpy);
             let r = frame.rotation.to_rotation_matrix();
             let local = Matrix3::new(
-                i.inertia.ixx, i.inertia.ixy, i.inertia.ixz,
-                i.inertia.ixy, i.inertia.iyy, i.inertia.iyz,
-                i.inertia.ixz, i.inertia.iyz, i.inertia.izz,
+                i.inertia.ixx,
+                i.inertia.ixy,
+                i.inertia.ixz,
+                i.inertia.ixy,
+                i.inertia.iyy,
+                i.inertia.iyz,
+                i.inertia.ixz,
+                i.inertia.iyz,
+                i.inertia.izz,
             );
             let shapes = l
                 .collision
@@ -171,19 +183,45 @@ impl Robot {
         let index = |name: &str| links.iter().position(|l| l.name == name);
         let mut joints = Vec::with_capacity(urdf.joints.len());
         for j in &urdf.joints {
-            let parent = index(&j.parent.link).ok_or_else(|| err(format!("joint '{}': unknown parent link '{}'", j.name, j.parent.link)))?;
-            let child = index(&j.child.link).ok_or_else(|| err(format!("joint '{}': unknown child link '{}'", j.name, j.child.link)))?;
+            let parent = index(&j.parent.link).ok_or_else(|| {
+                err(format!(
+                    "joint '{}': unknown parent link '{}'",
+                    j.name, j.parent.link
+                ))
+            })?;
+            let child = index(&j.child.link).ok_or_else(|| {
+                err(format!(
+                    "joint '{}': unknown child link '{}'",
+                    j.name, j.child.link
+                ))
+            })?;
             let kind = match j.joint_type {
-                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => JointKind::Revolute,
+                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
+                    JointKind::Revolute
+                }
                 urdf_rs::JointType::Fixed => JointKind::Fixed,
-                _ => return Err(err(format!("joint '{}': only revolute, continuous and fixed joints are supported", j.name))),
+                _ => {
+                    return Err(err(format!(
+                        "joint '{}': only revolute, continuous and fixed joints are supported",
+                        j.name
+                    )));
+                }
             };
             let axis = Vector3::new(j.axis.xyz[0], j.axis.xyz[1], j.axis.xyz[2]);
-            let axis = Unit::try_new(axis, 1e-9).ok_or_else(|| err(format!("joint '{}': zero axis", j.name)))?;
+            let axis = Unit::try_new(axis, 1e-9)
+                .ok_or_else(|| err(format!("joint '{}': zero axis", j.name)))?;
             let drive = match (&j.mimic, kind) {
                 (_, JointKind::Fixed) => None,
-                (Some(m), _) => slot_of(&m.joint).map(|slot| Drive { slot, multiplier: m.multiplier.unwrap_or(1.0), offset: m.offset.unwrap_or(0.0) }),
-                (None, _) => slot_of(&j.name).map(|slot| Drive { slot, multiplier: 1.0, offset: 0.0 }),
+                (Some(m), _) => slot_of(&m.joint).map(|slot| Drive {
+                    slot,
+                    multiplier: m.multiplier.unwrap_or(1.0),
+                    offset: m.offset.unwrap_or(0.0),
+                }),
+                (None, _) => slot_of(&j.name).map(|slot| Drive {
+                    slot,
+                    multiplier: 1.0,
+                    offset: 0.0,
+                }),
             };
             joints.push(Joint {
                 name: j.name.clone(),
@@ -202,12 +240,20 @@ impl Robot {
         let mut parent_joint = vec![None; links.len()];
         for (ji, j) in joints.iter().enumerate() {
             if parent_joint[j.child].replace(ji).is_some() {
-                return Err(err(format!("link '{}' has two parent joints", links[j.child].name)));
+                return Err(err(format!(
+                    "link '{}' has two parent joints",
+                    links[j.child].name
+                )));
             }
         }
-        let roots: Vec<usize> = (0..links.len()).filter(|l| parent_joint[*l].is_none()).collect();
+        let roots: Vec<usize> = (0..links.len())
+            .filter(|l| parent_joint[*l].is_none())
+            .collect();
         let [root] = roots[..] else {
-            return Err(err(format!("the tree must have exactly one root link, found {}", roots.len())));
+            return Err(err(format!(
+                "the tree must have exactly one root link, found {}",
+                roots.len()
+            )));
         };
         // Order joints parents-first, so forward kinematics is one pass.
         let mut ordered = Vec::with_capacity(joints.len());
@@ -228,7 +274,13 @@ impl Robot {
         for (ji, j) in joints.iter().enumerate() {
             parent_joint[j.child] = Some(ji);
         }
-        Ok(Self { name: urdf.name, links, joints, root, parent_joint })
+        Ok(Self {
+            name: urdf.name,
+            links,
+            joints,
+            root,
+            parent_joint,
+        })
     }
 
     /// Index of the link called `name`.
@@ -245,7 +297,11 @@ impl Robot {
     }
 
     /// Pose of every link in the world, for slot values `q` and the root's pose `base`.
-    pub fn forward_kinematics(&self, q: &[f64; NUM_SLOTS], base: &Isometry3<f64>) -> Vec<Isometry3<f64>> {
+    pub fn forward_kinematics(
+        &self,
+        q: &[f64; NUM_SLOTS],
+        base: &Isometry3<f64>,
+    ) -> Vec<Isometry3<f64>> {
         let mut poses = vec![Isometry3::identity(); self.links.len()];
         poses[self.root] = *base;
         for j in &self.joints {
@@ -263,7 +319,13 @@ impl Robot {
     /// Centre of mass in the world, for link poses from [`Robot::forward_kinematics`].
     pub fn center_of_mass(&self, poses: &[Isometry3<f64>]) -> Point3<f64> {
         let m = self.total_mass();
-        let sum = self.links.iter().zip(poses).fold(Vector3::zeros(), |acc, (l, p)| acc + (p * l.com).coords * l.mass);
+        let sum = self
+            .links
+            .iter()
+            .zip(poses)
+            .fold(Vector3::zeros(), |acc, (l, p)| {
+                acc + (p * l.com).coords * l.mass
+            });
         Point3::from(sum / m)
     }
 
@@ -309,8 +371,8 @@ impl Robot {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::drchubo_urdf::{HOME_PELVIS_HEIGHT, generate};
     use crate::JointTable;
+    use crate::drchubo_urdf::{HOME_PELVIS_HEIGHT, generate};
 
     #[test]
     fn committed_urdf_matches_its_generator() {
@@ -332,7 +394,10 @@ mod tests {
         assert!((m - 48.0).abs() < 1.0, "total mass {m}");
         assert_eq!(r.links[r.root].name, "pelvis");
         let mass = |n: &str| r.links[r.link(n).unwrap()].mass;
-        assert_eq!((mass("l_thigh"), mass("l_shank"), mass("l_foot")), (5.1, 4.0, 2.2));
+        assert_eq!(
+            (mass("l_thigh"), mass("l_shank"), mass("l_foot")),
+            (5.1, 4.0, 2.2)
+        );
         assert_eq!((mass("r_upper_arm"), mass("r_forearm")), (3.5, 2.0));
         // Every joint of the joint table but the (optional) neck is driven by a URDF joint.
         let driven = r.driven_slots();
@@ -344,7 +409,15 @@ mod tests {
             }
         }
         // Three fingers of two phalanges per hand: six joints driven by RF1 / RF2.
-        let rf = r.joints.iter().filter(|j| j.drive.is_some_and(|d| d.slot == slot_of("RF1").unwrap() || d.slot == slot_of("RF2").unwrap())).count();
+        let rf = r
+            .joints
+            .iter()
+            .filter(|j| {
+                j.drive.is_some_and(|d| {
+                    d.slot == slot_of("RF1").unwrap() || d.slot == slot_of("RF2").unwrap()
+                })
+            })
+            .count();
         assert_eq!(rf, 6);
     }
 
@@ -355,8 +428,12 @@ mod tests {
         let poses = r.forward_kinematics(&[0.0; NUM_SLOTS], &base);
         for side in ["l", "r"] {
             let pad = &r.links[r.link(&format!("{side}_foot_pad")).unwrap()];
-            let ShapeKind::Cuboid(h) = pad.shapes[0].kind else { panic!() };
-            let bottom = (poses[r.link(&format!("{side}_foot_pad")).unwrap()] * Point3::new(0.0, 0.0, -h.z)).z;
+            let ShapeKind::Cuboid(h) = pad.shapes[0].kind else {
+                panic!()
+            };
+            let bottom = (poses[r.link(&format!("{side}_foot_pad")).unwrap()]
+                * Point3::new(0.0, 0.0, -h.z))
+            .z;
             assert!(bottom.abs() < 1e-12, "{side} sole at {bottom}");
         }
         let com = r.center_of_mass(&poses);
@@ -383,7 +460,10 @@ mod tests {
         let rsy = r.joints.iter().position(|j| j.name == "RSY").unwrap();
         let i = r.subtree_inertia(rsy, &poses);
         // Upper arm and forearm spin about their own axes (m r²/2); the hand and fingers sit ahead.
-        assert!(i > 3.5 * 0.045f64.powi(2) / 2.0 + 2.0 * 0.04f64.powi(2) / 2.0 && i < 0.05, "{i}");
+        assert!(
+            i > 3.5 * 0.045f64.powi(2) / 2.0 + 2.0 * 0.04f64.powi(2) / 2.0 && i < 0.05,
+            "{i}"
+        );
         // Bending the elbow 90° puts the forearm's mass 0.14 m off the axis: more inertia.
         let mut q = [0.0; NUM_SLOTS];
         q[slot_of("REB").unwrap()] = -std::f64::consts::FRAC_PI_2;

@@ -47,7 +47,14 @@ pub struct Bar {
 
 impl Default for Bar {
     fn default() -> Self {
-        Self { center: [0.0; 3], diameter: 0.04, length: 0.12, axis: "y".into(), mass: 1.0, friction: 2.0 }
+        Self {
+            center: [0.0; 3],
+            diameter: 0.04,
+            length: 0.12,
+            axis: "y".into(),
+            mass: 1.0,
+            friction: 2.0,
+        }
     }
 }
 
@@ -87,7 +94,15 @@ pub struct Stairs {
 
 impl Default for Stairs {
     fn default() -> Self {
-        Self { distance: 0.4, steps: 5, rise: 0.195, tread: 0.221, width: 0.8, handrail_height: 0.65, friction: 2.0 }
+        Self {
+            distance: 0.4,
+            steps: 5,
+            rise: 0.195,
+            tread: 0.221,
+            width: 0.8,
+            handrail_height: 0.65,
+            friction: 2.0,
+        }
     }
 }
 
@@ -113,7 +128,15 @@ pub struct Ladder {
 
 impl Default for Ladder {
     fn default() -> Self {
-        Self { distance: 0.4, incline_deg: 75.0, rung_spacing: 0.3, rung_diameter: 0.04, stringer_spacing: 0.65, rungs: 10, friction: 2.0 }
+        Self {
+            distance: 0.4,
+            incline_deg: 75.0,
+            rung_spacing: 0.3,
+            rung_diameter: 0.04,
+            stringer_spacing: 0.65,
+            rungs: 10,
+            friction: 2.0,
+        }
     }
 }
 
@@ -179,79 +202,248 @@ pub enum SceneError {
     },
 }
 
-fn check(field: &'static str, v: f64, lo: f64, hi: f64, limit: &'static str) -> Result<(), SceneError> {
-    if v.is_finite() && v >= lo && v <= hi { Ok(()) } else { Err(SceneError::Range { field, value: v.to_string(), limit }) }
+fn check(
+    field: &'static str,
+    v: f64,
+    lo: f64,
+    hi: f64,
+    limit: &'static str,
+) -> Result<(), SceneError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(SceneError::Range {
+            field,
+            value: v.to_string(),
+            limit,
+        })
+    }
 }
 
-fn count(field: &'static str, v: u32, lo: u32, hi: u32, limit: &'static str) -> Result<(), SceneError> {
-    if (lo..=hi).contains(&v) { Ok(()) } else { Err(SceneError::Range { field, value: v.to_string(), limit }) }
+fn count(
+    field: &'static str,
+    v: u32,
+    lo: u32,
+    hi: u32,
+    limit: &'static str,
+) -> Result<(), SceneError> {
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(SceneError::Range {
+            field,
+            value: v.to_string(),
+            limit,
+        })
+    }
 }
 
 fn pose(x: f64, y: f64, z: f64, pitch: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(0.0, pitch, 0.0))
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_euler_angles(0.0, pitch, 0.0),
+    )
 }
 
 impl Scene {
     /// Reads and checks a scene file.
     pub fn load(path: &Path) -> Result<Self, SceneError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Parse { file: file.clone(), message: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Parse {
+            file: file.clone(),
+            message: e.to_string(),
+        })?;
         Self::parse(&text, &file)
     }
 
     /// Parses and checks TOML text.
     pub fn parse(text: &str, file: &str) -> Result<Self, SceneError> {
-        let scene: Scene = toml::from_str(text).map_err(|e| SceneError::Parse { file: file.to_owned(), message: e.to_string() })?;
+        let scene: Scene = toml::from_str(text).map_err(|e| SceneError::Parse {
+            file: file.to_owned(),
+            message: e.to_string(),
+        })?;
         scene.validate()?;
         Ok(scene)
     }
 
     /// Checks every value against its range.
     pub fn validate(&self) -> Result<(), SceneError> {
-        check("floor.friction", self.floor.friction, 0.0, 10.0, "must be between 0 and 10")?;
+        check(
+            "floor.friction",
+            self.floor.friction,
+            0.0,
+            10.0,
+            "must be between 0 and 10",
+        )?;
         if let Some(s) = &self.stairs {
-            check("stairs.distance", s.distance, 0.0, 20.0, "must be between 0 and 20 m")?;
+            check(
+                "stairs.distance",
+                s.distance,
+                0.0,
+                20.0,
+                "must be between 0 and 20 m",
+            )?;
             count("stairs.steps", s.steps, 1, 100, "must be 1-100")?;
-            check("stairs.rise", s.rise, 0.01, 0.5, "must be between 0.01 and 0.5 m")?;
-            check("stairs.tread", s.tread, 0.05, 1.0, "must be between 0.05 and 1 m")?;
-            check("stairs.width", s.width, 0.2, 10.0, "must be between 0.2 and 10 m")?;
-            check("stairs.handrail_height", s.handrail_height, 0.0, 2.0, "must be between 0 (none) and 2 m")?;
-            check("stairs.friction", s.friction, 0.0, 10.0, "must be between 0 and 10")?;
+            check(
+                "stairs.rise",
+                s.rise,
+                0.01,
+                0.5,
+                "must be between 0.01 and 0.5 m",
+            )?;
+            check(
+                "stairs.tread",
+                s.tread,
+                0.05,
+                1.0,
+                "must be between 0.05 and 1 m",
+            )?;
+            check(
+                "stairs.width",
+                s.width,
+                0.2,
+                10.0,
+                "must be between 0.2 and 10 m",
+            )?;
+            check(
+                "stairs.handrail_height",
+                s.handrail_height,
+                0.0,
+                2.0,
+                "must be between 0 (none) and 2 m",
+            )?;
+            check(
+                "stairs.friction",
+                s.friction,
+                0.0,
+                10.0,
+                "must be between 0 and 10",
+            )?;
         }
         if let Some(l) = &self.ladder {
-            check("ladder.distance", l.distance, 0.0, 20.0, "must be between 0 and 20 m")?;
-            check("ladder.incline_deg", l.incline_deg, 60.0, 90.0, "must be between 60 and 90 degrees")?;
-            check("ladder.rung_spacing", l.rung_spacing, 0.1, 1.0, "must be between 0.1 and 1 m")?;
-            check("ladder.rung_diameter", l.rung_diameter, 0.005, 0.2, "must be between 0.005 and 0.2 m")?;
+            check(
+                "ladder.distance",
+                l.distance,
+                0.0,
+                20.0,
+                "must be between 0 and 20 m",
+            )?;
+            check(
+                "ladder.incline_deg",
+                l.incline_deg,
+                60.0,
+                90.0,
+                "must be between 60 and 90 degrees",
+            )?;
+            check(
+                "ladder.rung_spacing",
+                l.rung_spacing,
+                0.1,
+                1.0,
+                "must be between 0.1 and 1 m",
+            )?;
+            check(
+                "ladder.rung_diameter",
+                l.rung_diameter,
+                0.005,
+                0.2,
+                "must be between 0.005 and 0.2 m",
+            )?;
             if l.rung_diameter >= l.rung_spacing {
-                return Err(SceneError::Range { field: "ladder.rung_diameter", value: l.rung_diameter.to_string(), limit: "must be smaller than ladder.rung_spacing" });
+                return Err(SceneError::Range {
+                    field: "ladder.rung_diameter",
+                    value: l.rung_diameter.to_string(),
+                    limit: "must be smaller than ladder.rung_spacing",
+                });
             }
-            check("ladder.stringer_spacing", l.stringer_spacing, 0.2, 2.0, "must be between 0.2 and 2 m")?;
+            check(
+                "ladder.stringer_spacing",
+                l.stringer_spacing,
+                0.2,
+                2.0,
+                "must be between 0.2 and 2 m",
+            )?;
             count("ladder.rungs", l.rungs, 1, 100, "must be 1-100")?;
-            check("ladder.friction", l.friction, 0.0, 10.0, "must be between 0 and 10")?;
+            check(
+                "ladder.friction",
+                l.friction,
+                0.0,
+                10.0,
+                "must be between 0 and 10",
+            )?;
         }
         for b in &self.bars {
             for v in b.center {
-                check("bars.center", v, -100.0, 100.0, "must be finite and within ±100 m")?;
+                check(
+                    "bars.center",
+                    v,
+                    -100.0,
+                    100.0,
+                    "must be finite and within ±100 m",
+                )?;
             }
-            check("bars.diameter", b.diameter, 0.005, 0.5, "must be between 0.005 and 0.5 m")?;
-            check("bars.length", b.length, 0.01, 5.0, "must be between 0.01 and 5 m")?;
+            check(
+                "bars.diameter",
+                b.diameter,
+                0.005,
+                0.5,
+                "must be between 0.005 and 0.5 m",
+            )?;
+            check(
+                "bars.length",
+                b.length,
+                0.01,
+                5.0,
+                "must be between 0.01 and 5 m",
+            )?;
             if !["x", "y", "z"].contains(&b.axis.as_str()) {
-                return Err(SceneError::Range { field: "bars.axis", value: b.axis.clone(), limit: "must be \"x\", \"y\" or \"z\"" });
+                return Err(SceneError::Range {
+                    field: "bars.axis",
+                    value: b.axis.clone(),
+                    limit: "must be \"x\", \"y\" or \"z\"",
+                });
             }
-            check("bars.mass", b.mass, 0.001, 1000.0, "must be between 0.001 and 1000 kg")?;
-            check("bars.friction", b.friction, 0.0, 10.0, "must be between 0 and 10")?;
+            check(
+                "bars.mass",
+                b.mass,
+                0.001,
+                1000.0,
+                "must be between 0.001 and 1000 kg",
+            )?;
+            check(
+                "bars.friction",
+                b.friction,
+                0.0,
+                10.0,
+                "must be between 0 and 10",
+            )?;
         }
         if let Some(b) = &self.start.base {
             for v in b {
-                check("start.base", *v, -100.0, 100.0, "must be finite and within ±100")?;
+                check(
+                    "start.base",
+                    *v,
+                    -100.0,
+                    100.0,
+                    "must be finite and within ±100",
+                )?;
             }
         }
         for (name, v) in &self.start.joints {
             if hubo_ipc::slot_of(name).is_none() {
-                return Err(SceneError::Range { field: "start.joints", value: name.clone(), limit: "is not a Hubo-ACH joint name" });
+                return Err(SceneError::Range {
+                    field: "start.joints",
+                    value: name.clone(),
+                    limit: "is not a Hubo-ACH joint name",
+                });
             }
-            check("start.joints", *v, -std::f64::consts::TAU, std::f64::consts::TAU, "must be within ±2π rad")?;
+            check(
+                "start.joints",
+                *v,
+                -std::f64::consts::TAU,
+                std::f64::consts::TAU,
+                "must be within ±2π rad",
+            )?;
         }
         Ok(())
     }
@@ -285,8 +477,16 @@ impl Scene {
                 for side in [-1.0, 1.0] {
                     out.push(SceneShape {
                         part: ScenePart::Handrail,
-                        kind: ShapeKind::Cylinder { radius: 0.02, length },
-                        pose: pose(s.distance + run / 2.0, side * s.width / 2.0, climb / 2.0 + s.handrail_height, std::f64::consts::FRAC_PI_2 - angle),
+                        kind: ShapeKind::Cylinder {
+                            radius: 0.02,
+                            length,
+                        },
+                        pose: pose(
+                            s.distance + run / 2.0,
+                            side * s.width / 2.0,
+                            climb / 2.0 + s.handrail_height,
+                            std::f64::consts::FRAC_PI_2 - angle,
+                        ),
                         friction: s.friction,
                     });
                 }
@@ -300,7 +500,10 @@ impl Scene {
                 let c = along * (l.rung_spacing * f64::from(n + 1));
                 out.push(SceneShape {
                     part: ScenePart::Rung(n),
-                    kind: ShapeKind::Cylinder { radius: l.rung_diameter / 2.0, length: l.stringer_spacing },
+                    kind: ShapeKind::Cylinder {
+                        radius: l.rung_diameter / 2.0,
+                        length: l.stringer_spacing,
+                    },
                     pose: Isometry3::from_parts(
                         Translation3::new(l.distance + c.x, 0.0, c.z),
                         UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0),
@@ -314,7 +517,12 @@ impl Scene {
                     part: ScenePart::Stringer,
                     kind: ShapeKind::Cuboid(Vector3::new(0.02, 0.02, length / 2.0)),
                     // Behind the rungs' centre line, so hands and feet reach the rungs first.
-                    pose: pose(l.distance + c.x + 0.03 * a.sin(), side * (l.stringer_spacing / 2.0 + 0.02), c.z - 0.03 * a.cos(), std::f64::consts::FRAC_PI_2 - a),
+                    pose: pose(
+                        l.distance + c.x + 0.03 * a.sin(),
+                        side * (l.stringer_spacing / 2.0 + 0.02),
+                        c.z - 0.03 * a.cos(),
+                        std::f64::consts::FRAC_PI_2 - a,
+                    ),
                     friction: l.friction,
                 });
             }
@@ -329,31 +537,60 @@ mod tests {
 
     #[test]
     fn stairs_follow_their_parameters() {
-        let scene = Scene { stairs: Some(Stairs::default()), ..Scene::default() };
-        let steps: Vec<SceneShape> = scene.shapes().into_iter().filter(|s| matches!(s.part, ScenePart::Step(_))).collect();
+        let scene = Scene {
+            stairs: Some(Stairs::default()),
+            ..Scene::default()
+        };
+        let steps: Vec<SceneShape> = scene
+            .shapes()
+            .into_iter()
+            .filter(|s| matches!(s.part, ScenePart::Step(_)))
+            .collect();
         assert_eq!(steps.len(), 5);
         for (n, s) in steps.iter().enumerate() {
-            let ShapeKind::Cuboid(h) = s.kind else { panic!() };
+            let ShapeKind::Cuboid(h) = s.kind else {
+                panic!()
+            };
             let top = s.pose.translation.z + h.z;
             let front = s.pose.translation.x - h.x;
-            assert!((top - 0.195 * (n as f64 + 1.0)).abs() < 1e-12, "step {n} top {top}");
-            assert!((front - (0.4 + 0.221 * n as f64)).abs() < 1e-12, "step {n} riser at {front}");
+            assert!(
+                (top - 0.195 * (n as f64 + 1.0)).abs() < 1e-12,
+                "step {n} top {top}"
+            );
+            assert!(
+                (front - (0.4 + 0.221 * n as f64)).abs() < 1e-12,
+                "step {n} riser at {front}"
+            );
             assert!((2.0 * h.y - 0.8).abs() < 1e-12);
         }
     }
 
     #[test]
     fn rungs_follow_their_parameters() {
-        let l = Ladder { incline_deg: 70.0, rung_spacing: 0.25, rungs: 6, ..Ladder::default() };
-        let scene = Scene { ladder: Some(l.clone()), ..Scene::default() };
-        let rungs: Vec<SceneShape> = scene.shapes().into_iter().filter(|s| matches!(s.part, ScenePart::Rung(_))).collect();
+        let l = Ladder {
+            incline_deg: 70.0,
+            rung_spacing: 0.25,
+            rungs: 6,
+            ..Ladder::default()
+        };
+        let scene = Scene {
+            ladder: Some(l.clone()),
+            ..Scene::default()
+        };
+        let rungs: Vec<SceneShape> = scene
+            .shapes()
+            .into_iter()
+            .filter(|s| matches!(s.part, ScenePart::Rung(_)))
+            .collect();
         assert_eq!(rungs.len(), 6);
         for w in rungs.windows(2) {
             let d = w[1].pose.translation.vector - w[0].pose.translation.vector;
             assert!((d.norm() - 0.25).abs() < 1e-12);
             assert!((d.z.atan2(d.x).to_degrees() - 70.0).abs() < 1e-9);
         }
-        let ShapeKind::Cylinder { radius, length } = rungs[0].kind else { panic!() };
+        let ShapeKind::Cylinder { radius, length } = rungs[0].kind else {
+            panic!()
+        };
         assert_eq!((radius, length), (0.02, 0.65));
         // The rung's axis is horizontal, across the ladder (along y).
         let axis = rungs[0].pose.rotation * Vector3::z();

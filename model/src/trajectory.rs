@@ -79,7 +79,14 @@ pub const DEFAULT_GOAL_TOLERANCE: f64 = 0.02;
 fn joint_slot(name: &str) -> Result<usize, String> {
     slot_of(name).ok_or_else(|| {
         let hint = closest_names(name, 3);
-        format!("'{name}' is not a joint name{}", if hint.is_empty() { String::new() } else { format!(" (did you mean {}?)", hint.join(", ")) })
+        format!(
+            "'{name}' is not a joint name{}",
+            if hint.is_empty() {
+                String::new()
+            } else {
+                format!(" (did you mean {}?)", hint.join(", "))
+            }
+        )
     })
 }
 
@@ -94,18 +101,45 @@ impl Trajectory {
         } else if lower.ends_with(".toml") {
             Self::parse_structured(text, file, false)
         } else {
-            Err(TrajectoryError { file: file.into(), line: 0, column: None, reason: "unknown format: name the file .csv, .toml or .json".into() })
+            Err(TrajectoryError {
+                file: file.into(),
+                line: 0,
+                column: None,
+                reason: "unknown format: name the file .csv, .toml or .json".into(),
+            })
         }
     }
 
     /// CSV with a `t,JOINT,...` header.
     pub fn parse_csv(text: &str, file: &str) -> Result<Self, TrajectoryError> {
-        let err = |line: usize, column: Option<usize>, reason: String| TrajectoryError { file: file.into(), line, column, reason };
-        let mut rows = text.lines().enumerate().map(|(i, l)| (i + 1, l)).filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-        let Some((hline, header)) = rows.next() else { return Err(err(0, None, "empty file: expected a header `t,JOINT,...`".into())) };
+        let err = |line: usize, column: Option<usize>, reason: String| TrajectoryError {
+            file: file.into(),
+            line,
+            column,
+            reason,
+        };
+        let mut rows = text
+            .lines()
+            .enumerate()
+            .map(|(i, l)| (i + 1, l))
+            .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
+        let Some((hline, header)) = rows.next() else {
+            return Err(err(
+                0,
+                None,
+                "empty file: expected a header `t,JOINT,...`".into(),
+            ));
+        };
         let cols: Vec<&str> = header.split(',').map(str::trim).collect();
         if cols.first() != Some(&"t") {
-            return Err(err(hline, Some(1), format!("the first column must be `t` (time, s), not '{}'", cols.first().unwrap_or(&""))));
+            return Err(err(
+                hline,
+                Some(1),
+                format!(
+                    "the first column must be `t` (time, s), not '{}'",
+                    cols.first().unwrap_or(&"")
+                ),
+            ));
         }
         // Columns: positions of joints, and `JOINT:v` velocities.
         let mut joints: Vec<usize> = Vec::new();
@@ -118,14 +152,24 @@ impl Trajectory {
             };
             let slot = joint_slot(name).map_err(|r| err(hline, Some(column_of(k)), r))?;
             if velocity {
-                let Some(j) = joints.iter().position(|s| *s == slot) else { return Err(err(hline, Some(column_of(k)), format!("velocity column '{c}' before the position column '{name}'"))) };
+                let Some(j) = joints.iter().position(|s| *s == slot) else {
+                    return Err(err(
+                        hline,
+                        Some(column_of(k)),
+                        format!("velocity column '{c}' before the position column '{name}'"),
+                    ));
+                };
                 if kinds.iter().any(|(v, i)| *v && *i == j) {
                     return Err(err(hline, Some(column_of(k)), format!("'{c}' twice")));
                 }
                 kinds.push((true, j));
             } else {
                 if joints.contains(&slot) {
-                    return Err(err(hline, Some(column_of(k)), format!("joint '{name}' twice")));
+                    return Err(err(
+                        hline,
+                        Some(column_of(k)),
+                        format!("joint '{name}' twice"),
+                    ));
                 }
                 joints.push(slot);
                 kinds.push((false, joints.len() - 1));
@@ -136,22 +180,44 @@ impl Trajectory {
         }
         let velocities_given = kinds.iter().any(|(v, _)| *v);
         if velocities_given && kinds.iter().filter(|(v, _)| *v).count() != joints.len() {
-            return Err(err(hline, None, "give a velocity column for every joint, or for none".into()));
+            return Err(err(
+                hline,
+                None,
+                "give a velocity column for every joint, or for none".into(),
+            ));
         }
         let mut t = Self::empty(joints, Interpolation::Cubic, velocities_given);
         for (line, row) in rows {
             let cells: Vec<&str> = row.split(',').collect();
             if cells.len() != cols.len() {
-                return Err(err(line, None, format!("{} values, the header has {} columns", cells.len(), cols.len())));
+                return Err(err(
+                    line,
+                    None,
+                    format!(
+                        "{} values, the header has {} columns",
+                        cells.len(),
+                        cols.len()
+                    ),
+                ));
             }
             let mut p = vec![0.0; t.joints.len()];
             let mut v = vec![0.0; t.joints.len()];
             let mut time = 0.0;
             let mut col = 1;
             for (k, cell) in cells.iter().enumerate() {
-                let x: f64 = cell.trim().parse().map_err(|_| err(line, Some(col), format!("'{}' is not a number", cell.trim())))?;
+                let x: f64 = cell.trim().parse().map_err(|_| {
+                    err(
+                        line,
+                        Some(col),
+                        format!("'{}' is not a number", cell.trim()),
+                    )
+                })?;
                 if !x.is_finite() {
-                    return Err(err(line, Some(col), format!("{} is not finite", cell.trim())));
+                    return Err(err(
+                        line,
+                        Some(col),
+                        format!("{} is not finite", cell.trim()),
+                    ));
                 }
                 match k {
                     0 => time = x,
@@ -195,9 +261,15 @@ impl Trajectory {
         fn cubic() -> Interpolation {
             Interpolation::Cubic
         }
-        let err = |line: usize, column: Option<usize>, reason: String| TrajectoryError { file: file.into(), line, column, reason };
+        let err = |line: usize, column: Option<usize>, reason: String| TrajectoryError {
+            file: file.into(),
+            line,
+            column,
+            reason,
+        };
         let f: File = if json {
-            serde_json::from_str(text).map_err(|e| err(e.line(), Some(e.column()), e.to_string()))?
+            serde_json::from_str(text)
+                .map_err(|e| err(e.line(), Some(e.column()), e.to_string()))?
         } else {
             toml::from_str(text).map_err(|e| {
                 let at = e.span().map_or(0, |s| s.start);
@@ -207,7 +279,17 @@ impl Trajectory {
             })?
         };
         // The line of the n-th point (TOML `[[point]]` headers; JSON: unknown, 0).
-        let point_line = |n: usize| if json { 0 } else { text.lines().enumerate().filter(|(_, l)| l.trim() == "[[point]]").nth(n).map_or(0, |(i, _)| i + 1) };
+        let point_line = |n: usize| {
+            if json {
+                0
+            } else {
+                text.lines()
+                    .enumerate()
+                    .filter(|(_, l)| l.trim() == "[[point]]")
+                    .nth(n)
+                    .map_or(0, |(i, _)| i + 1)
+            }
+        };
         let mut joints = Vec::new();
         for name in &f.joints {
             let s = joint_slot(name).map_err(|r| err(0, None, format!("joints: {r}")))?;
@@ -221,27 +303,70 @@ impl Trajectory {
         for (n, p) in f.point.iter().enumerate() {
             let line = point_line(n);
             if p.positions.len() != t.joints.len() {
-                return Err(err(line, None, format!("point {}: {} positions for {} joints", n + 1, p.positions.len(), t.joints.len())));
+                return Err(err(
+                    line,
+                    None,
+                    format!(
+                        "point {}: {} positions for {} joints",
+                        n + 1,
+                        p.positions.len(),
+                        t.joints.len()
+                    ),
+                ));
             }
             let v = match (&p.velocities, given) {
                 (Some(v), _) if v.len() == t.joints.len() => v.clone(),
-                (Some(v), _) => return Err(err(line, None, format!("point {}: {} velocities for {} joints", n + 1, v.len(), t.joints.len()))),
-                (None, true) => return Err(err(line, None, format!("point {}: velocities missing (give them for every point or none)", n + 1))),
+                (Some(v), _) => {
+                    return Err(err(
+                        line,
+                        None,
+                        format!(
+                            "point {}: {} velocities for {} joints",
+                            n + 1,
+                            v.len(),
+                            t.joints.len()
+                        ),
+                    ));
+                }
+                (None, true) => {
+                    return Err(err(
+                        line,
+                        None,
+                        format!(
+                            "point {}: velocities missing (give them for every point or none)",
+                            n + 1
+                        ),
+                    ));
+                }
                 (None, false) => vec![0.0; t.joints.len()],
             };
             if !p.t.is_finite() || p.positions.iter().chain(&v).any(|x| !x.is_finite()) {
-                return Err(err(line, None, format!("point {}: values must be finite", n + 1)));
+                return Err(err(
+                    line,
+                    None,
+                    format!("point {}: values must be finite", n + 1),
+                ));
             }
             t.push(line, p.t, p.positions.clone(), v);
         }
-        for (tol, out, key) in [(&f.path_tolerance, &mut t.path_tolerance, "path_tolerance"), (&f.goal_tolerance, &mut t.goal_tolerance, "goal_tolerance")] {
+        for (tol, out, key) in [
+            (&f.path_tolerance, &mut t.path_tolerance, "path_tolerance"),
+            (&f.goal_tolerance, &mut t.goal_tolerance, "goal_tolerance"),
+        ] {
             match tol {
                 None => {}
                 Some(Tolerance::All(x)) => out.iter_mut().for_each(|o| *o = *x),
                 Some(Tolerance::Each(m)) => {
                     for (name, x) in m {
-                        let s = joint_slot(name).map_err(|r| err(0, None, format!("{key}: {r}")))?;
-                        let Some(j) = t.joints.iter().position(|j| *j == s) else { return Err(err(0, None, format!("{key}: '{name}' is not one of the trajectory's joints"))) };
+                        let s =
+                            joint_slot(name).map_err(|r| err(0, None, format!("{key}: {r}")))?;
+                        let Some(j) = t.joints.iter().position(|j| *j == s) else {
+                            return Err(err(
+                                0,
+                                None,
+                                format!("{key}: '{name}' is not one of the trajectory's joints"),
+                            ));
+                        };
                         out[j] = *x;
                     }
                 }
@@ -278,19 +403,32 @@ impl Trajectory {
     /// Checks the times and fills missing velocities.
     fn finish(mut self, file: &str) -> Result<Self, TrajectoryError> {
         if self.times.is_empty() {
-            return Err(TrajectoryError { file: file.into(), line: 0, column: None, reason: "no waypoints".into() });
+            return Err(TrajectoryError {
+                file: file.into(),
+                line: 0,
+                column: None,
+                reason: "no waypoints".into(),
+            });
         }
         for k in 0..self.times.len() {
             let t = self.times[k];
             let bad = if t < 0.0 {
                 Some(format!("t = {t}: times start at 0 or later"))
             } else if k > 0 && t <= self.times[k - 1] {
-                Some(format!("t = {t}: times must increase strictly (the previous point is at {})", self.times[k - 1]))
+                Some(format!(
+                    "t = {t}: times must increase strictly (the previous point is at {})",
+                    self.times[k - 1]
+                ))
             } else {
                 None
             };
             if let Some(reason) = bad {
-                return Err(TrajectoryError { file: file.into(), line: self.lines[k], column: Some(1), reason });
+                return Err(TrajectoryError {
+                    file: file.into(),
+                    line: self.lines[k],
+                    column: Some(1),
+                    reason,
+                });
             }
         }
         if !self.velocities_given {
@@ -308,8 +446,10 @@ impl Trajectory {
                 self.velocities[k][j] = if k == 0 || k + 1 == n {
                     0.0
                 } else {
-                    let a = (self.positions[k][j] - self.positions[k - 1][j]) / (self.times[k] - self.times[k - 1]);
-                    let b = (self.positions[k + 1][j] - self.positions[k][j]) / (self.times[k + 1] - self.times[k]);
+                    let a = (self.positions[k][j] - self.positions[k - 1][j])
+                        / (self.times[k] - self.times[k - 1]);
+                    let b = (self.positions[k + 1][j] - self.positions[k][j])
+                        / (self.times[k + 1] - self.times[k]);
                     if a * b <= 0.0 { 0.0 } else { (a + b) / 2.0 }
                 };
             }
@@ -324,39 +464,102 @@ impl Trajectory {
     /// Checks every point against `limits` and the path from `start` (the current positions,
     /// reached by a segment from t = 0 to the first waypoint) against the velocity limits. The
     /// error names the waypoint's line, the joint, the value and the limit.
-    pub fn validate(&self, limits: &[Option<JointLimits>; NUM_SLOTS], start: &[f64; NUM_SLOTS], file: &str) -> Result<(), TrajectoryError> {
-        let err = |line: usize, reason: String| TrajectoryError { file: file.into(), line, column: None, reason };
+    pub fn validate(
+        &self,
+        limits: &[Option<JointLimits>; NUM_SLOTS],
+        start: &[f64; NUM_SLOTS],
+        file: &str,
+    ) -> Result<(), TrajectoryError> {
+        let err = |line: usize, reason: String| TrajectoryError {
+            file: file.into(),
+            line,
+            column: None,
+            reason,
+        };
         for (j, slot) in self.joints.iter().enumerate() {
             let name = JOINT_NAMES[*slot];
-            let Some(l) = limits[*slot] else { return Err(err(0, format!("joint {name} is not on this robot"))) };
+            let Some(l) = limits[*slot] else {
+                return Err(err(0, format!("joint {name} is not on this robot")));
+            };
             for k in 0..self.times.len() {
                 let (p, v) = (self.positions[k][j], self.velocities[k][j]);
                 if !l.contains(p) {
-                    return Err(err(self.lines[k], format!("{name} = {p} at t = {}: outside its limits [{}, {}] rad", self.times[k], l.lower, l.upper)));
+                    return Err(err(
+                        self.lines[k],
+                        format!(
+                            "{name} = {p} at t = {}: outside its limits [{}, {}] rad",
+                            self.times[k], l.lower, l.upper
+                        ),
+                    ));
                 }
                 if v.abs() > l.velocity {
-                    return Err(err(self.lines[k], format!("{name}:v = {v} at t = {}: over its velocity limit {} rad/s", self.times[k], l.velocity)));
+                    return Err(err(
+                        self.lines[k],
+                        format!(
+                            "{name}:v = {v} at t = {}: over its velocity limit {} rad/s",
+                            self.times[k], l.velocity
+                        ),
+                    ));
                 }
             }
             // The interpolated path, segment by segment (the first from the current position).
             for k in 0..self.times.len() {
-                let (t0, q0, v0) = if k == 0 { (0.0, start[*slot], 0.0) } else { (self.times[k - 1], self.positions[k - 1][j], self.velocities[k - 1][j]) };
+                let (t0, q0, v0) = if k == 0 {
+                    (0.0, start[*slot], 0.0)
+                } else {
+                    (
+                        self.times[k - 1],
+                        self.positions[k - 1][j],
+                        self.velocities[k - 1][j],
+                    )
+                };
                 let (t1, q1, v1) = (self.times[k], self.positions[k][j], self.velocities[k][j]);
                 if t1 <= t0 {
                     if (q1 - q0).abs() > 1e-9 {
-                        return Err(err(self.lines[k], format!("{name}: the first point is at t = 0 but {:.4} rad from the current position {q0:.4}; give it time", q1 - q0)));
+                        return Err(err(
+                            self.lines[k],
+                            format!(
+                                "{name}: the first point is at t = 0 but {:.4} rad from the current position {q0:.4}; give it time",
+                                q1 - q0
+                            ),
+                        ));
                     }
                     continue;
                 }
                 let (peak, lowest, highest) = self.segment_extremes(t1 - t0, q0, v0, q1, v1);
-                let between = || if k == 0 { "from the current position to the first point".to_owned() } else { format!("between t = {t0} and t = {t1}") };
+                let between = || {
+                    if k == 0 {
+                        "from the current position to the first point".to_owned()
+                    } else {
+                        format!("between t = {t0} and t = {t1}")
+                    }
+                };
                 // Cubic and quintic segments can overshoot their end points (through velocities).
                 if lowest < l.lower - 1e-9 || highest > l.upper + 1e-9 {
-                    let x = if lowest < l.lower - 1e-9 { lowest } else { highest };
-                    return Err(err(self.lines[k], format!("{name} reaches {x:.4} rad {}: outside its limits [{}, {}] rad (the interpolation overshoots; lower the velocities)", between(), l.lower, l.upper)));
+                    let x = if lowest < l.lower - 1e-9 {
+                        lowest
+                    } else {
+                        highest
+                    };
+                    return Err(err(
+                        self.lines[k],
+                        format!(
+                            "{name} reaches {x:.4} rad {}: outside its limits [{}, {}] rad (the interpolation overshoots; lower the velocities)",
+                            between(),
+                            l.lower,
+                            l.upper
+                        ),
+                    ));
                 }
                 if peak > l.velocity * (1.0 + 1e-9) {
-                    return Err(err(self.lines[k], format!("{name} moves at {peak:.3} rad/s {}: over its velocity limit {} rad/s (too fast)", between(), l.velocity)));
+                    return Err(err(
+                        self.lines[k],
+                        format!(
+                            "{name} moves at {peak:.3} rad/s {}: over its velocity limit {} rad/s (too fast)",
+                            between(),
+                            l.velocity
+                        ),
+                    ));
                 }
             }
         }
@@ -371,7 +574,8 @@ impl Trajectory {
             _ => {
                 // Sampled finely: exact enough for a limit check (low-order polynomials).
                 (0..=64).fold((0.0, q0.min(q1), q0.max(q1)), |(peak, lo, hi), i| {
-                    let (q, v) = segment(self.interpolation, h, q0, v0, q1, v1, h * i as f64 / 64.0);
+                    let (q, v) =
+                        segment(self.interpolation, h, q0, v0, q1, v1, h * i as f64 / 64.0);
                     (f64::max(peak, v.abs()), lo.min(q), hi.max(q))
                 })
             }
@@ -392,37 +596,85 @@ impl Trajectory {
         }
         let k = (*cursor).min(n - 1);
         for j in 0..self.joints.len() {
-            let (t0, q0, v0) = if k == 0 { (0.0, start[j], 0.0) } else { (self.times[k - 1], self.positions[k - 1][j], self.velocities[k - 1][j]) };
+            let (t0, q0, v0) = if k == 0 {
+                (0.0, start[j], 0.0)
+            } else {
+                (
+                    self.times[k - 1],
+                    self.positions[k - 1][j],
+                    self.velocities[k - 1][j],
+                )
+            };
             let (t1, q1, v1) = (self.times[k], self.positions[k][j], self.velocities[k][j]);
             let h = t1 - t0;
             if h <= 0.0 {
                 (q[j], qd[j]) = (q1, v1);
             } else {
-                let (v0, v1) = if self.interpolation == Interpolation::Linear { (0.0, 0.0) } else { (v0, v1) };
-                (q[j], qd[j]) = segment(self.interpolation, h, q0, v0, q1, v1, (t - t0).clamp(0.0, h));
+                let (v0, v1) = if self.interpolation == Interpolation::Linear {
+                    (0.0, 0.0)
+                } else {
+                    (v0, v1)
+                };
+                (q[j], qd[j]) = segment(
+                    self.interpolation,
+                    h,
+                    q0,
+                    v0,
+                    q1,
+                    v1,
+                    (t - t0).clamp(0.0, h),
+                );
             }
         }
     }
 }
 
 /// Position and velocity at `s` into a segment of length `h` from (q0, v0) to (q1, v1).
-fn segment(interp: Interpolation, h: f64, q0: f64, v0: f64, q1: f64, v1: f64, s: f64) -> (f64, f64) {
+fn segment(
+    interp: Interpolation,
+    h: f64,
+    q0: f64,
+    v0: f64,
+    q1: f64,
+    v1: f64,
+    s: f64,
+) -> (f64, f64) {
     let u = s / h;
     match interp {
         Interpolation::Linear => (q0 + (q1 - q0) * u, (q1 - q0) / h),
         Interpolation::Cubic => {
             // Hermite basis.
             let (u2, u3) = (u * u, u * u * u);
-            let q = (2.0 * u3 - 3.0 * u2 + 1.0) * q0 + (u3 - 2.0 * u2 + u) * h * v0 + (-2.0 * u3 + 3.0 * u2) * q1 + (u3 - u2) * h * v1;
-            let d = ((6.0 * u2 - 6.0 * u) * q0 + (3.0 * u2 - 4.0 * u + 1.0) * h * v0 + (-6.0 * u2 + 6.0 * u) * q1 + (3.0 * u2 - 2.0 * u) * h * v1) / h;
+            let q = (2.0 * u3 - 3.0 * u2 + 1.0) * q0
+                + (u3 - 2.0 * u2 + u) * h * v0
+                + (-2.0 * u3 + 3.0 * u2) * q1
+                + (u3 - u2) * h * v1;
+            let d = ((6.0 * u2 - 6.0 * u) * q0
+                + (3.0 * u2 - 4.0 * u + 1.0) * h * v0
+                + (-6.0 * u2 + 6.0 * u) * q1
+                + (3.0 * u2 - 2.0 * u) * h * v1)
+                / h;
             (q, d)
         }
         Interpolation::Quintic => {
             // Zero accelerations at both ends.
             let (u2, u3, u4, u5) = (u * u, u * u * u, u.powi(4), u.powi(5));
-            let (h0, h1, h2, h3) = (1.0 - 10.0 * u3 + 15.0 * u4 - 6.0 * u5, u - 6.0 * u3 + 8.0 * u4 - 3.0 * u5, 10.0 * u3 - 15.0 * u4 + 6.0 * u5, -4.0 * u3 + 7.0 * u4 - 3.0 * u5);
-            let (d0, d1, d2, d3) = (-30.0 * u2 + 60.0 * u3 - 30.0 * u4, 1.0 - 18.0 * u2 + 32.0 * u3 - 15.0 * u4, 30.0 * u2 - 60.0 * u3 + 30.0 * u4, -12.0 * u2 + 28.0 * u3 - 15.0 * u4);
-            (h0 * q0 + h1 * h * v0 + h2 * q1 + h3 * h * v1, (d0 * q0 + d1 * h * v0 + d2 * q1 + d3 * h * v1) / h)
+            let (h0, h1, h2, h3) = (
+                1.0 - 10.0 * u3 + 15.0 * u4 - 6.0 * u5,
+                u - 6.0 * u3 + 8.0 * u4 - 3.0 * u5,
+                10.0 * u3 - 15.0 * u4 + 6.0 * u5,
+                -4.0 * u3 + 7.0 * u4 - 3.0 * u5,
+            );
+            let (d0, d1, d2, d3) = (
+                -30.0 * u2 + 60.0 * u3 - 30.0 * u4,
+                1.0 - 18.0 * u2 + 32.0 * u3 - 15.0 * u4,
+                30.0 * u2 - 60.0 * u3 + 30.0 * u4,
+                -12.0 * u2 + 28.0 * u3 - 15.0 * u4,
+            );
+            (
+                h0 * q0 + h1 * h * v0 + h2 * q1 + h3 * h * v1,
+                (d0 * q0 + d1 * h * v0 + d2 * q1 + d3 * h * v1) / h,
+            )
         }
     }
 }
@@ -432,7 +684,8 @@ mod tests {
     use super::*;
     use crate::JointTable;
 
-    const CSV: &str = "# arms forward and back\nt,RSP,REB\n1.0,-0.5,-0.8\n2.0,-0.2,-0.4\n3.0,0.0,0.0\n";
+    const CSV: &str =
+        "# arms forward and back\nt,RSP,REB\n1.0,-0.5,-0.8\n2.0,-0.2,-0.4\n3.0,0.0,0.0\n";
 
     fn limits() -> [Option<JointLimits>; NUM_SLOTS] {
         *JointTable::drchubo().slots()
@@ -440,14 +693,22 @@ mod tests {
 
     #[test]
     fn csv_loads_and_every_interpolation_passes_its_waypoints() {
-        for interp in [Interpolation::Linear, Interpolation::Cubic, Interpolation::Quintic] {
+        for interp in [
+            Interpolation::Linear,
+            Interpolation::Cubic,
+            Interpolation::Quintic,
+        ] {
             let mut t = Trajectory::parse(CSV, "a.csv").unwrap();
             t.interpolation = interp;
             t.validate(&limits(), &[0.0; NUM_SLOTS], "a.csv").unwrap();
             let (mut q, mut qd, mut cursor) = ([0.0; 2], [0.0; 2], 0);
             for (k, time) in t.times.clone().iter().enumerate() {
                 t.sample(*time, &[0.0, 0.0], &mut cursor, &mut q, &mut qd);
-                assert!((q[0] - t.positions[k][0]).abs() < 1e-12 && (q[1] - t.positions[k][1]).abs() < 1e-12, "{interp:?} at {time}: {q:?}");
+                assert!(
+                    (q[0] - t.positions[k][0]).abs() < 1e-12
+                        && (q[1] - t.positions[k][1]).abs() < 1e-12,
+                    "{interp:?} at {time}: {q:?}"
+                );
             }
             // Continuous in between, and it starts from the current position.
             t.sample(0.0, &[0.0, 0.0], &mut cursor, &mut q, &mut qd);
@@ -466,7 +727,10 @@ mod tests {
             let time = t.times[k];
             t.sample(time - 1e-7, &[0.0, 0.0], &mut c, &mut q, &mut qd);
             t.sample(time + 1e-7, &[0.0, 0.0], &mut c, &mut qa, &mut qda);
-            assert!((qd[0] - qda[0]).abs() < 1e-4, "velocity jumps at {time}: {qd:?} → {qda:?}");
+            assert!(
+                (qd[0] - qda[0]).abs() < 1e-4,
+                "velocity jumps at {time}: {qd:?} → {qda:?}"
+            );
         }
         t.sample(3.0, &[0.0, 0.0], &mut c, &mut q, &mut qd);
         assert_eq!(qd, [0.0, 0.0]);
@@ -476,7 +740,18 @@ mod tests {
     fn toml_and_json_load_with_tolerances() {
         let toml = "interpolation = \"quintic\"\njoints = [\"RSP\", \"REB\"]\npath_tolerance = { REB = 0.1 }\ngoal_tolerance = 0.01\n\n[[point]]\nt = 1.0\npositions = [-0.5, -0.8]\n";
         let t = Trajectory::parse(toml, "a.toml").unwrap();
-        assert_eq!((t.interpolation, t.path_tolerance.clone(), t.goal_tolerance.clone()), (Interpolation::Quintic, vec![DEFAULT_PATH_TOLERANCE, 0.1], vec![0.01, 0.01]));
+        assert_eq!(
+            (
+                t.interpolation,
+                t.path_tolerance.clone(),
+                t.goal_tolerance.clone()
+            ),
+            (
+                Interpolation::Quintic,
+                vec![DEFAULT_PATH_TOLERANCE, 0.1],
+                vec![0.01, 0.01]
+            )
+        );
         let json = r#"{"joints": ["RSP"], "point": [{"t": 1.0, "positions": [-0.5], "velocities": [0.0]}]}"#;
         let t = Trajectory::parse(json, "a.json").unwrap();
         assert!(t.velocities_given && t.interpolation == Interpolation::Cubic);
@@ -487,8 +762,15 @@ mod tests {
         // REB ≤ 0.35 rad: leaving 0.3 at +1 rad/s carries the cubic to ≈ 0.53 before it turns.
         let mut t = Trajectory::parse("t,REB,REB:v\n1.0,0.3,1.0\n3.0,0.0,0.0\n", "o.csv").unwrap();
         t.interpolation = Interpolation::Cubic;
-        let e = t.validate(&limits(), &[0.0; NUM_SLOTS], "o.csv").unwrap_err().to_string();
-        assert!(e.starts_with("o.csv:3: REB reaches 0.53") && e.contains("between t = 1 and t = 3: outside its limits [-2.66, 0.35] rad"), "{e}");
+        let e = t
+            .validate(&limits(), &[0.0; NUM_SLOTS], "o.csv")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("o.csv:3: REB reaches 0.53")
+                && e.contains("between t = 1 and t = 3: outside its limits [-2.66, 0.35] rad"),
+            "{e}"
+        );
         // Linear interpolation of the same points stays between them.
         t.interpolation = Interpolation::Linear;
         t.validate(&limits(), &[0.0; NUM_SLOTS], "o.csv").unwrap();
@@ -497,23 +779,74 @@ mod tests {
     fn refused(text: &str, file: &str, start: f64) -> String {
         match Trajectory::parse(text, file) {
             Err(e) => e.to_string(),
-            Ok(t) => t.validate(&limits(), &[start; NUM_SLOTS], file).map(|_| String::new()).unwrap_or_else(|e| e.to_string()),
+            Ok(t) => t
+                .validate(&limits(), &[start; NUM_SLOTS], file)
+                .map(|_| String::new())
+                .unwrap_or_else(|e| e.to_string()),
         }
     }
 
     #[test]
     fn invalid_files_are_refused_with_line_column_and_reason() {
-        assert_eq!(refused("t,RSP\n1.0,0.1\n0.5,0.2\n", "b.csv", 0.0), "b.csv:3:1: t = 0.5: times must increase strictly (the previous point is at 1)");
-        assert_eq!(refused("t,RSX\n1,0\n", "b.csv", 0.0), "b.csv:1:3: 'RSX' is not a joint name (did you mean RSP, RSR, RSY?)");
-        assert_eq!(refused("t,RSP\n1,NaN\n", "b.csv", 0.0), "b.csv:2:3: NaN is not finite");
-        assert_eq!(refused("t,RSP\n1,abc\n", "b.csv", 0.0), "b.csv:2:3: 'abc' is not a number");
-        assert!(refused("t,RSP\n1,9.0\n", "b.csv", 0.0).starts_with("b.csv:2: RSP = 9 at t = 1: outside its limits"));
-        assert!(refused("t,RSP\n0.1,-2.0\n", "b.csv", 0.0).contains("from the current position to the first point: over its velocity limit"), "{}", refused("t,RSP\n0.1,-2.0\n", "b.csv", 0.0));
+        assert_eq!(
+            refused("t,RSP\n1.0,0.1\n0.5,0.2\n", "b.csv", 0.0),
+            "b.csv:3:1: t = 0.5: times must increase strictly (the previous point is at 1)"
+        );
+        assert_eq!(
+            refused("t,RSX\n1,0\n", "b.csv", 0.0),
+            "b.csv:1:3: 'RSX' is not a joint name (did you mean RSP, RSR, RSY?)"
+        );
+        assert_eq!(
+            refused("t,RSP\n1,NaN\n", "b.csv", 0.0),
+            "b.csv:2:3: NaN is not finite"
+        );
+        assert_eq!(
+            refused("t,RSP\n1,abc\n", "b.csv", 0.0),
+            "b.csv:2:3: 'abc' is not a number"
+        );
+        assert!(
+            refused("t,RSP\n1,9.0\n", "b.csv", 0.0)
+                .starts_with("b.csv:2: RSP = 9 at t = 1: outside its limits")
+        );
+        assert!(
+            refused("t,RSP\n0.1,-2.0\n", "b.csv", 0.0)
+                .contains("from the current position to the first point: over its velocity limit"),
+            "{}",
+            refused("t,RSP\n0.1,-2.0\n", "b.csv", 0.0)
+        );
         assert!(refused("t,RSP\n0,-1.0\n", "b.csv", 0.0).contains("give it time"));
-        assert!(refused("t,RSP\n1,-0.2\n1.1,-1.5\n", "b.csv", 0.0).contains("between t = 1 and t = 1.1: over its velocity limit"));
-        assert!(refused("t,RSP\n1,0\n", "b.txt", 0.0).contains("name the file .csv, .toml or .json"));
-        assert!(refused("joints = [\"RSP\"]\nbogus = 1\n[[point]]\nt = 1\npositions = [0]\n", "b.toml", 0.0).starts_with("b.toml:2:1: unknown field `bogus`"), "{}", refused("joints = [\"RSP\"]\nbogus = 1\n[[point]]\nt = 1\npositions = [0]\n", "b.toml", 0.0));
-        assert!(refused("joints = [\"RSP\"]\n[[point]]\nt = 1\npositions = [0, 1]\n", "b.toml", 0.0).starts_with("b.toml:2: point 1: 2 positions for 1 joints"));
-        assert!(refused("{\"joints\": [\"RSP\"], \"point\": [}", "b.json", 0.0).starts_with("b.json:1:"));
+        assert!(
+            refused("t,RSP\n1,-0.2\n1.1,-1.5\n", "b.csv", 0.0)
+                .contains("between t = 1 and t = 1.1: over its velocity limit")
+        );
+        assert!(
+            refused("t,RSP\n1,0\n", "b.txt", 0.0).contains("name the file .csv, .toml or .json")
+        );
+        assert!(
+            refused(
+                "joints = [\"RSP\"]\nbogus = 1\n[[point]]\nt = 1\npositions = [0]\n",
+                "b.toml",
+                0.0
+            )
+            .starts_with("b.toml:2:1: unknown field `bogus`"),
+            "{}",
+            refused(
+                "joints = [\"RSP\"]\nbogus = 1\n[[point]]\nt = 1\npositions = [0]\n",
+                "b.toml",
+                0.0
+            )
+        );
+        assert!(
+            refused(
+                "joints = [\"RSP\"]\n[[point]]\nt = 1\npositions = [0, 1]\n",
+                "b.toml",
+                0.0
+            )
+            .starts_with("b.toml:2: point 1: 2 positions for 1 joints")
+        );
+        assert!(
+            refused("{\"joints\": [\"RSP\"], \"point\": [}", "b.json", 0.0)
+                .starts_with("b.json:1:")
+        );
     }
 }

@@ -44,7 +44,14 @@ pub struct WalkParams {
 
 impl Default for WalkParams {
     fn default() -> Self {
-        Self { steps: 4, length: 0.1, height: 0.04, hip_height: 0.84, crouch_s: 2.0, dt: 0.05 }
+        Self {
+            steps: 4,
+            length: 0.1,
+            height: 0.04,
+            hip_height: 0.84,
+            crouch_s: 2.0,
+            dt: 0.05,
+        }
     }
 }
 
@@ -96,7 +103,11 @@ pub struct WalkError(pub String);
 /// of reach.
 pub fn leg_ik(right: bool, sole: (f64, f64, f64)) -> Option<[f64; 6]> {
     let hip = (0.0, if right { -HIP_Y } else { HIP_Y }, HIP_Z);
-    let (dx, dy, dz) = (sole.0 - hip.0, sole.1 - hip.1, sole.2 + ANKLE_TO_SOLE - hip.2);
+    let (dx, dy, dz) = (
+        sole.0 - hip.0,
+        sole.1 - hip.1,
+        sole.2 + ANKLE_TO_SOLE - hip.2,
+    );
     // Hip roll turns the leg's plane toward the ankle; the rest is a planar two-link problem.
     let roll = dy.atan2(-dz);
     let r = (dy * dy + dz * dz).sqrt();
@@ -132,7 +143,11 @@ fn lipm_path(p: &[f64], k: f64) -> Vec<f64> {
         }
         let denom = if i == 0 { b } else { b - c[i - 1] };
         c[i] = 1.0 / denom;
-        d[i] = if i == 0 { rhs / denom } else { (rhs - d[i - 1]) / denom };
+        d[i] = if i == 0 {
+            rhs / denom
+        } else {
+            (rhs - d[i - 1]) / denom
+        };
     }
     x[m] = d[m - 1];
     for i in (0..m - 1).rev() {
@@ -154,10 +169,18 @@ pub fn plan(p: &WalkParams) -> Result<Walk, WalkError> {
         return bad(format!("height = {} m: must be 0-0.15", p.height));
     }
     if !(p.hip_height.is_finite() && (0.70..=0.88).contains(&p.hip_height)) {
-        return bad(format!("hip height = {} m: must be 0.70-0.88 (legs bent, in reach)", p.hip_height));
+        return bad(format!(
+            "hip height = {} m: must be 0.70-0.88 (legs bent, in reach)",
+            p.hip_height
+        ));
     }
-    if !(p.crouch_s.is_finite() && (0.5..=10.0).contains(&p.crouch_s)) || !(p.dt.is_finite() && (0.01..=0.2).contains(&p.dt)) {
-        return bad(format!("crouch {} s / dt {} s: must be 0.5-10 / 0.01-0.2", p.crouch_s, p.dt));
+    if !(p.crouch_s.is_finite() && (0.5..=10.0).contains(&p.crouch_s))
+        || !(p.dt.is_finite() && (0.01..=0.2).contains(&p.dt))
+    {
+        return bad(format!(
+            "crouch {} s / dt {} s: must be 0.5-10 / 0.01-0.2",
+            p.crouch_s, p.dt
+        ));
     }
     let omega = (G / p.hip_height).sqrt();
     let ts = std::f64::consts::TAU / omega;
@@ -169,8 +192,18 @@ pub fn plan(p: &WalkParams) -> Result<Walk, WalkError> {
     let mut t = settle;
     for k in 1..=p.steps {
         let right = k % 2 == 1;
-        let x = if k < p.steps { k as f64 * p.length } else { (p.steps - 1) as f64 * p.length };
-        steps.push(Footstep { right, x, y: if right { -HIP_Y } else { HIP_Y }, lift_s: t, land_s: t + tss });
+        let x = if k < p.steps {
+            k as f64 * p.length
+        } else {
+            (p.steps - 1) as f64 * p.length
+        };
+        steps.push(Footstep {
+            right,
+            x,
+            y: if right { -HIP_Y } else { HIP_Y },
+            lift_s: t,
+            land_s: t + tss,
+        });
         feet_x[usize::from(!right)] = x;
         t += tss + tds;
     }
@@ -188,15 +221,25 @@ pub fn plan(p: &WalkParams) -> Result<Walk, WalkError> {
             } else if t > s.lift_s {
                 // Cycloid forward (3.3), half sine up (3.4).
                 let th = std::f64::consts::TAU * (t - s.lift_s) / (s.land_s - s.lift_s);
-                let z = p.height * (std::f64::consts::PI * (t - s.lift_s) / (s.land_s - s.lift_s)).sin();
-                return (x + (s.x - x) * (th - th.sin()) / std::f64::consts::TAU, y, z);
+                let z = p.height
+                    * (std::f64::consts::PI * (t - s.lift_s) / (s.land_s - s.lift_s)).sin();
+                return (
+                    x + (s.x - x) * (th - th.sin()) / std::f64::consts::TAU,
+                    y,
+                    z,
+                );
             } else {
                 break;
             }
         }
         (x, y, 0.0)
     };
-    let support_at = |t: f64| -> Option<bool> { steps.iter().find(|s| t > s.lift_s && t < s.land_s).map(|s| !s.right) };
+    let support_at = |t: f64| -> Option<bool> {
+        steps
+            .iter()
+            .find(|s| t > s.lift_s && t < s.land_s)
+            .map(|s| !s.right)
+    };
     // ZMP (3.2): on the support foot in single support; moving between feet in double support;
     // from the middle to the first support foot, and back to the middle at the end.
     let mid = |t: f64| {
@@ -214,28 +257,53 @@ pub fn plan(p: &WalkParams) -> Result<Walk, WalkError> {
             let f = foot_at(right, t);
             (f.0, f.1)
         };
-        let lerp = |a: (f64, f64), b: (f64, f64), u: f64| (a.0 + (b.0 - a.0) * u, a.1 + (b.1 - a.1) * u);
+        let lerp =
+            |a: (f64, f64), b: (f64, f64), u: f64| (a.0 + (b.0 - a.0) * u, a.1 + (b.1 - a.1) * u);
         if t <= first.lift_s {
             return lerp(mid(0.0), on(!first.right, t), (t / settle).clamp(0.0, 1.0));
         }
         if t >= last.land_s {
-            return lerp(on(!last.right, t), mid(t), ((t - last.land_s) / settle).clamp(0.0, 1.0));
+            return lerp(
+                on(!last.right, t),
+                mid(t),
+                ((t - last.land_s) / settle).clamp(0.0, 1.0),
+            );
         }
         // Between a landing and the next lift: from the old support foot to the new one.
-        let k = steps.iter().position(|s| s.land_s <= t && steps.iter().any(|n| n.lift_s >= t && n.lift_s - s.land_s < tds + 1e-9)).expect("a double support");
+        let k = steps
+            .iter()
+            .position(|s| {
+                s.land_s <= t
+                    && steps
+                        .iter()
+                        .any(|n| n.lift_s >= t && n.lift_s - s.land_s < tds + 1e-9)
+            })
+            .expect("a double support");
         let (prev, next) = (steps[k], steps[k + 1]);
-        lerp(on(!prev.right, t), on(!next.right, t), ((t - prev.land_s) / (next.lift_s - prev.land_s)).clamp(0.0, 1.0))
+        lerp(
+            on(!prev.right, t),
+            on(!next.right, t),
+            ((t - prev.land_s) / (next.lift_s - prev.land_s)).clamp(0.0, 1.0),
+        )
     };
     let zmp: Vec<(f64, f64)> = times.iter().map(|t| zmp_at(*t)).collect();
     let k = omega * omega * grid_dt * grid_dt;
     let hx = lipm_path(&zmp.iter().map(|z| z.0).collect::<Vec<_>>(), k);
     let hy = lipm_path(&zmp.iter().map(|z| z.1).collect::<Vec<_>>(), k);
     let hip: Vec<(f64, f64)> = hx.into_iter().zip(hy).collect();
-    let feet: Vec<[(f64, f64, f64); 2]> = times.iter().map(|t| [foot_at(true, *t), foot_at(false, *t)]).collect();
+    let feet: Vec<[(f64, f64, f64); 2]> = times
+        .iter()
+        .map(|t| [foot_at(true, *t), foot_at(false, *t)])
+        .collect();
     let support: Vec<Option<bool>> = times.iter().map(|t| support_at(*t)).collect();
     // Joints on the output grid: the crouch first (from straight legs), then the walk.
-    let names = ["RHY", "RHR", "RHP", "RKN", "RAP", "RAR", "LHY", "LHR", "LHP", "LKN", "LAP", "LAR"];
-    let joints: Vec<usize> = names.iter().map(|n| slot_of(n).expect("leg joint names")).collect();
+    let names = [
+        "RHY", "RHR", "RHP", "RKN", "RAP", "RAR", "LHY", "LHR", "LHP", "LKN", "LAP", "LAR",
+    ];
+    let joints: Vec<usize> = names
+        .iter()
+        .map(|n| slot_of(n).expect("leg joint names"))
+        .collect();
     let mut traj = Trajectory {
         joints,
         times: Vec::new(),
@@ -251,7 +319,12 @@ pub fn plan(p: &WalkParams) -> Result<Walk, WalkError> {
         let mut q = Vec::with_capacity(12);
         for (right, f) in [(true, feet[i][0]), (false, feet[i][1])] {
             let sole = (f.0 - hip[i].0, f.1 - hip[i].1, f.2 - p.hip_height);
-            let a = leg_ik(right, sole).ok_or_else(|| WalkError(format!("a foot out of reach at t = {:.2} s (shorter steps, or a lower hip)", times[i])))?;
+            let a = leg_ik(right, sole).ok_or_else(|| {
+                WalkError(format!(
+                    "a foot out of reach at t = {:.2} s (shorter steps, or a lower hip)",
+                    times[i]
+                ))
+            })?;
             q.extend_from_slice(&a);
         }
         Ok(q)
@@ -263,7 +336,11 @@ pub fn plan(p: &WalkParams) -> Result<Walk, WalkError> {
     traj.lines.push(1);
     let every = (p.dt / grid_dt).round().max(1.0) as usize;
     for i in (every..n).step_by(every).chain(std::iter::once(n - 1)) {
-        if traj.times.last().is_some_and(|t| *t >= p.crouch_s + times[i] - 1e-9) {
+        if traj
+            .times
+            .last()
+            .is_some_and(|t| *t >= p.crouch_s + times[i] - 1e-9)
+        {
             continue;
         }
         traj.times.push(p.crouch_s + times[i]);
@@ -272,7 +349,17 @@ pub fn plan(p: &WalkParams) -> Result<Walk, WalkError> {
         traj.lines.push(traj.times.len());
     }
     traj.fill_velocities();
-    Ok(Walk { steps, t: times, zmp, hip, feet, support, grid_dt, omega, trajectory: traj })
+    Ok(Walk {
+        steps,
+        t: times,
+        zmp,
+        hip,
+        feet,
+        support,
+        grid_dt,
+        omega,
+        trajectory: traj,
+    })
 }
 
 impl Walk {
@@ -282,8 +369,18 @@ impl Walk {
         let n = self.hip.len();
         (0..n)
             .map(|i| {
-                let (a, b, c) = (self.hip[i.saturating_sub(1)], self.hip[i], self.hip[(i + 1).min(n - 1)]);
-                let dd = |a: f64, b: f64, c: f64| if i == 0 || i == n - 1 { 0.0 } else { (a - 2.0 * b + c) / (self.grid_dt * self.grid_dt) };
+                let (a, b, c) = (
+                    self.hip[i.saturating_sub(1)],
+                    self.hip[i],
+                    self.hip[(i + 1).min(n - 1)],
+                );
+                let dd = |a: f64, b: f64, c: f64| {
+                    if i == 0 || i == n - 1 {
+                        0.0
+                    } else {
+                        (a - 2.0 * b + c) / (self.grid_dt * self.grid_dt)
+                    }
+                };
                 (b.0 - dd(a.0, b.0, c.0) / w2, b.1 - dd(a.1, b.1, c.1) / w2)
             })
             .collect()
@@ -307,7 +404,9 @@ mod tests {
 
     fn sole_by_fk(robot: &Robot, q: &[f64; NUM_SLOTS], right: bool) -> Point3<f64> {
         let poses = robot.forward_kinematics(q, &Isometry3::identity());
-        let pad = robot.link(if right { "r_foot_pad" } else { "l_foot_pad" }).unwrap();
+        let pad = robot
+            .link(if right { "r_foot_pad" } else { "l_foot_pad" })
+            .unwrap();
         // The pad's centre is 5 mm above its sole.
         poses[pad] * Point3::new(0.0, 0.0, -0.005)
     }
@@ -315,15 +414,29 @@ mod tests {
     #[test]
     fn the_leg_ik_puts_the_sole_where_asked_by_the_model_fk() {
         let robot = Robot::drchubo();
-        for (right, target) in [(true, (0.0, -0.0885, -0.84)), (false, (0.12, 0.10, -0.80)), (true, (-0.08, -0.05, -0.78)), (false, (0.05, 0.0885, -0.70))] {
+        for (right, target) in [
+            (true, (0.0, -0.0885, -0.84)),
+            (false, (0.12, 0.10, -0.80)),
+            (true, (-0.08, -0.05, -0.78)),
+            (false, (0.05, 0.0885, -0.70)),
+        ] {
             let a = leg_ik(right, target).unwrap();
             let mut q = [0.0; NUM_SLOTS];
-            let names = if right { ["RHY", "RHR", "RHP", "RKN", "RAP", "RAR"] } else { ["LHY", "LHR", "LHP", "LKN", "LAP", "LAR"] };
+            let names = if right {
+                ["RHY", "RHR", "RHP", "RKN", "RAP", "RAR"]
+            } else {
+                ["LHY", "LHR", "LHP", "LKN", "LAP", "LAR"]
+            };
             for (n, v) in names.iter().zip(a) {
                 q[slot_of(n).unwrap()] = v;
             }
             let p = sole_by_fk(&robot, &q, right);
-            assert!((p.x - target.0).abs() < 1e-9 && (p.y - target.1).abs() < 1e-9 && (p.z - target.2).abs() < 1e-9, "{target:?} → {p:?} ({a:?})");
+            assert!(
+                (p.x - target.0).abs() < 1e-9
+                    && (p.y - target.1).abs() < 1e-9
+                    && (p.z - target.2).abs() < 1e-9,
+                "{target:?} → {p:?} ({a:?})"
+            );
         }
         assert!(leg_ik(true, (0.0, -0.0885, -1.2)).is_none(), "out of reach");
     }
@@ -337,7 +450,16 @@ mod tests {
             let Some(right) = w.support[i] else { continue };
             let f = w.feet[i][usize::from(!right)];
             let (dx, dy) = (zmp[i].0 - f.0, zmp[i].1 - f.1);
-            assert!(dx.abs() <= SOLE_HALF.0 && dy.abs() <= SOLE_HALF.1, "t = {:.3}: ZMP ({:.4}, {:.4}) off the {} sole at ({:.3}, {:.3})", w.t[i], zmp[i].0, zmp[i].1, if right { "right" } else { "left" }, f.0, f.1);
+            assert!(
+                dx.abs() <= SOLE_HALF.0 && dy.abs() <= SOLE_HALF.1,
+                "t = {:.3}: ZMP ({:.4}, {:.4}) off the {} sole at ({:.3}, {:.3})",
+                w.t[i],
+                zmp[i].0,
+                zmp[i].1,
+                if right { "right" } else { "left" },
+                f.0,
+                f.1
+            );
             checked += 1;
         }
         assert!(checked > 500, "{checked}");
@@ -352,8 +474,18 @@ mod tests {
     #[test]
     fn the_walk_is_a_valid_trajectory_from_straight_legs() {
         let w = plan(&WalkParams::default()).unwrap();
-        w.trajectory.validate(JointTable::drchubo().slots(), &[0.0; NUM_SLOTS], "walk").unwrap();
+        w.trajectory
+            .validate(JointTable::drchubo().slots(), &[0.0; NUM_SLOTS], "walk")
+            .unwrap();
         assert!(w.trajectory.times.len() <= hubo_ipc::wire::MAX_TRAJ_POINTS);
-        assert_eq!(plan(&WalkParams { steps: 1, ..WalkParams::default() }).unwrap_err().0, "steps = 1: must be 2-20");
+        assert_eq!(
+            plan(&WalkParams {
+                steps: 1,
+                ..WalkParams::default()
+            })
+            .unwrap_err()
+            .0,
+            "steps = 1: must be 2-20"
+        );
     }
 }

@@ -48,5 +48,8 @@ fn main() {
     }
     ON.store(false, Ordering::Relaxed);
     let n = COUNT.load(Ordering::Relaxed);
-    println!("{n} allocations in 100 control periods = {:.1} per physics step", n as f64 / (100 * steps_per_period) as f64);
+    println!(
+        "{n} allocations in 100 control periods = {:.1} per physics step",
+        n as f64 / (100 * steps_per_period) as f64
+    );
 }

@@ -8,7 +8,10 @@ use hubo_model::{JointTable, Robot, Scene};
 use hubo_sim::{SimBackend, SimConfig};
 
 fn main() {
-    let args: Vec<f64> = std::env::args().skip(1).map(|a| a.parse().expect("a number")).collect();
+    let args: Vec<f64> = std::env::args()
+        .skip(1)
+        .map(|a| a.parse().expect("a number"))
+        .collect();
     let seconds = args.first().copied().unwrap_or(10.0);
     let mut cfg = SimConfig::default();
     if let Some(g) = args.get(1) {
@@ -29,10 +32,18 @@ fn main() {
         sim.read(0.01, &mut m).expect("read");
         if k % 100 == 0 {
             let [x, y, z, w] = m.base.orientation;
-            let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z)).to_degrees();
+            let yaw = (2.0 * (w * z + x * y))
+                .atan2(1.0 - 2.0 * (y * y + z * z))
+                .to_degrees();
             let p = m.base.position;
             let fz = m.ft[2].force[2] + m.ft[3].force[2];
-            println!("t {:5.1} s  yaw {yaw:+8.4} deg  pelvis [{:+.4} {:+.4} {:.4}]  feet Fz {fz:7.1} N", k as f64 / 100.0, p[0], p[1], p[2]);
+            println!(
+                "t {:5.1} s  yaw {yaw:+8.4} deg  pelvis [{:+.4} {:+.4} {:.4}]  feet Fz {fz:7.1} N",
+                k as f64 / 100.0,
+                p[0],
+                p[1],
+                p[2]
+            );
         }
     }
     eprintln!("{:.2}x real time", seconds / t0.elapsed().as_secs_f64());

@@ -22,7 +22,13 @@ pub struct ServoGains {
 
 impl Default for ServoGains {
     fn default() -> Self {
-        Self { kp: 150.0, ki: 0.0, kd: 0.9, kf: 0.9998, ka: 0.1 }
+        Self {
+            kp: 150.0,
+            ki: 0.0,
+            kd: 0.9,
+            kf: 0.9998,
+            ka: 0.1,
+        }
     }
 }
 
@@ -39,7 +45,12 @@ pub struct Servo {
 impl Servo {
     /// A servo at rest.
     pub fn new(gains: ServoGains) -> Self {
-        Self { gains, integral: 0.0, derivative: 0.0, previous_error: None }
+        Self {
+            gains,
+            integral: 0.0,
+            derivative: 0.0,
+            previous_error: None,
+        }
     }
 
     /// The desired joint velocity for reference `target` at position `q`, one step of `dt`.
@@ -64,7 +75,15 @@ impl Servo {
 /// of gain `motor_gain` (N·m per rad/s) and torque limit `max_torque`, integrated semi-implicitly
 /// with step `dt` — the same law the simulator's joints apply. Returns the positions after each
 /// step. Used to check the simulator.
-pub fn simulate_joint(gains: ServoGains, inertia: f64, motor_gain: f64, max_torque: f64, target: f64, dt: f64, steps: usize) -> Vec<f64> {
+pub fn simulate_joint(
+    gains: ServoGains,
+    inertia: f64,
+    motor_gain: f64,
+    max_torque: f64,
+    target: f64,
+    dt: f64,
+    steps: usize,
+) -> Vec<f64> {
     let mut servo = Servo::new(gains);
     let (mut q, mut v) = (0.0f64, 0.0f64);
     let mut out = Vec::with_capacity(steps);
@@ -86,13 +105,22 @@ mod tests {
 
     #[test]
     fn proportional_part_is_kp_times_error() {
-        let mut s = Servo::new(ServoGains { kd: 0.0, ..ServoGains::default() });
+        let mut s = Servo::new(ServoGains {
+            kd: 0.0,
+            ..ServoGains::default()
+        });
         assert!((s.desired_velocity(0.1, 0.0, 0.001) - 15.0).abs() < 1e-12);
     }
 
     #[test]
     fn integral_leaks() {
-        let mut s = Servo::new(ServoGains { kp: 0.0, kd: 0.0, ki: 1.0, kf: 0.5, ka: 0.0 });
+        let mut s = Servo::new(ServoGains {
+            kp: 0.0,
+            kd: 0.0,
+            ki: 1.0,
+            kf: 0.5,
+            ka: 0.0,
+        });
         s.desired_velocity(1.0, 0.0, 1.0); // E = 1
         assert!((s.desired_velocity(1.0, 0.0, 1.0) - 1.5).abs() < 1e-12); // E = 0.5·1 + 1
     }

@@ -3,7 +3,10 @@
 use std::collections::BTreeMap;
 
 use hubo_drivers::{Backend, BackendError, Command, Measured, follow};
-use hubo_ipc::wire::{BaseState, ContactPoint, FtState, ImuState, MAX_PAD_CONTACTS, NUM_SLOTS, PadContacts, backend_kind};
+use hubo_ipc::wire::{
+    BaseState, ContactPoint, FtState, ImuState, MAX_PAD_CONTACTS, NUM_SLOTS, PadContacts,
+    backend_kind,
+};
 use hubo_model::robot::{Drive, JointKind, ShapeKind};
 use hubo_model::{JointTable, Robot, Scene};
 use nalgebra::{Isometry3, Matrix3, Vector3};
@@ -72,7 +75,9 @@ pub enum SimError {
         limit: &'static str,
     },
     /// A start angle outside the joint's limits.
-    #[error("scene start.joints: {joint} = {value} rad is outside the joint's limits [{lower}, {upper}]")]
+    #[error(
+        "scene start.joints: {joint} = {value} rad is outside the joint's limits [{lower}, {upper}]"
+    )]
     StartAngle {
         /// Joint name as given.
         joint: String,
@@ -97,7 +102,12 @@ pub enum SimError {
 #[derive(Clone, Copy)]
 enum Handle {
     Multibody(MultibodyJointHandle),
-    Impulse { parent: RigidBodyHandle, child: RigidBodyHandle, axis: Vec3, anchor: Vec3 },
+    Impulse {
+        parent: RigidBodyHandle,
+        child: RigidBodyHandle,
+        axis: Vec3,
+        anchor: Vec3,
+    },
 }
 
 struct SimJoint {
@@ -163,25 +173,43 @@ fn v3(v: &Vector3<f64>) -> Vec3 {
 
 fn pose_of(iso: &Isometry3<f64>) -> Pose {
     let q = iso.rotation.quaternion();
-    Pose::from_parts(v3(&iso.translation.vector), Quat::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32))
+    Pose::from_parts(
+        v3(&iso.translation.vector),
+        Quat::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32),
+    )
 }
 
 fn mat3(m: &Matrix3<f64>) -> Mat3 {
     Mat3::from_cols_array(&[
-        m[(0, 0)] as f32, m[(1, 0)] as f32, m[(2, 0)] as f32,
-        m[(0, 1)] as f32, m[(1, 1)] as f32, m[(2, 1)] as f32,
-        m[(0, 2)] as f32, m[(1, 2)] as f32, m[(2, 2)] as f32,
+        m[(0, 0)] as f32,
+        m[(1, 0)] as f32,
+        m[(2, 0)] as f32,
+        m[(0, 1)] as f32,
+        m[(1, 1)] as f32,
+        m[(2, 1)] as f32,
+        m[(0, 2)] as f32,
+        m[(1, 2)] as f32,
+        m[(2, 2)] as f32,
     ])
 }
 
 /// A rapier collider for a model primitive at `pose` (relative to its body, or the world for
 /// scene shapes). rapier's cylinders run along y, ours along z.
 fn collider_for(kind: &ShapeKind, pose: Pose) -> ColliderBuilder {
-    let to_z = Pose::from_parts(Vec3::ZERO, Quat::from_rotation_x(std::f32::consts::FRAC_PI_2));
+    let to_z = Pose::from_parts(
+        Vec3::ZERO,
+        Quat::from_rotation_x(std::f32::consts::FRAC_PI_2),
+    );
     match *kind {
-        ShapeKind::Cuboid(h) => ColliderBuilder::cuboid(h.x as f32, h.y as f32, h.z as f32).position(pose),
-        ShapeKind::Cylinder { radius, length } => ColliderBuilder::cylinder(length as f32 / 2.0, radius as f32).position(pose * to_z),
-        ShapeKind::Capsule { radius, length } => ColliderBuilder::capsule_z(length as f32 / 2.0, radius as f32).position(pose),
+        ShapeKind::Cuboid(h) => {
+            ColliderBuilder::cuboid(h.x as f32, h.y as f32, h.z as f32).position(pose)
+        }
+        ShapeKind::Cylinder { radius, length } => {
+            ColliderBuilder::cylinder(length as f32 / 2.0, radius as f32).position(pose * to_z)
+        }
+        ShapeKind::Capsule { radius, length } => {
+            ColliderBuilder::capsule_z(length as f32 / 2.0, radius as f32).position(pose)
+        }
         ShapeKind::Sphere(r) => ColliderBuilder::ball(r as f32).position(pose),
     }
 }
@@ -191,45 +219,100 @@ const SCENE: Group = Group::GROUP_2;
 
 impl SimBackend {
     /// Builds the robot of `robot` with the limits of `table`, standing at home in `scene`.
-    pub fn new(robot: &Robot, table: &JointTable, scene: &Scene, cfg: SimConfig) -> Result<Self, SimError> {
+    pub fn new(
+        robot: &Robot,
+        table: &JointTable,
+        scene: &Scene,
+        cfg: SimConfig,
+    ) -> Result<Self, SimError> {
         if !(1e-4..=0.01).contains(&cfg.dt) {
-            return Err(SimError::Setting { field: "sim.dt", value: cfg.dt.to_string(), limit: "must be between 0.0001 and 0.01 s" });
+            return Err(SimError::Setting {
+                field: "sim.dt",
+                value: cfg.dt.to_string(),
+                limit: "must be between 0.0001 and 0.01 s",
+            });
         }
         for name in &cfg.split_at {
-            let slot = hubo_ipc::slot_of(name).ok_or_else(|| SimError::Setting { field: "sim.split_at", value: name.clone(), limit: "is not a Hubo-ACH joint name" })?;
+            let slot = hubo_ipc::slot_of(name).ok_or_else(|| SimError::Setting {
+                field: "sim.split_at",
+                value: name.clone(),
+                limit: "is not a Hubo-ACH joint name",
+            })?;
             let canonical = hubo_ipc::JOINT_NAMES[slot];
             if canonical.as_bytes()[1] == b'F' {
-                return Err(SimError::Setting { field: "sim.split_at", value: name.clone(), limit: "finger joints always stay in their hand's multibody" });
+                return Err(SimError::Setting {
+                    field: "sim.split_at",
+                    value: name.clone(),
+                    limit: "finger joints always stay in their hand's multibody",
+                });
             }
             if !robot.joints.iter().any(|j| j.name == canonical) {
-                return Err(SimError::Setting { field: "sim.split_at", value: name.clone(), limit: "is not a joint of the robot model" });
+                return Err(SimError::Setting {
+                    field: "sim.split_at",
+                    value: name.clone(),
+                    limit: "is not a joint of the robot model",
+                });
             }
         }
         if !(1..=50).contains(&cfg.solver_iterations) {
-            return Err(SimError::Setting { field: "sim.solver_iterations", value: cfg.solver_iterations.to_string(), limit: "must be 1-50" });
+            return Err(SimError::Setting {
+                field: "sim.solver_iterations",
+                value: cfg.solver_iterations.to_string(),
+                limit: "must be 1-50",
+            });
         }
-        for (field, v) in [("sim.motor_gain_legs", cfg.motor_gain_legs), ("sim.motor_gain_arms", cfg.motor_gain_arms), ("sim.motor_gain_hands", cfg.motor_gain_hands)] {
+        for (field, v) in [
+            ("sim.motor_gain_legs", cfg.motor_gain_legs),
+            ("sim.motor_gain_arms", cfg.motor_gain_arms),
+            ("sim.motor_gain_hands", cfg.motor_gain_hands),
+        ] {
             if !(v.is_finite() && v > 0.0 && v < 1e6) {
-                return Err(SimError::Setting { field, value: v.to_string(), limit: "must be > 0 and < 1e6" });
+                return Err(SimError::Setting {
+                    field,
+                    value: v.to_string(),
+                    limit: "must be > 0 and < 1e6",
+                });
             }
         }
         if let Some(t) = cfg.finger_torque_limit
-            && !(t.is_finite() && t > 0.0 && t <= 100.0) {
-                return Err(SimError::Setting { field: "sim.finger_torque_limit", value: t.to_string(), limit: "must be > 0 and ≤ 100 N·m" });
-            }
+            && !(t.is_finite() && t > 0.0 && t <= 100.0)
+        {
+            return Err(SimError::Setting {
+                field: "sim.finger_torque_limit",
+                value: t.to_string(),
+                limit: "must be > 0 and ≤ 100 N·m",
+            });
+        }
         for name in cfg.joint_gains.keys() {
             if hubo_ipc::slot_of(name).is_none() {
-                return Err(SimError::Setting { field: "sim.joint_gains", value: name.clone(), limit: "is not a Hubo-ACH joint name" });
+                return Err(SimError::Setting {
+                    field: "sim.joint_gains",
+                    value: name.clone(),
+                    limit: "is not a Hubo-ACH joint name",
+                });
             }
         }
 
         // Start angles by slot; the daemon takes them as its first references.
         let mut start = [0.0; NUM_SLOTS];
         for (name, &value) in &scene.start.joints {
-            let slot = hubo_ipc::slot_of(name).ok_or_else(|| SimError::Setting { field: "scene start.joints", value: name.clone(), limit: "is not a Hubo-ACH joint name" })?;
-            let lim = table.limits(slot).ok_or_else(|| SimError::Setting { field: "scene start.joints", value: name.clone(), limit: "is not a joint of this robot" })?;
+            let slot = hubo_ipc::slot_of(name).ok_or_else(|| SimError::Setting {
+                field: "scene start.joints",
+                value: name.clone(),
+                limit: "is not a Hubo-ACH joint name",
+            })?;
+            let lim = table.limits(slot).ok_or_else(|| SimError::Setting {
+                field: "scene start.joints",
+                value: name.clone(),
+                limit: "is not a joint of this robot",
+            })?;
             if !lim.contains(value) {
-                return Err(SimError::StartAngle { joint: name.clone(), value, lower: lim.lower, upper: lim.upper });
+                return Err(SimError::StartAngle {
+                    joint: name.clone(),
+                    value,
+                    lower: lim.lower,
+                    upper: lim.upper,
+                });
             }
             start[slot] = value;
         }
@@ -244,7 +327,11 @@ impl SimBackend {
         for s in scene.shapes() {
             let c = collider_for(&s.kind, pose_of(&s.pose))
                 .friction(s.friction as f32)
-                .collision_groups(InteractionGroups::new(SCENE, Group::ALL, InteractionTestMode::And));
+                .collision_groups(InteractionGroups::new(
+                    SCENE,
+                    Group::ALL,
+                    InteractionTestMode::And,
+                ));
             world.colliders.insert(c);
         }
 
@@ -257,24 +344,42 @@ impl SimBackend {
                 "z" => Quat::from_rotation_x(std::f32::consts::FRAC_PI_2),
                 _ => Quat::IDENTITY,
             };
-            let body = world.bodies.insert(RigidBodyBuilder::dynamic().pose(Pose::from_parts(Vec3::new(x, y, z), turn)).can_sleep(false));
+            let body = world.bodies.insert(
+                RigidBodyBuilder::dynamic()
+                    .pose(Pose::from_parts(Vec3::new(x, y, z), turn))
+                    .can_sleep(false),
+            );
             let c = ColliderBuilder::cylinder(b.length as f32 / 2.0, b.diameter as f32 / 2.0)
                 .mass(b.mass as f32)
                 .friction(b.friction as f32)
-                .collision_groups(InteractionGroups::new(SCENE, Group::ALL, InteractionTestMode::And));
-            world.colliders.insert_with_parent(c, body, &mut world.bodies);
+                .collision_groups(InteractionGroups::new(
+                    SCENE,
+                    Group::ALL,
+                    InteractionTestMode::And,
+                ));
+            world
+                .colliders
+                .insert_with_parent(c, body, &mut world.bodies);
             bars.push(body);
         }
 
         // Links joined by fixed joints become one rigid body (pads and sensor frames).
         let base = match scene.start.base {
-            Some([x, y, z, r, p, yaw]) => Isometry3::from_parts(nalgebra::Translation3::new(x, y, z), nalgebra::UnitQuaternion::from_euler_angles(r, p, yaw)),
-            None => Isometry3::translation(0.0, 0.0, hubo_model::drchubo_urdf::HOME_PELVIS_HEIGHT + 0.001),
+            Some([x, y, z, r, p, yaw]) => Isometry3::from_parts(
+                nalgebra::Translation3::new(x, y, z),
+                nalgebra::UnitQuaternion::from_euler_angles(r, p, yaw),
+            ),
+            None => Isometry3::translation(
+                0.0,
+                0.0,
+                hubo_model::drchubo_urdf::HOME_PELVIS_HEIGHT + 0.001,
+            ),
         };
         let poses = robot.forward_kinematics(&start, &base);
         let n = robot.links.len();
         // Per link: (the link that owns its rigid body, this link's frame in that body's frame).
-        let mut owner: Vec<(usize, Isometry3<f64>)> = (0..n).map(|l| (l, Isometry3::identity())).collect();
+        let mut owner: Vec<(usize, Isometry3<f64>)> =
+            (0..n).map(|l| (l, Isometry3::identity())).collect();
         for j in &robot.joints {
             if j.kind == JointKind::Fixed {
                 let (o, off) = owner[j.parent];
@@ -294,10 +399,17 @@ impl SimBackend {
                     continue;
                 }
                 let link = &robot.links[m];
-                let local = MassProperties::with_inertia_matrix(v3(&link.com.coords), link.mass as f32, mat3(&link.inertia));
+                let local = MassProperties::with_inertia_matrix(
+                    v3(&link.com.coords),
+                    link.mass as f32,
+                    mat3(&link.inertia),
+                );
                 mp += local.transform_by(&pose_of(&off));
             }
-            let rb = RigidBodyBuilder::dynamic().pose(pose_of(&poses[l])).can_sleep(false).additional_mass_properties(mp);
+            let rb = RigidBodyBuilder::dynamic()
+                .pose(pose_of(&poses[l]))
+                .can_sleep(false)
+                .additional_mass_properties(mp);
             bodies[l] = Some(world.bodies.insert(rb));
         }
         for m in 0..n {
@@ -307,13 +419,24 @@ impl SimBackend {
                 let c = collider_for(&s.kind, pose_of(&(off * s.pose)))
                     .density(0.0)
                     .friction(2.0)
-                    .collision_groups(InteractionGroups::new(ROBOT, SCENE, InteractionTestMode::And));
-                world.colliders.insert_with_parent(c, body, &mut world.bodies);
+                    .collision_groups(InteractionGroups::new(
+                        ROBOT,
+                        SCENE,
+                        InteractionTestMode::And,
+                    ));
+                world
+                    .colliders
+                    .insert_with_parent(c, body, &mut world.bodies);
             }
         }
 
-        let finger_slots = ["RF1", "RF2", "LF1", "LF2"].map(|n| hubo_ipc::slot_of(n).expect("finger slot"));
-        let split: Vec<usize> = cfg.split_at.iter().filter_map(|n| hubo_ipc::slot_of(n)).collect();
+        let finger_slots =
+            ["RF1", "RF2", "LF1", "LF2"].map(|n| hubo_ipc::slot_of(n).expect("finger slot"));
+        let split: Vec<usize> = cfg
+            .split_at
+            .iter()
+            .filter_map(|n| hubo_ipc::slot_of(n))
+            .collect();
         let mut joints = Vec::new();
         // (child body, start angle) of each multibody joint.
         let mut start_dofs = Vec::new();
@@ -322,7 +445,8 @@ impl SimBackend {
                 continue;
             }
             let parent = bodies[owner[j.parent].0].expect("body");
-            let child = bodies[j.child].ok_or_else(|| SimError::Model(format!("joint {} has no child body", j.name)))?;
+            let child = bodies[j.child]
+                .ok_or_else(|| SimError::Model(format!("joint {} has no child body", j.name)))?;
             let anchor1 = owner[j.parent].1 * j.origin;
             let axis = v3(&j.axis.into_inner());
             let joint = RevoluteJointBuilder::new(axis)
@@ -331,30 +455,51 @@ impl SimBackend {
                 .contacts_enabled(false)
                 .limits([j.lower as f32, j.upper as f32]);
             let Some(drive) = j.drive else {
-                return Err(SimError::Model(format!("joint {} is not driven by any Hubo-ACH slot", j.name)));
+                return Err(SimError::Model(format!(
+                    "joint {} is not driven by any Hubo-ACH slot",
+                    j.name
+                )));
             };
             let handle = if split.contains(&drive.slot) {
                 {
-                world.impulse_joints.insert(parent, child, joint, true);
-                Handle::Impulse { parent, child, axis, anchor: v3(&anchor1.translation.vector) }
-            }
+                    world.impulse_joints.insert(parent, child, joint, true);
+                    Handle::Impulse {
+                        parent,
+                        child,
+                        axis,
+                        anchor: v3(&anchor1.translation.vector),
+                    }
+                }
             } else {
-                let h = world.multibody_joints.insert(parent, child, joint, true).ok_or_else(|| SimError::Model(format!("rapier refused joint {}", j.name)))?;
+                let h = world
+                    .multibody_joints
+                    .insert(parent, child, joint, true)
+                    .ok_or_else(|| SimError::Model(format!("rapier refused joint {}", j.name)))?;
                 start_dofs.push((child, robot.joint_angle(j, &start)));
                 Handle::Multibody(h)
             };
             let name = hubo_ipc::JOINT_NAMES[drive.slot];
-            let lim = table.limits(drive.slot).ok_or_else(|| SimError::Model(format!("joint {name} is not in the joint table")))?;
+            let lim = table.limits(drive.slot).ok_or_else(|| {
+                SimError::Model(format!("joint {name} is not in the joint table"))
+            })?;
             let finger = finger_slots.contains(&drive.slot);
             // Hubo-ACH names: side letter, then the part (RWY wrist, RSP shoulder, REB elbow).
-            let part = if name == "WST" { 'H' } else { name[1..].chars().next().unwrap_or('H') };
+            let part = if name == "WST" {
+                'H'
+            } else {
+                name[1..].chars().next().unwrap_or('H')
+            };
             let motor_gain = match part {
                 _ if finger => cfg.motor_gain_hands,
                 'W' => cfg.motor_gain_hands,
                 'S' | 'E' => cfg.motor_gain_arms,
                 _ => cfg.motor_gain_legs,
             };
-            let max_torque = if finger { cfg.finger_torque_limit.unwrap_or(lim.torque) } else { lim.torque };
+            let max_torque = if finger {
+                cfg.finger_torque_limit.unwrap_or(lim.torque)
+            } else {
+                lim.torque
+            };
             let gains = cfg.joint_gains.get(name).copied().unwrap_or(cfg.gains);
             joints.push(SimJoint {
                 handle,
@@ -382,8 +527,18 @@ impl SimBackend {
         }
         // Rapier's multibodies start at angle 0 whatever the bodies' poses: move their
         // coordinates to the start angles, then their bodies to match.
-        let links: Vec<(MultibodyLinkId, f64)> =
-            start_dofs.iter().map(|(child, angle)| (*world.multibody_joints.rigid_body_link(*child).expect("multibody link"), *angle)).collect();
+        let links: Vec<(MultibodyLinkId, f64)> = start_dofs
+            .iter()
+            .map(|(child, angle)| {
+                (
+                    *world
+                        .multibody_joints
+                        .rigid_body_link(*child)
+                        .expect("multibody link"),
+                    *angle,
+                )
+            })
+            .collect();
         let mut multibodies: Vec<MultibodyIndex> = Vec::new();
         for (link, _) in &links {
             if !multibodies.contains(&link.multibody) {
@@ -391,7 +546,10 @@ impl SimBackend {
             }
         }
         for index in multibodies {
-            let mb = world.multibody_joints.get_multibody_mut(index).expect("multibody");
+            let mb = world
+                .multibody_joints
+                .get_multibody_mut(index)
+                .expect("multibody");
             let mut disp = vec![0.0; mb.ndofs()];
             for (link, angle) in links.iter().filter(|(l, _)| l.multibody == index) {
                 disp[mb.link(link.id).expect("link").assembly_id()] = *angle as f32;
@@ -402,13 +560,24 @@ impl SimBackend {
         }
 
         let pad = |pad: &str, sensor: &str| -> Result<Pad, SimError> {
-            let pl = robot.link(pad).ok_or_else(|| SimError::Model(format!("no link {pad}")))?;
-            let sl = robot.link(sensor).ok_or_else(|| SimError::Model(format!("no link {sensor}")))?;
+            let pl = robot
+                .link(pad)
+                .ok_or_else(|| SimError::Model(format!("no link {pad}")))?;
+            let sl = robot
+                .link(sensor)
+                .ok_or_else(|| SimError::Model(format!("no link {sensor}")))?;
             let body = bodies[owner[pl].0].expect("body");
             let collider = *world.bodies[body]
                 .colliders()
                 .iter()
-                .find(|c| world.colliders[**c].position_wrt_parent().is_some_and(|p| (p.translation - pose_of(&(owner[pl].1 * robot.links[pl].shapes[0].pose)).translation).length() < 1e-6))
+                .find(|c| {
+                    world.colliders[**c].position_wrt_parent().is_some_and(|p| {
+                        (p.translation
+                            - pose_of(&(owner[pl].1 * robot.links[pl].shapes[0].pose)).translation)
+                            .length()
+                            < 1e-6
+                    })
+                })
                 .ok_or_else(|| SimError::Model(format!("no collider for {pad}")))?;
             // Links beyond the sensor's body (joints are ordered parents first).
             let mut inside = vec![false; robot.links.len()];
@@ -446,7 +615,10 @@ impl SimBackend {
                 pad_in_body: pose_of(&owner[pl].1),
                 force: Vec3::ZERO,
                 torque: Vec3::ZERO,
-                contacts: PadContacts { available: 1, ..PadContacts::default() },
+                contacts: PadContacts {
+                    available: 1,
+                    ..PadContacts::default()
+                },
             })
         };
         let pads = [
@@ -485,9 +657,17 @@ impl SimBackend {
             Handle::Multibody(h) => {
                 let (mb, link_id) = self.world.multibody_joints.get(h).expect("joint");
                 let link = mb.link(link_id).expect("link");
-                (f64::from(link.joint().coords()[3]), f64::from(mb.generalized_velocity()[link.assembly_id()]))
+                (
+                    f64::from(link.joint().coords()[3]),
+                    f64::from(mb.generalized_velocity()[link.assembly_id()]),
+                )
             }
-            Handle::Impulse { parent, child, axis, .. } => {
+            Handle::Impulse {
+                parent,
+                child,
+                axis,
+                ..
+            } => {
                 // Both bodies' frames are aligned at angle 0, so the relative rotation is the joint's.
                 let (p, c) = (&self.world.bodies[parent], &self.world.bodies[child]);
                 let rel = p.position().rotation.inverse() * c.position().rotation;
@@ -509,8 +689,13 @@ impl SimBackend {
             // The velocity loop as a joint torque on the two bodies. In a multibody, rapier damps
             // the joint by motor_gain implicitly (stable at any gain), so add back what it takes;
             // the joints of `split_at` (impulse joints) are damped here, explicitly.
-            let implicit = if j.damped_by_multibody { j.motor_gain * qd as f32 } else { 0.0 };
-            let torque = (j.motor_gain * (w - qd as f32)).clamp(-j.max_torque, j.max_torque) + implicit;
+            let implicit = if j.damped_by_multibody {
+                j.motor_gain * qd as f32
+            } else {
+                0.0
+            };
+            let torque =
+                (j.motor_gain * (w - qd as f32)).clamp(-j.max_torque, j.max_torque) + implicit;
             let axis = *self.world.bodies[j.child].rotation() * j.axis;
             self.world.bodies[j.child].add_torque(axis * torque, false);
             self.world.bodies[j.parent].add_torque(-axis * torque, false);
@@ -536,17 +721,33 @@ impl SimBackend {
                             // On collider 2's body: the normal impulse along the normal (which
                             // points from 1 to 2) minus the friction impulse, which rapier gives
                             // in world space as applied to collider 1's body.
-                            let on_second = m.data.normal * p.data.impulse - p.data.warmstart_tangent_world;
+                            let on_second =
+                                m.data.normal * p.data.impulse - p.data.warmstart_tangent_world;
                             let f = if ours_is_first { -on_second } else { on_second } * inv_dt;
                             let at = c1 * p.local_p1;
                             pad.force += f;
                             pad.torque += (at - sensor.translation).cross(f);
-                            let part = if collider == pad.collider { Some(0) } else { pad.fingers.iter().find(|f| f.0 == collider).map(|f| f.1) };
+                            let part = if collider == pad.collider {
+                                Some(0)
+                            } else {
+                                pad.fingers.iter().find(|f| f.0 == collider).map(|f| f.1)
+                            };
                             if let Some(part) = part
                                 && p.data.impulse > 0.0
                             {
-                                let n = if ours_is_first { -m.data.normal } else { m.data.normal };
-                                record_contact(&mut pad.contacts, &pad_frame, at, n, p.data.impulse * inv_dt, part);
+                                let n = if ours_is_first {
+                                    -m.data.normal
+                                } else {
+                                    m.data.normal
+                                };
+                                record_contact(
+                                    &mut pad.contacts,
+                                    &pad_frame,
+                                    at,
+                                    n,
+                                    p.data.impulse * inv_dt,
+                                    part,
+                                );
                             }
                         }
                     }
@@ -557,7 +758,14 @@ impl SimBackend {
 }
 
 /// Adds a point to a pad's bounded list; when full, it replaces the weakest if stronger.
-fn record_contact(list: &mut PadContacts, pad_frame: &Pose, at: Vec3, normal: Vec3, force: f32, part: u32) {
+fn record_contact(
+    list: &mut PadContacts,
+    pad_frame: &Pose,
+    at: Vec3,
+    normal: Vec3,
+    force: f32,
+    part: u32,
+) {
     let p = *pad_frame * at;
     let n = pad_frame.rotation * normal;
     let point = ContactPoint {
@@ -571,10 +779,12 @@ fn record_contact(list: &mut PadContacts, pad_frame: &Pose, at: Vec3, normal: Ve
     if count < MAX_PAD_CONTACTS {
         list.points[count] = point;
         list.count += 1;
-    } else if let Some(weakest) = (0..MAX_PAD_CONTACTS).min_by(|a, b| list.points[*a].force.total_cmp(&list.points[*b].force))
-        && list.points[weakest].force < point.force {
-            list.points[weakest] = point;
-        }
+    } else if let Some(weakest) =
+        (0..MAX_PAD_CONTACTS).min_by(|a, b| list.points[*a].force.total_cmp(&list.points[*b].force))
+        && list.points[weakest].force < point.force
+    {
+        list.points[weakest] = point;
+    }
 }
 
 impl Backend for SimBackend {
@@ -607,7 +817,12 @@ impl Backend for SimBackend {
         }
         for slot in 0..NUM_SLOTS {
             if self.ideal[slot] {
-                out.velocity[slot] = follow(&mut self.ideal_position[slot], self.target[slot], self.velocity_limit[slot], dt);
+                out.velocity[slot] = follow(
+                    &mut self.ideal_position[slot],
+                    self.target[slot],
+                    self.velocity_limit[slot],
+                    dt,
+                );
                 out.position[slot] = self.ideal_position[slot];
             }
         }
@@ -618,7 +833,9 @@ impl Backend for SimBackend {
         // FT: the period's mean wrench, in the sensor frame.
         let n = steps.max(1) as f32;
         for (i, pad) in self.pads.iter().enumerate() {
-            let r = (*self.world.bodies[pad.body].position() * pad.sensor_in_body).rotation.inverse();
+            let r = (*self.world.bodies[pad.body].position() * pad.sensor_in_body)
+                .rotation
+                .inverse();
             let f = r * (pad.force / n);
             let t = r * (pad.torque / n);
             out.ft[i] = FtState {
@@ -632,7 +849,11 @@ impl Backend for SimBackend {
         let rb = &self.world.bodies[self.pelvis];
         let r = rb.position().rotation.inverse();
         let v1 = rb.linvel();
-        let accel = if steps > 0 { (v1 - v0) / (steps as f32 * self.world.integration_parameters.dt) } else { Vec3::ZERO };
+        let accel = if steps > 0 {
+            (v1 - v0) / (steps as f32 * self.world.integration_parameters.dt)
+        } else {
+            Vec3::ZERO
+        };
         let proper = r * (accel - self.world.gravity);
         let gyro = r * rb.angvel();
         out.imu[2] = ImuState {
@@ -647,7 +868,12 @@ impl Backend for SimBackend {
             available: 1,
             reserved: 0,
             position: f64s(p.translation),
-            orientation: [p.rotation.x as f64, p.rotation.y as f64, p.rotation.z as f64, p.rotation.w as f64],
+            orientation: [
+                p.rotation.x as f64,
+                p.rotation.y as f64,
+                p.rotation.z as f64,
+                p.rotation.w as f64,
+            ],
             linear_velocity: f64s(v1),
             angular_velocity: f64s(w),
         };
@@ -676,7 +902,13 @@ impl SimBackend {
     pub fn joint_separation(&self) -> f64 {
         let mut worst: f32 = 0.0;
         for j in &self.joints {
-            if let Handle::Impulse { parent, child, anchor, .. } = j.handle {
+            if let Handle::Impulse {
+                parent,
+                child,
+                anchor,
+                ..
+            } = j.handle
+            {
                 let at_parent = *self.world.bodies[parent].position() * anchor;
                 worst = worst.max((at_parent - self.world.bodies[child].translation()).length());
             }
@@ -686,7 +918,9 @@ impl SimBackend {
 
     /// Centre of the scene's loose bar `i` in the world (for tests).
     pub fn bar_position(&self, i: usize) -> Option<[f64; 3]> {
-        self.bars.get(i).map(|h| f64s(self.world.bodies[*h].translation()))
+        self.bars
+            .get(i)
+            .map(|h| f64s(self.world.bodies[*h].translation()))
     }
 
     /// The pelvis pose in the world (for tests and pictures).
@@ -696,7 +930,9 @@ impl SimBackend {
         let q = p.rotation;
         Isometry3::from_parts(
             nalgebra::Translation3::new(t.x as f64, t.y as f64, t.z as f64),
-            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.w as f64, q.x as f64, q.y as f64, q.z as f64)),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                q.w as f64, q.x as f64, q.y as f64, q.z as f64,
+            )),
         )
     }
 }

@@ -39,22 +39,58 @@ fn main() {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/stances");
     let mut rows = Vec::new();
     for name in ["two-feet", "ladder-four-point"] {
-        let file = StanceFile::load(std::path::Path::new(&format!("{dir}/{name}.toml"))).expect("stance file");
+        let file = StanceFile::load(std::path::Path::new(&format!("{dir}/{name}.toml")))
+            .expect("stance file");
         let (stance, req) = (&file.stance, file.required());
         let mut exact = Exact::new();
         let push = -Wrench::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         let mut results = vec![
-            ("exact (s*)", time(5000, || exact.check(stance, &req, Caps::PerBody).stable)),
-            ("exact (s* + push margin, as the process)", time(5000, || exact.check_with_margin(stance, &req, Caps::PerBody, &push).1.is_some())),
-            ("exact by clarabel (baseline)", time(500, || clarabel_check(stance, &req))),
-            ("linear hull (thesis)", time(50, || Hull::new(&linear_points(stance).unwrap()).is_ok_and(|h| h.contains(&req)))),
-            ("minkowski depth 2 (thesis)", time(if stance.bodies.len() > 4 { 5 } else { 50 }, || Hull::new(&minkowski_points(stance, 2, 100_000).unwrap().0).is_ok_and(|h| h.contains(&req)))),
+            (
+                "exact (s*)",
+                time(5000, || exact.check(stance, &req, Caps::PerBody).stable),
+            ),
+            (
+                "exact (s* + push margin, as the process)",
+                time(5000, || {
+                    exact
+                        .check_with_margin(stance, &req, Caps::PerBody, &push)
+                        .1
+                        .is_some()
+                }),
+            ),
+            (
+                "exact by clarabel (baseline)",
+                time(500, || clarabel_check(stance, &req)),
+            ),
+            (
+                "linear hull (thesis)",
+                time(50, || {
+                    Hull::new(&linear_points(stance).unwrap()).is_ok_and(|h| h.contains(&req))
+                }),
+            ),
+            (
+                "minkowski depth 2 (thesis)",
+                time(if stance.bodies.len() > 4 { 5 } else { 50 }, || {
+                    Hull::new(&minkowski_points(stance, 2, 100_000).unwrap().0)
+                        .is_ok_and(|h| h.contains(&req))
+                }),
+            ),
         ];
         if zmp_of(stance, &req).is_some() {
-            results.push(("zmp + support polygon", time(5000, || zmp_of(stance, &req).is_some_and(|z| z.margin > 0.0))));
+            results.push((
+                "zmp + support polygon",
+                time(5000, || {
+                    zmp_of(stance, &req).is_some_and(|z| z.margin > 0.0)
+                }),
+            ));
         }
         exact.check(stance, &req, Caps::PerBody);
-        eprintln!("{name}: {} contacts, {} bodies; the exact LP took {} pivots", stance.contacts.len(), stance.bodies.len(), exact.last_pivots());
+        eprintln!(
+            "{name}: {} contacts, {} bodies; the exact LP took {} pivots",
+            stance.contacts.len(),
+            stance.bodies.len(),
+            exact.last_pivots()
+        );
         let exact_p50 = results[0].1.0;
         for (method, (p50, p99, stable)) in results {
             rows.push((name, method, p50, p99, stable, p50 / exact_p50));
@@ -64,9 +100,15 @@ fn main() {
         let items: Vec<String> = rows.iter().map(|(s, m, p50, p99, st, r)| format!("{{\"stance\": \"{s}\", \"method\": \"{m}\", \"p50_us\": {p50:.2}, \"p99_us\": {p99:.2}, \"stable\": {st}, \"p50_over_exact\": {r:.2}}}")).collect();
         println!("[{}]", items.join(", "));
     } else {
-        println!("{:<18} {:<42} {:>10} {:>10} {:>9} {:>12}", "stance", "method", "p50 µs", "p99 µs", "verdict", "p50 / exact");
+        println!(
+            "{:<18} {:<42} {:>10} {:>10} {:>9} {:>12}",
+            "stance", "method", "p50 µs", "p99 µs", "verdict", "p50 / exact"
+        );
         for (s, m, p50, p99, st, r) in rows {
-            println!("{s:<18} {m:<42} {p50:>10.1} {p99:>10.1} {:>9} {r:>12.1}", if st { "stable" } else { "unstable" });
+            println!(
+                "{s:<18} {m:<42} {p50:>10.1} {p99:>10.1} {:>9} {r:>12.1}",
+                if st { "stable" } else { "unstable" }
+            );
         }
     }
 }

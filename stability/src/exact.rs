@@ -73,30 +73,56 @@ impl Exact {
 
     /// `s*` when only the limits of `group` are scaled (the others as given); `scale` is 0 when
     /// the other bodies alone suffice.
-    pub fn group_scale(&mut self, stance: &Stance, required: &Wrench, caps: Caps, group: Group) -> Solution {
+    pub fn group_scale(
+        &mut self,
+        stance: &Stance,
+        required: &Wrench,
+        caps: Caps,
+        group: Group,
+    ) -> Solution {
         self.solve(stance, required, caps, Scaled::Group(group), None)
     }
 
     /// Whether the pose is stable with every limit multiplied by `k` (Algorithm 6.1's check).
     pub fn feasible_at(&mut self, stance: &Stance, required: &Wrench, caps: Caps, k: f64) -> bool {
-        self.solve(stance, required, caps, Scaled::Fixed(k), None).scale.is_some()
+        self.solve(stance, required, caps, Scaled::Fixed(k), None)
+            .scale
+            .is_some()
     }
 
     /// The largest `α` such that `required + α·direction` can still be supplied with the limits
     /// as given (`direction` a wrench, e.g. a unit push `(1, 0, 0, 0, 0, 0)` N); `None` when even
     /// `required` cannot; infinite when nothing bounds it.
-    pub fn max_disturbance(&mut self, stance: &Stance, required: &Wrench, caps: Caps, direction: &Wrench) -> Option<f64> {
+    pub fn max_disturbance(
+        &mut self,
+        stance: &Stance,
+        required: &Wrench,
+        caps: Caps,
+        direction: &Wrench,
+    ) -> Option<f64> {
         // A push can also rescue an unstable pose: the α that work need not include 0.
         if !self.feasible_at(stance, required, caps, 1.0) {
             return None;
         }
-        self.solve(stance, required, caps, Scaled::Fixed(1.0), Some(direction)).scale
+        self.solve(stance, required, caps, Scaled::Fixed(1.0), Some(direction))
+            .scale
     }
 
     /// [`Exact::check`], and for a stable pose also [`Exact::max_disturbance`] (two LPs, not three).
-    pub fn check_with_margin(&mut self, stance: &Stance, required: &Wrench, caps: Caps, direction: &Wrench) -> (Solution, Option<f64>) {
+    pub fn check_with_margin(
+        &mut self,
+        stance: &Stance,
+        required: &Wrench,
+        caps: Caps,
+        direction: &Wrench,
+    ) -> (Solution, Option<f64>) {
         let s = self.check(stance, required, caps);
-        let margin = if s.stable { self.solve(stance, required, caps, Scaled::Fixed(1.0), Some(direction)).scale } else { None };
+        let margin = if s.stable {
+            self.solve(stance, required, caps, Scaled::Fixed(1.0), Some(direction))
+                .scale
+        } else {
+            None
+        };
         (s, margin)
     }
 
@@ -105,12 +131,23 @@ impl Exact {
         self.lp.pivots
     }
 
-    fn solve(&mut self, stance: &Stance, required: &Wrench, caps: Caps, scaled: Scaled, direction: Option<&Wrench>) -> Solution {
+    fn solve(
+        &mut self,
+        stance: &Stance,
+        required: &Wrench,
+        caps: Caps,
+        scaled: Scaled,
+        direction: Option<&Wrench>,
+    ) -> Solution {
         let e = stance.edges;
         let nc = stance.contacts.len() * e;
         let n = nc + 1; // edges, then s (or α)
         // Work in units of the required wrench (forces of order 1), so tolerances are relative.
-        let unit = required.fixed_rows::<3>(0).norm().max(required.fixed_rows::<3>(3).norm()).max(1e-9);
+        let unit = required
+            .fixed_rows::<3>(0)
+            .norm()
+            .max(required.fixed_rows::<3>(3).norm())
+            .max(1e-9);
         self.c.clear();
         self.c.resize(n, 0.0);
         self.a_eq.clear();
@@ -173,11 +210,17 @@ impl Exact {
                 self.a_le[start + nc] = -limit;
                 self.b_le.push(0.0);
             } else {
-                let k = if let Scaled::Fixed(k) = scaled { k } else { 1.0 };
+                let k = if let Scaled::Fixed(k) = scaled {
+                    k
+                } else {
+                    1.0
+                };
                 self.b_le.push(k * limit);
             }
         }
-        let result = self.lp.solve(&self.c, &self.a_eq, &self.b_eq, &self.a_le, &self.b_le);
+        let result = self
+            .lp
+            .solve(&self.c, &self.a_eq, &self.b_eq, &self.a_le, &self.b_le);
         let scale = match (result, direction, scaled) {
             (Ok(_), Some(_), _) => Some(self.lp.x[nc]), // α is in the units of `direction`
             (Err(LpError::Unbounded), Some(_), _) => Some(f64::INFINITY),
@@ -186,11 +229,22 @@ impl Exact {
             (Err(_), _, _) => None,
         };
         let forces = match scale {
-            Some(v) if v.is_finite() => (0..stance.contacts.len()).map(|i| (0..e).map(|j| stance.edge(i, j) * self.lp.x[i * e + j] * unit).sum()).collect(),
+            Some(v) if v.is_finite() => (0..stance.contacts.len())
+                .map(|i| {
+                    (0..e)
+                        .map(|j| stance.edge(i, j) * self.lp.x[i * e + j] * unit)
+                        .sum()
+                })
+                .collect(),
             _ => Vec::new(),
         };
         // A tolerance for the LP's own rounding at the boundary.
-        let stable = matches!(scaled, Scaled::Fixed(_)) && scale.is_some() || scale.is_some_and(|s| s <= 1.0 + 1e-9);
-        Solution { scale, stable, forces }
+        let stable = matches!(scaled, Scaled::Fixed(_)) && scale.is_some()
+            || scale.is_some_and(|s| s <= 1.0 + 1e-9);
+        Solution {
+            scale,
+            stable,
+            forces,
+        }
     }
 }

@@ -98,18 +98,35 @@ impl StanceFile {
     /// Reads and checks `path`.
     pub fn load(path: &Path) -> Result<Self, FileError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| FileError { file: file.clone(), line: 0, reason: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| FileError {
+            file: file.clone(),
+            line: 0,
+            reason: e.to_string(),
+        })?;
         Self::parse(&text, &file)
     }
 
     /// Parses and checks `text`; `file` names it in errors.
     pub fn parse(text: &str, file: &str) -> Result<Self, FileError> {
-        let err = |line: usize, reason: String| FileError { file: file.to_owned(), line, reason };
-        let f: File = toml::from_str(text).map_err(|e| err(e.span().map_or(0, |s| hubo_model::line_of(text, s.start)), e.message().to_owned()))?;
+        let err = |line: usize, reason: String| FileError {
+            file: file.to_owned(),
+            line,
+            reason,
+        };
+        let f: File = toml::from_str(text).map_err(|e| {
+            err(
+                e.span().map_or(0, |s| hubo_model::line_of(text, s.start)),
+                e.message().to_owned(),
+            )
+        })?;
         // The line of the n-th `[[table]]`, for errors about one entry.
         let line_of_entry = |table: &str, n: usize| {
             let header = format!("[[{table}]]");
-            text.lines().enumerate().filter(|(_, l)| l.trim() == header).nth(n).map_or(0, |(i, _)| i + 1)
+            text.lines()
+                .enumerate()
+                .filter(|(_, l)| l.trim() == header)
+                .nth(n)
+                .map_or(0, |(i, _)| i + 1)
         };
         if !(f.mass.is_finite() && f.mass > 0.0) {
             return Err(err(0, format!("mass = {}: must be > 0 kg", f.mass)));
@@ -124,32 +141,78 @@ impl StanceFile {
                 "palms" => Group::Palms,
                 "fingers" => Group::Fingers,
                 "other" => Group::Other,
-                g => return Err(err(line_of_entry("body", n), format!("group = '{g}': must be feet, palms, fingers or other"))),
+                g => {
+                    return Err(err(
+                        line_of_entry("body", n),
+                        format!("group = '{g}': must be feet, palms, fingers or other"),
+                    ));
+                }
             };
             if bodies.iter().any(|x: &Body| x.name == b.name) {
-                return Err(err(line_of_entry("body", n), format!("name = '{}': a second body of that name", b.name)));
+                return Err(err(
+                    line_of_entry("body", n),
+                    format!("name = '{}': a second body of that name", b.name),
+                ));
             }
-            bodies.push(Body { name: b.name.clone(), force_limit: b.force_limit, group });
+            bodies.push(Body {
+                name: b.name.clone(),
+                force_limit: b.force_limit,
+                group,
+            });
         }
         let mut contacts = Vec::new();
         for (n, c) in f.contact.iter().enumerate() {
             let Some(body) = bodies.iter().position(|b| b.name == c.body) else {
-                return Err(err(line_of_entry("contact", n), format!("body = '{}': no [[body]] of that name", c.body)));
+                return Err(err(
+                    line_of_entry("contact", n),
+                    format!("body = '{}': no [[body]] of that name", c.body),
+                ));
             };
             let normal = Vector3::from(c.normal);
             if !(normal.norm() > 1e-9 && normal.iter().all(|v| v.is_finite())) {
-                return Err(err(line_of_entry("contact", n), format!("normal = {:?}: must be a non-zero vector", c.normal)));
+                return Err(err(
+                    line_of_entry("contact", n),
+                    format!("normal = {:?}: must be a non-zero vector", c.normal),
+                ));
             }
-            contacts.push(Contact { position: Vector3::from(c.position), normal: normal.normalize(), mu: c.mu, body });
+            contacts.push(Contact {
+                position: Vector3::from(c.position),
+                normal: normal.normalize(),
+                mu: c.mu,
+                body,
+            });
         }
-        let stance = Stance { bodies, contacts, edges: f.edges };
+        let stance = Stance {
+            bodies,
+            contacts,
+            edges: f.edges,
+        };
         stance.validate().map_err(|e| {
             // Point at the entry the field names, e.g. contacts[3] or bodies[1].
             let s = e.to_string();
-            let line = s.strip_prefix("contacts[").or(s.strip_prefix("bodies[")).and_then(|r| r.split(']').next()).and_then(|i| i.parse::<usize>().ok()).map_or(0, |i| line_of_entry(if s.starts_with("contacts") { "contact" } else { "body" }, i));
+            let line = s
+                .strip_prefix("contacts[")
+                .or(s.strip_prefix("bodies["))
+                .and_then(|r| r.split(']').next())
+                .and_then(|i| i.parse::<usize>().ok())
+                .map_or(0, |i| {
+                    line_of_entry(
+                        if s.starts_with("contacts") {
+                            "contact"
+                        } else {
+                            "body"
+                        },
+                        i,
+                    )
+                });
             err(line, s)
         })?;
-        Ok(Self { stance, mass: f.mass, com: Vector3::from(f.com), gravity: Vector3::from(f.gravity) })
+        Ok(Self {
+            stance,
+            mass: f.mass,
+            com: Vector3::from(f.com),
+            gravity: Vector3::from(f.gravity),
+        })
     }
 
     /// The wrench the contacts must supply.
@@ -170,10 +233,25 @@ mod tests {
         assert_eq!(s.stance.contacts[0].normal, Vector3::z());
         assert!((s.required()[2] - 50.0 * crate::G).abs() < 1e-9);
         let e = StanceFile::parse(&GOOD.replace("mu = 0.5", "mu = -0.5"), "s.toml").unwrap_err();
-        assert_eq!(e.to_string(), "s.toml:9: contacts[0].mu = -0.5: must be 0-10");
-        let e = StanceFile::parse(&GOOD.replace("body = \"f\"", "body = \"g\""), "s.toml").unwrap_err();
-        assert_eq!(e.to_string(), "s.toml:9: body = 'g': no [[body]] of that name");
-        let e = StanceFile::parse(&GOOD.replace("mu = 0.5", "mu = 0.5\nfriction = 1"), "s.toml").unwrap_err();
-        assert!(e.to_string().starts_with("s.toml:14: unknown field `friction`"), "{e}");
+        assert_eq!(
+            e.to_string(),
+            "s.toml:9: contacts[0].mu = -0.5: must be 0-10"
+        );
+        let e =
+            StanceFile::parse(&GOOD.replace("body = \"f\"", "body = \"g\""), "s.toml").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "s.toml:9: body = 'g': no [[body]] of that name"
+        );
+        let e = StanceFile::parse(
+            &GOOD.replace("mu = 0.5", "mu = 0.5\nfriction = 1"),
+            "s.toml",
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("s.toml:14: unknown field `friction`"),
+            "{e}"
+        );
     }
 }

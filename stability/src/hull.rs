@@ -38,8 +38,14 @@ impl Hull {
             .compute(true)
             .capture_stderr(true)
             .capture_stdout(true)
-            .build_from_iter(points.iter().map(|p| p.iter().copied().collect::<Vec<f64>>()))
-            .map_err(|e| HullError::Degenerate(e.to_string().lines().next().unwrap_or("").to_owned()))?;
+            .build_from_iter(
+                points
+                    .iter()
+                    .map(|p| p.iter().copied().collect::<Vec<f64>>()),
+            )
+            .map_err(|e| {
+                HullError::Degenerate(e.to_string().lines().next().unwrap_or("").to_owned())
+            })?;
         let planes = qh
             .facets()
             .filter_map(|f| {
@@ -49,7 +55,10 @@ impl Hull {
                 Some((a, f.offset()))
             })
             .collect();
-        Ok(Self { planes, points: points.len() })
+        Ok(Self {
+            planes,
+            points: points.len(),
+        })
     }
 
     /// Facets.
@@ -60,7 +69,10 @@ impl Hull {
     /// The smallest distance from `w` to a facet plane, positive inside (eq. 6.6 with a margin):
     /// `w` is interior when it is > 0. Mixed units (N and N·m), as the thesis's test.
     pub fn margin(&self, w: &Wrench) -> f64 {
-        self.planes.iter().map(|(n, off)| -(n.iter().zip(w.iter()).map(|(a, b)| a * b).sum::<f64>() + off)).fold(f64::INFINITY, f64::min)
+        self.planes
+            .iter()
+            .map(|(n, off)| -(n.iter().zip(w.iter()).map(|(a, b)| a * b).sum::<f64>() + off))
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// Whether `w` is strictly inside.
@@ -93,12 +105,27 @@ pub fn linear_points(stance: &Stance) -> Result<Vec<Wrench>, HullError> {
 
 /// Points of the partial Minkowski sum of depth `depth`, at most `budget` of them; `complete` is
 /// false when the budget stopped it (the points are then a subset).
-pub fn minkowski_points(stance: &Stance, depth: usize, budget: usize) -> Result<(Vec<Wrench>, bool), HullError> {
-    let sets: Vec<Vec<Wrench>> = body_wrenches(stance)?.into_iter().filter(|s| !s.is_empty()).collect();
+pub fn minkowski_points(
+    stance: &Stance,
+    depth: usize,
+    budget: usize,
+) -> Result<(Vec<Wrench>, bool), HullError> {
+    let sets: Vec<Vec<Wrench>> = body_wrenches(stance)?
+        .into_iter()
+        .filter(|s| !s.is_empty())
+        .collect();
     let mut pts = vec![Wrench::zeros()];
     // Depth-first over increasing body indices: each partial sum extended by one point of a
     // later body, while fewer than `depth` bodies are in it.
-    fn extend(sets: &[Vec<Wrench>], from: usize, sum: Wrench, used: usize, depth: usize, budget: usize, pts: &mut Vec<Wrench>) -> bool {
+    fn extend(
+        sets: &[Vec<Wrench>],
+        from: usize,
+        sum: Wrench,
+        used: usize,
+        depth: usize,
+        budget: usize,
+        pts: &mut Vec<Wrench>,
+    ) -> bool {
         for b in from..sets.len() {
             for w in &sets[b] {
                 if pts.len() >= budget {
@@ -119,7 +146,12 @@ pub fn minkowski_points(stance: &Stance, depth: usize, budget: usize) -> Result<
 
 /// How many points the partial sum of depth `depth` has (without the budget), saturating.
 pub fn minkowski_size(stance: &Stance, depth: usize) -> u64 {
-    let sizes: Vec<u64> = stance.contacts_per_body().iter().filter(|n| **n > 0).map(|n| (n * stance.edges) as u64).collect();
+    let sizes: Vec<u64> = stance
+        .contacts_per_body()
+        .iter()
+        .filter(|n| **n > 0)
+        .map(|n| (n * stance.edges) as u64)
+        .collect();
     // Elementary symmetric sums e_1..e_depth of the set sizes, plus the origin.
     let mut e = vec![0u64; depth.max(1) + 1];
     e[0] = 1;

@@ -28,7 +28,9 @@ pub mod stance;
 pub mod zmp;
 
 pub use exact::{Caps, Exact, Solution};
-pub use stance::{Body, Contact, Group, Stance, StanceError, Wrench, gravity_wrench, imu_gravity_wrench};
+pub use stance::{
+    Body, Contact, Group, Stance, StanceError, Wrench, gravity_wrench, imu_gravity_wrench,
+};
 
 /// Standard gravity, m/s².
 pub const G: f64 = 9.81;

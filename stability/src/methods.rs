@@ -26,7 +26,12 @@ pub struct MethodSettings {
 
 impl Default for MethodSettings {
     fn default() -> Self {
-        Self { run: vec!["exact".into(), "zmp".into()], minkowski_depth: 2, minkowski_budget: 20_000, push: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0] }
+        Self {
+            run: vec!["exact".into(), "zmp".into()],
+            minkowski_depth: 2,
+            minkowski_budget: 20_000,
+            push: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        }
     }
 }
 
@@ -35,17 +40,33 @@ impl MethodSettings {
     pub fn validate(&self) -> Result<(), (String, String, &'static str)> {
         for r in &self.run {
             if !m::NAMES.contains(&r.as_str()) {
-                return Err(("methods.run".into(), format!("'{r}'"), "must be one of exact, linear, minkowski, zmp"));
+                return Err((
+                    "methods.run".into(),
+                    format!("'{r}'"),
+                    "must be one of exact, linear, minkowski, zmp",
+                ));
             }
         }
         if !(1..=32).contains(&self.minkowski_depth) {
-            return Err(("methods.minkowski_depth".into(), self.minkowski_depth.to_string(), "must be 1-32"));
+            return Err((
+                "methods.minkowski_depth".into(),
+                self.minkowski_depth.to_string(),
+                "must be 1-32",
+            ));
         }
         if !(1..=10_000_000).contains(&self.minkowski_budget) {
-            return Err(("methods.minkowski_budget".into(), self.minkowski_budget.to_string(), "must be 1-10000000"));
+            return Err((
+                "methods.minkowski_budget".into(),
+                self.minkowski_budget.to_string(),
+                "must be 1-10000000",
+            ));
         }
         if !self.push.iter().all(|v| v.is_finite()) || self.push.iter().all(|v| *v == 0.0) {
-            return Err(("methods.push".into(), format!("{:?}", self.push), "must be finite and not all zero"));
+            return Err((
+                "methods.push".into(),
+                format!("{:?}", self.push),
+                "must be finite and not all zero",
+            ));
         }
         Ok(())
     }
@@ -91,11 +112,20 @@ impl Methods {
 
     /// Evaluates `stance` against `required` with every method `cfg` selects.
     pub fn run(&mut self, stance: &Stance, required: &Wrench, cfg: &MethodSettings) -> Report {
-        let mut out = [MethodResult { margin: f64::NAN, scale: f64::NAN, ..MethodResult::default() }; 4];
+        let mut out = [MethodResult {
+            margin: f64::NAN,
+            scale: f64::NAN,
+            ..MethodResult::default()
+        }; 4];
         let mut notes = Vec::new();
         let mut zmp_view = None;
         let timed = |f: &mut dyn FnMut(&mut MethodResult)| {
-            let mut r = MethodResult { ran: 1, margin: f64::NAN, scale: f64::NAN, ..MethodResult::default() };
+            let mut r = MethodResult {
+                ran: 1,
+                margin: f64::NAN,
+                scale: f64::NAN,
+                ..MethodResult::default()
+            };
             let t = thread_cpu_ns();
             f(&mut r);
             r.compute_ns = thread_cpu_ns() - t;
@@ -105,7 +135,12 @@ impl Methods {
             let exact = &mut self.exact;
             out[m::EXACT] = timed(&mut |r| {
                 // A push p on the robot: the contacts must also supply −p.
-                let (s, margin) = exact.check_with_margin(stance, required, Caps::PerBody, &-Wrench::from_row_slice(&cfg.push));
+                let (s, margin) = exact.check_with_margin(
+                    stance,
+                    required,
+                    Caps::PerBody,
+                    &-Wrench::from_row_slice(&cfg.push),
+                );
                 r.stable = u32::from(s.stable);
                 r.scale = s.scale.unwrap_or(f64::INFINITY);
                 r.margin = margin.unwrap_or(0.0);
@@ -152,14 +187,21 @@ impl Methods {
                 }
             });
         }
-        Report { methods: out, zmp: zmp_view, notes }
+        Report {
+            methods: out,
+            zmp: zmp_view,
+            notes,
+        }
     }
 }
 
 /// CPU time of this thread, ns: what a method costs. (The process runs at idle priority, so wall
 /// time would also count the time others ran.)
 fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: a valid out-pointer; CLOCK_THREAD_CPUTIME_ID exists on Linux.
     unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -174,18 +216,36 @@ pub fn zmp_of(stance: &Stance, required: &Wrench) -> Option<ZmpView> {
     }
     let up = f.normalize();
     // A frame at the hip origin with z up (against gravity).
-    let r = Rotation3::rotation_between(&up, &Vector3::z()).unwrap_or_else(|| Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
-    let flat = stance.contacts.iter().all(|c| c.normal.dot(&up) > 2f64.to_radians().cos());
+    let r = Rotation3::rotation_between(&up, &Vector3::z())
+        .unwrap_or_else(|| Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+    let flat = stance
+        .contacts
+        .iter()
+        .all(|c| c.normal.dot(&up) > 2f64.to_radians().cos());
     let heights: Vec<f64> = stance.contacts.iter().map(|c| (r * c.position).z).collect();
-    let (lo, hi) = heights.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| (a.min(*h), b.max(*h)));
+    let (lo, hi) = heights
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| {
+            (a.min(*h), b.max(*h))
+        });
     if !flat || hi - lo > 0.005 {
         return None;
     }
     let rf = r * f;
     let rm = r * Vector3::new(required[3], required[4], required[5]);
     let w = Wrench::new(rf.x, rf.y, rf.z, rm.x, rm.y, rm.z);
-    let polygon = support_polygon(&stance.contacts.iter().map(|c| (r * c.position).xy()).collect::<Vec<_>>());
+    let polygon = support_polygon(
+        &stance
+            .contacts
+            .iter()
+            .map(|c| (r * c.position).xy())
+            .collect::<Vec<_>>(),
+    );
     let z = zmp(&w, (lo + hi) / 2.0);
     let margin = z.map_or(f64::NEG_INFINITY, |p| polygon_margin(&polygon, &p));
-    Some(ZmpView { zmp: z, polygon, margin })
+    Some(ZmpView {
+        zmp: z,
+        polygon,
+        margin,
+    })
 }

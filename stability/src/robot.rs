@@ -42,7 +42,17 @@ pub struct StanceSettings {
 
 impl Default for StanceSettings {
     fn default() -> Self {
-        Self { foot_limit_n: 1000.0, palm_limit_n: 150.0, finger_torque_nm: 1.5, finger_length_m: 0.05, foot_mu: 0.8, palm_mu: 0.5, load_threshold_n: 20.0, edges: 4, gravity: "imu".into() }
+        Self {
+            foot_limit_n: 1000.0,
+            palm_limit_n: 150.0,
+            finger_torque_nm: 1.5,
+            finger_length_m: 0.05,
+            foot_mu: 0.8,
+            palm_mu: 0.5,
+            load_threshold_n: 20.0,
+            edges: 4,
+            gravity: "imu".into(),
+        }
     }
 }
 
@@ -52,25 +62,48 @@ impl StanceSettings {
         let positive = [
             ("stance.foot_limit_n", self.foot_limit_n, "must be > 0 N"),
             ("stance.palm_limit_n", self.palm_limit_n, "must be > 0 N"),
-            ("stance.load_threshold_n", self.load_threshold_n, "must be > 0 N"),
-            ("stance.finger_torque_nm", self.finger_torque_nm, "must be > 0 N·m"),
-            ("stance.finger_length_m", self.finger_length_m, "must be > 0 m"),
+            (
+                "stance.load_threshold_n",
+                self.load_threshold_n,
+                "must be > 0 N",
+            ),
+            (
+                "stance.finger_torque_nm",
+                self.finger_torque_nm,
+                "must be > 0 N·m",
+            ),
+            (
+                "stance.finger_length_m",
+                self.finger_length_m,
+                "must be > 0 m",
+            ),
         ];
         for (k, v, limit) in positive {
             if !(v > 0.0) || v.is_nan() {
                 return Err((k.into(), v.to_string(), limit));
             }
         }
-        for (k, v) in [("stance.foot_mu", self.foot_mu), ("stance.palm_mu", self.palm_mu)] {
+        for (k, v) in [
+            ("stance.foot_mu", self.foot_mu),
+            ("stance.palm_mu", self.palm_mu),
+        ] {
             if !(v.is_finite() && (0.0..=10.0).contains(&v)) {
                 return Err((k.into(), v.to_string(), "must be 0-10"));
             }
         }
         if !(3..=64).contains(&self.edges) {
-            return Err(("stance.edges".into(), self.edges.to_string(), "must be 3-64"));
+            return Err((
+                "stance.edges".into(),
+                self.edges.to_string(),
+                "must be 3-64",
+            ));
         }
         if self.gravity != "imu" && self.gravity != "base" {
-            return Err(("stance.gravity".into(), format!("'{}'", self.gravity), "must be \"imu\" or \"base\""));
+            return Err((
+                "stance.gravity".into(),
+                format!("'{}'", self.gravity),
+                "must be \"imu\" or \"base\"",
+            ));
         }
         Ok(())
     }
@@ -104,15 +137,27 @@ pub struct RobotStance {
 impl RobotStance {
     /// For `robot` (its pads `{r,l}_{palm,foot}_pad` and sensors `{r,l}_{wrist,ankle}_ft`).
     pub fn new(robot: Robot) -> Result<Self, String> {
-        let find = |name: String| robot.link(&name).ok_or_else(|| format!("the robot model has no link '{name}'"));
+        let find = |name: String| {
+            robot
+                .link(&name)
+                .ok_or_else(|| format!("the robot model has no link '{name}'"))
+        };
         let mut pads = [0; 4];
         let mut sensors = [0; 4];
         for (k, (side, foot)) in SIDES.iter().enumerate() {
             pads[k] = find(PAD_NAMES[k].to_owned())?;
-            sensors[k] = find(format!("{side}_{}_ft", if *foot { "ankle" } else { "wrist" }))?;
+            sensors[k] = find(format!(
+                "{side}_{}_ft",
+                if *foot { "ankle" } else { "wrist" }
+            ))?;
         }
         let mass = robot.total_mass();
-        Ok(Self { robot, mass, pads, sensors })
+        Ok(Self {
+            robot,
+            mass,
+            pads,
+            sensors,
+        })
     }
 
     /// A finger phalanx's normal-force limit, N (eq. 6.7).
@@ -130,12 +175,20 @@ impl RobotStance {
         let q: [f64; hubo_ipc::NUM_SLOTS] = std::array::from_fn(|s| state.joints[s].position);
         let poses = self.robot.forward_kinematics(&q, &Isometry3::identity());
         let com = self.robot.center_of_mass(&poses).coords;
-        let mut stance = Stance { bodies: Vec::new(), contacts: Vec::new(), edges: cfg.edges };
+        let mut stance = Stance {
+            bodies: Vec::new(),
+            contacts: Vec::new(),
+            edges: cfg.edges,
+        };
         let mut cop_sum = Vector3::zeros();
         let mut cop_load = 0.0;
         for k in 0..4 {
             let foot = SIDES[k].1;
-            let (limit, mu, group) = if foot { (cfg.foot_limit_n, cfg.foot_mu, Group::Feet) } else { (cfg.palm_limit_n, cfg.palm_mu, Group::Palms) };
+            let (limit, mu, group) = if foot {
+                (cfg.foot_limit_n, cfg.foot_mu, Group::Feet)
+            } else {
+                (cfg.palm_limit_n, cfg.palm_mu, Group::Palms)
+            };
             let pad = &poses[self.pads[k]];
             let pads = &state.contacts[k];
             let ft = &state.ft[k];
@@ -147,20 +200,34 @@ impl RobotStance {
                     let at = Vector3::from(p.position);
                     // The simulator can report one point twice (two manifolds): keep one, or the
                     // LP gets needlessly degenerate.
-                    if !points.iter().any(|q| q.0 == p.part && (q.1 - at).norm() < 1e-3) {
+                    if !points
+                        .iter()
+                        .any(|q| q.0 == p.part && (q.1 - at).norm() < 1e-3)
+                    {
                         points.push((p.part, at, Vector3::from(p.normal)));
                     }
                 }
-            } else if ft.available != 0 && (if foot { ft_force.z } else { ft_force.norm() }) > cfg.load_threshold_n {
+            } else if ft.available != 0
+                && (if foot { ft_force.z } else { ft_force.norm() }) > cfg.load_threshold_n
+            {
                 if foot {
                     // The sole's corners (pad 220 × 110 × 10 mm), pushed on from below.
-                    for (x, y) in [(0.11, 0.055), (0.11, -0.055), (-0.11, -0.055), (-0.11, 0.055)] {
+                    for (x, y) in [
+                        (0.11, 0.055),
+                        (0.11, -0.055),
+                        (-0.11, -0.055),
+                        (-0.11, 0.055),
+                    ] {
                         points.push((0, Vector3::new(x, y, -0.005), Vector3::z()));
                     }
                 } else {
                     // A rung across the palm: a line contact on the inner face, pushed on from the
                     // side the pad faces (toward the body's midline).
-                    let inward = if SIDES[k].0 == "l" { Vector3::y() } else { -Vector3::y() };
+                    let inward = if SIDES[k].0 == "l" {
+                        Vector3::y()
+                    } else {
+                        -Vector3::y()
+                    };
                     for z in [-0.03, 0.03] {
                         points.push((0, -inward * 0.0025 + Vector3::new(0.0, 0.0, z), inward));
                     }
@@ -172,18 +239,36 @@ impl RobotStance {
                 }
                 let body = stance.bodies.len();
                 stance.bodies.push(if part == 0 {
-                    Body { name: PAD_NAMES[k].trim_end_matches("_pad").to_owned(), force_limit: limit, group }
+                    Body {
+                        name: PAD_NAMES[k].trim_end_matches("_pad").to_owned(),
+                        force_limit: limit,
+                        group,
+                    }
                 } else {
-                    Body { name: format!("{}_{}", SIDES[k].0, FINGER_PARTS[part as usize - 1]), force_limit: Self::finger_limit(cfg), group: Group::Fingers }
+                    Body {
+                        name: format!("{}_{}", SIDES[k].0, FINGER_PARTS[part as usize - 1]),
+                        force_limit: Self::finger_limit(cfg),
+                        group: Group::Fingers,
+                    }
                 });
                 for (_, p, n) in points.iter().filter(|p| p.0 == part) {
-                    stance.contacts.push(Contact { position: (pad * Point3::from(*p)).coords, normal: (pad.rotation * n).normalize(), mu, body });
+                    stance.contacts.push(Contact {
+                        position: (pad * Point3::from(*p)).coords,
+                        normal: (pad.rotation * n).normalize(),
+                        mu,
+                        body,
+                    });
                 }
             }
             if foot && ft.available != 0 {
                 // CoP from the foot's FT sensor: the sole is 140 mm below it (Table 6.6).
                 let sensor = &poses[self.sensors[k]];
-                if let Some(c) = cop_from_ft(&ft_force, &Vector3::from(ft.torque), 0.14, cfg.load_threshold_n) {
+                if let Some(c) = cop_from_ft(
+                    &ft_force,
+                    &Vector3::from(ft.torque),
+                    0.14,
+                    cfg.load_threshold_n,
+                ) {
                     let f = ft_force.z;
                     cop_sum += (sensor * Point3::from(c)).coords * f;
                     cop_load += f;
@@ -194,7 +279,8 @@ impl RobotStance {
         let base = &state.base;
         let (required, gravity_known) = if cfg.gravity == "base" && base.available != 0 {
             let o = base.orientation;
-            let r = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(o[3], o[0], o[1], o[2]));
+            let r =
+                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(o[3], o[0], o[1], o[2]));
             let g = r.inverse() * Vector3::new(0.0, 0.0, -crate::G);
             (-gravity_wrench(self.mass, &com, &g), true)
         } else if imu.available != 0 && state.backend == hubo_ipc::wire::backend_kind::CAN {
@@ -205,12 +291,20 @@ impl RobotStance {
             let g = tilt.inverse() * Vector3::new(0.0, 0.0, -crate::G);
             (-gravity_wrench(self.mass, &com, &g), true)
         } else if imu.available != 0 {
-            (-imu_gravity_wrench(self.mass, &com, &Vector3::from(imu.accel)), true)
+            (
+                -imu_gravity_wrench(self.mass, &com, &Vector3::from(imu.accel)),
+                true,
+            )
         } else {
             (Wrench::zeros(), false)
         };
         let cop = (cop_load > 0.0).then(|| Point3::from(cop_sum / cop_load));
-        Evaluated { stance, required, cop, gravity_known }
+        Evaluated {
+            stance,
+            required,
+            cop,
+            gravity_known,
+        }
     }
 }
 
@@ -222,12 +316,19 @@ mod tests {
     fn standing(backend: u32, accel: [f64; 3]) -> Evaluated {
         let mut f = StateFrame::zeroed();
         f.backend = backend;
-        f.imu[2] = ImuState { available: 1, reserved: 0, accel, gyro: [0.0; 3] };
+        f.imu[2] = ImuState {
+            available: 1,
+            reserved: 0,
+            accel,
+            gyro: [0.0; 3],
+        };
         for k in 2..4 {
             f.ft[k].available = 1;
             f.ft[k].force = [0.0, 0.0, 235.0];
         }
-        RobotStance::new(Robot::drchubo()).unwrap().evaluate(&f, &StanceSettings::default())
+        RobotStance::new(Robot::drchubo())
+            .unwrap()
+            .evaluate(&f, &StanceSettings::default())
     }
 
     #[test]
@@ -236,17 +337,30 @@ mod tests {
         let sim = standing(backend_kind::SIM, [0.0, 0.0, crate::G]);
         let can = standing(backend_kind::CAN, [0.0, 0.0, 0.0]);
         assert_eq!(sim.stance.contacts.len(), 8);
-        assert!((sim.required - can.required).norm() < 1e-9, "{:?} vs {:?}", sim.required, can.required);
-        assert!((sim.required[2] - RobotStance::new(Robot::drchubo()).unwrap().mass() * crate::G).abs() < 1e-9);
+        assert!(
+            (sim.required - can.required).norm() < 1e-9,
+            "{:?} vs {:?}",
+            sim.required,
+            can.required
+        );
+        assert!(
+            (sim.required[2] - RobotStance::new(Robot::drchubo()).unwrap().mass() * crate::G).abs()
+                < 1e-9
+        );
         // Tilted 0.1 rad in roll: gravity leans in the hip frame.
         let tilted = standing(backend_kind::CAN, [0.1, 0.0, 0.0]);
         let f = tilted.required.fixed_rows::<3>(0);
-        assert!((f.y / f.z - 0.1f64.tan()).abs() < 1e-9 || (f.y / f.z + 0.1f64.tan()).abs() < 1e-9, "{f:?}");
+        assert!(
+            (f.y / f.z - 0.1f64.tan()).abs() < 1e-9 || (f.y / f.z + 0.1f64.tan()).abs() < 1e-9,
+            "{f:?}"
+        );
         // Unloaded feet (below the threshold) are not in contact; no IMU, no gravity.
         let mut f = StateFrame::zeroed();
         f.ft[2].available = 1;
         f.ft[2].force = [0.0, 0.0, 5.0];
-        let e = RobotStance::new(Robot::drchubo()).unwrap().evaluate(&f, &StanceSettings::default());
+        let e = RobotStance::new(Robot::drchubo())
+            .unwrap()
+            .evaluate(&f, &StanceSettings::default());
         assert!(e.stance.contacts.is_empty() && !e.gravity_known);
     }
 }

@@ -47,7 +47,14 @@ impl Simplex {
 
     /// Solves the problem; `a_eq` is `b_eq.len() × n` and `a_le` is `b_le.len() × n`, row-major.
     /// Returns the optimal objective; the optimum is in `self.x`.
-    pub fn solve(&mut self, c: &[f64], a_eq: &[f64], b_eq: &[f64], a_le: &[f64], b_le: &[f64]) -> Result<f64, LpError> {
+    pub fn solve(
+        &mut self,
+        c: &[f64],
+        a_eq: &[f64],
+        b_eq: &[f64],
+        a_le: &[f64],
+        b_le: &[f64],
+    ) -> Result<f64, LpError> {
         let n = c.len();
         let (me, ml) = (b_eq.len(), b_le.len());
         debug_assert_eq!(a_eq.len(), me * n);
@@ -158,7 +165,10 @@ impl Simplex {
                     let q = self.t[r * w + cols] / a;
                     let better = match r_out {
                         None => true,
-                        Some(o) => q < ratio - 1e-12 || (q <= ratio + 1e-12 && self.basis[r] < self.basis[o]),
+                        Some(o) => {
+                            q < ratio - 1e-12
+                                || (q <= ratio + 1e-12 && self.basis[r] < self.basis[o])
+                        }
                     };
                     if better {
                         r_out = Some(r);
@@ -166,7 +176,9 @@ impl Simplex {
                     }
                 }
             }
-            let Some(r) = r_out else { return Err(LpError::Unbounded) };
+            let Some(r) = r_out else {
+                return Err(LpError::Unbounded);
+            };
             degenerate = if ratio < 1e-12 { degenerate + 1 } else { 0 };
             self.pivot(m, r, j);
         }
@@ -183,7 +195,11 @@ impl Simplex {
         // Dense row updates: straight loops over whole rows vectorise; the tableau is small.
         let (before, rest) = self.t.split_at_mut(r * w);
         let (pivot_row, after) = rest.split_at_mut(w);
-        for row in before.chunks_exact_mut(w).chain(after.chunks_exact_mut(w)).take(m) {
+        for row in before
+            .chunks_exact_mut(w)
+            .chain(after.chunks_exact_mut(w))
+            .take(m)
+        {
             let f = row[j];
             if f != 0.0 {
                 for (a, b) in row.iter_mut().zip(pivot_row.iter()) {
@@ -203,20 +219,42 @@ mod tests {
     fn a_small_lp_is_solved() {
         // max x + y (min −x − y) s.t. x + 2y ≤ 4, 3x + y ≤ 6: optimum (1.6, 1.2), −2.8.
         let mut s = Simplex::new();
-        let z = s.solve(&[-1.0, -1.0], &[], &[], &[1.0, 2.0, 3.0, 1.0], &[4.0, 6.0]).unwrap();
-        assert!((z + 2.8).abs() < 1e-12 && (s.x[0] - 1.6).abs() < 1e-12 && (s.x[1] - 1.2).abs() < 1e-12);
+        let z = s
+            .solve(&[-1.0, -1.0], &[], &[], &[1.0, 2.0, 3.0, 1.0], &[4.0, 6.0])
+            .unwrap();
+        assert!(
+            (z + 2.8).abs() < 1e-12 && (s.x[0] - 1.6).abs() < 1e-12 && (s.x[1] - 1.2).abs() < 1e-12
+        );
     }
 
     #[test]
     fn equalities_infeasibility_and_unboundedness() {
         let mut s = Simplex::new();
         // min x0 s.t. x0 + x1 = 1, x1 ≤ 0.25: x0 = 0.75.
-        assert!((s.solve(&[1.0, 0.0], &[1.0, 1.0], &[1.0], &[0.0, 1.0], &[0.25]).unwrap() - 0.75).abs() < 1e-12);
+        assert!(
+            (s.solve(&[1.0, 0.0], &[1.0, 1.0], &[1.0], &[0.0, 1.0], &[0.25])
+                .unwrap()
+                - 0.75)
+                .abs()
+                < 1e-12
+        );
         // x0 = −1 with x0 ≥ 0.
-        assert_eq!(s.solve(&[0.0], &[1.0], &[-1.0], &[], &[]), Err(LpError::Infeasible));
+        assert_eq!(
+            s.solve(&[0.0], &[1.0], &[-1.0], &[], &[]),
+            Err(LpError::Infeasible)
+        );
         // min −x0, no bound.
-        assert_eq!(s.solve(&[-1.0], &[], &[], &[], &[]), Err(LpError::Unbounded));
+        assert_eq!(
+            s.solve(&[-1.0], &[], &[], &[], &[]),
+            Err(LpError::Unbounded)
+        );
         // A redundant equality (twice the same row) is fine.
-        assert!((s.solve(&[1.0, 1.0], &[1.0, 1.0, 1.0, 1.0], &[2.0, 2.0], &[], &[]).unwrap() - 2.0).abs() < 1e-12);
+        assert!(
+            (s.solve(&[1.0, 1.0], &[1.0, 1.0, 1.0, 1.0], &[2.0, 2.0], &[], &[])
+                .unwrap()
+                - 2.0)
+                .abs()
+                < 1e-12
+        );
     }
 }

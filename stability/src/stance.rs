@@ -69,7 +69,11 @@ pub enum StanceError {
 }
 
 fn field(field: String, value: impl std::fmt::Display, limit: &'static str) -> StanceError {
-    StanceError::Field { field, value: value.to_string(), limit }
+    StanceError::Field {
+        field,
+        value: value.to_string(),
+        limit,
+    }
 }
 
 impl Stance {
@@ -80,21 +84,37 @@ impl Stance {
         }
         for (i, b) in self.bodies.iter().enumerate() {
             if !(b.force_limit > 0.0) {
-                return Err(field(format!("bodies[{i}].force_limit"), b.force_limit, "must be > 0 N (may be inf)"));
+                return Err(field(
+                    format!("bodies[{i}].force_limit"),
+                    b.force_limit,
+                    "must be > 0 N (may be inf)",
+                ));
             }
         }
         for (i, c) in self.contacts.iter().enumerate() {
             if !c.position.iter().all(|v| v.is_finite()) {
-                return Err(field(format!("contacts[{i}].position"), format!("{:?}", c.position.as_slice()), "must be finite"));
+                return Err(field(
+                    format!("contacts[{i}].position"),
+                    format!("{:?}", c.position.as_slice()),
+                    "must be finite",
+                ));
             }
             if !(c.normal.iter().all(|v| v.is_finite()) && (c.normal.norm() - 1.0).abs() < 1e-6) {
-                return Err(field(format!("contacts[{i}].normal"), format!("{:?}", c.normal.as_slice()), "must be a unit vector"));
+                return Err(field(
+                    format!("contacts[{i}].normal"),
+                    format!("{:?}", c.normal.as_slice()),
+                    "must be a unit vector",
+                ));
             }
             if !(c.mu.is_finite() && (0.0..=10.0).contains(&c.mu)) {
                 return Err(field(format!("contacts[{i}].mu"), c.mu, "must be 0-10"));
             }
             if c.body >= self.bodies.len() {
-                return Err(field(format!("contacts[{i}].body"), c.body, "must index a body"));
+                return Err(field(
+                    format!("contacts[{i}].body"),
+                    c.body,
+                    "must index a body",
+                ));
             }
         }
         Ok(())
@@ -130,7 +150,11 @@ impl Stance {
 /// Two unit tangents completing `n` to a right-handed frame; for `n = +z`, they are +x and +y
 /// (so the thesis's 4-edge pyramid points along the sole's axes).
 fn tangents(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    let seed = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let seed = if n.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
     let t1 = (seed - n * n.dot(&seed)).normalize();
     (t1, n.cross(&t1))
 }
@@ -157,13 +181,33 @@ mod tests {
     #[test]
     fn pyramid_edges_have_unit_normal_force_and_lie_on_the_cone() {
         let n = Vector3::new(0.3, -0.2, 0.9).normalize();
-        let s = Stance { bodies: vec![Body { name: "b".into(), force_limit: 1.0, group: Group::Other }], contacts: vec![Contact { position: Vector3::zeros(), normal: n, mu: 0.5, body: 0 }], edges: 6 };
+        let s = Stance {
+            bodies: vec![Body {
+                name: "b".into(),
+                force_limit: 1.0,
+                group: Group::Other,
+            }],
+            contacts: vec![Contact {
+                position: Vector3::zeros(),
+                normal: n,
+                mu: 0.5,
+                body: 0,
+            }],
+            edges: 6,
+        };
         for j in 0..6 {
             let e = s.edge(0, j);
             assert!((e.dot(&n) - 1.0).abs() < 1e-12);
             assert!(((e - n).norm() - 0.5).abs() < 1e-12);
         }
-        let flat = Stance { contacts: vec![Contact { normal: Vector3::z(), ..s.contacts[0] }], edges: 4, ..s };
+        let flat = Stance {
+            contacts: vec![Contact {
+                normal: Vector3::z(),
+                ..s.contacts[0]
+            }],
+            edges: 4,
+            ..s
+        };
         assert!((flat.edge(0, 0) - Vector3::new(0.5, 0.0, 1.0)).norm() < 1e-12);
     }
 
@@ -171,16 +215,40 @@ mod tests {
     fn imu_at_rest_gives_the_gravity_wrench() {
         let com = Vector3::new(0.05, -0.01, 0.3);
         let g = Vector3::new(0.0, 0.0, -crate::G);
-        assert_eq!(imu_gravity_wrench(48.0, &com, &-g), gravity_wrench(48.0, &com, &g));
+        assert_eq!(
+            imu_gravity_wrench(48.0, &com, &-g),
+            gravity_wrench(48.0, &com, &g)
+        );
     }
 
     #[test]
     fn bad_fields_are_named() {
-        let mut s = Stance { bodies: vec![Body { name: "b".into(), force_limit: 1.0, group: Group::Other }], contacts: vec![Contact { position: Vector3::zeros(), normal: Vector3::z(), mu: 0.5, body: 0 }], edges: 4 };
+        let mut s = Stance {
+            bodies: vec![Body {
+                name: "b".into(),
+                force_limit: 1.0,
+                group: Group::Other,
+            }],
+            contacts: vec![Contact {
+                position: Vector3::zeros(),
+                normal: Vector3::z(),
+                mu: 0.5,
+                body: 0,
+            }],
+            edges: 4,
+        };
         s.contacts[0].mu = -1.0;
-        assert_eq!(s.validate().unwrap_err().to_string(), "contacts[0].mu = -1: must be 0-10");
+        assert_eq!(
+            s.validate().unwrap_err().to_string(),
+            "contacts[0].mu = -1: must be 0-10"
+        );
         s.contacts[0].mu = 0.5;
         s.contacts[0].body = 3;
-        assert!(s.validate().unwrap_err().to_string().starts_with("contacts[0].body = 3"));
+        assert!(
+            s.validate()
+                .unwrap_err()
+                .to_string()
+                .starts_with("contacts[0].body = 3")
+        );
     }
 }

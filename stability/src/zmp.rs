@@ -13,7 +13,10 @@ pub fn zmp(required: &Wrench, ground_z: f64) -> Option<Vector2<f64>> {
         return None;
     }
     // m = p × f + (0, 0, τz) with p = (x, y, ground_z), solved for x and y.
-    Some(Vector2::new((ground_z * f.x - m.y) / f.z, (m.x + ground_z * f.y) / f.z))
+    Some(Vector2::new(
+        (ground_z * f.x - m.y) / f.z,
+        (m.x + ground_z * f.y) / f.z,
+    ))
 }
 
 /// The convex hull of `points`, counter-clockwise, without collinear points (Andrew's monotone
@@ -29,9 +32,15 @@ pub fn support_polygon(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
     let mut hull: Vec<Vector2<f64>> = Vec::with_capacity(2 * p.len());
     for pass in 0..2 {
         let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &Vector2<f64>>> = if pass == 0 { Box::new(p.iter()) } else { Box::new(p.iter().rev()) };
+        let iter: Box<dyn Iterator<Item = &Vector2<f64>>> = if pass == 0 {
+            Box::new(p.iter())
+        } else {
+            Box::new(p.iter().rev())
+        };
         for q in iter {
-            while hull.len() >= start + 2 && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], q) <= 0.0 {
+            while hull.len() >= start + 2
+                && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], q) <= 0.0
+            {
                 hull.pop();
             }
             hull.push(*q);
@@ -45,7 +54,11 @@ pub fn support_polygon(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
 /// (the stability margin of the ZMP). A polygon of fewer than 3 points has no inside.
 pub fn polygon_margin(polygon: &[Vector2<f64>], p: &Vector2<f64>) -> f64 {
     if polygon.len() < 3 {
-        return polygon.iter().map(|q| -(q - p).norm()).fold(f64::NEG_INFINITY, f64::max).min(0.0);
+        return polygon
+            .iter()
+            .map(|q| -(q - p).norm())
+            .fold(f64::NEG_INFINITY, f64::max)
+            .min(0.0);
     }
     let mut inside = f64::INFINITY;
     let mut outside: f64 = 0.0;
@@ -67,7 +80,12 @@ pub fn polygon_margin(polygon: &[Vector2<f64>], p: &Vector2<f64>) -> f64 {
 /// measures them (N, N·m, what the ground applies, in the sensor's frame), the sole `depth`
 /// below the sensor, m. Returns the CoP in the sensor's frame on the sole plane, or `None` when
 /// the foot carries (almost) no load.
-pub fn cop_from_ft(force: &Vector3<f64>, torque: &Vector3<f64>, depth: f64, min_load: f64) -> Option<Vector3<f64>> {
+pub fn cop_from_ft(
+    force: &Vector3<f64>,
+    torque: &Vector3<f64>,
+    depth: f64,
+    min_load: f64,
+) -> Option<Vector3<f64>> {
     if force.z <= min_load {
         return None;
     }
@@ -94,7 +112,17 @@ mod tests {
 
     #[test]
     fn polygon_hull_and_margin() {
-        let pts: Vec<Vector2<f64>> = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.5, 0.5), (0.5, 0.0)].iter().map(|(x, y)| Vector2::new(*x, *y)).collect();
+        let pts: Vec<Vector2<f64>> = [
+            (0.0, 0.0),
+            (1.0, 0.0),
+            (1.0, 1.0),
+            (0.0, 1.0),
+            (0.5, 0.5),
+            (0.5, 0.0),
+        ]
+        .iter()
+        .map(|(x, y)| Vector2::new(*x, *y))
+        .collect();
         let h = support_polygon(&pts);
         assert_eq!(h.len(), 4);
         assert!((polygon_margin(&h, &Vector2::new(0.5, 0.4)) - 0.4).abs() < 1e-12);
@@ -105,9 +133,15 @@ mod tests {
     #[test]
     fn cop_of_a_point_load() {
         // 100 N pushing up at (0.03, −0.01) on a sole 0.05 m below the sensor.
-        let (p, f) = (Vector3::new(0.03, -0.01, -0.05), Vector3::new(2.0, 1.0, 100.0));
+        let (p, f) = (
+            Vector3::new(0.03, -0.01, -0.05),
+            Vector3::new(2.0, 1.0, 100.0),
+        );
         let cop = cop_from_ft(&f, &p.cross(&f), 0.05, 5.0).unwrap();
         assert!((cop - p).norm() < 1e-12);
-        assert_eq!(cop_from_ft(&Vector3::new(0.0, 0.0, 1.0), &Vector3::zeros(), 0.05, 5.0), None);
+        assert_eq!(
+            cop_from_ft(&Vector3::new(0.0, 0.0, 1.0), &Vector3::zeros(), 0.05, 5.0),
+            None
+        );
     }
 }

@@ -8,7 +8,12 @@ use hubo_stability::{Caps, Exact, Stance};
 use rand::Rng;
 
 /// The exact per-body check with the scale `s*` known: stable with margin (not on the boundary).
-fn exact_scale(exact: &mut Exact, stance: &Stance, req: &hubo_stability::Wrench, caps: Caps) -> Option<f64> {
+fn exact_scale(
+    exact: &mut Exact,
+    stance: &Stance,
+    req: &hubo_stability::Wrench,
+    caps: Caps,
+) -> Option<f64> {
     exact.check(stance, req, caps).scale
 }
 
@@ -22,7 +27,9 @@ fn linear_within_exact_per_body_within_per_contact_within_n_times_linear() {
         let stance = random_stance(&mut r, bodies, 2);
         let n = stance.contacts.len() as f64;
         let pts = linear_points(&stance).unwrap();
-        let Ok(linear) = Hull::new(&pts) else { continue };
+        let Ok(linear) = Hull::new(&pts) else {
+            continue;
+        };
         let big = Hull::new(&pts.iter().map(|p| p * n).collect::<Vec<_>>()).unwrap();
         for _ in 0..20 {
             let req = random_required(&mut r, &stance) * r.random_range(0.2..1.5);
@@ -33,22 +40,40 @@ fn linear_within_exact_per_body_within_per_contact_within_n_times_linear() {
             let inside = |s: Option<f64>| s.is_some_and(|s| s < 1.0 - 1e-6);
             let outside = |s: Option<f64>| s.is_none_or(|s| s > 1.0 + 1e-6);
             if lin > 1e-6 * req.norm() {
-                assert!(inside(body), "case {case}: inside the linear hull, but per-body s* = {body:?}");
+                assert!(
+                    inside(body),
+                    "case {case}: inside the linear hull, but per-body s* = {body:?}"
+                );
             }
             if inside(body) {
-                assert!(!outside(contact), "case {case}: per-body stable, per-contact s* = {contact:?}");
+                assert!(
+                    !outside(contact),
+                    "case {case}: per-body stable, per-contact s* = {contact:?}"
+                );
             }
             if inside(contact) {
-                assert!(nlin > -1e-6 * req.norm(), "case {case}: per-contact stable, outside N × linear ({nlin})");
+                assert!(
+                    nlin > -1e-6 * req.norm(),
+                    "case {case}: per-contact stable, outside N × linear ({nlin})"
+                );
             }
-            for (k, yes) in [lin > 0.0, inside(body), inside(contact), nlin > 0.0].into_iter().enumerate() {
+            for (k, yes) in [lin > 0.0, inside(body), inside(contact), nlin > 0.0]
+                .into_iter()
+                .enumerate()
+            {
                 seen[k] += usize::from(yes);
             }
         }
     }
-    eprintln!("inside: linear {}, per body {}, per contact {}, N × linear {}", seen[0], seen[1], seen[2], seen[3]);
+    eprintln!(
+        "inside: linear {}, per body {}, per contact {}, N × linear {}",
+        seen[0], seen[1], seen[2], seen[3]
+    );
     // The sets differ: each is reached by some wrench the smaller one misses.
-    assert!(seen[0] < seen[1] && seen[1] < seen[2] && seen[2] < seen[3], "{seen:?}");
+    assert!(
+        seen[0] < seen[1] && seen[1] < seen[2] && seen[2] < seen[3],
+        "{seen:?}"
+    );
 }
 
 #[test]
@@ -60,24 +85,39 @@ fn partial_minkowski_sums_grow_with_depth_and_reach_exact_at_full_depth() {
     for case in 0..60 {
         // Three bodies of one or two contacts: the full sum has at most 9³ points.
         let stance = random_stance(&mut r, 3, 2);
-        let hulls: Vec<Hull> = match (1..=3).map(|k| Hull::new(&minkowski_points(&stance, k, 1_000_000).unwrap().0)).collect::<Result<Vec<_>, _>>() {
+        let hulls: Vec<Hull> = match (1..=3)
+            .map(|k| Hull::new(&minkowski_points(&stance, k, 1_000_000).unwrap().0))
+            .collect::<Result<Vec<_>, _>>()
+        {
             Ok(h) => h,
             Err(_) => continue,
         };
-        assert_eq!(minkowski_points(&stance, 3, 1_000_000).unwrap().0.len() as u64, minkowski_size(&stance, 3));
+        assert_eq!(
+            minkowski_points(&stance, 3, 1_000_000).unwrap().0.len() as u64,
+            minkowski_size(&stance, 3)
+        );
         for _ in 0..30 {
             let req = random_required(&mut r, &stance);
             let m: Vec<f64> = hulls.iter().map(|h| h.margin(&req)).collect();
             let tol = 1e-7 * req.norm();
             // Monotone in depth.
-            assert!(!(m[0] > tol && m[1] < -tol) && !(m[1] > tol && m[2] < -tol), "case {case}: margins by depth {m:?}");
+            assert!(
+                !(m[0] > tol && m[1] < -tol) && !(m[1] > tol && m[2] < -tol),
+                "case {case}: margins by depth {m:?}"
+            );
             // Full depth is the exact per-body set.
             let s = exact.check(&stance, &req, Caps::PerBody).scale;
             if m[2] > tol {
-                assert!(s.is_some_and(|s| s <= 1.0 + 1e-6), "case {case}: in the full sum, exact s* = {s:?}");
+                assert!(
+                    s.is_some_and(|s| s <= 1.0 + 1e-6),
+                    "case {case}: in the full sum, exact s* = {s:?}"
+                );
             }
             if m[2] < -tol {
-                assert!(s.is_none_or(|s| s >= 1.0 - 1e-6), "case {case}: outside the full sum, exact s* = {s:?}");
+                assert!(
+                    s.is_none_or(|s| s >= 1.0 - 1e-6),
+                    "case {case}: outside the full sum, exact s* = {s:?}"
+                );
             }
             for (k, v) in m.iter().enumerate() {
                 inside_by_depth[k] += usize::from(*v > 0.0);
@@ -87,7 +127,10 @@ fn partial_minkowski_sums_grow_with_depth_and_reach_exact_at_full_depth() {
     }
     eprintln!("inside by depth 1, 2, 3: {inside_by_depth:?} of {compared}");
     assert!(compared > 1000, "only {compared} compared");
-    assert!(inside_by_depth[0] < inside_by_depth[1] && inside_by_depth[1] < inside_by_depth[2], "{inside_by_depth:?}");
+    assert!(
+        inside_by_depth[0] < inside_by_depth[1] && inside_by_depth[1] < inside_by_depth[2],
+        "{inside_by_depth:?}"
+    );
 }
 
 #[test]

@@ -20,14 +20,23 @@ pub fn bin(name: &str) -> PathBuf {
     // target/<profile>/deps/<test> -> target/<profile>/<name>
     let dir = exe.parent().and_then(|d| d.parent()).expect("target dir");
     let path = dir.join(name);
-    assert!(path.exists(), "{} not found: run `cargo build --workspace --bins` first", path.display());
+    assert!(
+        path.exists(),
+        "{} not found: run `cargo build --workspace --bins` first",
+        path.display()
+    );
     path
 }
 
 /// An instance name no other test uses, so tests run in parallel.
 pub fn unique_instance(tag: &str) -> String {
     static N: AtomicU32 = AtomicU32::new(0);
-    format!("t{}{}{}", tag, std::process::id(), N.fetch_add(1, Ordering::Relaxed))
+    format!(
+        "t{}{}{}",
+        tag,
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    )
 }
 
 /// A running hubod, killed when dropped.
@@ -57,17 +66,27 @@ impl Daemon {
             .stderr(std::fs::File::create(&log).expect("log file"))
             .spawn()
             .expect("spawn hubod");
-        let mut d = Self { child, instance: instance.to_owned(), log };
+        let mut d = Self {
+            child,
+            instance: instance.to_owned(),
+            log,
+        };
         let deadline = Instant::now() + Duration::from_secs(20);
         loop {
             if let Some(status) = d.child.try_wait().expect("try_wait") {
                 panic!("hubod exited at start ({status}):\n{}", d.log());
             }
             if let Ok(r) = Reader::connect(instance)
-                && r.next(Duration::from_millis(500)).is_some() {
-                    return (d, r);
-                }
-            assert!(Instant::now() < deadline, "hubod did not publish state within 20 s:\n{}\n{}", d.log(), threads(d.child.id()));
+                && r.next(Duration::from_millis(500)).is_some()
+            {
+                return (d, r);
+            }
+            assert!(
+                Instant::now() < deadline,
+                "hubod did not publish state within 20 s:\n{}\n{}",
+                d.log(),
+                threads(d.child.id())
+            );
             std::thread::sleep(Duration::from_millis(50));
         }
     }
@@ -111,21 +130,35 @@ impl Drop for Daemon {
 /// What each thread of process `pid` is doing (name, state, kernel wait channel), from /proc:
 /// for a failure message when a process does not get going.
 pub fn threads(pid: u32) -> String {
-    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else { return format!("process {pid}: gone") };
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return format!("process {pid}: gone");
+    };
     let mut out = format!("threads of process {pid} (name, state, waiting in):");
     for task in tasks.flatten() {
         let read = |f: &str| std::fs::read_to_string(task.path().join(f)).unwrap_or_default();
         let stat = read("stat");
         // The state is the field after the parenthesised name.
-        let state = stat.rsplit_once(')').and_then(|(_, rest)| rest.split_whitespace().next()).unwrap_or("?").to_owned();
-        out += &format!("\n  {} {state} {}", read("comm").trim(), read("wchan").trim());
+        let state = stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().next())
+            .unwrap_or("?")
+            .to_owned();
+        out += &format!(
+            "\n  {} {state} {}",
+            read("comm").trim(),
+            read("wchan").trim()
+        );
     }
     out
 }
 
 /// Runs `hubo --instance <instance> args...` to completion.
 pub fn hubo(instance: &str, args: &[&str]) -> Output {
-    Command::new(bin("hubo")).args(["--instance", instance]).args(args).output().expect("run hubo")
+    Command::new(bin("hubo"))
+        .args(["--instance", instance])
+        .args(args)
+        .output()
+        .expect("run hubo")
 }
 
 /// Starts a helper process (`hubo-test-peer`), killed when dropped.
@@ -134,7 +167,13 @@ pub struct Peer(pub Child);
 impl Peer {
     /// `hubo-test-peer <args>`
     pub fn start(args: &[&str]) -> Self {
-        Self(Command::new(bin("hubo-test-peer")).args(args).stdout(Stdio::null()).spawn().expect("spawn peer"))
+        Self(
+            Command::new(bin("hubo-test-peer"))
+                .args(args)
+                .stdout(Stdio::null())
+                .spawn()
+                .expect("spawn peer"),
+        )
     }
 
     /// Waits for the peer to end; returns whether it succeeded.
@@ -161,7 +200,10 @@ impl Reader {
     pub fn connect(instance: &str) -> Result<Self, hubo_ipc::IpcError> {
         let endpoint = Endpoint::new(&Instance::new(instance)?, "test-reader")?;
         let state = endpoint.state_reader()?;
-        Ok(Self { _endpoint: endpoint, state })
+        Ok(Self {
+            _endpoint: endpoint,
+            state,
+        })
     }
 
     /// The next frame (waits up to `timeout`).
@@ -176,9 +218,10 @@ impl Reader {
         let mut out: Vec<StateFrame> = Vec::new();
         while Instant::now() < end {
             if let Some(f) = self.next(Duration::from_millis(50))
-                && out.last().is_none_or(|l| l.header.seq != f.header.seq) {
-                    out.push(f);
-                }
+                && out.last().is_none_or(|l| l.header.seq != f.header.seq)
+            {
+                out.push(f);
+            }
         }
         out
     }

@@ -27,13 +27,21 @@ fn hubo_as_other(inst: &str, in_group: bool, args: &[&str]) -> std::process::Out
     } else {
         c.arg("--clear-groups");
     }
-    c.arg(bin("hubo")).args(["--instance", inst]).args(args).output().expect("setpriv (util-linux)")
+    c.arg(bin("hubo"))
+        .args(["--instance", inst])
+        .args(args)
+        .output()
+        .expect("setpriv (util-linux)")
 }
 
 #[test]
 fn only_the_group_reaches_hubod_others_are_told_to_join_it_and_an_open_directory_is_refused() {
     // SAFETY: geteuid has no preconditions.
-    assert_eq!(unsafe { libc::geteuid() }, 0, "this test switches users with setpriv: run it as root (CI does)");
+    assert_eq!(
+        unsafe { libc::geteuid() },
+        0,
+        "this test switches users with setpriv: run it as root (CI does)"
+    );
     open_directory_is_refused();
     // This test binary's own directory, of the test group (as install.sh makes /dev/shm/hubo).
     let dir = std::path::PathBuf::from(format!("/dev/shm/hubo-access-{}", std::process::id()));
@@ -46,21 +54,43 @@ fn only_the_group_reaches_hubod_others_are_told_to_join_it_and_an_open_directory
     let inst = unique_instance("access");
     let (_d, reader) = Daemon::start_with_reader(&inst, &[]);
     let wst = slot_of("WST").unwrap();
-    let goal = || reader.next(std::time::Duration::from_secs(2)).expect("state").joints[wst].goal;
+    let goal = || {
+        reader
+            .next(std::time::Duration::from_secs(2))
+            .expect("state")
+            .joints[wst]
+            .goal
+    };
     let before = goal();
 
     // Outside the group: refused, clearly, and nothing moves.
     let out = hubo_as_other(&inst, false, &["pose", "WST=0.3"]);
     let err = text(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.contains("permission denied: join the hubo group") && err.contains(&dir.display().to_string()), "{err}");
+    assert!(
+        err.contains("permission denied: join the hubo group")
+            && err.contains(&dir.display().to_string()),
+        "{err}"
+    );
     let out = hubo_as_other(&inst, false, &["read"]);
-    assert!(!out.status.success() && text(&out.stderr).contains("join the hubo group"), "{}", text(&out.stderr));
+    assert!(
+        !out.status.success() && text(&out.stderr).contains("join the hubo group"),
+        "{}",
+        text(&out.stderr)
+    );
     assert_eq!(goal(), before, "a refused client moved a joint");
 
     // Another user in the group: the CLI works against root's daemon.
-    let out = hubo_as_other(&inst, true, &["pose", "WST=0.3", "--wait", "--timeout", "10"]);
-    assert!(out.status.success(), "a group member was refused: {}", text(&out.stderr));
+    let out = hubo_as_other(
+        &inst,
+        true,
+        &["pose", "WST=0.3", "--wait", "--timeout", "10"],
+    );
+    assert!(
+        out.status.success(),
+        "a group member was refused: {}",
+        text(&out.stderr)
+    );
     assert_eq!(goal(), 0.3);
     let out = hubo_as_other(&inst, true, &["read", "--json"]);
     assert!(out.status.success(), "{}", text(&out.stderr));
@@ -73,10 +103,20 @@ fn open_directory_is_refused() {
     let dir = std::path::PathBuf::from(format!("/dev/shm/hubo-open-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o777)).unwrap();
-    let out = Command::new(bin("hubod")).env(hubo_ipc::access::IPC_DIR_ENV, &dir).args(["--instance", &unique_instance("open"), "--no-rt"]).output().unwrap();
+    let out = Command::new(bin("hubod"))
+        .env(hubo_ipc::access::IPC_DIR_ENV, &dir)
+        .args(["--instance", &unique_instance("open"), "--no-rt"])
+        .output()
+        .unwrap();
     let err = text(&out.stderr);
-    assert!(!out.status.success(), "hubod started on a world-open directory:\n{err}");
-    assert!(err.contains("mode is 0777") && err.contains("chmod 770"), "{err}");
+    assert!(
+        !out.status.success(),
+        "hubod started on a world-open directory:\n{err}"
+    );
+    assert!(
+        err.contains("mode is 0777") && err.contains("chmod 770"),
+        "{err}"
+    );
     // Nothing was created in it.
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
     let _ = std::fs::remove_dir_all(&dir);

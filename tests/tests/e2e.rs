@@ -17,33 +17,75 @@ fn text(b: &[u8]) -> String {
 /// under a tenth of a period. (Single cycles can still be preempted on a loaded 2-core VM; a loop
 /// that blocked on a dead client would be slow every cycle.)
 fn assert_work_within_period(frames: &[StateFrame]) {
-    let mut work: Vec<u64> = frames.iter().map(|f| f.timing.read_ns + f.timing.update_ns + f.timing.write_ns).collect();
+    let mut work: Vec<u64> = frames
+        .iter()
+        .map(|f| f.timing.read_ns + f.timing.update_ns + f.timing.write_ns)
+        .collect();
     work.sort_unstable();
     let median = work[work.len() / 2];
     let period = frames[0].timing.period_ns;
-    assert!(median < period / 10, "median cycle work {median} ns, period {period} ns");
+    assert!(
+        median < period / 10,
+        "median cycle work {median} ns, period {period} ns"
+    );
 }
 
 #[test]
 fn pose_wait_then_read_json_shows_joints_at_targets() {
     let inst = unique_instance("pose");
     let _d = Daemon::start(&inst, &[]);
-    let out = hubo(&inst, &["pose", "REP=-1.2", "lep=-0.8", "WST=0.3", "--wait", "--tolerance", "0.005", "--timeout", "20"]);
+    let out = hubo(
+        &inst,
+        &[
+            "pose",
+            "REP=-1.2",
+            "lep=-0.8",
+            "WST=0.3",
+            "--wait",
+            "--tolerance",
+            "0.005",
+            "--timeout",
+            "20",
+        ],
+    );
     assert!(out.status.success(), "pose failed: {}", text(&out.stderr));
     let out = hubo(&inst, &["read", "--json"]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("read --json is JSON");
-    let joint = |name: &str| v["joints"].as_array().unwrap().iter().find(|j| j["name"] == name).cloned().unwrap();
+    let joint = |name: &str| {
+        v["joints"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|j| j["name"] == name)
+            .cloned()
+            .unwrap()
+    };
     for (name, target) in [("REB", -1.2), ("LEB", -0.8), ("WST", 0.3)] {
         let j = joint(name);
         assert_eq!(j["goal"].as_f64().unwrap(), target, "{name}");
         let p = j["position"].as_f64().unwrap();
-        assert!((p - target).abs() <= 0.005, "{name} at {p}, target {target}");
+        assert!(
+            (p - target).abs() <= 0.005,
+            "{name} at {p}, target {target}"
+        );
     }
     assert_eq!(v["backend"], "kinematic");
     // The kinematic backend cannot measure FT or IMU: they are marked unavailable, not faked.
-    assert!(v["ft"].as_array().unwrap().iter().all(|s| s["available"] == false));
-    assert!(v["imu"].as_array().unwrap().iter().all(|s| s["available"] == false));
+    assert!(
+        v["ft"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|s| s["available"] == false)
+    );
+    assert!(
+        v["imu"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|s| s["available"] == false)
+    );
 }
 
 #[test]
@@ -53,19 +95,51 @@ fn pose_errors_name_the_problem_and_move_nothing() {
     let out = hubo(&inst, &["pose", "RBE=-1.0"]);
     assert_eq!(out.status.code(), Some(2));
     let err = text(&out.stderr);
-    assert!(err.contains("unknown joint 'RBE'") && err.contains("REB"), "{err}");
+    assert!(
+        err.contains("unknown joint 'RBE'") && err.contains("REB"),
+        "{err}"
+    );
     let out = hubo(&inst, &["pose", "REB=-3.0"]);
     assert_eq!(out.status.code(), Some(2));
     let err = text(&out.stderr);
-    assert!(err.contains("REB = -3 is outside its limits [-2.66, 0.35]"), "{err}");
+    assert!(
+        err.contains("REB = -3 is outside its limits [-2.66, 0.35]"),
+        "{err}"
+    );
     let out = hubo(&inst, &["pose", "RF4=0.1"]);
-    assert!(text(&out.stderr).contains("not driven"), "{}", text(&out.stderr));
-    let f = Reader::connect(&inst).unwrap().next(Duration::from_secs(2)).unwrap();
-    assert_eq!(f.joints[slot_of("REB").unwrap()].goal, 0.0, "a refused pose moved a joint");
+    assert!(
+        text(&out.stderr).contains("not driven"),
+        "{}",
+        text(&out.stderr)
+    );
+    let f = Reader::connect(&inst)
+        .unwrap()
+        .next(Duration::from_secs(2))
+        .unwrap();
+    assert_eq!(
+        f.joints[slot_of("REB").unwrap()].goal,
+        0.0,
+        "a refused pose moved a joint"
+    );
     // --wait that cannot finish in time reports the remaining error.
-    let out = hubo(&inst, &["pose", "REB=-2.5", "--mode", "direct", "--wait", "--timeout", "0.1"]);
+    let out = hubo(
+        &inst,
+        &[
+            "pose",
+            "REB=-2.5",
+            "--mode",
+            "direct",
+            "--wait",
+            "--timeout",
+            "0.1",
+        ],
+    );
     assert_eq!(out.status.code(), Some(1));
-    assert!(text(&out.stderr).contains("REB: position"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("REB: position"),
+        "{}",
+        text(&out.stderr)
+    );
 }
 
 #[test]
@@ -75,8 +149,14 @@ fn no_daemon_gives_a_clear_message() {
         let out = hubo(&inst, args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");
         let err = text(&out.stderr);
-        assert!(err.contains(&format!("no hubod is running on instance '{inst}'")), "{args:?}: {err}");
-        assert!(!err.contains("panicked") && !err.contains("[W]") && !err.contains("[E]"), "{err}");
+        assert!(
+            err.contains(&format!("no hubod is running on instance '{inst}'")),
+            "{args:?}: {err}"
+        );
+        assert!(
+            !err.contains("panicked") && !err.contains("[W]") && !err.contains("[E]"),
+            "{err}"
+        );
     }
 }
 
@@ -85,21 +165,60 @@ fn two_clients_with_disjoint_masks_do_not_overwrite_each_other() {
     let inst = unique_instance("masks");
     let _d = Daemon::start(&inst, &[]);
     let reader = Reader::connect(&inst).unwrap();
-    let mut a = Peer::start(&["--instance", &inst, "stream", "--joint", "REB", "--center", "-1.0", "--amplitude", "0.3", "--freq", "1", "--rate", "200", "--duration", "4"]);
-    let mut b = Peer::start(&["--instance", &inst, "stream", "--joint", "LEB", "--center", "-0.5", "--rate", "200", "--duration", "4"]);
+    let mut a = Peer::start(&[
+        "--instance",
+        &inst,
+        "stream",
+        "--joint",
+        "REB",
+        "--center",
+        "-1.0",
+        "--amplitude",
+        "0.3",
+        "--freq",
+        "1",
+        "--rate",
+        "200",
+        "--duration",
+        "4",
+    ]);
+    let mut b = Peer::start(&[
+        "--instance",
+        &inst,
+        "stream",
+        "--joint",
+        "LEB",
+        "--center",
+        "-0.5",
+        "--rate",
+        "200",
+        "--duration",
+        "4",
+    ]);
     std::thread::sleep(Duration::from_millis(700));
     let frames = reader.collect(Duration::from_secs(2));
     assert!(frames.len() > 100, "only {} frames", frames.len());
     let (reb, leb) = (slot_of("REB").unwrap(), slot_of("LEB").unwrap());
     let mut reb_goals: Vec<f64> = Vec::new();
     for f in &frames {
-        assert_eq!(f.joints[leb].goal, -0.5, "client A overwrote LEB in cycle {}", f.header.seq);
+        assert_eq!(
+            f.joints[leb].goal, -0.5,
+            "client A overwrote LEB in cycle {}",
+            f.header.seq
+        );
         let g = f.joints[reb].goal;
-        assert!((-1.3 - 1e-9..=-0.7 + 1e-9).contains(&g), "client B overwrote REB: {g}");
+        assert!(
+            (-1.3 - 1e-9..=-0.7 + 1e-9).contains(&g),
+            "client B overwrote REB: {g}"
+        );
         reb_goals.push(g);
     }
-    let spread = reb_goals.iter().cloned().fold(f64::MIN, f64::max) - reb_goals.iter().cloned().fold(f64::MAX, f64::min);
-    assert!(spread > 0.2, "client A's stream did not come through (spread {spread})");
+    let spread = reb_goals.iter().cloned().fold(f64::MIN, f64::max)
+        - reb_goals.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(
+        spread > 0.2,
+        "client A's stream did not come through (spread {spread})"
+    );
     assert!(a.wait() && b.wait());
 }
 
@@ -109,22 +228,54 @@ fn killed_client_leaves_daemon_running_and_joints_holding() {
     let mut d = Daemon::start(&inst, &["--ref-timeout", "0.3"]);
     let reader = Reader::connect(&inst).unwrap();
     let reb = slot_of("REB").unwrap();
-    let mut peer = Peer::start(&["--instance", &inst, "stream", "--joint", "REB", "--center", "-1.0", "--amplitude", "0.5", "--freq", "1", "--rate", "100"]);
+    let mut peer = Peer::start(&[
+        "--instance",
+        &inst,
+        "stream",
+        "--joint",
+        "REB",
+        "--center",
+        "-1.0",
+        "--amplitude",
+        "0.5",
+        "--freq",
+        "1",
+        "--rate",
+        "100",
+    ]);
     let before = reader.collect(Duration::from_millis(1500));
-    assert!(before.iter().any(|f| f.joints[reb].goal != 0.0), "stream never arrived");
+    assert!(
+        before.iter().any(|f| f.joints[reb].goal != 0.0),
+        "stream never arrived"
+    );
     peer.0.kill().unwrap(); // SIGKILL mid-stream
     peer.0.wait().unwrap();
     let after = reader.collect(Duration::from_secs(2));
-    assert!(d.alive(), "hubod died when a client was killed:\n{}", d.log());
-    assert!(after.len() > 100, "state stopped coming: {} frames in 2 s", after.len());
+    assert!(
+        d.alive(),
+        "hubod died when a client was killed:\n{}",
+        d.log()
+    );
+    assert!(
+        after.len() > 100,
+        "state stopped coming: {} frames in 2 s",
+        after.len()
+    );
     assert!(after.windows(2).all(|w| w[1].header.seq > w[0].header.seq));
     assert_work_within_period(&before);
     assert_work_within_period(&after);
     let last = after.last().unwrap();
-    assert!(last.joints[reb].flags & joint_flags::STALE_HOLD != 0, "stale stream not flagged");
+    assert!(
+        last.joints[reb].flags & joint_flags::STALE_HOLD != 0,
+        "stale stream not flagged"
+    );
     assert_eq!(last.rejected(Rejection::StaleSource), 1);
     // Once held, the command does not move.
-    let held: Vec<f64> = after.iter().filter(|f| f.joints[reb].flags & joint_flags::STALE_HOLD != 0).map(|f| f.joints[reb].command).collect();
+    let held: Vec<f64> = after
+        .iter()
+        .filter(|f| f.joints[reb].flags & joint_flags::STALE_HOLD != 0)
+        .map(|f| f.joints[reb].command)
+        .collect();
     assert!(held.len() > 50);
     assert!(held.iter().all(|c| *c == held[0]), "held command moved");
     let j = &last.joints[reb];
@@ -146,21 +297,42 @@ fn rogue_publisher_never_moves_a_joint_unsafely_and_every_refusal_is_counted() {
             if j1.flags & joint_flags::ACTIVE == 0 {
                 continue;
             }
-            assert!(j1.command.is_finite() && j1.lower <= j1.command && j1.command <= j1.upper, "slot {slot}: command {} outside limits", j1.command);
-            assert!(j1.goal.is_finite() && j1.lower <= j1.goal && j1.goal <= j1.upper, "slot {slot}: goal {}", j1.goal);
+            assert!(
+                j1.command.is_finite() && j1.lower <= j1.command && j1.command <= j1.upper,
+                "slot {slot}: command {} outside limits",
+                j1.command
+            );
+            assert!(
+                j1.goal.is_finite() && j1.lower <= j1.goal && j1.goal <= j1.upper,
+                "slot {slot}: goal {}",
+                j1.goal
+            );
             if w[1].header.seq == w[0].header.seq + 1 {
                 // hubod slew-limits over at most two periods of robot time.
-                let dt = ((w[1].robot_time_ns - w[0].robot_time_ns).min(2 * w[1].timing.period_ns)) as f64 * 1e-9;
+                let dt = ((w[1].robot_time_ns - w[0].robot_time_ns).min(2 * w[1].timing.period_ns))
+                    as f64
+                    * 1e-9;
                 let jump = (j1.command - j0.command).abs();
-                assert!(jump <= j1.max_velocity * dt + 1e-9, "slot {slot} jumped {jump} rad in {dt} s");
+                assert!(
+                    jump <= j1.max_velocity * dt + 1e-9,
+                    "slot {slot} jumped {jump} rad in {dt} s"
+                );
                 checked += 1;
             }
         }
     }
-    assert!(checked > 1000, "too few consecutive frames checked: {checked}");
+    assert!(
+        checked > 1000,
+        "too few consecutive frames checked: {checked}"
+    );
     let last = frames.last().unwrap();
     let reb = slot_of("REB").unwrap();
-    assert!(frames.iter().any(|f| f.joints[reb].flags & joint_flags::SLEW_LIMITED != 0), "valid jumps were not slew-limited");
+    assert!(
+        frames
+            .iter()
+            .any(|f| f.joints[reb].flags & joint_flags::SLEW_LIMITED != 0),
+        "valid jumps were not slew-limited"
+    );
     for why in [
         Rejection::NotANumber,
         Rejection::Infinite,
@@ -171,7 +343,12 @@ fn rogue_publisher_never_moves_a_joint_unsafely_and_every_refusal_is_counted() {
         Rejection::BadKind,
         Rejection::WrongVersion,
     ] {
-        assert!(last.rejected(why) > 0, "{} not counted: {:?}", why.name(), last.rejections);
+        assert!(
+            last.rejected(why) > 0,
+            "{} not counted: {:?}",
+            why.name(),
+            last.rejections
+        );
     }
     // The JSON output names the counters.
     let out = hubo(&inst, &["read", "--json"]);
@@ -184,7 +361,15 @@ fn restarted_after_sigkill_daemon_starts_cleanly_and_watch_reconnects() {
     let inst = unique_instance("restart");
     let mut d1 = Daemon::start(&inst, &[]);
     let mut watch = Command::new(bin("hubo"))
-        .args(["--instance", &inst, "read", "--watch", "--json", "--interval", "0.05"])
+        .args([
+            "--instance",
+            &inst,
+            "read",
+            "--watch",
+            "--json",
+            "--interval",
+            "0.05",
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
@@ -195,9 +380,10 @@ fn restarted_after_sigkill_daemon_starts_cleanly_and_watch_reconnects() {
         for line in BufReader::new(stdout).lines() {
             let Ok(line) = line else { break };
             if let Ok(v) = serde_json::from_str::<serde_json::Value>(&line)
-                && tx.send(v["seq"].as_u64().unwrap_or(0)).is_err() {
-                    break;
-                }
+                && tx.send(v["seq"].as_u64().unwrap_or(0)).is_err()
+            {
+                break;
+            }
         }
     });
     // Let the first daemon run a while so its sequence numbers are well above a fresh start's.
@@ -208,7 +394,10 @@ fn restarted_after_sigkill_daemon_starts_cleanly_and_watch_reconnects() {
             last_seq = s;
         }
     }
-    assert!(last_seq > 150, "watch did not show the first daemon (last seq {last_seq})");
+    assert!(
+        last_seq > 150,
+        "watch did not show the first daemon (last seq {last_seq})"
+    );
     d1.kill9();
     let mut d2 = Daemon::start(&inst, &[]);
     assert!(d2.alive());
@@ -217,14 +406,18 @@ fn restarted_after_sigkill_daemon_starts_cleanly_and_watch_reconnects() {
     let mut reconnected = false;
     while Instant::now() < deadline {
         if let Ok(s) = rx.recv_timeout(Duration::from_millis(200))
-            && s < last_seq / 2 {
-                reconnected = true;
-                break;
-            }
+            && s < last_seq / 2
+        {
+            reconnected = true;
+            break;
+        }
     }
     let _ = watch.kill();
     let _ = watch.wait();
-    assert!(reconnected, "hubo read --watch did not reconnect to the restarted daemon");
+    assert!(
+        reconnected,
+        "hubo read --watch did not reconnect to the restarted daemon"
+    );
     // The restarted daemon works: it takes a pose.
     let out = hubo(&inst, &["pose", "REB=-0.5", "--wait", "--timeout", "20"]);
     assert!(out.status.success(), "{}\n{}", text(&out.stderr), d2.log());
@@ -250,7 +443,10 @@ fn sigterm_stops_cleanly_and_marks_the_last_frame() {
     let out = hubo(&inst, &["read"]);
     assert_eq!(out.status.code(), Some(2));
     let err = text(&out.stderr);
-    assert!(err.contains("does not exist"), "shared memory was not released: {err}");
+    assert!(
+        err.contains("does not exist"),
+        "shared memory was not released: {err}"
+    );
 }
 
 #[test]
@@ -270,9 +466,16 @@ fn estop_holds_and_refuses_until_release() {
     assert!(frames.last().unwrap().joints[reb].flags & joint_flags::ESTOP_HOLD != 0);
     let out = hubo(&inst, &["pose", "REB=0.0"]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("e-stop"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("e-stop"),
+        "{}",
+        text(&out.stderr)
+    );
     let frames = reader.collect(Duration::from_millis(300));
-    assert!(frames.iter().all(|f| f.joints[reb].command == held), "joint moved during e-stop");
+    assert!(
+        frames.iter().all(|f| f.joints[reb].command == held),
+        "joint moved during e-stop"
+    );
     assert!(frames.last().unwrap().rejected(Rejection::EStopActive) > 0);
     assert!(hubo(&inst, &["cmd", "release"]).status.success());
     let out = hubo(&inst, &["pose", "REB=0.0", "--wait", "--timeout", "20"]);
@@ -291,7 +494,11 @@ fn config_errors_name_the_key() {
     ] {
         let path = dir.join("hubod.toml");
         std::fs::write(&path, body).unwrap();
-        let out = Command::new(bin("hubod")).args(["--no-rt", "--instance", &unique_instance("cfg"), "--config"]).arg(&path).output().unwrap();
+        let out = Command::new(bin("hubod"))
+            .args(["--no-rt", "--instance", &unique_instance("cfg"), "--config"])
+            .arg(&path)
+            .output()
+            .unwrap();
         assert_eq!(out.status.code(), Some(2), "{body}");
         let err = text(&out.stderr);
         assert!(err.contains(key), "{body}: {err}");
@@ -299,13 +506,27 @@ fn config_errors_name_the_key() {
     // A malformed joint table is refused with its line and field.
     let limits = dir.join("limits.toml");
     std::fs::write(&limits, "variant = \"x\"\n\n[[joint]]\nname = \"REB\"\nlower = 0.5\nupper = -0.5\nvelocity = 1.0\ntorque = 1.0\n").unwrap();
-    let out = Command::new(bin("hubod")).args(["--no-rt", "--instance", &unique_instance("lim"), "--limits"]).arg(&limits).output().unwrap();
+    let out = Command::new(bin("hubod"))
+        .args(["--no-rt", "--instance", &unique_instance("lim"), "--limits"])
+        .arg(&limits)
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = text(&out.stderr);
-    assert!(err.contains("limits.toml:3: joint 'REB', field 'upper'"), "{err}");
-    let out = Command::new(bin("hubod")).args(["--no-rt", "--period", "-1"]).output().unwrap();
+    assert!(
+        err.contains("limits.toml:3: joint 'REB', field 'upper'"),
+        "{err}"
+    );
+    let out = Command::new(bin("hubod"))
+        .args(["--no-rt", "--period", "-1"])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("period_s = -1: must be between"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("period_s = -1: must be between"),
+        "{}",
+        text(&out.stderr)
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -318,8 +539,16 @@ fn client_of_another_wire_version_is_refused_clearly() {
     let dir = hubo_ipc::access::ipc_dir();
     hubo_ipc::access::prepare_dir(&dir).unwrap();
     let config = hubo_ipc::channels::node_config(&dir).unwrap();
-    let node = NodeBuilder::new().config(&config).create::<hubo_ipc::channels::Transport>().unwrap();
-    let verifier = AttributeVerifier::new().require(&"hubo.wire_version".try_into().unwrap(), &"999".try_into().unwrap()).unwrap();
+    let node = NodeBuilder::new()
+        .config(&config)
+        .create::<hubo_ipc::channels::Transport>()
+        .unwrap();
+    let verifier = AttributeVerifier::new()
+        .require(
+            &"hubo.wire_version".try_into().unwrap(),
+            &"999".try_into().unwrap(),
+        )
+        .unwrap();
     let _svc = node
         .service_builder(&format!("{inst}/state").as_str().try_into().unwrap())
         .publish_subscribe::<StateFrame>()
@@ -328,7 +557,10 @@ fn client_of_another_wire_version_is_refused_clearly() {
     let out = hubo(&inst, &["read"]);
     assert_eq!(out.status.code(), Some(2));
     let err = text(&out.stderr);
-    assert!(err.contains("speaks another wire format") && err.contains("rebuild"), "{err}");
+    assert!(
+        err.contains("speaks another wire format") && err.contains("rebuild"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -337,7 +569,11 @@ fn board_commands_are_refused_by_a_backend_without_boards() {
     let _d = Daemon::start(&inst, &[]);
     let out = hubo(&inst, &["cmd", "home", "all"]);
     assert_eq!(out.status.code(), Some(1), "{}", text(&out.stdout));
-    assert!(text(&out.stdout).contains("no boards"), "{}", text(&out.stdout));
+    assert!(
+        text(&out.stdout).contains("no boards"),
+        "{}",
+        text(&out.stdout)
+    );
 }
 
 #[test]
@@ -369,6 +605,16 @@ fn a_command_the_stalled_loop_cannot_answer_is_refused_after_command_timeout_s()
     let _ = child.kill();
     let _ = child.wait();
     let _ = std::fs::remove_file(&config);
-    assert_eq!(out.status.code(), Some(1), "{}{}", text(&out.stdout), text(&out.stderr));
-    assert!(text(&out.stdout).contains("did not answer within 0.3 s (command_timeout_s)"), "{}", text(&out.stdout));
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}{}",
+        text(&out.stdout),
+        text(&out.stderr)
+    );
+    assert!(
+        text(&out.stdout).contains("did not answer within 0.3 s (command_timeout_s)"),
+        "{}",
+        text(&out.stdout)
+    );
 }

@@ -13,7 +13,10 @@ use hubo_tests::{Reader, unique_instance};
 const WATCHDOG: Duration = Duration::from_millis(400);
 
 /// hubod under a fake systemd: the messages it sends, with when they came.
-fn start(inst: &str, stall_after: Option<u64>) -> (std::process::Child, Arc<Mutex<Vec<(Instant, String)>>>) {
+fn start(
+    inst: &str,
+    stall_after: Option<u64>,
+) -> (std::process::Child, Arc<Mutex<Vec<(Instant, String)>>>) {
     let path = std::env::temp_dir().join(format!("{inst}.notify"));
     let _ = std::fs::remove_file(&path);
     let sock = UnixDatagram::bind(&path).unwrap();
@@ -22,11 +25,18 @@ fn start(inst: &str, stall_after: Option<u64>) -> (std::process::Child, Arc<Mute
     std::thread::spawn(move || {
         let mut buf = [0u8; 512];
         while let Ok(n) = sock.recv(&mut buf) {
-            m.lock().unwrap().push((Instant::now(), String::from_utf8_lossy(&buf[..n]).into_owned()));
+            m.lock().unwrap().push((
+                Instant::now(),
+                String::from_utf8_lossy(&buf[..n]).into_owned(),
+            ));
         }
     });
     let mut cmd = Command::new(hubo_tests::bin("hubod"));
-    cmd.args(["--instance", inst]).env("NOTIFY_SOCKET", &path).env("WATCHDOG_USEC", WATCHDOG.as_micros().to_string()).stdout(Stdio::null()).stderr(Stdio::null());
+    cmd.args(["--instance", inst])
+        .env("NOTIFY_SOCKET", &path)
+        .env("WATCHDOG_USEC", WATCHDOG.as_micros().to_string())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
     if let Some(n) = stall_after {
         cmd.env("HUBOD_TEST_STALL_AFTER_CYCLES", n.to_string());
     }
@@ -36,10 +46,19 @@ fn start(inst: &str, stall_after: Option<u64>) -> (std::process::Child, Arc<Mute
 fn wait_for(messages: &Mutex<Vec<(Instant, String)>>, what: &str) -> Instant {
     let deadline = Instant::now() + Duration::from_secs(20);
     loop {
-        if let Some((t, _)) = messages.lock().unwrap().iter().find(|(_, m)| m.lines().any(|l| l == what)) {
+        if let Some((t, _)) = messages
+            .lock()
+            .unwrap()
+            .iter()
+            .find(|(_, m)| m.lines().any(|l| l == what))
+        {
             return *t;
         }
-        assert!(Instant::now() < deadline, "no {what} within 20 s: {:?}", messages.lock().unwrap());
+        assert!(
+            Instant::now() < deadline,
+            "no {what} within 20 s: {:?}",
+            messages.lock().unwrap()
+        );
         std::thread::sleep(Duration::from_millis(10));
     }
 }
@@ -54,9 +73,24 @@ fn ready_after_the_first_state_watchdog_while_it_runs_stopping_on_sigterm() {
     assert!(reader.next(Duration::from_millis(500)).is_some());
     // Pings: at least twice per watchdog interval, over 2 s.
     std::thread::sleep(Duration::from_secs(2));
-    let pings: Vec<Instant> = messages.lock().unwrap().iter().filter(|(t, m)| m.trim() == "WATCHDOG=1" && *t > ready).map(|(t, _)| *t).collect();
-    assert!(pings.len() as f64 >= 2.0 * 2.0 / WATCHDOG.as_secs_f64(), "{} pings in 2 s", pings.len());
-    assert!(pings.windows(2).all(|w| w[1] - w[0] < WATCHDOG / 2 + Duration::from_millis(100)), "a gap between pings");
+    let pings: Vec<Instant> = messages
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|(t, m)| m.trim() == "WATCHDOG=1" && *t > ready)
+        .map(|(t, _)| *t)
+        .collect();
+    assert!(
+        pings.len() as f64 >= 2.0 * 2.0 / WATCHDOG.as_secs_f64(),
+        "{} pings in 2 s",
+        pings.len()
+    );
+    assert!(
+        pings
+            .windows(2)
+            .all(|w| w[1] - w[0] < WATCHDOG / 2 + Duration::from_millis(100)),
+        "a gap between pings"
+    );
     // SIGTERM: STOPPING=1.
     // SAFETY: signalling our own child.
     unsafe {
@@ -83,10 +117,24 @@ fn a_stalled_loop_stops_the_watchdog_pings_within_one_interval() {
             last_frame = Instant::now();
         }
     }
-    assert!((140..=160).contains(&last_seq), "stalled at cycle {last_seq}");
+    assert!(
+        (140..=160).contains(&last_seq),
+        "stalled at cycle {last_seq}"
+    );
     std::thread::sleep(Duration::from_secs(1));
-    let last_ping = messages.lock().unwrap().iter().filter(|(_, m)| m.trim() == "WATCHDOG=1").map(|(t, _)| *t).max().expect("pings before the stall");
-    assert!(last_ping < last_frame + WATCHDOG, "a ping {:?} after the loop stalled", last_ping - last_frame);
+    let last_ping = messages
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|(_, m)| m.trim() == "WATCHDOG=1")
+        .map(|(t, _)| *t)
+        .max()
+        .expect("pings before the stall");
+    assert!(
+        last_ping < last_frame + WATCHDOG,
+        "a ping {:?} after the loop stalled",
+        last_ping - last_frame
+    );
     let _ = child.kill();
     let _ = child.wait();
 }

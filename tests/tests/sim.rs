@@ -11,7 +11,17 @@ use hubo_tests::{Daemon, unique_instance};
 fn run_sim(seconds: f64) -> Vec<StateFrame> {
     let inst = unique_instance("sim");
     let secs = seconds.to_string();
-    let (mut d, reader) = Daemon::start_with_reader(&inst, &["--backend", "sim", "--clock", "lockstep", "--duration", &secs]);
+    let (mut d, reader) = Daemon::start_with_reader(
+        &inst,
+        &[
+            "--backend",
+            "sim",
+            "--clock",
+            "lockstep",
+            "--duration",
+            &secs,
+        ],
+    );
     let mut frames: Vec<StateFrame> = Vec::new();
     loop {
         match reader.next(Duration::from_secs(30)) {
@@ -43,25 +53,39 @@ fn standing_at_home_for_20_s_holds_and_its_sensors_agree_with_physics() {
     let frames = run_sim(20.0);
     let last = frames.last().unwrap();
     assert!((t(last) - 20.0).abs() < 0.011, "stopped at {} s", t(last));
-    assert!(frames.len() > 500, "reader saw only {} frames", frames.len());
+    assert!(
+        frames.len() > 500,
+        "reader saw only {} frames",
+        frames.len()
+    );
     assert!(frames.iter().all(|f| f.base.available == 1));
 
     // Does not fall; hip height drifts < 1 cm after settling.
     let settled = frames.iter().find(|f| t(f) >= 0.5).unwrap().base.position[2];
     for f in frames.iter().filter(|f| t(f) >= 0.5) {
         let z = f.base.position[2];
-        assert!((z - settled).abs() < 0.01, "hip height {z} at {} s, settled {settled}", t(f));
+        assert!(
+            (z - settled).abs() < 0.01,
+            "hip height {z} at {} s, settled {settled}",
+            t(f)
+        );
     }
 
     // Stays where it stood: no creeping or turning on its feet.
     let (first, end) = (frames.iter().find(|f| t(f) >= 0.5).unwrap(), last);
-    let drift = ((end.base.position[0] - first.base.position[0]).powi(2) + (end.base.position[1] - first.base.position[1]).powi(2)).sqrt();
+    let drift = ((end.base.position[0] - first.base.position[0]).powi(2)
+        + (end.base.position[1] - first.base.position[1]).powi(2))
+    .sqrt();
     assert!(drift < 0.01, "pelvis moved {drift} m over the floor");
     let yaw = |f: &StateFrame| {
         let [x, y, z, w] = f.base.orientation;
         (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
     };
-    assert!((yaw(end) - yaw(first)).abs().to_degrees() < 1.0, "turned {}° about z", (yaw(end) - yaw(first)).to_degrees());
+    assert!(
+        (yaw(end) - yaw(first)).abs().to_degrees() < 1.0,
+        "turned {}° about z",
+        (yaw(end) - yaw(first)).to_degrees()
+    );
 
     // Settled standing, averaged over the last 2 s of frames (each frame is already the mean of
     // its ten physics steps, as a sensor's filter would give).
@@ -70,41 +94,76 @@ fn standing_at_home_for_20_s_holds_and_its_sensors_agree_with_physics() {
     let m = Robot::drchubo().total_mass();
     let g = 9.81;
     let fz = mean(tail.iter().map(|f| f.ft[2].force[2] + f.ft[3].force[2]));
-    assert!((fz - m * g).abs() < 0.02 * m * g, "feet carry {fz} N, m·g = {} N", m * g);
+    assert!(
+        (fz - m * g).abs() < 0.02 * m * g,
+        "feet carry {fz} N, m·g = {} N",
+        m * g
+    );
     // Each foot's centre of pressure lies inside its 220 × 110 mm sole. The ankle FT frame is
     // 0.14 m above the sole (Table 6.6): CoP = (−τy − h·Fx, τx − h·Fy) / Fz.
     for (i, name) in [(2, "right"), (3, "left")] {
         let h = 0.14;
-        let (fx, fy, fz) = (mean(tail.iter().map(|f| f.ft[i].force[0])), mean(tail.iter().map(|f| f.ft[i].force[1])), mean(tail.iter().map(|f| f.ft[i].force[2])));
-        let (tx, ty) = (mean(tail.iter().map(|f| f.ft[i].torque[0])), mean(tail.iter().map(|f| f.ft[i].torque[1])));
+        let (fx, fy, fz) = (
+            mean(tail.iter().map(|f| f.ft[i].force[0])),
+            mean(tail.iter().map(|f| f.ft[i].force[1])),
+            mean(tail.iter().map(|f| f.ft[i].force[2])),
+        );
+        let (tx, ty) = (
+            mean(tail.iter().map(|f| f.ft[i].torque[0])),
+            mean(tail.iter().map(|f| f.ft[i].torque[1])),
+        );
         let cop = ((-ty - h * fx) / fz, (tx - h * fy) / fz);
         assert!(fz > 0.3 * m * g, "{name} foot carries only {fz} N");
-        assert!(cop.0.abs() < 0.11 && cop.1.abs() < 0.055, "{name} CoP {cop:?} outside the sole");
+        assert!(
+            cop.0.abs() < 0.11 && cop.1.abs() < 0.055,
+            "{name} CoP {cop:?} outside the sole"
+        );
     }
     // Touch sensing: each sole reports its contact points on its bottom face, inside the sole,
     // pushed upward, together carrying about what its FT sensor measures.
     for (i, name) in [(2, "right"), (3, "left")] {
         let c = &last.contacts[i];
         assert_eq!(c.available, 1);
-        assert!(c.count >= 3, "{name} sole has only {} contact points", c.count);
+        assert!(
+            c.count >= 3,
+            "{name} sole has only {} contact points",
+            c.count
+        );
         let mut total = 0.0;
         for p in &c.points[..c.count as usize] {
-            assert!((p.position[2] + 0.005).abs() < 0.002, "{name} point {:?} not on the sole face", p.position);
+            assert!(
+                (p.position[2] + 0.005).abs() < 0.002,
+                "{name} point {:?} not on the sole face",
+                p.position
+            );
             // Within 2 mm of the sole rectangle (points sit on the floor surface, f32 physics).
-            assert!(p.position[0].abs() <= 0.112 && p.position[1].abs() <= 0.057, "{name} point {:?} outside the sole", p.position);
+            assert!(
+                p.position[0].abs() <= 0.112 && p.position[1].abs() <= 0.057,
+                "{name} point {:?} outside the sole",
+                p.position
+            );
             assert!(p.normal[2] > 0.99, "{name} normal {:?}", p.normal);
             total += p.force;
         }
         let fz = last.ft[i].force[2];
-        assert!((total - fz).abs() < 0.1 * fz, "{name}: contact points carry {total} N, FT {fz} N");
+        assert!(
+            (total - fz).abs() < 0.1 * fz,
+            "{name}: contact points carry {total} N, FT {fz} N"
+        );
     }
-    assert!(last.contacts[0].count == 0 && last.contacts[1].count == 0, "the palms touch nothing");
+    assert!(
+        last.contacts[0].count == 0 && last.contacts[1].count == 0,
+        "the palms touch nothing"
+    );
 
     // The IMU in the pelvis reads +g upward.
     let a = [0, 1, 2].map(|k| mean(tail.iter().map(|f| f.imu[2].accel[k])));
     let err = ((a[0]).powi(2) + (a[1]).powi(2) + (a[2] - g).powi(2)).sqrt();
     assert!(err < 0.1, "IMU reads {a:?}, expected [0, 0, {g}]");
-    assert!(tail.iter().all(|f| f.imu[2].available == 1 && f.imu[0].available == 0));
+    assert!(
+        tail.iter()
+            .all(|f| f.imu[2].available == 1 && f.imu[0].available == 0)
+    );
 }
 
 #[test]
@@ -117,12 +176,27 @@ fn two_lockstep_runs_give_identical_states() {
     assert_eq!(fa.robot_time_ns, fb.robot_time_ns);
     // Bit for bit: positions, velocities, commands, sensors, base.
     for (ja, jb) in fa.joints.iter().zip(fb.joints.iter()) {
-        assert_eq!((ja.position.to_bits(), ja.velocity.to_bits(), ja.command.to_bits()), (jb.position.to_bits(), jb.velocity.to_bits(), jb.command.to_bits()));
+        assert_eq!(
+            (
+                ja.position.to_bits(),
+                ja.velocity.to_bits(),
+                ja.command.to_bits()
+            ),
+            (
+                jb.position.to_bits(),
+                jb.velocity.to_bits(),
+                jb.command.to_bits()
+            )
+        );
     }
     assert_eq!(fa.ft, fb.ft);
     assert_eq!(fa.imu, fb.imu);
     assert_eq!(fa.base, fb.base);
-    assert!(fa.base.position[2] > 0.8, "the robot fell: {:?}", fa.base.position);
+    assert!(
+        fa.base.position[2] > 0.8,
+        "the robot fell: {:?}",
+        fa.base.position
+    );
 }
 
 #[test]
@@ -130,45 +204,73 @@ fn view_draws_the_simulated_robot_with_its_foot_forces() {
     let inst = unique_instance("view");
     let (_d, reader) = Daemon::start_with_reader(&inst, &["--backend", "sim"]);
     // Let it settle on its feet.
-    while reader.next(Duration::from_secs(5)).is_some_and(|f| t(&f) < 0.5) {}
+    while reader
+        .next(Duration::from_secs(5))
+        .is_some_and(|f| t(&f) < 0.5)
+    {}
     let out_file = std::env::temp_dir().join(format!("{inst}.svg"));
     let out = hubo_tests::hubo(&inst, &["view", "--out", out_file.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let svg = std::fs::read_to_string(&out_file).unwrap();
     let _ = std::fs::remove_file(&out_file);
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
     let shapes: usize = Robot::drchubo().links.iter().map(|l| l.shapes.len()).sum();
-    assert_eq!(svg.matches("<polygon").count(), 2 * (shapes + 1), "robot shapes and the floor, in two views");
+    assert_eq!(
+        svg.matches("<polygon").count(),
+        2 * (shapes + 1),
+        "robot shapes and the floor, in two views"
+    );
     // Two loaded feet, in two views; each arrow labelled with its force (≈ half the weight).
     assert_eq!(svg.matches(r#"class="force""#).count(), 4);
-    assert!(svg.matches(r#"class="contact""#).count() >= 2 * 6, "the soles' contact points, in two views");
+    assert!(
+        svg.matches(r#"class="contact""#).count() >= 2 * 6,
+        "the soles' contact points, in two views"
+    );
     assert!(svg.contains("sim backend"));
 
     // The same picture as PNG.
     let png = std::env::temp_dir().join(format!("{inst}.png"));
     let out = hubo_tests::hubo(&inst, &["view", "--out", png.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let bytes = std::fs::read(&png).unwrap();
     let _ = std::fs::remove_file(&png);
-    assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 10_000, "not a PNG picture: {} bytes", bytes.len());
+    assert!(
+        bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 10_000,
+        "not a PNG picture: {} bytes",
+        bytes.len()
+    );
 }
 
 #[test]
 fn shipped_scene_files_load() {
     for name in ["stairs", "ladder", "ladder-on-rung"] {
-        let path = format!("{}/../sim-backend/scenes/{name}.toml", env!("CARGO_MANIFEST_DIR"));
-        let scene = hubo_model::Scene::load(std::path::Path::new(&path)).unwrap_or_else(|e| panic!("{e}"));
+        let path = format!(
+            "{}/../sim-backend/scenes/{name}.toml",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let scene =
+            hubo_model::Scene::load(std::path::Path::new(&path)).unwrap_or_else(|e| panic!("{e}"));
         assert!(scene.shapes().len() > 5, "{name}");
     }
 }
-
 
 /// The model's static bound (Table 3.6): the ankle pitch, both ankles together from home, at
 /// which the centre of mass passes over the sole's edge — the feet flat, everything else rigid.
 /// Model only, no physics: bisection on the COM's x in the sole frame.
 fn static_tilt_bound(robot: &Robot, sign: f64) -> f64 {
     let pad = robot.link("r_foot_pad").unwrap();
-    let (rap, lap) = (hubo_ipc::slot_of("RAP").unwrap(), hubo_ipc::slot_of("LAP").unwrap());
+    let (rap, lap) = (
+        hubo_ipc::slot_of("RAP").unwrap(),
+        hubo_ipc::slot_of("LAP").unwrap(),
+    );
     let com_x = |theta: f64| {
         let mut q = [0.0; hubo_ipc::wire::NUM_SLOTS];
         q[rap] = theta;
@@ -181,7 +283,11 @@ fn static_tilt_bound(robot: &Robot, sign: f64) -> f64 {
     assert!(com_x(hi).abs() > 0.11, "no tip-over within 0.5 rad");
     for _ in 0..50 {
         let mid = 0.5 * (lo + hi);
-        if (com_x(mid) - edge) * edge.signum() < 0.0 { lo = mid } else { hi = mid }
+        if (com_x(mid) - edge) * edge.signum() < 0.0 {
+            lo = mid
+        } else {
+            hi = mid
+        }
     }
     0.5 * (lo + hi)
 }
@@ -190,7 +296,11 @@ fn static_tilt_bound(robot: &Robot, sign: f64) -> f64 {
 /// over their sole edge; returns the ankles' measured angle at that moment.
 fn ankle_angle_at_tip_over(goal: f64) -> f64 {
     let robot = Robot::drchubo();
-    let limits = std::fs::read_to_string(format!("{}/../model/data/drchubo.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    let limits = std::fs::read_to_string(format!(
+        "{}/../model/data/drchubo.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
     let mut slow = String::new();
     let mut in_ankle = false;
     for line in limits.lines() {
@@ -207,17 +317,53 @@ fn ankle_angle_at_tip_over(goal: f64) -> f64 {
     let inst = unique_instance("tilt");
     let file = std::env::temp_dir().join(format!("{inst}.toml"));
     std::fs::write(&file, slow).unwrap();
-    let (mut d, reader) = Daemon::start_with_reader(&inst, &["--backend", "sim", "--clock", "lockstep", "--duration", "20", "--limits", file.to_str().unwrap()]);
+    let (mut d, reader) = Daemon::start_with_reader(
+        &inst,
+        &[
+            "--backend",
+            "sim",
+            "--clock",
+            "lockstep",
+            "--duration",
+            "20",
+            "--limits",
+            file.to_str().unwrap(),
+        ],
+    );
     let goal_arg = goal.to_string();
-    let out = hubo_tests::hubo(&inst, &["pose", "--mode", "direct", &format!("RAP={goal_arg}"), &format!("LAP={goal_arg}")]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = hubo_tests::hubo(
+        &inst,
+        &[
+            "pose",
+            "--mode",
+            "direct",
+            &format!("RAP={goal_arg}"),
+            &format!("LAP={goal_arg}"),
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let _ = std::fs::remove_file(&file);
-    let (rap, lap) = (hubo_ipc::slot_of("RAP").unwrap(), hubo_ipc::slot_of("LAP").unwrap());
+    let (rap, lap) = (
+        hubo_ipc::slot_of("RAP").unwrap(),
+        hubo_ipc::slot_of("LAP").unwrap(),
+    );
     let pad = robot.link("r_foot_pad").unwrap();
     let mut max_flat_tilt: f64 = 0.0;
     loop {
-        let Some(f) = reader.next(Duration::from_secs(30)) else { panic!("no state for 30 s; hubod log:\n{}", d.log()) };
-        assert!(f.daemon_flags & daemon_flags::STOPPING == 0, "the robot did not tip over by {} s (ankles at {}); hubod log:\n{}", t(&f), f.joints[rap].position, d.log());
+        let Some(f) = reader.next(Duration::from_secs(30)) else {
+            panic!("no state for 30 s; hubod log:\n{}", d.log())
+        };
+        assert!(
+            f.daemon_flags & daemon_flags::STOPPING == 0,
+            "the robot did not tip over by {} s (ankles at {}); hubod log:\n{}",
+            t(&f),
+            f.joints[rap].position,
+            d.log()
+        );
         let [x, y, z, w] = f.base.orientation;
         let base = nalgebra::Isometry3::from_parts(
             nalgebra::Translation3::new(f.base.position[0], f.base.position[1], f.base.position[2]),
@@ -228,11 +374,18 @@ fn ankle_angle_at_tip_over(goal: f64) -> f64 {
             q[s] = j.position;
         }
         let sole = robot.forward_kinematics(&q, &base)[pad];
-        let tilt = (sole.rotation * nalgebra::Vector3::z()).z.clamp(-1.0, 1.0).acos();
+        let tilt = (sole.rotation * nalgebra::Vector3::z())
+            .z
+            .clamp(-1.0, 1.0)
+            .acos();
         // Tipping over: the sole turns off the floor by more than 0.5° (flat, it stays < 0.2°).
         if tilt > 0.5f64.to_radians() {
             let angle = 0.5 * (f.joints[rap].position + f.joints[lap].position);
-            eprintln!("tipped at {:.2} s, ankles {angle:.4} rad; sole tilt while flat ≤ {:.3}°", t(&f), max_flat_tilt.to_degrees());
+            eprintln!(
+                "tipped at {:.2} s, ankles {angle:.4} rad; sole tilt while flat ≤ {:.3}°",
+                t(&f),
+                max_flat_tilt.to_degrees()
+            );
             d.terminate();
             return angle;
         }
@@ -248,35 +401,77 @@ fn ankle_tilt_tips_the_robot_over_where_the_model_says() {
         let bound = static_tilt_bound(&robot, sign);
         let measured = ankle_angle_at_tip_over(sign * 0.6);
         eprintln!("ankle pitch {sign:+}: model bound {bound:.4} rad, simulator {measured:.4} rad");
-        assert!((measured - bound).abs() < 0.1 * bound.abs(), "tipped at {measured} rad, the model's static bound is {bound} rad");
+        assert!(
+            (measured - bound).abs() < 0.1 * bound.abs(),
+            "tipped at {measured} rad, the model's static bound is {bound} rad"
+        );
     }
 }
 
 #[test]
 fn the_ladder_scene_starts_on_the_first_rung_with_palms_on_a_rung() {
-    let path = format!("{}/../sim-backend/scenes/ladder-on-rung.toml", env!("CARGO_MANIFEST_DIR"));
+    let path = format!(
+        "{}/../sim-backend/scenes/ladder-on-rung.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
     let scene = hubo_model::Scene::load(std::path::Path::new(&path)).unwrap();
     let robot = Robot::drchubo();
     // The file's pose, by the model alone: soles on top of rung 0, palms against rung 4.
-    let rung = |n| scene.shapes().into_iter().find(|s| s.part == hubo_model::scene::ScenePart::Rung(n)).unwrap().pose.translation.vector;
+    let rung = |n| {
+        scene
+            .shapes()
+            .into_iter()
+            .find(|s| s.part == hubo_model::scene::ScenePart::Rung(n))
+            .unwrap()
+            .pose
+            .translation
+            .vector
+    };
     let [x, y, z, r, p, w] = scene.start.base.unwrap();
-    let base = nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(x, y, z), nalgebra::UnitQuaternion::from_euler_angles(r, p, w));
+    let base = nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::new(x, y, z),
+        nalgebra::UnitQuaternion::from_euler_angles(r, p, w),
+    );
     let mut q = [0.0; hubo_ipc::wire::NUM_SLOTS];
     for (name, v) in &scene.start.joints {
         q[hubo_ipc::slot_of(name).unwrap()] = *v;
     }
     let poses = robot.forward_kinematics(&q, &base);
     for side in ["r", "l"] {
-        let sole = poses[robot.link(&format!("{side}_foot_pad")).unwrap()].translation.vector;
-        assert!((sole.z - 0.005 - (rung(0).z + 0.02)).abs() < 1e-3 && (sole.x - rung(0).x).abs() < 0.11, "{side} sole at {sole:?}, rung 0 at {:?}", rung(0));
-        let palm = poses[robot.link(&format!("{side}_palm_pad")).unwrap()].translation.vector;
+        let sole = poses[robot.link(&format!("{side}_foot_pad")).unwrap()]
+            .translation
+            .vector;
+        assert!(
+            (sole.z - 0.005 - (rung(0).z + 0.02)).abs() < 1e-3 && (sole.x - rung(0).x).abs() < 0.11,
+            "{side} sole at {sole:?}, rung 0 at {:?}",
+            rung(0)
+        );
+        let palm = poses[robot.link(&format!("{side}_palm_pad")).unwrap()]
+            .translation
+            .vector;
         // Pad centre 2.5 mm behind its face, the face 1 mm into the 2 cm-radius rung (a preload).
-        assert!((palm.x + 0.0215 - rung(4).x).abs() < 1e-3 && (palm.z - rung(4).z).abs() < 0.05, "{side} palm at {palm:?}, rung 4 at {:?}", rung(4));
+        assert!(
+            (palm.x + 0.0215 - rung(4).x).abs() < 1e-3 && (palm.z - rung(4).z).abs() < 0.05,
+            "{side} palm at {palm:?}, rung 4 at {:?}",
+            rung(4)
+        );
     }
 
     // In the simulator it stays there: weight on the rung, the palms touching theirs.
     let inst = unique_instance("ladder");
-    let (mut d, reader) = Daemon::start_with_reader(&inst, &["--backend", "sim", "--clock", "lockstep", "--duration", "5", "--scene", &path]);
+    let (mut d, reader) = Daemon::start_with_reader(
+        &inst,
+        &[
+            "--backend",
+            "sim",
+            "--clock",
+            "lockstep",
+            "--duration",
+            "5",
+            "--scene",
+            &path,
+        ],
+    );
     let mut frames = Vec::new();
     while let Some(f) = reader.next(Duration::from_secs(30)) {
         let stopping = f.daemon_flags & daemon_flags::STOPPING != 0;
@@ -288,16 +483,28 @@ fn the_ladder_scene_starts_on_the_first_rung_with_palms_on_a_rung() {
     assert_eq!(d.child.wait().unwrap().code(), Some(0), "{}", d.log());
     let last = frames.last().unwrap();
     assert!((t(last) - 5.0).abs() < 0.011);
-    assert!((last.base.position[2] - z).abs() < 0.01 && (last.base.position[0] - x).abs() < 0.01, "pelvis moved from {:?} to {:?}", [x, y, z], last.base.position);
+    assert!(
+        (last.base.position[2] - z).abs() < 0.01 && (last.base.position[0] - x).abs() < 0.01,
+        "pelvis moved from {:?} to {:?}",
+        [x, y, z],
+        last.base.position
+    );
     let m = robot.total_mass();
     let tail: Vec<&StateFrame> = frames.iter().filter(|f| t(f) >= 4.0).collect();
     let fz = mean(tail.iter().map(|f| f.ft[2].force[2] + f.ft[3].force[2]));
-    assert!(fz > 0.9 * m * 9.81 && fz < 1.1 * m * 9.81, "the feet carry {fz} N");
+    assert!(
+        fz > 0.9 * m * 9.81 && fz < 1.1 * m * 9.81,
+        "the feet carry {fz} N"
+    );
     for (i, name) in [(0, "right"), (1, "left")] {
         // The palms press lightly on a round rung and slip a little now and then (stick-slip:
         // the wrist force ramps to ~5 N and lets go, twice a second), so most frames, not all.
         let touching = tail.iter().filter(|f| f.contacts[i].count > 0).count();
-        assert!(touching * 10 >= tail.len() * 9, "{name} palm touched its rung in only {touching} of {} frames", tail.len());
+        assert!(
+            touching * 10 >= tail.len() * 9,
+            "{name} palm touched its rung in only {touching} of {} frames",
+            tail.len()
+        );
     }
 }
 
@@ -310,13 +517,23 @@ fn bar_in_hand_scene(mass: f64) -> String {
     for (n, v) in start {
         q[hubo_ipc::slot_of(n).unwrap()] = v;
     }
-    let base = nalgebra::Isometry3::translation(0.0, 0.0, hubo_model::drchubo_urdf::HOME_PELVIS_HEIGHT + 0.001);
+    let base = nalgebra::Isometry3::translation(
+        0.0,
+        0.0,
+        hubo_model::drchubo_urdf::HOME_PELVIS_HEIGHT + 0.001,
+    );
     let hand = robot.forward_kinematics(&q, &base)[robot.link("r_hand").unwrap()];
     // In the hand frame: 0.157 m out along the hand, 0.04 m to the palm side — touching both
     // phalanges of the curled fingers (worked out from the URDF's finger geometry).
     let c = hand * nalgebra::Point3::new(0.1565, 0.0405, 0.0);
     let joints: Vec<String> = start.iter().map(|(n, v)| format!("{n} = {v}")).collect();
-    format!("[start]\njoints = {{ {} }}\n\n[[bars]]\naxis = \"x\"\ncenter = [{}, {}, {}]\nmass = {mass}\n", joints.join(", "), c.x, c.y, c.z)
+    format!(
+        "[start]\njoints = {{ {} }}\n\n[[bars]]\naxis = \"x\"\ncenter = [{}, {}, {}]\nmass = {mass}\n",
+        joints.join(", "),
+        c.x,
+        c.y,
+        c.z
+    )
 }
 
 /// Whether the right hand still holds the bar after 3 s with the fingers' torque limited to
@@ -324,10 +541,27 @@ fn bar_in_hand_scene(mass: f64) -> String {
 fn holds(limit: f64, mass: f64) -> bool {
     let inst = unique_instance("grip");
     let dir = std::env::temp_dir();
-    let (scene, config) = (dir.join(format!("{inst}-scene.toml")), dir.join(format!("{inst}-hubod.toml")));
+    let (scene, config) = (
+        dir.join(format!("{inst}-scene.toml")),
+        dir.join(format!("{inst}-hubod.toml")),
+    );
     std::fs::write(&scene, bar_in_hand_scene(mass)).unwrap();
     std::fs::write(&config, format!("[sim]\nfinger_torque_limit = {limit}\n")).unwrap();
-    let (mut d, reader) = Daemon::start_with_reader(&inst, &["--backend", "sim", "--clock", "lockstep", "--duration", "3", "--scene", scene.to_str().unwrap(), "--config", config.to_str().unwrap()]);
+    let (mut d, reader) = Daemon::start_with_reader(
+        &inst,
+        &[
+            "--backend",
+            "sim",
+            "--clock",
+            "lockstep",
+            "--duration",
+            "3",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--config",
+            config.to_str().unwrap(),
+        ],
+    );
     let mut last = None;
     while let Some(f) = reader.next(Duration::from_secs(30)) {
         let stopping = f.daemon_flags & daemon_flags::STOPPING != 0;
@@ -344,7 +578,10 @@ fn holds(limit: f64, mass: f64) -> bool {
     let weight = mass * 9.81;
     // Held: the wrist carries the weight; dropped: nothing. In between would be a bar still
     // sliding off at the end of the run — not a clean answer, so it fails the test.
-    assert!(load > 0.8 * weight || load < 0.2 * weight, "limit {limit} N·m, {mass} kg: the wrist carries {load:.1} N of {weight:.1} N");
+    assert!(
+        load > 0.8 * weight || load < 0.2 * weight,
+        "limit {limit} N·m, {mass} kg: the wrist carries {load:.1} N of {weight:.1} N"
+    );
     load > 0.8 * weight
 }
 
@@ -370,9 +607,18 @@ fn a_stronger_grip_holds_a_heavier_bar() {
             .collect();
         runs.into_iter().map(|r| r.join().unwrap()).collect()
     });
-    eprintln!("finger torque limit (N·m) → heaviest bar held (kg): {:?}", limits.iter().zip(&heaviest).collect::<Vec<_>>());
-    assert!(heaviest[0] > 0.0, "the weakest grip holds nothing, not even 0.125 kg");
-    assert!(heaviest.windows(2).all(|w| w[1] > w[0]), "holding mass does not grow with the finger torque limit: {heaviest:?}");
+    eprintln!(
+        "finger torque limit (N·m) → heaviest bar held (kg): {:?}",
+        limits.iter().zip(&heaviest).collect::<Vec<_>>()
+    );
+    assert!(
+        heaviest[0] > 0.0,
+        "the weakest grip holds nothing, not even 0.125 kg"
+    );
+    assert!(
+        heaviest.windows(2).all(|w| w[1] > w[0]),
+        "holding mass does not grow with the finger torque limit: {heaviest:?}"
+    );
     // And the strongest grip drops what is too heavy for it: the search stopped at a slip.
     assert!(heaviest[2] < 64.0);
 }
@@ -382,11 +628,30 @@ fn the_command_line_clients_drive_the_simulator_as_they_drive_the_kinematic_robo
     let inst = unique_instance("simcli");
     let (_d, reader) = Daemon::start_with_reader(&inst, &["--backend", "sim"]);
     // pose --wait returns once the simulated elbow is there (servo, not teleport).
-    let out = hubo_tests::hubo(&inst, &["pose", "REP=-0.8", "--wait", "--tolerance", "0.02", "--timeout", "10"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = hubo_tests::hubo(
+        &inst,
+        &[
+            "pose",
+            "REP=-0.8",
+            "--wait",
+            "--tolerance",
+            "0.02",
+            "--timeout",
+            "10",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let reb = hubo_ipc::slot_of("REB").unwrap();
     let f = reader.next(Duration::from_secs(2)).unwrap();
-    assert!((f.joints[reb].position + 0.8).abs() < 0.02, "elbow at {}", f.joints[reb].position);
+    assert!(
+        (f.joints[reb].position + 0.8).abs() < 0.02,
+        "elbow at {}",
+        f.joints[reb].position
+    );
     // read --json names the backend.
     let out = hubo_tests::hubo(&inst, &["read", "--json"]);
     assert!(out.status.success());
@@ -395,10 +660,36 @@ fn the_command_line_clients_drive_the_simulator_as_they_drive_the_kinematic_robo
     // estop: references refused, the arm holds; release: it moves again.
     assert!(hubo_tests::hubo(&inst, &["cmd", "estop"]).status.success());
     let refused = hubo_tests::hubo(&inst, &["pose", "REB=-0.2", "--wait", "--timeout", "1"]);
-    assert!(!refused.status.success(), "a pose during e-stop must not succeed");
+    assert!(
+        !refused.status.success(),
+        "a pose during e-stop must not succeed"
+    );
     let f = reader.next(Duration::from_secs(2)).unwrap();
-    assert!((f.joints[reb].position + 0.8).abs() < 0.03, "elbow moved during e-stop: {}", f.joints[reb].position);
-    assert!(hubo_tests::hubo(&inst, &["cmd", "release"]).status.success());
-    let out = hubo_tests::hubo(&inst, &["pose", "REB=-0.2", "--wait", "--tolerance", "0.02", "--timeout", "10"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        (f.joints[reb].position + 0.8).abs() < 0.03,
+        "elbow moved during e-stop: {}",
+        f.joints[reb].position
+    );
+    assert!(
+        hubo_tests::hubo(&inst, &["cmd", "release"])
+            .status
+            .success()
+    );
+    let out = hubo_tests::hubo(
+        &inst,
+        &[
+            "pose",
+            "REB=-0.2",
+            "--wait",
+            "--tolerance",
+            "0.02",
+            "--timeout",
+            "10",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

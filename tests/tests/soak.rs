@@ -11,18 +11,33 @@ use serde_json::Value;
 fn short_soak_survives_a_kill_of_every_process_and_clients_resume_within_a_second() {
     let out = std::env::temp_dir().join(format!("hubo-soak-{}", std::process::id()));
     let run = Command::new(bin("hubo-soak"))
-        .args(["--duration", "150", "--kills", "--json", "--resume-limit", "1.0", "--out"])
+        .args([
+            "--duration",
+            "150",
+            "--kills",
+            "--json",
+            "--resume-limit",
+            "1.0",
+            "--out",
+        ])
         .arg(&out)
         .output()
         .expect("run hubo-soak");
     let stderr = String::from_utf8_lossy(&run.stderr);
-    let v: Value = serde_json::from_slice(&run.stdout).unwrap_or_else(|e| panic!("hubo-soak --json: {e}\n{stderr}"));
-    assert!(run.status.success() && v["pass"] == true, "soak failed: {:#}\n{stderr}", v["problems"]);
+    let v: Value = serde_json::from_slice(&run.stdout)
+        .unwrap_or_else(|e| panic!("hubo-soak --json: {e}\n{stderr}"));
+    assert!(
+        run.status.success() && v["pass"] == true,
+        "soak failed: {:#}\n{stderr}",
+        v["problems"]
+    );
     // The daemon ran twice (killed once), and every client followed it to the second run.
     assert_eq!(v["daemon"]["runs"], 2, "{v:#}");
     let restart = &v["restarts"][0];
     for who in ["stability", "record", "jitter"] {
-        let s = restart[format!("{who}_resume_s")].as_f64().unwrap_or_else(|| panic!("{who} did not resume: {restart}"));
+        let s = restart[format!("{who}_resume_s")]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{who} did not resume: {restart}"));
         assert!(s <= 1.0, "{who} resumed {s} s after the restart");
     }
     for p in v["processes"].as_array().unwrap() {
@@ -32,14 +47,32 @@ fn short_soak_survives_a_kill_of_every_process_and_clients_resume_within_a_secon
         // Each was killed once and restarted (the loops restart after every command).
         assert!(p["starts"].as_u64().unwrap() >= 2, "{name}: {p}");
     }
-    let by_name = |n: &str| v["processes"].as_array().unwrap().iter().find(|p| p["name"] == n).unwrap().clone();
-    assert!(by_name("pose")["ok"].as_u64().unwrap() > 10 && by_name("trajectory")["ok"].as_u64().unwrap() > 5, "{v:#}");
+    let by_name = |n: &str| {
+        v["processes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["name"] == n)
+            .unwrap()
+            .clone()
+    };
+    assert!(
+        by_name("pose")["ok"].as_u64().unwrap() > 10
+            && by_name("trajectory")["ok"].as_u64().unwrap() > 5,
+        "{v:#}"
+    );
     // The restarted recorder's file holds the daemon's second run, from its first cycle on, and
     // counts what it missed.
     let rec = &by_name("record")["report"];
-    assert!(rec["frames"].as_u64().unwrap() > 1000 && rec["restarts"] == 1 && rec["missed"].is_u64(), "{rec}");
+    assert!(
+        rec["frames"].as_u64().unwrap() > 1000 && rec["restarts"] == 1 && rec["missed"].is_u64(),
+        "{rec}"
+    );
     let jit = &by_name("jitter")["report"];
-    assert!(jit["cycles"].as_u64().unwrap() > 1000 && jit["restarts"] == 1, "{jit}");
+    assert!(
+        jit["cycles"].as_u64().unwrap() > 1000 && jit["restarts"] == 1,
+        "{jit}"
+    );
     assert!(out.join("rss.svg").exists() && out.join("soak.json").exists());
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -6,10 +6,17 @@ use std::process::Command;
 
 /// The unit, with its binaries pointed at this build (verify checks that they exist).
 fn unit_here(name: &str, dir: &std::path::Path) -> std::path::PathBuf {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../systemd/").to_owned() + name).unwrap();
+    let text = std::fs::read_to_string(
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../systemd/").to_owned() + name,
+    )
+    .unwrap();
     let bin_dir = hubo_tests::bin("hubod").parent().unwrap().to_path_buf();
     let path = dir.join(name);
-    std::fs::write(&path, text.replace("/usr/local/bin/", &format!("{}/", bin_dir.display()))).unwrap();
+    std::fs::write(
+        &path,
+        text.replace("/usr/local/bin/", &format!("{}/", bin_dir.display())),
+    )
+    .unwrap();
     path
 }
 
@@ -19,13 +26,37 @@ fn the_units_verify_cleanly_and_hubod_is_well_confined() {
     std::fs::create_dir_all(&dir).unwrap();
     for name in ["hubod.service", "hubo-stability.service"] {
         let path = unit_here(name, &dir);
-        let out = Command::new("systemd-analyze").arg("verify").arg(&path).current_dir(&dir).output().expect("systemd-analyze (apt-get install systemd)");
-        assert!(out.status.success() && out.stderr.is_empty(), "{name}: {}", String::from_utf8_lossy(&out.stderr));
-        let out = Command::new("systemd-analyze").args(["security", "--offline=yes"]).arg(&path).current_dir(&dir).output().unwrap();
-        let text = String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
-        let exposure: f64 = text.lines().find_map(|l| l.split("Overall exposure level for ").nth(1)).and_then(|r| r.split(": ").nth(1)).and_then(|v| v.split_whitespace().next()).and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("{name}: no exposure level in:\n{text}"));
+        let out = Command::new("systemd-analyze")
+            .arg("verify")
+            .arg(&path)
+            .current_dir(&dir)
+            .output()
+            .expect("systemd-analyze (apt-get install systemd)");
+        assert!(
+            out.status.success() && out.stderr.is_empty(),
+            "{name}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let out = Command::new("systemd-analyze")
+            .args(["security", "--offline=yes"])
+            .arg(&path)
+            .current_dir(&dir)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).into_owned()
+            + &String::from_utf8_lossy(&out.stderr);
+        let exposure: f64 = text
+            .lines()
+            .find_map(|l| l.split("Overall exposure level for ").nth(1))
+            .and_then(|r| r.split(": ").nth(1))
+            .and_then(|v| v.split_whitespace().next())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("{name}: no exposure level in:\n{text}"));
         eprintln!("{name}: exposure {exposure}");
-        assert!(exposure <= 4.0, "{name}: exposure {exposure} > 4.0:\n{text}");
+        assert!(
+            exposure <= 4.0,
+            "{name}: exposure {exposure} > 4.0:\n{text}"
+        );
     }
     let _ = std::fs::remove_dir_all(dir);
 }
@@ -37,19 +68,40 @@ fn install_copies_units_and_config_and_never_overwrites_a_changed_config() {
     // This build's binaries (the script takes target/release by default).
     let bin = hubo_tests::bin("hubod").parent().unwrap().to_path_buf();
     let run = || {
-        let out = Command::new("bash").args([script, "--root", root.to_str().unwrap(), "--bin", bin.to_str().unwrap()]).output().unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let out = Command::new("bash")
+            .args([
+                script,
+                "--root",
+                root.to_str().unwrap(),
+                "--bin",
+                bin.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         String::from_utf8_lossy(&out.stdout).into_owned()
     };
     assert!(run().contains("wrote"));
-    for f in ["etc/systemd/system/hubod.service", "etc/systemd/system/hubo-stability.service", "usr/local/bin/hubod", "etc/tmpfiles.d/hubo.conf"] {
+    for f in [
+        "etc/systemd/system/hubod.service",
+        "etc/systemd/system/hubo-stability.service",
+        "usr/local/bin/hubod",
+        "etc/tmpfiles.d/hubo.conf",
+    ] {
         assert!(root.join(f).exists(), "{f}");
     }
     let conf = root.join("etc/hubo/hubod.toml");
     assert!(run().contains("unchanged"));
     std::fs::write(&conf, "period_s = 0.005\n").unwrap();
     assert!(run().contains("was changed: kept it"));
-    assert_eq!(std::fs::read_to_string(&conf).unwrap(), "period_s = 0.005\n");
+    assert_eq!(
+        std::fs::read_to_string(&conf).unwrap(),
+        "period_s = 0.005\n"
+    );
     assert!(root.join("etc/hubo/hubod.toml.new").exists());
     let _ = std::fs::remove_dir_all(root);
 }

@@ -11,23 +11,49 @@ use hubo_drivers::can::codec::{BoardFrame, JointStatus, NullKind, PcFrame};
 use hubo_drivers::can::{CanFrame, CanTable};
 
 fn vcan() {
-    assert_eq!(std::env::var("HUBO_VCAN").as_deref(), Ok("1"), "run the CAN tests with tests/vcan/run.sh (it provides vcan0/vcan1)");
+    assert_eq!(
+        std::env::var("HUBO_VCAN").as_deref(),
+        Ok("1"),
+        "run the CAN tests with tests/vcan/run.sh (it provides vcan0/vcan1)"
+    );
 }
 
 /// One of each frame the PC sends, for the DRC-Hubo's boards.
 fn pc_frames() -> Vec<PcFrame> {
     vec![
-        PcFrame::RefJmc { board: 0x03, counts: [123_456, -7] },
-        PcFrame::RefDrcNeck { board: 0x22, raw: [0, 2048, 4095] },
-        PcFrame::RefDrcWristFingers { board: 0x24, wrist_counts: -4074, finger_current: [10, -3] },
-        PcFrame::GetEncoder { board: 0x08, choice: 0 },
+        PcFrame::RefJmc {
+            board: 0x03,
+            counts: [123_456, -7],
+        },
+        PcFrame::RefDrcNeck {
+            board: 0x22,
+            raw: [0, 2048, 4095],
+        },
+        PcFrame::RefDrcWristFingers {
+            board: 0x24,
+            wrist_counts: -4074,
+            finger_current: [10, -3],
+        },
+        PcFrame::GetEncoder {
+            board: 0x08,
+            choice: 0,
+        },
         PcFrame::GetStatus { board: 0x09 },
         PcFrame::GetCurrent { board: 0x0A },
-        PcFrame::Home { board: 0x00, channel: 1 },
+        PcFrame::Home {
+            board: 0x00,
+            channel: 1,
+        },
         PcFrame::CtrlOn { board: 0x01 },
         PcFrame::CtrlOff { board: 0x01 },
-        PcFrame::Fet { board: 0x02, on: true },
-        PcFrame::NullSensor { sensor: 1, kind: NullKind::Ft },
+        PcFrame::Fet {
+            board: 0x02,
+            on: true,
+        },
+        PcFrame::NullSensor {
+            sensor: 1,
+            kind: NullKind::Ft,
+        },
         PcFrame::RequestFt { sensor: 6 },
         PcFrame::RequestImu { sensor: 3 },
         PcFrame::ReadPower,
@@ -36,7 +62,12 @@ fn pc_frames() -> Vec<PcFrame> {
 
 fn homed_first_channel() -> [JointStatus; 5] {
     let mut flags = [JointStatus::default(); 5];
-    flags[0] = JointStatus { home_flag: 6, ctrl_on: true, driver_on: true, ..JointStatus::default() };
+    flags[0] = JointStatus {
+        home_flag: 6,
+        ctrl_on: true,
+        driver_on: true,
+        ..JointStatus::default()
+    };
     flags
 }
 
@@ -44,23 +75,56 @@ fn homed_first_channel() -> [JointStatus; 5] {
 fn every_frame_kind_crosses_the_kernel_bus_intact() {
     vcan();
     let table = CanTable::drchubo();
-    let (pc, board) = (CanBus::open("vcan0").unwrap(), CanBus::open("vcan0").unwrap());
+    let (pc, board) = (
+        CanBus::open("vcan0").unwrap(),
+        CanBus::open("vcan0").unwrap(),
+    );
     for f in pc_frames() {
         pc.send(&f.encode().unwrap()).unwrap();
-        let Some(Received::Frame(got)) = board.recv(Duration::from_secs(2)).unwrap() else { panic!("{f:?} did not arrive") };
+        let Some(Received::Frame(got)) = board.recv(Duration::from_secs(2)).unwrap() else {
+            panic!("{f:?} did not arrive")
+        };
         assert_eq!(PcFrame::decode(&got, |b| table.board_kind(b)), Ok(f));
     }
     let replies = [
-        BoardFrame::EncoderJmc { board: 0x03, channels: 2, counts: [99, -99] },
-        BoardFrame::Status { board: 0x01, channels: 1, flags: homed_first_channel() },
-        BoardFrame::Ft { sensor: 1, mx: 150, my: -20, fz: 2400 },
-        BoardFrame::Imu { sensor: 3, ax: 1, ay: -1, wx: 30, wy: -30 },
-        BoardFrame::Power { volts: 4810, amps: 512, watts: 2463 },
+        BoardFrame::EncoderJmc {
+            board: 0x03,
+            channels: 2,
+            counts: [99, -99],
+        },
+        BoardFrame::Status {
+            board: 0x01,
+            channels: 1,
+            flags: homed_first_channel(),
+        },
+        BoardFrame::Ft {
+            sensor: 1,
+            mx: 150,
+            my: -20,
+            fz: 2400,
+        },
+        BoardFrame::Imu {
+            sensor: 3,
+            ax: 1,
+            ay: -1,
+            wx: 30,
+            wy: -30,
+        },
+        BoardFrame::Power {
+            volts: 4810,
+            amps: 512,
+            watts: 2463,
+        },
     ];
     for r in replies {
         board.send(&r.encode()).unwrap();
-        let Some(Received::Frame(got)) = pc.recv(Duration::from_secs(2)).unwrap() else { panic!("{r:?} did not arrive") };
-        assert_eq!(BoardFrame::decode(&got, |b| table.board_kind(b), |s| table.sensor_exists(s)), Ok(r));
+        let Some(Received::Frame(got)) = pc.recv(Duration::from_secs(2)).unwrap() else {
+            panic!("{r:?} did not arrive")
+        };
+        assert_eq!(
+            BoardFrame::decode(&got, |b| table.board_kind(b), |s| table.sensor_exists(s)),
+            Ok(r)
+        );
     }
     // Nothing else is on the bus.
     assert_eq!(pc.recv(Duration::from_millis(50)).unwrap(), None);
@@ -75,9 +139,17 @@ struct Candump {
 
 impl Candump {
     fn start(bus: &str) -> Self {
-        let file = std::env::temp_dir().join(format!("candump-{bus}-{}-{}.log", std::process::id(), hubo_tests::unique_instance("d")));
+        let file = std::env::temp_dir().join(format!(
+            "candump-{bus}-{}-{}.log",
+            std::process::id(),
+            hubo_tests::unique_instance("d")
+        ));
         let out = std::fs::File::create(&file).unwrap();
-        let child = Command::new("candump").args(["-L", bus]).stdout(out).spawn().expect("candump (apt-get install can-utils)");
+        let child = Command::new("candump")
+            .args(["-L", bus])
+            .stdout(out)
+            .spawn()
+            .expect("candump (apt-get install can-utils)");
         std::thread::sleep(Duration::from_millis(300)); // let it bind
         Self { child, file }
     }
@@ -110,7 +182,10 @@ fn parse_candump(line: &str) -> Option<(String, CanFrame)> {
     let iface = parts.next()?.to_owned();
     let (id, data) = parts.next()?.split_once('#')?;
     let id = u16::from_str_radix(id, 16).ok()?;
-    let bytes: Vec<u8> = (0..data.len() / 2).map(|i| u8::from_str_radix(&data[2 * i..2 * i + 2], 16)).collect::<Result<_, _>>().ok()?;
+    let bytes: Vec<u8> = (0..data.len() / 2)
+        .map(|i| u8::from_str_radix(&data[2 * i..2 * i + 2], 16))
+        .collect::<Result<_, _>>()
+        .ok()?;
     Some((iface, CanFrame::new(id, &bytes)))
 }
 
@@ -126,10 +201,14 @@ fn a_candump_capture_shows_exactly_the_frames_sent() {
     }
     std::thread::sleep(Duration::from_millis(300));
     let lines = dump.stop();
-    let captured: Vec<CanFrame> = lines.iter().filter_map(|l| parse_candump(l)).map(|(iface, f)| {
-        assert_eq!(iface, "vcan1");
-        f
-    }).collect();
+    let captured: Vec<CanFrame> = lines
+        .iter()
+        .filter_map(|l| parse_candump(l))
+        .map(|(iface, f)| {
+            assert_eq!(iface, "vcan1");
+            f
+        })
+        .collect();
     assert_eq!(captured, sent, "candump saw:\n{}", lines.join("\n"));
 }
 
@@ -138,7 +217,11 @@ struct Boards(std::process::Child);
 
 impl Boards {
     fn start(extra: &[&str]) -> Self {
-        let child = Command::new(hubo_tests::bin("hubo-vboards")).args(["--bus", "vcan0,vcan1"]).args(extra).spawn().expect("hubo-vboards");
+        let child = Command::new(hubo_tests::bin("hubo-vboards"))
+            .args(["--bus", "vcan0,vcan1"])
+            .args(extra)
+            .spawn()
+            .expect("hubo-vboards");
         std::thread::sleep(Duration::from_millis(300));
         Self(child)
     }
@@ -160,25 +243,64 @@ fn hubod_drives_the_virtual_boards_and_each_fault_marks_only_its_joints() {
     std::fs::write(&control, "").unwrap();
     let command = |line: &str| {
         use std::io::Write;
-        writeln!(std::fs::OpenOptions::new().append(true).open(&control).unwrap(), "{line}").unwrap();
+        writeln!(
+            std::fs::OpenOptions::new()
+                .append(true)
+                .open(&control)
+                .unwrap(),
+            "{line}"
+        )
+        .unwrap();
     };
     let _boards = Boards::start(&["--control", control.to_str().unwrap()]);
     let inst = hubo_tests::unique_instance("can");
     let (d, reader, config) = can_daemon(&inst);
 
-    let out = hubo_tests::hubo(&inst, &["pose", "REB=-0.5", "LSP=0.3", "--wait", "--tolerance", "0.01", "--timeout", "8"]);
-    assert!(out.status.success(), "{}\nhubod:\n{}", String::from_utf8_lossy(&out.stderr), d.log());
-    let (reb, rsy, lsp) = (hubo_ipc::slot_of("REB").unwrap(), hubo_ipc::slot_of("RSY").unwrap(), hubo_ipc::slot_of("LSP").unwrap());
+    let out = hubo_tests::hubo(
+        &inst,
+        &[
+            "pose",
+            "REB=-0.5",
+            "LSP=0.3",
+            "--wait",
+            "--tolerance",
+            "0.01",
+            "--timeout",
+            "8",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}\nhubod:\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        d.log()
+    );
+    let (reb, rsy, lsp) = (
+        hubo_ipc::slot_of("REB").unwrap(),
+        hubo_ipc::slot_of("RSY").unwrap(),
+        hubo_ipc::slot_of("LSP").unwrap(),
+    );
     // hubo read shows the positions decoded from the boards' encoder frames.
     let out = hubo_tests::hubo(&inst, &["read", "--json"]);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["backend"], "can", "{v}");
     let f = reader.next(Duration::from_secs(2)).unwrap();
-    assert!((f.joints[reb].position + 0.5).abs() < 0.01 && (f.joints[lsp].position - 0.3).abs() < 0.01, "REB {} LSP {}", f.joints[reb].position, f.joints[lsp].position);
-    assert!(f.joints.iter().all(|j| j.flags & joint_flags::FAULT == 0), "a fault before any was injected");
+    assert!(
+        (f.joints[reb].position + 0.5).abs() < 0.01 && (f.joints[lsp].position - 0.3).abs() < 0.01,
+        "REB {} LSP {}",
+        f.joints[reb].position,
+        f.joints[lsp].position
+    );
+    assert!(
+        f.joints.iter().all(|j| j.flags & joint_flags::FAULT == 0),
+        "a fault before any was injected"
+    );
 
     // The loop's own rate without faults, the baseline for "keeps its period" below.
-    let rate = |a: &hubo_ipc::wire::StateFrame, b: &hubo_ipc::wire::StateFrame| (b.header.seq - a.header.seq) as f64 / ((b.header.stamp_ns - a.header.stamp_ns) as f64 * 1e-9);
+    let rate = |a: &hubo_ipc::wire::StateFrame, b: &hubo_ipc::wire::StateFrame| {
+        (b.header.seq - a.header.seq) as f64
+            / ((b.header.stamp_ns - a.header.stamp_ns) as f64 * 1e-9)
+    };
     let base_start = reader.next(Duration::from_secs(2)).unwrap();
     std::thread::sleep(Duration::from_secs(3));
     let faults_start = reader.next(Duration::from_secs(2)).unwrap();
@@ -190,87 +312,193 @@ fn hubod_drives_the_virtual_boards_and_each_fault_marks_only_its_joints() {
             if cond(&f) {
                 return f;
             }
-            assert!(std::time::Instant::now() < deadline, "{what} did not happen within 30 s; hubod:\n{}", d.log());
+            assert!(
+                std::time::Instant::now() < deadline,
+                "{what} did not happen within 30 s; hubod:\n{}",
+                d.log()
+            );
         }
     };
     // Each fault shows up on exactly its board's joints, and clears on recovery.
     let only = |f: &hubo_ipc::wire::StateFrame, slots: &[usize]| {
-        f.joints.iter().enumerate().all(|(s, j)| (j.flags & joint_flags::FAULT != 0) == slots.contains(&s))
+        f.joints
+            .iter()
+            .enumerate()
+            .all(|(s, j)| (j.flags & joint_flags::FAULT != 0) == slots.contains(&s))
     };
-    let (rap, rar) = (hubo_ipc::slot_of("RAP").unwrap(), hubo_ipc::slot_of("RAR").unwrap());
+    let (rap, rar) = (
+        hubo_ipc::slot_of("RAP").unwrap(),
+        hubo_ipc::slot_of("RAR").unwrap(),
+    );
     for (on, off, slots, what) in [
-        ("silent JMC9", "answer JMC9", vec![rsy, reb], "a silent JMC9 (RSY, REB)"),
+        (
+            "silent JMC9",
+            "answer JMC9",
+            vec![rsy, reb],
+            "a silent JMC9 (RSY, REB)",
+        ),
         // Late by more than fault_after_cycles cycles (the protocol has no sequence numbers: once
         // late replies arrive every cycle, they cannot be told from timely ones).
-        ("late JMC9 3000", "late JMC9 0", vec![rsy, reb], "JMC9 answering 3 s late"),
-        ("garbage JMC3", "clean JMC3", vec![rap, rar], "JMC3 (RAP, RAR) answering with wrong-length frames"),
+        (
+            "late JMC9 3000",
+            "late JMC9 0",
+            vec![rsy, reb],
+            "JMC9 answering 3 s late",
+        ),
+        (
+            "garbage JMC3",
+            "clean JMC3",
+            vec![rap, rar],
+            "JMC3 (RAP, RAR) answering with wrong-length frames",
+        ),
     ] {
         let before = reader.next(Duration::from_secs(2)).unwrap();
         let errors_before = before.bus.decode_errors;
         command(on);
-        let f = wait_for(what, &|f| slots.iter().all(|s| f.joints[*s].flags & joint_flags::FAULT != 0));
+        let f = wait_for(what, &|f| {
+            slots
+                .iter()
+                .all(|s| f.joints[*s].flags & joint_flags::FAULT != 0)
+        });
         // Within the set number of cycles (10), plus a few for the emulator's 20 ms control-file poll.
         let cycles = f.header.seq - before.header.seq;
-        assert!(cycles <= 10 + 5, "{what}: faulted only after {cycles} cycles");
-        assert!(only(&f, &slots), "{what}: faults on other joints too: {:?}", f.joints.iter().enumerate().filter(|(_, j)| j.flags & joint_flags::FAULT != 0).map(|(s, _)| hubo_ipc::JOINT_NAMES[s]).collect::<Vec<_>>());
+        assert!(
+            cycles <= 10 + 5,
+            "{what}: faulted only after {cycles} cycles"
+        );
+        assert!(
+            only(&f, &slots),
+            "{what}: faults on other joints too: {:?}",
+            f.joints
+                .iter()
+                .enumerate()
+                .filter(|(_, j)| j.flags & joint_flags::FAULT != 0)
+                .map(|(s, _)| hubo_ipc::JOINT_NAMES[s])
+                .collect::<Vec<_>>()
+        );
         if on.starts_with("garbage") {
-            assert!(f.bus.decode_errors > errors_before, "wrong-length replies were not counted");
+            assert!(
+                f.bus.decode_errors > errors_before,
+                "wrong-length replies were not counted"
+            );
         }
         command(off);
         let f = wait_for(&format!("recovery from {what}"), &|f| only(f, &[]));
-        eprintln!("{what}: loop at {:.2} Hz, {} overruns", rate(&before, &f), f.timing.overruns - before.timing.overruns);
+        eprintln!(
+            "{what}: loop at {:.2} Hz, {} overruns",
+            rate(&before, &f),
+            f.timing.overruns - before.timing.overruns
+        );
     }
     // A bus that goes away: every joint on it is faulted, the failure counted; the driver reopens
     // it when it is back.
     let bus0: Vec<usize> = {
         let t = CanTable::drchubo();
-        t.joints.iter().filter(|j| j.active && t.boards[j.board].bus == 0).map(|j| j.slot).collect()
+        t.joints
+            .iter()
+            .filter(|j| j.active && t.boards[j.board].bus == 0)
+            .map(|j| j.slot)
+            .collect()
     };
-    let ip = |args: &[&str]| assert!(Command::new("ip").args(args).status().unwrap().success(), "ip {args:?}");
+    let ip = |args: &[&str]| {
+        assert!(
+            Command::new("ip").args(args).status().unwrap().success(),
+            "ip {args:?}"
+        )
+    };
     let before = reader.next(Duration::from_secs(2)).unwrap();
     ip(&["link", "set", "vcan0", "down"]);
-    let f = wait_for("bus 0 down", &|f| bus0.iter().all(|s| f.joints[*s].flags & joint_flags::FAULT != 0));
+    let f = wait_for("bus 0 down", &|f| {
+        bus0.iter()
+            .all(|s| f.joints[*s].flags & joint_flags::FAULT != 0)
+    });
     assert!(only(&f, &bus0), "faults beyond bus 0's joints");
-    assert!(f.bus.bus_failures > 0 && f.bus.open & 1 == 0, "bus failure not shown: {:?}", f.bus);
+    assert!(
+        f.bus.bus_failures > 0 && f.bus.open & 1 == 0,
+        "bus failure not shown: {:?}",
+        f.bus
+    );
     ip(&["link", "set", "vcan0", "up"]);
     let f = wait_for("bus 0 reopened", &|f| only(f, &[]) && f.bus.open == 3);
     assert!(f.bus.bus_failures > 0);
-    eprintln!("bus down: loop at {:.2} Hz, {} overruns", rate(&before, &f), f.timing.overruns - before.timing.overruns);
+    eprintln!(
+        "bus down: loop at {:.2} Hz, {} overruns",
+        rate(&before, &f),
+        f.timing.overruns - before.timing.overruns
+    );
 
     // Error frames are counted; a bus-off silences bus 1's boards (their joints only are faulted)
     // until the controller restarts.
     let bus1: Vec<usize> = {
         let t = CanTable::drchubo();
-        t.joints.iter().filter(|j| j.active && t.boards[j.board].bus == 1).map(|j| j.slot).collect()
+        t.joints
+            .iter()
+            .filter(|j| j.active && t.boards[j.board].bus == 1)
+            .map(|j| j.slot)
+            .collect()
     };
     let before = reader.next(Duration::from_secs(2)).unwrap();
     for _ in 0..3 {
         command("error 0");
     }
-    wait_for("3 error frames counted", &|f| f.bus.error_frames >= before.bus.error_frames + 3);
+    wait_for("3 error frames counted", &|f| {
+        f.bus.error_frames >= before.bus.error_frames + 3
+    });
     command("busoff 1 2000");
-    let f = wait_for("bus 1 off", &|f| f.bus.bus_off > before.bus.bus_off && bus1.iter().all(|s| f.joints[*s].flags & joint_flags::FAULT != 0));
-    assert!(only(&f, &bus1), "bus-off of bus 1: faults beyond its joints");
+    let f = wait_for("bus 1 off", &|f| {
+        f.bus.bus_off > before.bus.bus_off
+            && bus1
+                .iter()
+                .all(|s| f.joints[*s].flags & joint_flags::FAULT != 0)
+    });
+    assert!(
+        only(&f, &bus1),
+        "bus-off of bus 1: faults beyond its joints"
+    );
     assert_eq!(f.bus.bus_off, before.bus.bus_off + 1, "{:?}", f.bus);
     let f = wait_for("bus 1 restarted", &|f| only(f, &[]));
-    eprintln!("error frames, bus-off: loop at {:.2} Hz, {} overruns", rate(&before, &f), f.timing.overruns - before.timing.overruns);
-    assert!(f.bus.error_frames >= before.bus.error_frames + 5, "error frames (3 + bus-off + restarted) not all counted: {:?}", f.bus);
+    eprintln!(
+        "error frames, bus-off: loop at {:.2} Hz, {} overruns",
+        rate(&before, &f),
+        f.timing.overruns - before.timing.overruns
+    );
+    assert!(
+        f.bus.error_frames >= before.bus.error_frames + 5,
+        "error frames (3 + bus-off + restarted) not all counted: {:?}",
+        f.bus
+    );
 
     // Throughout the faults the loop kept its rate.
     let faults_end = reader.next(Duration::from_secs(2)).unwrap();
     let during = rate(&faults_start, &faults_end);
-    eprintln!("loop rate: {baseline:.2} Hz without faults, {during:.2} Hz during them (period {PERIOD_S} s)");
-    assert!(during >= 0.85 * baseline, "the loop slowed under faults: {during:.2} Hz vs {baseline:.2} Hz before");
+    eprintln!(
+        "loop rate: {baseline:.2} Hz without faults, {during:.2} Hz during them (period {PERIOD_S} s)"
+    );
+    assert!(
+        during >= 0.85 * baseline,
+        "the loop slowed under faults: {during:.2} Hz vs {baseline:.2} Hz before"
+    );
 
     // A stuck encoder: the board reports a big error once the reference moves away.
     command("stuck LSP");
     let out = hubo_tests::hubo(&inst, &["pose", "LSP=0.0"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let f = wait_for("a stuck LSP encoder reported", &|f| f.joints[lsp].flags & joint_flags::BOARD_ERROR != 0);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let f = wait_for("a stuck LSP encoder reported", &|f| {
+        f.joints[lsp].flags & joint_flags::BOARD_ERROR != 0
+    });
     assert!(only(&f, &[lsp]), "stuck LSP: faults elsewhere");
     command("unstuck LSP");
-    wait_for("LSP moving again", &|f| only(f, &[]) && (f.joints[lsp].position).abs() < 0.01);
-    let _ = (std::fs::remove_file(&control), std::fs::remove_file(&config));
+    wait_for("LSP moving again", &|f| {
+        only(f, &[]) && (f.joints[lsp].position).abs() < 0.01
+    });
+    let _ = (
+        std::fs::remove_file(&control),
+        std::fs::remove_file(&config),
+    );
 }
 
 /// The loop period of the CAN tests: 10 Hz, so that the emulated guest (10-50 times slower
@@ -282,7 +510,18 @@ fn can_daemon(inst: &str) -> (hubo_tests::Daemon, hubo_tests::Reader, std::path:
     let config = std::env::temp_dir().join(format!("{inst}.toml"));
     // The guest can stall for a second when its host is busy: commands wait up to 10 s for the loop.
     std::fs::write(&config, format!("period_s = {PERIOD_S}\ncommand_timeout_s = 10.0\n[can]\nreply_timeout_s = {}\nfault_after_cycles = 10\n", PERIOD_S / 2.0)).unwrap();
-    let (d, r) = hubo_tests::Daemon::start_with_reader(inst, &["--backend", "can", "--bus", "vcan0,vcan1", "--no-rt", "--config", config.to_str().unwrap()]);
+    let (d, r) = hubo_tests::Daemon::start_with_reader(
+        inst,
+        &[
+            "--backend",
+            "can",
+            "--bus",
+            "vcan0,vcan1",
+            "--no-rt",
+            "--config",
+            config.to_str().unwrap(),
+        ],
+    );
     (d, r, config)
 }
 
@@ -293,8 +532,25 @@ fn a_pose_puts_the_expected_reference_frames_on_the_bus() {
     let inst = hubo_tests::unique_instance("capture");
     let (d, _reader, config) = can_daemon(&inst);
     let dump = Candump::start("vcan1");
-    let out = hubo_tests::hubo(&inst, &["pose", "RSP=0.2", "RSR=-0.1", "--mode", "direct", "--wait", "--timeout", "8"]);
-    assert!(out.status.success(), "{}\n{}", String::from_utf8_lossy(&out.stderr), d.log());
+    let out = hubo_tests::hubo(
+        &inst,
+        &[
+            "pose",
+            "RSP=0.2",
+            "RSR=-0.1",
+            "--mode",
+            "direct",
+            "--wait",
+            "--timeout",
+            "8",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        d.log()
+    );
     std::thread::sleep(Duration::from_millis(300));
     let lines = dump.stop();
     // Decoded here from the capture's bytes (not by the driver): JMC8 = RSP ch0, RSR ch1, ID 0x18,
@@ -312,13 +568,26 @@ fn a_pose_puts_the_expected_reference_frames_on_the_bus() {
             (sign_mag(&f.data[0..3]), sign_mag(&f.data[3..6]))
         })
         .collect();
-    assert!(refs.len() >= 5, "only {} reference frames for JMC8 in the capture", refs.len());
+    assert!(
+        refs.len() >= 5,
+        "only {} reference frames for JMC8 in the capture",
+        refs.len()
+    );
     let (rsp, rsr) = *refs.last().unwrap();
     let per_rad = |drive: f64, driven: f64| driven / drive * 100.0 * 4000.0 / std::f64::consts::TAU;
-    assert!((rsp as f64 - 0.2 * per_rad(10.0, 25.0)).abs() <= 2.0, "RSP reference {rsp} counts");
-    assert!((rsr as f64 + 0.1 * per_rad(1.0, 1.0)).abs() <= 2.0, "RSR reference {rsr} counts");
+    assert!(
+        (rsp as f64 - 0.2 * per_rad(10.0, 25.0)).abs() <= 2.0,
+        "RSP reference {rsp} counts"
+    );
+    assert!(
+        (rsr as f64 + 0.1 * per_rad(1.0, 1.0)).abs() <= 2.0,
+        "RSR reference {rsr} counts"
+    );
     // The references moved there gradually (velocity-limited), never past the goal.
-    assert!(refs.iter().all(|(a, _)| *a >= 0 && (*a as f64) <= 0.2 * per_rad(10.0, 25.0) + 2.0));
+    assert!(
+        refs.iter()
+            .all(|(a, _)| *a >= 0 && (*a as f64) <= 0.2 * per_rad(10.0, 25.0) + 2.0)
+    );
     let _ = std::fs::remove_file(config);
 }
 
@@ -333,21 +602,44 @@ fn a_flood_of_random_frames_neither_crashes_nor_stalls_the_driver_and_is_counted
     // can-utils' cangen: random identifiers, lengths and data, back to back, on both buses.
     let gens: Vec<_> = ["vcan0", "vcan1"]
         .iter()
-        .map(|bus| Command::new("cangen").args([bus, "-g", "0", "-I", "r", "-L", "r", "-D", "r", "-n", "3000"]).spawn().expect("cangen (can-utils)"))
+        .map(|bus| {
+            Command::new("cangen")
+                .args([
+                    bus, "-g", "0", "-I", "r", "-L", "r", "-D", "r", "-n", "3000",
+                ])
+                .spawn()
+                .expect("cangen (can-utils)")
+        })
         .collect();
     for mut g in gens {
         assert!(g.wait().unwrap().success());
     }
     std::thread::sleep(Duration::from_millis(500));
     assert!(d.alive(), "hubod died under the flood:\n{}", d.log());
-    let after = reader.next(Duration::from_secs(2)).expect("hubod still publishes");
+    let after = reader
+        .next(Duration::from_secs(2))
+        .expect("hubod still publishes");
     let due = started.elapsed().as_secs_f64() / PERIOD_S;
     let ran = (after.header.seq - before.header.seq) as f64;
-    assert!(ran >= 0.5 * due, "the loop stalled: {ran} cycles in the time of {due:.0} (cycle {} → {})", before.header.seq, after.header.seq);
-    assert!(after.bus.decode_errors > before.bus.decode_errors, "no decode errors counted for 6000 random frames: {:?}", after.bus);
+    assert!(
+        ran >= 0.5 * due,
+        "the loop stalled: {ran} cycles in the time of {due:.0} (cycle {} → {})",
+        before.header.seq,
+        after.header.seq
+    );
+    assert!(
+        after.bus.decode_errors > before.bus.decode_errors,
+        "no decode errors counted for 6000 random frames: {:?}",
+        after.bus
+    );
     // And it still drives the joints.
     let out = hubo_tests::hubo(&inst, &["pose", "REB=-0.3", "--wait", "--timeout", "8"]);
-    assert!(out.status.success(), "{}\n{}", String::from_utf8_lossy(&out.stderr), d.log());
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        d.log()
+    );
     let _ = std::fs::remove_file(config);
 }
 
@@ -361,7 +653,11 @@ fn board_commands_put_the_right_frames_on_the_bus_and_ctrl_waits_for_homing() {
         let mut all = vec!["cmd", "--timeout", "20"];
         all.extend_from_slice(args);
         let out = hubo_tests::hubo(&inst, &all);
-        (out.status.code(), String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr))
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stdout).into_owned()
+                + &String::from_utf8_lossy(&out.stderr),
+        )
     };
     // Hubo-ACH's rule: control on only for a homed joint; the reply says why.
     let (code, text) = cmd(&["ctrl", "RKN", "on"]);
@@ -385,15 +681,36 @@ fn board_commands_put_the_right_frames_on_the_bus_and_ctrl_waits_for_homing() {
             break;
         }
         assert!(text.contains("not homed"), "{text}");
-        assert!(std::time::Instant::now() < deadline, "RKN never counted as homed:\n{}", d.log());
+        assert!(
+            std::time::Instant::now() < deadline,
+            "RKN never counted as homed:\n{}",
+            d.log()
+        );
         std::thread::sleep(Duration::from_millis(300));
     }
     std::thread::sleep(Duration::from_millis(200));
-    let frames: Vec<CanFrame> = dump.stop().iter().filter_map(|l| parse_candump(l)).map(|(_, f)| f).filter(|f| f.id == 0x01).collect();
+    let frames: Vec<CanFrame> = dump
+        .stop()
+        .iter()
+        .filter_map(|l| parse_candump(l))
+        .map(|(_, f)| f)
+        .filter(|f| f.id == 0x01)
+        .collect();
     // JMC2 (RKN, channel 0): home = [board, 0x11, ((0+1) << 4) | 2, 0 × 5]; RFFT (sensor 1): null =
     // [0x30, 0x81, 0x00]; control on = [board, 0x0E].
-    for (want, what) in [(&[0x02u8, 0x11, 0x12, 0, 0, 0, 0, 0][..], "home RKN"), (&[0x30, 0x81, 0x00][..], "null RFFT"), (&[0x02, 0x0E][..], "ctrl on JMC2")] {
-        assert!(frames.iter().any(|f| f.bytes() == want), "no {what} frame {want:02x?} on can0; commands seen: {:02x?}", frames.iter().map(|f| f.bytes().to_vec()).collect::<Vec<_>>());
+    for (want, what) in [
+        (&[0x02u8, 0x11, 0x12, 0, 0, 0, 0, 0][..], "home RKN"),
+        (&[0x30, 0x81, 0x00][..], "null RFFT"),
+        (&[0x02, 0x0E][..], "ctrl on JMC2"),
+    ] {
+        assert!(
+            frames.iter().any(|f| f.bytes() == want),
+            "no {what} frame {want:02x?} on can0; commands seen: {:02x?}",
+            frames
+                .iter()
+                .map(|f| f.bytes().to_vec())
+                .collect::<Vec<_>>()
+        );
     }
     let _ = std::fs::remove_file(config);
 }
@@ -407,32 +724,86 @@ fn currents_temperatures_power_and_drc_fingers_come_from_the_boards() {
     let inst = hubo_tests::unique_instance("current");
     let (d, reader, config) = can_daemon(&inst);
     let table = CanTable::drchubo();
-    let active: Vec<usize> = table.joints.iter().filter(|j| j.active).map(|j| j.slot).collect();
+    let active: Vec<usize> = table
+        .joints
+        .iter()
+        .filter(|j| j.active)
+        .map(|j| j.slot)
+        .collect();
     // Currents come one board per cycle: after a round every active joint has one.
     let deadline = std::time::Instant::now() + Duration::from_secs(30);
     let f = loop {
         let f = reader.next(Duration::from_secs(2)).unwrap();
-        if active.iter().all(|s| f.joints[*s].flags & joint_flags::CURRENT != 0) && f.power.available != 0 {
+        if active
+            .iter()
+            .all(|s| f.joints[*s].flags & joint_flags::CURRENT != 0)
+            && f.power.available != 0
+        {
             break f;
         }
-        assert!(std::time::Instant::now() < deadline, "currents or power never arrived:\n{}", d.log());
+        assert!(
+            std::time::Instant::now() < deadline,
+            "currents or power never arrived:\n{}",
+            d.log()
+        );
     };
     for s in &active {
         let j = &f.joints[*s];
         // At rest: the idle current, to the format's resolution (1/100 A or 1/250 A).
-        assert!((j.current - IDLE_CURRENT_A).abs() <= 0.01, "{}: {} A", hubo_ipc::JOINT_NAMES[*s], j.current);
-        assert_eq!(j.temperature, f32::from(BOARD_TEMPERATURE_C), "{}", hubo_ipc::JOINT_NAMES[*s]);
+        assert!(
+            (j.current - IDLE_CURRENT_A).abs() <= 0.01,
+            "{}: {} A",
+            hubo_ipc::JOINT_NAMES[*s],
+            j.current
+        );
+        assert_eq!(
+            j.temperature,
+            f32::from(BOARD_TEMPERATURE_C),
+            "{}",
+            hubo_ipc::JOINT_NAMES[*s]
+        );
     }
-    assert_eq!((f.power.volts, f.power.amps, f.power.watts), (48.0, 5.0, 240.0));
+    assert_eq!(
+        (f.power.volts, f.power.amps, f.power.watts),
+        (48.0, 5.0, 240.0)
+    );
     let out = hubo_tests::hubo(&inst, &["read"]);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("power  48.00 V  5.00 A  240.0 W") && text.contains("amps"), "{text}");
+    assert!(
+        text.contains("power  48.00 V  5.00 A  240.0 W") && text.contains("amps"),
+        "{text}"
+    );
 
     // DRC fingers take a current; hubod still commands a position and the driver closes the loop.
-    let out = hubo_tests::hubo(&inst, &["pose", "RF1=0.6", "LF2=-0.15", "--wait", "--tolerance", "0.02", "--timeout", "15"]);
-    assert!(out.status.success(), "{}\n{}", String::from_utf8_lossy(&out.stderr), d.log());
+    let out = hubo_tests::hubo(
+        &inst,
+        &[
+            "pose",
+            "RF1=0.6",
+            "LF2=-0.15",
+            "--wait",
+            "--tolerance",
+            "0.02",
+            "--timeout",
+            "15",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        d.log()
+    );
     let f = reader.next(Duration::from_secs(2)).unwrap();
-    let (rf1, lf2) = (hubo_ipc::slot_of("RF1").unwrap(), hubo_ipc::slot_of("LF2").unwrap());
-    assert!((f.joints[rf1].position - 0.6).abs() < 0.02 && (f.joints[lf2].position + 0.15).abs() < 0.02, "RF1 {} LF2 {}", f.joints[rf1].position, f.joints[lf2].position);
+    let (rf1, lf2) = (
+        hubo_ipc::slot_of("RF1").unwrap(),
+        hubo_ipc::slot_of("LF2").unwrap(),
+    );
+    assert!(
+        (f.joints[rf1].position - 0.6).abs() < 0.02 && (f.joints[lf2].position + 0.15).abs() < 0.02,
+        "RF1 {} LF2 {}",
+        f.joints[rf1].position,
+        f.joints[lf2].position
+    );
     let _ = std::fs::remove_file(config);
 }

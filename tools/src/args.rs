@@ -2,10 +2,20 @@
 
 /// A parser for a duration option in seconds: a finite number in `lo..=hi`. An out-of-range value
 /// is refused with the limits (clap adds the option and the value), never clamped.
-pub fn seconds(lo: f64, hi: f64) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
+pub fn seconds(
+    lo: f64,
+    hi: f64,
+) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
     move |text| {
-        let v: f64 = text.trim().parse().map_err(|_| format!("not a number of seconds; must be between {lo} and {hi} s"))?;
-        if v.is_finite() && (lo..=hi).contains(&v) { Ok(v) } else { Err(format!("must be between {lo} and {hi} s")) }
+        let v: f64 = text
+            .trim()
+            .parse()
+            .map_err(|_| format!("not a number of seconds; must be between {lo} and {hi} s"))?;
+        if v.is_finite() && (lo..=hi).contains(&v) {
+            Ok(v)
+        } else {
+            Err(format!("must be between {lo} and {hi} s"))
+        }
     }
 }
 

@@ -53,7 +53,10 @@ impl Client {
                 }
             }
             if left.is_zero() {
-                bail!("no new state from hubod on instance '{}' within {timeout:?}", self.endpoint.instance().name());
+                bail!(
+                    "no new state from hubod on instance '{}' within {timeout:?}",
+                    self.endpoint.instance().name()
+                );
             }
         }
     }
@@ -106,13 +109,29 @@ pub struct Follower {
 /// Errors that waiting does not cure: no permission, another wire format, a bad name.
 fn is_fatal(e: &anyhow::Error) -> bool {
     use hubo_ipc::IpcError::*;
-    matches!(e.downcast_ref::<hubo_ipc::IpcError>(), Some(PermissionDenied { .. } | NotInGroup { .. } | IpcDir { .. } | WireMismatch { .. } | Frame(_) | BadInstance(_)))
+    matches!(
+        e.downcast_ref::<hubo_ipc::IpcError>(),
+        Some(
+            PermissionDenied { .. }
+                | NotInGroup { .. }
+                | IpcDir { .. }
+                | WireMismatch { .. }
+                | Frame(_)
+                | BadInstance(_)
+        )
+    )
 }
 
 impl Follower {
     /// A follower of `instance`'s state, joining as `role`; it connects on the first `next`.
     pub fn new(instance: &Instance, role: &str) -> Self {
-        Self { instance: instance.clone(), role: role.to_owned(), client: None, last: None, restarts: 0 }
+        Self {
+            instance: instance.clone(),
+            role: role.to_owned(),
+            client: None,
+            last: None,
+            restarts: 0,
+        }
     }
 
     /// Waits up to `timeout` for a frame newer than the last one, reconnecting while hubod is
@@ -134,7 +153,10 @@ impl Follower {
                         Some((started, seq)) if started == f.started_ns => {
                             if f.header.seq != seq {
                                 self.last = Some((started, f.header.seq));
-                                return Ok(Followed::Frame { gap: f.header.seq.saturating_sub(seq + 1), frame: Box::new(f) });
+                                return Ok(Followed::Frame {
+                                    gap: f.header.seq.saturating_sub(seq + 1),
+                                    frame: Box::new(f),
+                                });
                             }
                         }
                         Some(_) => {
@@ -144,7 +166,10 @@ impl Follower {
                         }
                         None => {
                             self.last = Some((f.started_ns, f.header.seq));
-                            return Ok(Followed::Frame { frame: Box::new(f), gap: 0 });
+                            return Ok(Followed::Frame {
+                                frame: Box::new(f),
+                                gap: 0,
+                            });
                         }
                     },
                     // Stopped, dead (a stale frame) or its channel gone: connect afresh.

@@ -26,7 +26,15 @@ pub struct Histogram {
 impl Histogram {
     /// Empty, `bins` bins of `bin_us` µs.
     pub fn new(bin_us: f64, bins: usize) -> Self {
-        Self { bin_us, counts: vec![0; bins.max(1)], overflows: 0, min: f64::INFINITY, max: f64::NEG_INFINITY, sum: 0.0, n: 0 }
+        Self {
+            bin_us,
+            counts: vec![0; bins.max(1)],
+            overflows: 0,
+            min: f64::INFINITY,
+            max: f64::NEG_INFINITY,
+            sum: 0.0,
+            n: 0,
+        }
     }
 
     /// Of `values` (µs).
@@ -54,7 +62,11 @@ impl Histogram {
 
     /// The mean, µs (NaN when empty).
     pub fn mean(&self) -> f64 {
-        if self.n == 0 { f64::NAN } else { self.sum / self.n as f64 }
+        if self.n == 0 {
+            f64::NAN
+        } else {
+            self.sum / self.n as f64
+        }
     }
 
     /// The nearest-rank `p`-quantile (0 < p ≤ 1) at bin resolution: the upper edge of the bin that
@@ -85,7 +97,11 @@ pub fn cyclictest_text(columns: &[&Histogram], comment: &str) -> String {
     let _ = writeln!(s, "# Histogram");
     let bins = columns.iter().map(|h| h.counts.len()).max().unwrap_or(0);
     for b in 0..bins {
-        let _ = write!(s, "{:06}", (b as f64 * columns.first().map_or(1.0, |h| h.bin_us)).round() as u64);
+        let _ = write!(
+            s,
+            "{:06}",
+            (b as f64 * columns.first().map_or(1.0, |h| h.bin_us)).round() as u64
+        );
         for h in columns {
             let _ = write!(s, "\t{:06}", h.counts.get(b).copied().unwrap_or(0));
         }
@@ -99,9 +115,27 @@ pub fn cyclictest_text(columns: &[&Histogram], comment: &str) -> String {
         s.push('\n');
     };
     line(&mut s, "Total", &|h| h.n);
-    line(&mut s, "Min Latencies", &|h| if h.n == 0 { 0 } else { h.min.max(0.0).round() as u64 });
-    line(&mut s, "Avg Latencies", &|h| if h.n == 0 { 0 } else { h.mean().max(0.0).round() as u64 });
-    line(&mut s, "Max Latencies", &|h| if h.n == 0 { 0 } else { h.max.max(0.0).round() as u64 });
+    line(&mut s, "Min Latencies", &|h| {
+        if h.n == 0 {
+            0
+        } else {
+            h.min.max(0.0).round() as u64
+        }
+    });
+    line(&mut s, "Avg Latencies", &|h| {
+        if h.n == 0 {
+            0
+        } else {
+            h.mean().max(0.0).round() as u64
+        }
+    });
+    line(&mut s, "Max Latencies", &|h| {
+        if h.n == 0 {
+            0
+        } else {
+            h.max.max(0.0).round() as u64
+        }
+    });
     line(&mut s, "Histogram Overflows", &|h| h.overflows);
     s
 }
@@ -127,13 +161,33 @@ pub struct CyclictestHist {
 /// integers (bin, then counts, the same number on every line); summary lines start with `# `
 /// and a known name; other `#` lines are comments. Errors name the line.
 pub fn parse_cyclictest(text: &str) -> Result<CyclictestHist, String> {
-    let mut h = CyclictestHist { bins: Vec::new(), total: Vec::new(), min: Vec::new(), avg: Vec::new(), max: Vec::new(), overflows: Vec::new() };
-    let ints = |rest: &str, n: usize| -> Result<Vec<u64>, String> { rest.split_whitespace().map(|w| w.parse::<u64>().map_err(|_| format!("line {n}: '{w}' is not a count"))).collect() };
+    let mut h = CyclictestHist {
+        bins: Vec::new(),
+        total: Vec::new(),
+        min: Vec::new(),
+        avg: Vec::new(),
+        max: Vec::new(),
+        overflows: Vec::new(),
+    };
+    let ints = |rest: &str, n: usize| -> Result<Vec<u64>, String> {
+        rest.split_whitespace()
+            .map(|w| {
+                w.parse::<u64>()
+                    .map_err(|_| format!("line {n}: '{w}' is not a count"))
+            })
+            .collect()
+    };
     for (i, line) in text.lines().enumerate() {
         let n = i + 1;
         if let Some(rest) = line.strip_prefix('#') {
             let rest = rest.trim();
-            for (name, slot) in [("Total:", &mut h.total), ("Min Latencies:", &mut h.min), ("Avg Latencies:", &mut h.avg), ("Max Latencies:", &mut h.max), ("Histogram Overflows:", &mut h.overflows)] {
+            for (name, slot) in [
+                ("Total:", &mut h.total),
+                ("Min Latencies:", &mut h.min),
+                ("Avg Latencies:", &mut h.avg),
+                ("Max Latencies:", &mut h.max),
+                ("Histogram Overflows:", &mut h.overflows),
+            ] {
                 if let Some(v) = rest.strip_prefix(name) {
                     *slot = ints(v, n)?;
                 }
@@ -150,7 +204,11 @@ pub fn parse_cyclictest(text: &str) -> Result<CyclictestHist, String> {
         if let Some((_, first)) = h.bins.first()
             && first.len() != v.len() - 1
         {
-            return Err(format!("line {n}: {} counts, the first line had {}", v.len() - 1, first.len()));
+            return Err(format!(
+                "line {n}: {} counts, the first line had {}",
+                v.len() - 1,
+                first.len()
+            ));
         }
         h.bins.push((v[0], v[1..].to_vec()));
     }
@@ -163,7 +221,11 @@ pub fn parse_cyclictest(text: &str) -> Result<CyclictestHist, String> {
 impl CyclictestHist {
     /// Column `c` as a [`Histogram`], with the file's bin step.
     pub fn column(&self, c: usize) -> Histogram {
-        let step = if self.bins.len() > 1 { (self.bins[1].0 - self.bins[0].0).max(1) as f64 } else { 1.0 };
+        let step = if self.bins.len() > 1 {
+            (self.bins[1].0 - self.bins[0].0).max(1) as f64
+        } else {
+            1.0
+        };
         let mut h = Histogram::new(step, self.bins.len());
         for (i, (_, counts)) in self.bins.iter().enumerate() {
             h.counts[i] = counts.get(c).copied().unwrap_or(0);
@@ -186,14 +248,42 @@ pub fn ascii(h: &Histogram, rows: usize, width: usize) -> String {
         return "(no samples)\n".into();
     }
     let group = last.div_ceil(rows.max(1)).max(1);
-    let merged: Vec<(f64, u64)> = (0..last).step_by(group).map(|i| (i as f64 * h.bin_us, h.counts[i..(i + group).min(last)].iter().sum())).collect();
-    let top = merged.iter().map(|m| m.1).chain([h.overflows]).max().unwrap_or(1).max(1) as f64;
-    let bar = |c: u64| if c == 0 { 0 } else { (((c as f64).ln_1p() / top.ln_1p()) * width as f64).round().max(1.0) as usize };
+    let merged: Vec<(f64, u64)> = (0..last)
+        .step_by(group)
+        .map(|i| {
+            (
+                i as f64 * h.bin_us,
+                h.counts[i..(i + group).min(last)].iter().sum(),
+            )
+        })
+        .collect();
+    let top = merged
+        .iter()
+        .map(|m| m.1)
+        .chain([h.overflows])
+        .max()
+        .unwrap_or(1)
+        .max(1) as f64;
+    let bar = |c: u64| {
+        if c == 0 {
+            0
+        } else {
+            (((c as f64).ln_1p() / top.ln_1p()) * width as f64)
+                .round()
+                .max(1.0) as usize
+        }
+    };
     for (from, c) in &merged {
         let _ = writeln!(s, "{:>8.0} µs {:>9} {}", from, c, "#".repeat(bar(*c)));
     }
     if h.overflows > 0 {
-        let _ = writeln!(s, "{:>8} µs {:>9} {}", format!("≥{:.0}", h.counts.len() as f64 * h.bin_us), h.overflows, "#".repeat(bar(h.overflows)));
+        let _ = writeln!(
+            s,
+            "{:>8} µs {:>9} {}",
+            format!("≥{:.0}", h.counts.len() as f64 * h.bin_us),
+            h.overflows,
+            "#".repeat(bar(h.overflows))
+        );
     }
     s
 }
@@ -203,28 +293,82 @@ pub fn ascii(h: &Histogram, rows: usize, width: usize) -> String {
 pub fn svg(title: &str, series: &[(&str, &Histogram)]) -> String {
     let (w, h, left, right, top, bottom) = (900.0, 480.0, 70.0, 20.0, 50.0, 60.0);
     let colours = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd"];
-    let xmax = series.iter().map(|(_, s)| s.counts.iter().rposition(|c| *c > 0).map_or(1, |i| i + 2) as f64 * s.bin_us).fold(1.0, f64::max);
-    let cmax = series.iter().flat_map(|(_, s)| s.counts.iter()).copied().max().unwrap_or(1).max(1) as f64;
+    let xmax = series
+        .iter()
+        .map(|(_, s)| s.counts.iter().rposition(|c| *c > 0).map_or(1, |i| i + 2) as f64 * s.bin_us)
+        .fold(1.0, f64::max);
+    let cmax = series
+        .iter()
+        .flat_map(|(_, s)| s.counts.iter())
+        .copied()
+        .max()
+        .unwrap_or(1)
+        .max(1) as f64;
     let decades = cmax.log10().ceil().max(1.0);
     let xdec = xmax.log10().ceil().max(1.0);
     let x = |us: f64| left + (us.max(1.0).log10() / xdec) * (w - left - right);
-    let y = |c: f64| if c <= 0.0 { h - bottom } else { h - bottom - (c.log10() + 0.3) / (decades + 0.3) * (h - top - bottom) };
+    let y = |c: f64| {
+        if c <= 0.0 {
+            h - bottom
+        } else {
+            h - bottom - (c.log10() + 0.3) / (decades + 0.3) * (h - top - bottom)
+        }
+    };
     let mut s = String::new();
-    let _ = writeln!(s, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">"#);
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">"#
+    );
     let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
-    let _ = writeln!(s, r#"<text x="{}" y="24" font-size="15" text-anchor="middle">{}</text>"#, w / 2.0, xml(title));
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="24" font-size="15" text-anchor="middle">{}</text>"#,
+        w / 2.0,
+        xml(title)
+    );
     // Axes, ticks: x in µs, y in decades of counts.
-    let _ = writeln!(s, r#"<path d="M{left},{top} V{} H{}" stroke="black" fill="none"/>"#, h - bottom, w - right);
+    let _ = writeln!(
+        s,
+        r#"<path d="M{left},{top} V{} H{}" stroke="black" fill="none"/>"#,
+        h - bottom,
+        w - right
+    );
     for d in 0..=xdec as i32 {
         let us = 10f64.powi(d);
-        let _ = writeln!(s, r##"<text x="{:.1}" y="{}" text-anchor="middle">{}</text><path d="M{:.1},{top} V{}" stroke="#eee"/>"##, x(us), h - bottom + 16.0, us, x(us), h - bottom);
+        let _ = writeln!(
+            s,
+            r##"<text x="{:.1}" y="{}" text-anchor="middle">{}</text><path d="M{:.1},{top} V{}" stroke="#eee"/>"##,
+            x(us),
+            h - bottom + 16.0,
+            us,
+            x(us),
+            h - bottom
+        );
     }
-    let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">latency, µs (log)</text>"#, (left + w - right) / 2.0, h - 18.0);
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="{}" text-anchor="middle">latency, µs (log)</text>"#,
+        (left + w - right) / 2.0,
+        h - 18.0
+    );
     for d in 0..=decades as i32 {
         let c = 10f64.powi(d);
-        let _ = writeln!(s, r##"<text x="{}" y="{:.1}" text-anchor="end">{}</text><path d="M{left},{:.1} H{}" stroke="#ddd"/>"##, left - 6.0, y(c) + 4.0, c, y(c), w - right);
+        let _ = writeln!(
+            s,
+            r##"<text x="{}" y="{:.1}" text-anchor="end">{}</text><path d="M{left},{:.1} H{}" stroke="#ddd"/>"##,
+            left - 6.0,
+            y(c) + 4.0,
+            c,
+            y(c),
+            w - right
+        );
     }
-    let _ = writeln!(s, r#"<text x="18" y="{}" transform="rotate(-90 18 {})" text-anchor="middle">cycles (log)</text>"#, (top + h - bottom) / 2.0, (top + h - bottom) / 2.0);
+    let _ = writeln!(
+        s,
+        r#"<text x="18" y="{}" transform="rotate(-90 18 {})" text-anchor="middle">cycles (log)</text>"#,
+        (top + h - bottom) / 2.0,
+        (top + h - bottom) / 2.0
+    );
     for (k, (name, hist)) in series.iter().enumerate() {
         let colour = colours[k % colours.len()];
         // A step line; runs of equal counts (the empty tail, mostly) are one segment.
@@ -240,10 +384,18 @@ pub fn svg(title: &str, series: &[(&str, &Histogram)]) -> String {
             if x0 > w - right {
                 break;
             }
-            let _ = write!(d, " L{x0:.1},{:.1} L{x1:.1},{:.1}", y(c as f64), y(c as f64));
+            let _ = write!(
+                d,
+                " L{x0:.1},{:.1} L{x1:.1},{:.1}",
+                y(c as f64),
+                y(c as f64)
+            );
             i = end;
         }
-        let _ = writeln!(s, r#"<path d="{d}" stroke="{colour}" fill="none" stroke-width="1.5"/>"#);
+        let _ = writeln!(
+            s,
+            r#"<path d="{d}" stroke="{colour}" fill="none" stroke-width="1.5"/>"#
+        );
         let _ = writeln!(
             s,
             r#"<text x="{}" y="{}" fill="{colour}" text-anchor="end">{}: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs, {} samples{}</text>"#,
@@ -254,7 +406,15 @@ pub fn svg(title: &str, series: &[(&str, &Histogram)]) -> String {
             hist.percentile(0.99),
             hist.max,
             hist.n,
-            if hist.overflows > 0 { format!(", {} over {:.0} µs", hist.overflows, hist.counts.len() as f64 * hist.bin_us) } else { String::new() }
+            if hist.overflows > 0 {
+                format!(
+                    ", {} over {:.0} µs",
+                    hist.overflows,
+                    hist.counts.len() as f64 * hist.bin_us
+                )
+            } else {
+                String::new()
+            }
         );
     }
     s.push_str("</svg>\n");
@@ -262,7 +422,9 @@ pub fn svg(title: &str, series: &[(&str, &Histogram)]) -> String {
 }
 
 fn xml(t: &str) -> String {
-    t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    t.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 #[cfg(test)]
@@ -274,8 +436,14 @@ mod tests {
         // 1000 samples, 0.5 .. 999.5 µs: one per 1-µs bin.
         let v: Vec<f64> = (0..1000).map(|i| i as f64 + 0.5).collect();
         let h = Histogram::of(&v, 1.0, 2000);
-        assert_eq!((h.percentile(0.5), h.percentile(0.99), h.percentile(0.999)), (500.0, 990.0, 999.0));
-        assert_eq!((h.min, h.max, h.mean(), h.n, h.overflows), (0.5, 999.5, 500.0, 1000, 0));
+        assert_eq!(
+            (h.percentile(0.5), h.percentile(0.99), h.percentile(0.999)),
+            (500.0, 990.0, 999.0)
+        );
+        assert_eq!(
+            (h.min, h.max, h.mean(), h.n, h.overflows),
+            (0.5, 999.5, 500.0, 1000, 0)
+        );
         // A tail beyond the histogram counts as overflows; the top percentile is then the max.
         let mut h = Histogram::of(&v, 1.0, 500);
         assert_eq!(h.overflows, 500);
@@ -293,10 +461,26 @@ mod tests {
         assert_eq!(line3, "000003\t000002\t000000");
         let p = parse_cyclictest(&text).unwrap();
         assert_eq!(p.bins.len(), 100);
-        assert_eq!((p.total.clone(), p.overflows.clone(), p.max.clone(), p.min.clone()), (vec![4, 2], vec![1, 0], vec![12_000, 2], vec![3, 1]));
+        assert_eq!(
+            (
+                p.total.clone(),
+                p.overflows.clone(),
+                p.max.clone(),
+                p.min.clone()
+            ),
+            (vec![4, 2], vec![1, 0], vec![12_000, 2], vec![3, 1])
+        );
         assert_eq!(p.column(0).counts, a.counts);
-        assert!(parse_cyclictest("000001 000002\n000002 x\n").unwrap_err().contains("line 2"));
-        assert!(parse_cyclictest("000001 000002\n000002 1 2\n").unwrap_err().contains("line 2"));
+        assert!(
+            parse_cyclictest("000001 000002\n000002 x\n")
+                .unwrap_err()
+                .contains("line 2")
+        );
+        assert!(
+            parse_cyclictest("000001 000002\n000002 1 2\n")
+                .unwrap_err()
+                .contains("line 2")
+        );
     }
 
     #[test]

@@ -8,7 +8,11 @@ mod command;
 
 /// Talk to hubod: read the robot's state, move joints, send commands, measure.
 #[derive(Parser, Debug)]
-#[command(name = "hubo", version, after_help = "Exit codes: 0 ok, 1 the request failed (refused, timeout, joints not reached), 2 usage or connection error.")]
+#[command(
+    name = "hubo",
+    version,
+    after_help = "Exit codes: 0 ok, 1 the request failed (refused, timeout, joints not reached), 2 usage or connection error."
+)]
 struct Cli {
     /// Which hubod to talk to [default: $HUBO_INSTANCE, else "hubo"].
     #[arg(long, global = true, value_name = "NAME")]
@@ -47,24 +51,31 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = hubo_ipc::Instance::resolve(cli.instance.as_deref()).map_err(anyhow::Error::from).and_then(|instance| match cli.command {
-        Command::Read(a) => command::read::run(&instance, a),
-        Command::Pose(a) => command::pose::run(&instance, a),
-        Command::Cmd(a) => command::cmd::run(&instance, a),
-        Command::Console(a) => command::console::run(&instance, a),
-        Command::Demo(a) => command::demo::run(&instance, a),
-        Command::Bench(a) => command::bench::run(&instance, a),
-        Command::View(a) => command::view::run(&instance, a),
-        Command::Stability(a) => command::stability::run(&instance, a),
-        Command::Jitter(a) => command::jitter::run(&instance, a),
-        Command::Traj(a) => command::traj::run(&instance, a),
-        Command::Top(a) => command::top::run(&instance, a),
-        Command::Record(a) => command::record::run(&instance, a),
-    });
+    let result = hubo_ipc::Instance::resolve(cli.instance.as_deref())
+        .map_err(anyhow::Error::from)
+        .and_then(|instance| match cli.command {
+            Command::Read(a) => command::read::run(&instance, a),
+            Command::Pose(a) => command::pose::run(&instance, a),
+            Command::Cmd(a) => command::cmd::run(&instance, a),
+            Command::Console(a) => command::console::run(&instance, a),
+            Command::Demo(a) => command::demo::run(&instance, a),
+            Command::Bench(a) => command::bench::run(&instance, a),
+            Command::View(a) => command::view::run(&instance, a),
+            Command::Stability(a) => command::stability::run(&instance, a),
+            Command::Jitter(a) => command::jitter::run(&instance, a),
+            Command::Traj(a) => command::traj::run(&instance, a),
+            Command::Top(a) => command::top::run(&instance, a),
+            Command::Record(a) => command::record::run(&instance, a),
+        });
     match result {
         Ok(code) => code,
         // Output piped into `head` and closed: not an error (as ripgrep does).
-        Err(e) if e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)) => {
+        Err(e)
+            if e.chain().any(|c| {
+                c.downcast_ref::<std::io::Error>()
+                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            }) =>
+        {
             ExitCode::SUCCESS
         }
         Err(e) => {

@@ -24,7 +24,11 @@ pub fn joint_flag_names(flags: u32) -> Vec<&'static str> {
         (joint_flags::BOARD_ERROR, "board_error"),
         (joint_flags::CURRENT, "current"),
     ];
-    NAMES.iter().filter(|(b, _)| flags & b != 0).map(|(_, n)| *n).collect()
+    NAMES
+        .iter()
+        .filter(|(b, _)| flags & b != 0)
+        .map(|(_, n)| *n)
+        .collect()
 }
 
 /// Names of the set bits of the daemon's flags.
@@ -39,7 +43,11 @@ pub fn daemon_flag_names(flags: u32) -> Vec<&'static str> {
         (daemon_flags::BACKEND_ERROR, "backend_error"),
         (daemon_flags::LOCKSTEP, "lockstep"),
     ];
-    NAMES.iter().filter(|(b, _)| flags & b != 0).map(|(_, n)| *n).collect()
+    NAMES
+        .iter()
+        .filter(|(b, _)| flags & b != 0)
+        .map(|(_, n)| *n)
+        .collect()
 }
 
 fn is_shown(j: &JointState, slot: usize, all: bool) -> bool {
@@ -61,8 +69,10 @@ pub fn json(f: &StateFrame, instance: &str, all: bool) -> Value {
                 "temperature_c": (j.flags & joint_flags::CURRENT != 0).then_some(j.temperature)})
         })
         .collect();
-    let rejections: serde_json::Map<String, Value> =
-        Rejection::ALL.iter().map(|r| (r.name().to_owned(), json!(f.rejected(*r)))).collect();
+    let rejections: serde_json::Map<String, Value> = Rejection::ALL
+        .iter()
+        .map(|r| (r.name().to_owned(), json!(f.rejected(*r))))
+        .collect();
     let ft: Vec<Value> = f
         .ft
         .iter()
@@ -132,36 +142,85 @@ pub fn table(f: &StateFrame, instance: &str, all: bool) -> String {
         .filter(|r| f.rejected(**r) > 0)
         .map(|r| format!("{} {}", r.name(), f.rejected(*r)))
         .collect();
-    let _ = writeln!(s, "refused  {}", if refused.is_empty() { "none".to_owned() } else { refused.join(", ") });
+    let _ = writeln!(
+        s,
+        "refused  {}",
+        if refused.is_empty() {
+            "none".to_owned()
+        } else {
+            refused.join(", ")
+        }
+    );
     let avail: Vec<&str> = FT_NAMES
         .iter()
         .zip(&f.ft)
         .filter(|(_, x)| x.available != 0)
         .map(|(n, _)| *n)
-        .chain(IMU_NAMES.iter().zip(&f.imu).filter(|(_, x)| x.available != 0).map(|(n, _)| *n))
+        .chain(
+            IMU_NAMES
+                .iter()
+                .zip(&f.imu)
+                .filter(|(_, x)| x.available != 0)
+                .map(|(n, _)| *n),
+        )
         .collect();
-    let _ = writeln!(s, "sensors  {}", if avail.is_empty() { "none available (FT, IMU)".to_owned() } else { avail.join(" ") });
+    let _ = writeln!(
+        s,
+        "sensors  {}",
+        if avail.is_empty() {
+            "none available (FT, IMU)".to_owned()
+        } else {
+            avail.join(" ")
+        }
+    );
     if f.bus.available != 0 {
         let b = &f.bus;
         let open = |bit: u32| if b.open & bit != 0 { "up" } else { "DOWN" };
         let _ = writeln!(
             s,
             "can  bus0 {} bus1 {}  sent {}  received {}  missed replies {}  decode errors {}  error frames {} (bus-off {})  bus failures {}",
-            open(1), open(2), b.frames_sent, b.frames_received, b.missed_replies, b.decode_errors, b.error_frames, b.bus_off, b.bus_failures
+            open(1),
+            open(2),
+            b.frames_sent,
+            b.frames_received,
+            b.missed_replies,
+            b.decode_errors,
+            b.error_frames,
+            b.bus_off,
+            b.bus_failures
         );
     }
     if f.power.available != 0 {
         let p = &f.power;
-        let _ = writeln!(s, "power  {:.2} V  {:.2} A  {:.1} W", p.volts, p.amps, p.watts);
+        let _ = writeln!(
+            s,
+            "power  {:.2} V  {:.2} A  {:.1} W",
+            p.volts, p.amps, p.watts
+        );
     }
     let currents = f.joints.iter().any(|j| j.flags & joint_flags::CURRENT != 0);
-    let _ = write!(s, "{:<5} {:>9} {:>9} {:>9} {:>9}", "joint", "goal", "command", "position", "velocity");
-    let _ = writeln!(s, "{}  flags", if currents { format!(" {:>7} {:>5}", "amps", "°C") } else { String::new() });
+    let _ = write!(
+        s,
+        "{:<5} {:>9} {:>9} {:>9} {:>9}",
+        "joint", "goal", "command", "position", "velocity"
+    );
+    let _ = writeln!(
+        s,
+        "{}  flags",
+        if currents {
+            format!(" {:>7} {:>5}", "amps", "°C")
+        } else {
+            String::new()
+        }
+    );
     for (slot, j) in f.joints.iter().enumerate() {
         if !is_shown(j, slot, all) {
             continue;
         }
-        let flags: Vec<&str> = joint_flag_names(j.flags).into_iter().filter(|n| *n != "active").collect();
+        let flags: Vec<&str> = joint_flag_names(j.flags)
+            .into_iter()
+            .filter(|n| *n != "active")
+            .collect();
         let flags: Vec<&str> = flags.into_iter().filter(|n| *n != "current").collect();
         let _ = write!(
             s,
@@ -173,9 +232,21 @@ pub fn table(f: &StateFrame, instance: &str, all: bool) -> String {
             j.velocity + 0.0,
         );
         if currents {
-            let _ = if j.flags & joint_flags::CURRENT != 0 { write!(s, " {:>7.2} {:>5.0}", j.current, j.temperature) } else { write!(s, " {:>7} {:>5}", "-", "-") };
+            let _ = if j.flags & joint_flags::CURRENT != 0 {
+                write!(s, " {:>7.2} {:>5.0}", j.current, j.temperature)
+            } else {
+                write!(s, " {:>7} {:>5}", "-", "-")
+            };
         }
-        let _ = writeln!(s, "  {}", if j.flags & joint_flags::ACTIVE == 0 { "inactive".to_owned() } else { flags.join(" ") });
+        let _ = writeln!(
+            s,
+            "  {}",
+            if j.flags & joint_flags::ACTIVE == 0 {
+                "inactive".to_owned()
+            } else {
+                flags.join(" ")
+            }
+        );
     }
     s
 }

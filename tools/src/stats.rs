@@ -73,8 +73,16 @@ impl Stream {
 
     /// Empty.
     pub fn new() -> Self {
-        let hist = hdrhistogram::Histogram::new_with_bounds(1, Self::HIGHEST_NS, 3).expect("valid HdrHistogram bounds");
-        Self { hist, n: 0, min_ns: u64::MAX, max_ns: 0, mean_ns: 0.0, m2: 0.0 }
+        let hist = hdrhistogram::Histogram::new_with_bounds(1, Self::HIGHEST_NS, 3)
+            .expect("valid HdrHistogram bounds");
+        Self {
+            hist,
+            n: 0,
+            min_ns: u64::MAX,
+            max_ns: 0,
+            mean_ns: 0.0,
+            m2: 0.0,
+        }
     }
 
     /// Adds a duration, ns.
@@ -100,7 +108,11 @@ impl Stream {
 
     /// The (population) standard deviation, µs; NaN when empty.
     pub fn std_dev_us(&self) -> f64 {
-        if self.n == 0 { f64::NAN } else { (self.m2 / self.n as f64).sqrt() * 1e-3 }
+        if self.n == 0 {
+            f64::NAN
+        } else {
+            (self.m2 / self.n as f64).sqrt() * 1e-3
+        }
     }
 
     /// The summary in µs; `None` if empty. Percentiles are nearest-rank, to 3 significant digits,
@@ -110,7 +122,12 @@ impl Stream {
             return None;
         }
         let us = |ns: u64| ns as f64 * 1e-3;
-        let rank = |p: f64| us(self.hist.value_at_quantile(p).clamp(self.min_ns, self.max_ns));
+        let rank = |p: f64| {
+            us(self
+                .hist
+                .value_at_quantile(p)
+                .clamp(self.min_ns, self.max_ns))
+        };
         Some(Summary {
             n: self.n as usize,
             min: us(self.min_ns),
@@ -134,7 +151,9 @@ mod tests {
         let mut kept = Vec::new();
         let mut x = 12345u64;
         for i in 0..100_000u64 {
-            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             let ns = 50_000 + (x >> 33) % 100_000 + if i % 1000 == 0 { 5_000_000 } else { 0 };
             stream.add_ns(ns);
             kept.push(ns as f64 * 1e-3);
@@ -142,7 +161,12 @@ mod tests {
         let s = stream.summary_us().unwrap();
         let exact = Summary::of(&mut kept).unwrap();
         assert_eq!((s.n, s.min, s.max), (exact.n, exact.min, exact.max));
-        assert!((s.mean - exact.mean).abs() < 1e-6 * exact.mean, "{} vs {}", s.mean, exact.mean);
+        assert!(
+            (s.mean - exact.mean).abs() < 1e-6 * exact.mean,
+            "{} vs {}",
+            s.mean,
+            exact.mean
+        );
         for (a, b) in [(s.p50, exact.p50), (s.p99, exact.p99), (s.p999, exact.p999)] {
             assert!((a - b).abs() <= 1e-3 * b, "{a} vs {b}");
         }
@@ -156,7 +180,10 @@ mod tests {
     fn nearest_rank_percentiles() {
         let mut v: Vec<f64> = (1..=1000).rev().map(f64::from).collect();
         let s = Summary::of(&mut v).unwrap();
-        assert_eq!((s.min, s.p50, s.p99, s.p999, s.max), (1.0, 500.0, 990.0, 999.0, 1000.0));
+        assert_eq!(
+            (s.min, s.p50, s.p99, s.p999, s.max),
+            (1.0, 500.0, 990.0, 999.0, 1000.0)
+        );
         assert!(Summary::of(&mut []).is_none());
     }
 }

@@ -41,7 +41,10 @@ impl Snapshot {
         let base = if f.base.available != 0 {
             let [x, y, z] = f.base.position;
             let [qx, qy, qz, qw] = f.base.orientation;
-            Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_quaternion(Quaternion::new(qw, qx, qy, qz)))
+            Isometry3::from_parts(
+                Translation3::new(x, y, z),
+                UnitQuaternion::from_quaternion(Quaternion::new(qw, qx, qy, qz)),
+            )
         } else {
             Isometry3::translation(0.0, 0.0, hubo_model::drchubo_urdf::HOME_PELVIS_HEIGHT)
         };
@@ -56,7 +59,11 @@ impl Snapshot {
             }
             let torque = Vector3::from(ft.torque);
             let at = match sole {
-                Some(h) => Point3::new((-torque.y - h * force.x) / force.z, (torque.x - h * force.y) / force.z, -h),
+                Some(h) => Point3::new(
+                    (-torque.y - h * force.x) / force.z,
+                    (torque.x - h * force.y) / force.z,
+                    -h,
+                ),
                 None => Point3::origin(),
             };
             forces.push((poses[l] * at, poses[l].rotation * force));
@@ -68,7 +75,12 @@ impl Snapshot {
                 contact_points.push(poses[l] * Point3::from(p.position));
             }
         }
-        Self { q, base, forces, contact_points }
+        Self {
+            q,
+            base,
+            forces,
+            contact_points,
+        }
     }
 }
 
@@ -86,7 +98,11 @@ fn outline(kind: &ShapeKind, pose: &Isometry3<f64>) -> Vec<Point3<f64>> {
             }
         }
         ShapeKind::Cylinder { radius, length } | ShapeKind::Capsule { radius, length } => {
-            let extra = if matches!(kind, ShapeKind::Capsule { .. }) { radius } else { 0.0 };
+            let extra = if matches!(kind, ShapeKind::Capsule { .. }) {
+                radius
+            } else {
+                0.0
+            };
             for k in 0..24 {
                 let a = k as f64 * std::f64::consts::TAU / 24.0;
                 for z in [-length / 2.0 - extra, length / 2.0 + extra] {
@@ -97,7 +113,11 @@ fn outline(kind: &ShapeKind, pose: &Isometry3<f64>) -> Vec<Point3<f64>> {
         ShapeKind::Sphere(r) => {
             for k in 0..24 {
                 let a = k as f64 * std::f64::consts::TAU / 24.0;
-                for p in [Point3::new(r * a.cos(), r * a.sin(), 0.0), Point3::new(r * a.cos(), 0.0, r * a.sin()), Point3::new(0.0, r * a.cos(), r * a.sin())] {
+                for p in [
+                    Point3::new(r * a.cos(), r * a.sin(), 0.0),
+                    Point3::new(r * a.cos(), 0.0, r * a.sin()),
+                    Point3::new(0.0, r * a.cos(), r * a.sin()),
+                ] {
                     pts.push(pose * p);
                 }
             }
@@ -113,11 +133,17 @@ fn hull(mut p: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     if p.len() < 3 {
         return p;
     }
-    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0);
+    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| {
+        (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
+    };
     let mut h: Vec<(f64, f64)> = Vec::with_capacity(2 * p.len());
     for pass in 0..2 {
         let start = h.len();
-        let iter: Box<dyn Iterator<Item = &(f64, f64)>> = if pass == 0 { Box::new(p.iter()) } else { Box::new(p.iter().rev()) };
+        let iter: Box<dyn Iterator<Item = &(f64, f64)>> = if pass == 0 {
+            Box::new(p.iter())
+        } else {
+            Box::new(p.iter().rev())
+        };
         for &pt in iter {
             while h.len() >= start + 2 && cross(h[h.len() - 2], h[h.len() - 1], pt) <= 0.0 {
                 h.pop();
@@ -137,7 +163,11 @@ pub fn render_svg(robot: &Robot, scene: &Scene, snap: &Snapshot, title: &str) ->
     let poses = robot.forward_kinematics(&snap.q, &snap.base);
     let mut robot_shapes: Vec<(Vec<Point3<f64>>, &'static str)> = Vec::new();
     for (l, link) in robot.links.iter().enumerate() {
-        let colour = if link.name.ends_with("_pad") { "#e08020" } else { "#4a78c0" };
+        let colour = if link.name.ends_with("_pad") {
+            "#e08020"
+        } else {
+            "#4a78c0"
+        };
         for s in &link.shapes {
             robot_shapes.push((outline(&s.kind, &(poses[l] * s.pose)), colour));
         }
@@ -145,12 +175,24 @@ pub fn render_svg(robot: &Robot, scene: &Scene, snap: &Snapshot, title: &str) ->
     let scene_shapes: Vec<(Vec<Point3<f64>>, &'static str)> = scene
         .shapes()
         .iter()
-        .map(|s| (outline(&s.kind, &s.pose), if s.part == ScenePart::Floor { "#d8d8d8" } else { "#a0a0a0" }))
+        .map(|s| {
+            (
+                outline(&s.kind, &s.pose),
+                if s.part == ScenePart::Floor {
+                    "#d8d8d8"
+                } else {
+                    "#a0a0a0"
+                },
+            )
+        })
         .collect();
     // The picture frames the robot and any stairs or ladder (not the whole 20 m floor).
     let mut lo = Vector3::repeat(f64::MAX);
     let mut hi = Vector3::repeat(f64::MIN);
-    let framed = robot_shapes.iter().chain(scene_shapes.iter().skip(1)).flat_map(|(p, _)| p.iter());
+    let framed = robot_shapes
+        .iter()
+        .chain(scene_shapes.iter().skip(1))
+        .flat_map(|(p, _)| p.iter());
     for p in framed.chain(snap.forces.iter().map(|(p, _)| p)) {
         lo = lo.inf(&p.coords);
         hi = hi.sup(&p.coords);
@@ -172,16 +214,33 @@ pub fn render_svg(robot: &Robot, scene: &Scene, snap: &Snapshot, title: &str) ->
         total_w,
         height + 40.0
     );
-    let _ = writeln!(svg, r#"<rect width="100%" height="100%" fill="white"/><text x="10" y="20">{}</text>"#, xml_escape(title));
+    let _ = writeln!(
+        svg,
+        r#"<rect width="100%" height="100%" fill="white"/><text x="10" y="20">{}</text>"#,
+        xml_escape(title)
+    );
     let mut x0 = 0.0;
     for (name, axis) in views {
         let w = width_of(axis);
-        let to_px = |p: &Point3<f64>| (x0 + (p[axis] - lo[axis]) * scale, 40.0 + (hi.z - p.z) * scale);
-        let _ = writeln!(svg, r#"<g><title>{name}</title><svg x="{x0:.1}" y="40" width="{w:.1}" height="{height:.1}" overflow="hidden"><g transform="translate({:.1},-40)">"#, -x0);
+        let to_px = |p: &Point3<f64>| {
+            (
+                x0 + (p[axis] - lo[axis]) * scale,
+                40.0 + (hi.z - p.z) * scale,
+            )
+        };
+        let _ = writeln!(
+            svg,
+            r#"<g><title>{name}</title><svg x="{x0:.1}" y="40" width="{w:.1}" height="{height:.1}" overflow="hidden"><g transform="translate({:.1},-40)">"#,
+            -x0
+        );
         for (pts, colour) in scene_shapes.iter().chain(robot_shapes.iter()) {
             let poly = hull(pts.iter().map(to_px).collect());
             let d: Vec<String> = poly.iter().map(|(x, y)| format!("{x:.1},{y:.1}")).collect();
-            let _ = writeln!(svg, r##"<polygon points="{}" fill="{colour}" fill-opacity="0.75" stroke="#203040" stroke-width="0.6"/>"##, d.join(" "));
+            let _ = writeln!(
+                svg,
+                r##"<polygon points="{}" fill="{colour}" fill-opacity="0.75" stroke="#203040" stroke-width="0.6"/>"##,
+                d.join(" ")
+            );
         }
         for (at, f) in &snap.forces {
             let (x1, y1) = to_px(at);
@@ -196,18 +255,31 @@ pub fn render_svg(robot: &Robot, scene: &Scene, snap: &Snapshot, title: &str) ->
         }
         for p in &snap.contact_points {
             let (x, y) = to_px(p);
-            let _ = writeln!(svg, r##"<circle class="contact" cx="{x:.1}" cy="{y:.1}" r="2.5" fill="#20a040"/>"##);
+            let _ = writeln!(
+                svg,
+                r##"<circle class="contact" cx="{x:.1}" cy="{y:.1}" r="2.5" fill="#20a040"/>"##
+            );
         }
-        let _ = writeln!(svg, r#"</g></svg></g><text x="{:.1}" y="36">{name}</text>"#, x0 + 10.0);
+        let _ = writeln!(
+            svg,
+            r#"</g></svg></g><text x="{:.1}" y="36">{name}</text>"#,
+            x0 + 10.0
+        );
         x0 += w + 30.0;
     }
-    let _ = writeln!(svg, r#"<text x="10" y="{:.0}" font-size="11">red: contact forces from the FT sensors, 1 mm per N; green: sensed contact points; orange: contact pads</text>"#, height + 35.0);
+    let _ = writeln!(
+        svg,
+        r#"<text x="10" y="{:.0}" font-size="11">red: contact forces from the FT sensors, 1 mm per N; green: sensed contact points; orange: contact pads</text>"#,
+        height + 35.0
+    );
     svg.push_str("</svg>\n");
     svg
 }
 
 fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 #[cfg(test)]
@@ -216,7 +288,13 @@ mod tests {
 
     #[test]
     fn hull_of_a_square_with_an_inside_point() {
-        let h = hull(vec![(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.5, 0.5)]);
+        let h = hull(vec![
+            (0.0, 0.0),
+            (1.0, 0.0),
+            (1.0, 1.0),
+            (0.0, 1.0),
+            (0.5, 0.5),
+        ]);
         assert_eq!(h.len(), 4);
         assert!(!h.contains(&(0.5, 0.5)));
     }
@@ -228,7 +306,10 @@ mod tests {
         let snap = Snapshot {
             q: [0.0; NUM_SLOTS],
             base,
-            forces: vec![(Point3::new(0.0, -0.0885, 0.0), Vector3::new(0.0, 0.0, 235.0))],
+            forces: vec![(
+                Point3::new(0.0, -0.0885, 0.0),
+                Vector3::new(0.0, 0.0, 235.0),
+            )],
             contact_points: vec![Point3::new(0.11, -0.0885, 0.0)],
         };
         let svg = render_svg(&robot, &Scene::default(), &snap, "test");

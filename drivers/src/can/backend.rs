@@ -34,7 +34,13 @@ pub struct CanSettings {
 
 impl Default for CanSettings {
     fn default() -> Self {
-        Self { buses: ["can0".into(), "can1".into()], reply_timeout_s: 0.002, fault_after_cycles: 3, reopen_every_cycles: 100, drc_finger_gain_a_per_rad: 1.0 }
+        Self {
+            buses: ["can0".into(), "can1".into()],
+            reply_timeout_s: 0.002,
+            fault_after_cycles: 3,
+            reopen_every_cycles: 100,
+            drc_finger_gain_a_per_rad: 1.0,
+        }
     }
 }
 
@@ -43,19 +49,41 @@ impl CanSettings {
     pub fn validate(&self) -> Result<(), SettingError> {
         let bad = |key, value: String, limit| Err(SettingError { key, value, limit });
         if !(self.reply_timeout_s.is_finite() && (0.0001..=0.5).contains(&self.reply_timeout_s)) {
-            return bad("can.reply_timeout_s", self.reply_timeout_s.to_string(), "must be between 0.0001 and 0.5 s");
+            return bad(
+                "can.reply_timeout_s",
+                self.reply_timeout_s.to_string(),
+                "must be between 0.0001 and 0.5 s",
+            );
         }
         if !(1..=1000).contains(&self.fault_after_cycles) {
-            return bad("can.fault_after_cycles", self.fault_after_cycles.to_string(), "must be 1-1000");
+            return bad(
+                "can.fault_after_cycles",
+                self.fault_after_cycles.to_string(),
+                "must be 1-1000",
+            );
         }
         if !(1..=100_000).contains(&self.reopen_every_cycles) {
-            return bad("can.reopen_every_cycles", self.reopen_every_cycles.to_string(), "must be 1-100000");
+            return bad(
+                "can.reopen_every_cycles",
+                self.reopen_every_cycles.to_string(),
+                "must be 1-100000",
+            );
         }
-        if !(self.drc_finger_gain_a_per_rad.is_finite() && (0.0..=100.0).contains(&self.drc_finger_gain_a_per_rad)) {
-            return bad("can.drc_finger_gain_a_per_rad", self.drc_finger_gain_a_per_rad.to_string(), "must be between 0 and 100 A/rad");
+        if !(self.drc_finger_gain_a_per_rad.is_finite()
+            && (0.0..=100.0).contains(&self.drc_finger_gain_a_per_rad))
+        {
+            return bad(
+                "can.drc_finger_gain_a_per_rad",
+                self.drc_finger_gain_a_per_rad.to_string(),
+                "must be between 0 and 100 A/rad",
+            );
         }
         if let Some(b) = self.buses.iter().find(|b| b.is_empty() || b.len() > 15) {
-            return bad("can.buses", format!("'{b}'"), "must be interface names of 1-15 characters");
+            return bad(
+                "can.buses",
+                format!("'{b}'"),
+                "must be interface names of 1-15 characters",
+            );
         }
         Ok(())
     }
@@ -132,7 +160,11 @@ impl CanBackend {
         for j in table.joints.iter().filter(|j| j.active) {
             boards[j.board].polled = true;
         }
-        let power_bus = table.boards.iter().find(|b| b.kind == BoardKind::Power).map(|b| b.bus);
+        let power_bus = table
+            .boards
+            .iter()
+            .find(|b| b.kind == BoardKind::Power)
+            .map(|b| b.bus);
         Self {
             table,
             settings,
@@ -144,7 +176,10 @@ impl CanBackend {
             previous: [0.0; NUM_SLOTS],
             ft: [FtState::default(); 4],
             imu: [ImuState::default(); 3],
-            counters: BusState { available: 1, ..BusState::default() },
+            counters: BusState {
+                available: 1,
+                ..BusState::default()
+            },
             current: [0.0; NUM_SLOTS],
             temperature: [0.0; NUM_SLOTS],
             current_seen: [false; NUM_SLOTS],
@@ -197,11 +232,27 @@ impl CanBackend {
             if !self.boards[i].polled {
                 continue;
             }
-            let (number, bus, kind) = (self.table.boards[i].number, self.table.boards[i].bus, self.table.boards[i].kind);
-            self.send(bus, PcFrame::GetEncoder { board: number, choice: 0 });
+            let (number, bus, kind) = (
+                self.table.boards[i].number,
+                self.table.boards[i].bus,
+                self.table.boards[i].kind,
+            );
+            self.send(
+                bus,
+                PcFrame::GetEncoder {
+                    board: number,
+                    choice: 0,
+                },
+            );
             expected += 1;
             if kind == BoardKind::HuboPlusFingers {
-                self.send(bus, PcFrame::GetEncoder { board: number, choice: 1 });
+                self.send(
+                    bus,
+                    PcFrame::GetEncoder {
+                        board: number,
+                        choice: 1,
+                    },
+                );
                 expected += 1;
             }
         }
@@ -243,13 +294,18 @@ impl CanBackend {
 
     fn decode(&mut self, frame: &super::frame::CanFrame) {
         let table = &self.table;
-        let decoded = BoardFrame::decode(frame, |b| table.board_kind(b), |s| table.sensor_exists(s));
+        let decoded =
+            BoardFrame::decode(frame, |b| table.board_kind(b), |s| table.sensor_exists(s));
         let Ok(reply) = decoded else {
             self.counters.decode_errors += 1;
             return;
         };
         match reply {
-            BoardFrame::EncoderJmc { board, channels, counts } => {
+            BoardFrame::EncoderJmc {
+                board,
+                channels,
+                counts,
+            } => {
                 for (ch, c) in counts.iter().enumerate().take(usize::from(channels)) {
                     self.set_position(board, ch, Raw::Counts(*c));
                 }
@@ -257,7 +313,15 @@ impl CanBackend {
             BoardFrame::Encoder3 { board, raw } => {
                 let neck = self.table.board_kind(board) == Some(BoardKind::DrcNeck);
                 for (ch, r) in raw.iter().enumerate() {
-                    self.set_position(board, ch, if neck { Raw::Neck(*r as u16) } else { Raw::Counts(i32::from(*r)) });
+                    self.set_position(
+                        board,
+                        ch,
+                        if neck {
+                            Raw::Neck(*r as u16)
+                        } else {
+                            Raw::Counts(i32::from(*r))
+                        },
+                    );
                 }
             }
             BoardFrame::EncoderFingers { board, part, raw } => {
@@ -269,20 +333,45 @@ impl CanBackend {
             BoardFrame::Ft { sensor, mx, my, fz } => {
                 if let Some(slot) = ft_slot(sensor) {
                     let [mx, my, fz] = scale::ft_si(mx, my, fz);
-                    self.ft[slot] = FtState { available: 1, reserved: 0, force: [0.0, 0.0, fz], torque: [mx, my, 0.0] };
+                    self.ft[slot] = FtState {
+                        available: 1,
+                        reserved: 0,
+                        force: [0.0, 0.0, fz],
+                        torque: [mx, my, 0.0],
+                    };
                 }
             }
-            BoardFrame::Status { board, channels, flags } => {
+            BoardFrame::Status {
+                board,
+                channels,
+                flags,
+            } => {
                 if let Some(b) = self.table.boards.iter().position(|x| x.number == board) {
-                    for j in self.table.joints.iter().filter(|j| j.board == b && j.channel < channels) {
+                    for j in self
+                        .table
+                        .joints
+                        .iter()
+                        .filter(|j| j.board == b && j.channel < channels)
+                    {
                         self.status[j.slot] = flags[usize::from(j.channel)];
                     }
                 }
             }
-            BoardFrame::Current { board, channels, raw, temperature } => {
+            BoardFrame::Current {
+                board,
+                channels,
+                raw,
+                temperature,
+            } => {
                 if let Some(b) = self.table.boards.iter().position(|x| x.number == board) {
-                    for j in self.table.joints.iter().filter(|j| j.board == b && j.channel < channels) {
-                        self.current[j.slot] = scale::current_si(channels, raw[usize::from(j.channel)]);
+                    for j in self
+                        .table
+                        .joints
+                        .iter()
+                        .filter(|j| j.board == b && j.channel < channels)
+                    {
+                        self.current[j.slot] =
+                            scale::current_si(channels, raw[usize::from(j.channel)]);
                         self.temperature[j.slot] = f32::from(temperature);
                         self.current_seen[j.slot] = true;
                     }
@@ -290,12 +379,29 @@ impl CanBackend {
             }
             BoardFrame::Power { volts, amps, watts } => {
                 let [volts, amps, watts] = scale::power_si(volts, amps, watts);
-                self.power = PowerState { available: 1, reserved: 0, volts, amps, watts };
+                self.power = PowerState {
+                    available: 1,
+                    reserved: 0,
+                    volts,
+                    amps,
+                    watts,
+                };
             }
-            BoardFrame::Imu { sensor, ax, ay, wx, wy } if sensor == IMU_SENSOR => {
+            BoardFrame::Imu {
+                sensor,
+                ax,
+                ay,
+                wx,
+                wy,
+            } if sensor == IMU_SENSOR => {
                 let [ax, ay, wx, wy] = scale::imu_si(ax, ay, wx, wy);
                 // Hubo's IMU reports tilt angles, not accelerations: kept in `accel` as Hubo-ACH did.
-                self.imu[2] = ImuState { available: 1, reserved: 0, accel: [ax, ay, 0.0], gyro: [wx, wy, 0.0] };
+                self.imu[2] = ImuState {
+                    available: 1,
+                    reserved: 0,
+                    accel: [ax, ay, 0.0],
+                    gyro: [wx, wy, 0.0],
+                };
             }
             _ => {}
         }
@@ -303,9 +409,16 @@ impl CanBackend {
 
     /// A board answered: the joint on `channel` is at `raw`.
     fn set_position(&mut self, board: u8, channel: usize, raw: Raw) {
-        let Some(b) = self.table.boards.iter().position(|x| x.number == board) else { return };
+        let Some(b) = self.table.boards.iter().position(|x| x.number == board) else {
+            return;
+        };
         self.boards[b].answered = true;
-        if let Some(j) = self.table.joints.iter().find(|j| j.board == b && usize::from(j.channel) == channel) {
+        if let Some(j) = self
+            .table
+            .joints
+            .iter()
+            .find(|j| j.board == b && usize::from(j.channel) == channel)
+        {
             self.position[j.slot] = match raw {
                 Raw::Counts(c) => j.scale.to_rad(c),
                 Raw::Neck(n) => scale::neck_to_rad(n),
@@ -322,7 +435,10 @@ impl CanBackend {
             if now >= deadline {
                 break;
             }
-            let ready = match super::bus::wait_readable([self.buses[0].as_ref(), self.buses[1].as_ref()], deadline - now) {
+            let ready = match super::bus::wait_readable(
+                [self.buses[0].as_ref(), self.buses[1].as_ref()],
+                deadline - now,
+            ) {
                 Ok(r) => r,
                 Err(_) => [true; 2], // let the reads find out which bus failed
             };
@@ -382,7 +498,11 @@ impl CanBackend {
                 | if st.ctrl_on { f::CTRL_ON } else { 0 }
                 | if st.driver_on { f::DRIVER_ON } else { 0 }
                 | if st.is_error() { f::BOARD_ERROR } else { 0 }
-                | if self.current_seen[j.slot] { f::CURRENT } else { 0 };
+                | if self.current_seen[j.slot] {
+                    f::CURRENT
+                } else {
+                    0
+                };
         }
     }
 }
@@ -394,7 +514,9 @@ impl Backend for CanBackend {
 
     fn start(&mut self, out: &mut Measured) -> Result<(), BackendError> {
         for b in 0..2 {
-            self.buses[b] = Some(CanBus::open(&self.settings.buses[b]).map_err(|_| BackendError::DeviceUnavailable(if b == 0 { "CAN bus 0" } else { "CAN bus 1" }))?);
+            self.buses[b] = Some(CanBus::open(&self.settings.buses[b]).map_err(|_| {
+                BackendError::DeviceUnavailable(if b == 0 { "CAN bus 0" } else { "CAN bus 1" })
+            })?);
         }
         self.started = true;
         // The hardware's start-up order: read every encoder (patiently), take ref = position.
@@ -447,31 +569,65 @@ impl Backend for CanBackend {
             if !self.boards[b].polled {
                 continue;
             }
-            let (number, bus, kind) = (self.table.boards[b].number, self.table.boards[b].bus, self.table.boards[b].kind);
+            let (number, bus, kind) = (
+                self.table.boards[b].number,
+                self.table.boards[b].bus,
+                self.table.boards[b].kind,
+            );
             let mut counts = [0i32; 3];
             let mut neck = [0u16; 3];
-            for j in self.table.joints.iter().filter(|j| j.board == b && j.active && j.channel < 3) {
+            for j in self
+                .table
+                .joints
+                .iter()
+                .filter(|j| j.board == b && j.active && j.channel < 3)
+            {
                 let ch = usize::from(j.channel);
                 let target = self.target[j.slot];
                 if kind == BoardKind::DrcNeck {
-                    neck[ch] = scale::neck_to_raw(target).map_err(|_| BackendError::InvalidCommand { slot: j.slot as u8 })?;
+                    neck[ch] = scale::neck_to_raw(target)
+                        .map_err(|_| BackendError::InvalidCommand { slot: j.slot as u8 })?;
                 } else {
-                    counts[ch] = j.scale.to_counts(target).map_err(|_| BackendError::InvalidCommand { slot: j.slot as u8 })?;
+                    counts[ch] = j
+                        .scale
+                        .to_counts(target)
+                        .map_err(|_| BackendError::InvalidCommand { slot: j.slot as u8 })?;
                 }
             }
             let frame = match kind {
-                BoardKind::Jmc { channels } => PcFrame::RefJmc { board: number, counts: [counts[0], if channels == 2 { counts[1] } else { counts[0] }] },
-                BoardKind::DrcNeck => PcFrame::RefDrcNeck { board: number, raw: neck },
+                BoardKind::Jmc { channels } => PcFrame::RefJmc {
+                    board: number,
+                    counts: [counts[0], if channels == 2 { counts[1] } else { counts[0] }],
+                },
+                BoardKind::DrcNeck => PcFrame::RefDrcNeck {
+                    board: number,
+                    raw: neck,
+                },
                 BoardKind::DrcWristFingers => {
                     // The fingers take a current: a proportional position loop here closes it.
                     let mut finger_current = [0i16; 2];
-                    for j in self.table.joints.iter().filter(|j| j.board == b && j.active && (1..=2).contains(&j.channel)) {
-                        let amps = self.settings.drc_finger_gain_a_per_rad * (self.target[j.slot] - self.position[j.slot]);
-                        finger_current[usize::from(j.channel) - 1] = scale::finger_current_to_raw(amps).map_err(|_| BackendError::InvalidCommand { slot: j.slot as u8 })?;
+                    for j in self
+                        .table
+                        .joints
+                        .iter()
+                        .filter(|j| j.board == b && j.active && (1..=2).contains(&j.channel))
+                    {
+                        let amps = self.settings.drc_finger_gain_a_per_rad
+                            * (self.target[j.slot] - self.position[j.slot]);
+                        finger_current[usize::from(j.channel) - 1] =
+                            scale::finger_current_to_raw(amps)
+                                .map_err(|_| BackendError::InvalidCommand { slot: j.slot as u8 })?;
                     }
-                    PcFrame::RefDrcWristFingers { board: number, wrist_counts: counts[0], finger_current }
+                    PcFrame::RefDrcWristFingers {
+                        board: number,
+                        wrist_counts: counts[0],
+                        finger_current,
+                    }
                 }
-                BoardKind::HuboPlusFingers => PcFrame::FingerDuty { board: number, duty: [0; 5] },
+                BoardKind::HuboPlusFingers => PcFrame::FingerDuty {
+                    board: number,
+                    duty: [0; 5],
+                },
                 BoardKind::Power => continue,
             };
             self.send(bus, frame);
@@ -487,24 +643,43 @@ impl Backend for CanBackend {
 
     fn board_command(&mut self, cmd: BoardCommand) -> Result<HoldAt, Refusal> {
         if !self.started {
-            return Err(Refusal { reason: "the CAN backend is not started", slot: None });
+            return Err(Refusal {
+                reason: "the CAN backend is not started",
+                slot: None,
+            });
         }
         let mut hold = [Hold::Keep; NUM_SLOTS];
         let selected = |slot: Option<usize>| -> Result<Option<usize>, Refusal> {
             match slot {
-                Some(s) if !self.table.joints.iter().any(|j| j.slot == s && j.active) => Err(Refusal { reason: "is not an active joint of this robot's CAN table", slot: Some(s) }),
+                Some(s) if !self.table.joints.iter().any(|j| j.slot == s && j.active) => {
+                    Err(Refusal {
+                        reason: "is not an active joint of this robot's CAN table",
+                        slot: Some(s),
+                    })
+                }
                 other => Ok(other),
             }
         };
-        let picks = |slot: Option<usize>, j: &super::table::CanJoint| j.active && slot.is_none_or(|s| s == j.slot);
+        let picks = |slot: Option<usize>, j: &super::table::CanJoint| {
+            j.active && slot.is_none_or(|s| s == j.slot)
+        };
         match cmd {
             BoardCommand::Home { slot } => {
                 let slot = selected(slot)?;
                 for i in 0..self.table.joints.len() {
                     let j = self.table.joints[i];
                     if picks(slot, &j) {
-                        let (number, bus) = (self.table.boards[j.board].number, self.table.boards[j.board].bus);
-                        self.send(bus, PcFrame::Home { board: number, channel: j.channel });
+                        let (number, bus) = (
+                            self.table.boards[j.board].number,
+                            self.table.boards[j.board].bus,
+                        );
+                        self.send(
+                            bus,
+                            PcFrame::Home {
+                                board: number,
+                                channel: j.channel,
+                            },
+                        );
                         hold[j.slot] = Hold::At(0.0);
                     }
                 }
@@ -513,16 +688,36 @@ impl Backend for CanBackend {
                 let slot = selected(slot)?;
                 if on {
                     // Hubo-ACH's rule: control on only for homed joints (wrists report 2).
-                    if let Some(j) = self.table.joints.iter().find(|j| picks(slot, j) && !self.homed(j)) {
-                        return Err(Refusal { reason: "is not homed: `hubo cmd home` it first", slot: Some(j.slot) });
+                    if let Some(j) = self
+                        .table
+                        .joints
+                        .iter()
+                        .find(|j| picks(slot, j) && !self.homed(j))
+                    {
+                        return Err(Refusal {
+                            reason: "is not homed: `hubo cmd home` it first",
+                            slot: Some(j.slot),
+                        });
                     }
                 }
                 for b in 0..self.table.boards.len() {
-                    if !self.table.joints.iter().any(|j| j.board == b && picks(slot, j)) {
+                    if !self
+                        .table
+                        .joints
+                        .iter()
+                        .any(|j| j.board == b && picks(slot, j))
+                    {
                         continue;
                     }
                     let (number, bus) = (self.table.boards[b].number, self.table.boards[b].bus);
-                    self.send(bus, if on { PcFrame::CtrlOn { board: number } } else { PcFrame::CtrlOff { board: number } });
+                    self.send(
+                        bus,
+                        if on {
+                            PcFrame::CtrlOn { board: number }
+                        } else {
+                            PcFrame::CtrlOff { board: number }
+                        },
+                    );
                 }
                 for j in self.table.joints.iter().filter(|j| picks(slot, j)) {
                     hold[j.slot] = Hold::Measured;
@@ -533,10 +728,22 @@ impl Backend for CanBackend {
                 let j = *self.table.joint(slot).expect("selected");
                 let name = hubo_ipc::JOINT_NAMES[slot];
                 if !self.status[slot].is_error() && name != "RWP" && name != "LWP" {
-                    return Err(Refusal { reason: "has no fault to reset (zero acts on a faulted joint, or RWP/LWP)", slot: Some(slot) });
+                    return Err(Refusal {
+                        reason: "has no fault to reset (zero acts on a faulted joint, or RWP/LWP)",
+                        slot: Some(slot),
+                    });
                 }
-                let (number, bus) = (self.table.boards[j.board].number, self.table.boards[j.board].bus);
-                self.send(bus, PcFrame::ZeroEncoder { board: number, channel: Channel::One(j.channel) });
+                let (number, bus) = (
+                    self.table.boards[j.board].number,
+                    self.table.boards[j.board].bus,
+                );
+                self.send(
+                    bus,
+                    PcFrame::ZeroEncoder {
+                        board: number,
+                        channel: Channel::One(j.channel),
+                    },
+                );
                 hold[slot] = Hold::At(0.0);
             }
             BoardCommand::NullFt { sensor } => {
@@ -546,27 +753,62 @@ impl Backend for CanBackend {
                     if sensor.is_some_and(|s| s != i) {
                         continue;
                     }
-                    match self.table.sensors.iter().find(|s| s.number == *number && s.active) {
+                    match self
+                        .table
+                        .sensors
+                        .iter()
+                        .find(|s| s.number == *number && s.active)
+                    {
                         Some(s) => {
                             let bus = s.bus;
-                            self.send(bus, PcFrame::NullSensor { sensor: *number, kind: NullKind::Ft });
+                            self.send(
+                                bus,
+                                PcFrame::NullSensor {
+                                    sensor: *number,
+                                    kind: NullKind::Ft,
+                                },
+                            );
                         }
-                        None if sensor.is_some() => return Err(Refusal { reason: "that FT sensor is not on this robot", slot: None }),
+                        None if sensor.is_some() => {
+                            return Err(Refusal {
+                                reason: "that FT sensor is not on this robot",
+                                slot: None,
+                            });
+                        }
                         None => {}
                     }
                 }
             }
             BoardCommand::NullImu => {
-                let Some(s) = self.table.sensors.iter().find(|s| s.number == IMU_SENSOR && s.active) else {
-                    return Err(Refusal { reason: "this robot has no active IMU board", slot: None });
+                let Some(s) = self
+                    .table
+                    .sensors
+                    .iter()
+                    .find(|s| s.number == IMU_SENSOR && s.active)
+                else {
+                    return Err(Refusal {
+                        reason: "this robot has no active IMU board",
+                        slot: None,
+                    });
                 };
                 let bus = s.bus;
-                self.send(bus, PcFrame::NullSensor { sensor: IMU_SENSOR, kind: NullKind::Imu });
+                self.send(
+                    bus,
+                    PcFrame::NullSensor {
+                        sensor: IMU_SENSOR,
+                        kind: NullKind::Imu,
+                    },
+                );
             }
             BoardCommand::InitBoard { slot } | BoardCommand::Fet { slot, .. } => {
                 let slot = selected(slot)?;
                 for b in 0..self.table.boards.len() {
-                    if !self.table.joints.iter().any(|j| j.board == b && picks(slot, j)) {
+                    if !self
+                        .table
+                        .joints
+                        .iter()
+                        .any(|j| j.board == b && picks(slot, j))
+                    {
                         continue;
                     }
                     let (number, bus) = (self.table.boards[b].number, self.table.boards[b].bus);
@@ -588,7 +830,9 @@ impl CanBackend {
     fn homed(&self, j: &super::table::CanJoint) -> bool {
         let flag = self.status[j.slot].home_flag;
         let name = hubo_ipc::JOINT_NAMES[j.slot];
-        flag == super::codec::HOME_OK || (flag == 2 && name.as_bytes().get(1) == Some(&b'W')) || self.table.boards[j.board].kind.channels() >= 3
+        flag == super::codec::HOME_OK
+            || (flag == 2 && name.as_bytes().get(1) == Some(&b'W'))
+            || self.table.boards[j.board].kind.channels() >= 3
     }
 }
 
@@ -597,7 +841,11 @@ impl CanBackend {
         self.update_faults(out);
         for j in &self.table.joints {
             out.position[j.slot] = self.position[j.slot];
-            out.velocity[j.slot] = if dt > 0.0 { (self.position[j.slot] - self.previous[j.slot]) / dt } else { 0.0 };
+            out.velocity[j.slot] = if dt > 0.0 {
+                (self.position[j.slot] - self.previous[j.slot]) / dt
+            } else {
+                0.0
+            };
         }
         self.previous = self.position;
         out.ft = self.ft;
@@ -605,7 +853,8 @@ impl CanBackend {
         out.current = self.current;
         out.temperature = self.temperature;
         out.power = self.power;
-        self.counters.open = u32::from(self.buses[0].is_some()) | u32::from(self.buses[1].is_some()) << 1;
+        self.counters.open =
+            u32::from(self.buses[0].is_some()) | u32::from(self.buses[1].is_some()) << 1;
         out.bus = self.counters;
     }
 }

@@ -60,11 +60,17 @@ pub struct CanBus {
 impl CanBus {
     /// Opens `name` (non-blocking) and asks the kernel for error frames too.
     pub fn open(name: &str) -> Result<Self, BusError> {
-        let open = |source| BusError::Open { name: name.to_owned(), source };
+        let open = |source| BusError::Open {
+            name: name.to_owned(),
+            source,
+        };
         let socket = CanSocket::open(name).map_err(open)?;
         socket.set_error_filter_accept_all().map_err(open)?;
         socket.set_nonblocking(true).map_err(open)?;
-        Ok(Self { name: name.to_owned(), socket })
+        Ok(Self {
+            name: name.to_owned(),
+            socket,
+        })
     }
 
     /// The interface's name.
@@ -75,15 +81,26 @@ impl CanBus {
     /// Sends one frame.
     pub fn send(&self, f: &CanFrame) -> Result<(), BusError> {
         let id = StandardId::new(f.id).expect("CanFrame ids are 11-bit");
-        let frame = socketcan::CanFrame::new(id, f.bytes()).expect("CanFrame holds at most 8 bytes");
-        self.socket.write_frame(&frame).map_err(|source| BusError::Io { name: self.name.clone(), source })
+        let frame =
+            socketcan::CanFrame::new(id, f.bytes()).expect("CanFrame holds at most 8 bytes");
+        self.socket
+            .write_frame(&frame)
+            .map_err(|source| BusError::Io {
+                name: self.name.clone(),
+                source,
+            })
     }
 
     /// Sends an error frame of class `bits` (`ERROR_*`), as a controller reports a bus error.
     /// For tests and the virtual boards: on vcan the kernel delivers it like a real one.
     pub fn send_error(&self, bits: u32) -> Result<(), BusError> {
         let frame = socketcan::CanErrorFrame::new_error(bits, &[]).expect("no data");
-        self.socket.write_frame(&frame).map_err(|source| BusError::Io { name: self.name.clone(), source })
+        self.socket
+            .write_frame(&frame)
+            .map_err(|source| BusError::Io {
+                name: self.name.clone(),
+                source,
+            })
     }
 
     /// The next frame, waiting at most `timeout`; `None` when nothing came.
@@ -102,12 +119,21 @@ impl CanBus {
     pub fn try_recv(&self) -> Result<Option<Received>, BusError> {
         let frame = match self.socket.read_frame() {
             Ok(f) => f,
-            Err(e) if matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::WouldBlock) => return Ok(None),
-            Err(source) => return Err(BusError::Io { name: self.name.clone(), source }),
+            Err(e) if matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::WouldBlock) => {
+                return Ok(None);
+            }
+            Err(source) => {
+                return Err(BusError::Io {
+                    name: self.name.clone(),
+                    source,
+                });
+            }
         };
         Ok(Some(match frame {
             socketcan::CanFrame::Error(e) => Received::Error(e.error_bits()),
-            socketcan::CanFrame::Data(d) if !d.is_extended() => Received::Frame(CanFrame::new(d.raw_id() as u16, d.data())),
+            socketcan::CanFrame::Data(d) if !d.is_extended() => {
+                Received::Frame(CanFrame::new(d.raw_id() as u16, d.data()))
+            }
             other => Received::Foreign { id: other.raw_id() },
         }))
     }
@@ -116,14 +142,24 @@ impl CanBus {
 /// Sleeps until one of the buses has something to read (or an error to report) or `timeout`
 /// passes; says which are ready. Nanosecond resolution (`ppoll`): the socketcan crate's own
 /// timed read rounds to whole milliseconds, which turns sub-millisecond waits into busy loops.
-pub fn wait_readable(buses: [Option<&CanBus>; 2], timeout: Duration) -> Result<[bool; 2], BusError> {
-    let mut fds = [libc::pollfd { fd: -1, events: libc::POLLIN, revents: 0 }; 2];
+pub fn wait_readable(
+    buses: [Option<&CanBus>; 2],
+    timeout: Duration,
+) -> Result<[bool; 2], BusError> {
+    let mut fds = [libc::pollfd {
+        fd: -1,
+        events: libc::POLLIN,
+        revents: 0,
+    }; 2];
     for (fd, bus) in fds.iter_mut().zip(buses) {
         if let Some(b) = bus {
             fd.fd = b.socket.as_raw_fd();
         }
     }
-    let ts = libc::timespec { tv_sec: timeout.as_secs() as libc::time_t, tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32) };
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+    };
     // SAFETY: `fds` is a valid array of two pollfds (fd -1 entries are ignored by the kernel),
     // `ts` a valid timespec, and no signal mask is passed.
     let n = unsafe { libc::ppoll(fds.as_mut_ptr(), 2, &ts, std::ptr::null()) };
@@ -132,7 +168,11 @@ pub fn wait_readable(buses: [Option<&CanBus>; 2], timeout: Duration) -> Result<[
         if source.kind() == ErrorKind::Interrupted {
             return Ok([false; 2]);
         }
-        let name = buses.iter().flatten().next().map_or(String::new(), |b| b.name.clone());
+        let name = buses
+            .iter()
+            .flatten()
+            .next()
+            .map_or(String::new(), |b| b.name.clone());
         return Err(BusError::Io { name, source });
     }
     Ok([fds[0].revents != 0, fds[1].revents != 0])

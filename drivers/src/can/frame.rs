@@ -16,10 +16,18 @@ impl CanFrame {
     /// A frame with `id` and `bytes` (at most 8; panics otherwise — a bug in the caller, never
     /// input from the bus).
     pub fn new(id: u16, bytes: &[u8]) -> Self {
-        assert!(id <= 0x7FF && bytes.len() <= 8, "CAN frame id {id:#x}, {} bytes", bytes.len());
+        assert!(
+            id <= 0x7FF && bytes.len() <= 8,
+            "CAN frame id {id:#x}, {} bytes",
+            bytes.len()
+        );
         let mut data = [0; 8];
         data[..bytes.len()].copy_from_slice(bytes);
-        Self { id, len: bytes.len() as u8, data }
+        Self {
+            id,
+            len: bytes.len() as u8,
+            data,
+        }
     }
 
     /// The data bytes.
@@ -45,7 +53,11 @@ pub fn sign_magnitude_24(x: i32) -> Option<[u8; 3]> {
 pub fn from_sign_magnitude_24(b: [u8; 3]) -> i32 {
     let v = u32::from(b[0]) | u32::from(b[1]) << 8 | u32::from(b[2]) << 16;
     let magnitude = (v & 0x7F_FFFF) as i32;
-    if v & (1 << 23) != 0 { -magnitude } else { magnitude }
+    if v & (1 << 23) != 0 {
+        -magnitude
+    } else {
+        magnitude
+    }
 }
 
 /// Packs `x` (|x| ≤ 127) as a sign bit (bit 7) and a 7-bit magnitude; `None` if it does not fit.

@@ -50,7 +50,12 @@ impl JointScale {
             Ok(c as i32)
         } else {
             let limit = max / self.counts_per_rad();
-            Err(ScaleError { what: "reference angle (rad)", value: rad, lower: -limit, upper: limit })
+            Err(ScaleError {
+                what: "reference angle (rad)",
+                value: rad,
+                lower: -limit,
+                upper: limit,
+            })
         }
     }
 
@@ -68,7 +73,12 @@ pub fn neck_to_raw(rad: f64) -> Result<u16, ScaleError> {
     if rad.is_finite() && (-PI..=PI).contains(&rad) {
         Ok(((rad + PI) / TAU * NECK_STEPS).round() as u16)
     } else {
-        Err(ScaleError { what: "neck angle (rad)", value: rad, lower: -PI, upper: PI })
+        Err(ScaleError {
+            what: "neck angle (rad)",
+            value: rad,
+            lower: -PI,
+            upper: PI,
+        })
     }
 }
 
@@ -83,7 +93,12 @@ pub fn neck_to_rad(raw: u16) -> f64 {
 pub fn finger_current_to_raw(amps: f64) -> Result<i16, ScaleError> {
     let max = f64::from(FINGER_CURRENT_MAX);
     if !amps.is_finite() {
-        return Err(ScaleError { what: "finger current (A)", value: amps, lower: -max * 0.01, upper: max * 0.01 });
+        return Err(ScaleError {
+            what: "finger current (A)",
+            value: amps,
+            lower: -max * 0.01,
+            upper: max * 0.01,
+        });
     }
     Ok((amps / 0.01).round().clamp(-max, max) as i16)
 }
@@ -95,7 +110,11 @@ pub fn finger_current_to_amps(raw: i16) -> f64 {
 
 /// An FT reply in SI: (Mx N·m, My N·m, Fz N).
 pub fn ft_si(mx: i16, my: i16, fz: i16) -> [f64; 3] {
-    [f64::from(mx) / 100.0, f64::from(my) / 100.0, f64::from(fz) / 10.0]
+    [
+        f64::from(mx) / 100.0,
+        f64::from(my) / 100.0,
+        f64::from(fz) / 10.0,
+    ]
 }
 
 /// SI FT values as a reply's integers (for the virtual boards), saturating at the i16 range.
@@ -105,7 +124,11 @@ pub fn ft_raw(mx: f64, my: f64, fz: f64) -> [i16; 3] {
 
 /// A foot tilt reply in radians: (ax, ay, az).
 pub fn tilt_si(ax: i16, ay: i16, az: i16) -> [f64; 3] {
-    [(f64::from(ax) / 100.0).to_radians(), (f64::from(ay) / 100.0).to_radians(), (f64::from(az) / 750.0).to_radians()]
+    [
+        (f64::from(ax) / 100.0).to_radians(),
+        (f64::from(ay) / 100.0).to_radians(),
+        (f64::from(az) / 750.0).to_radians(),
+    ]
 }
 
 /// An IMU reply: tilt angles ax, ay (rad) and rates wx, wy (rad/s).
@@ -120,7 +143,11 @@ pub fn imu_raw(ax: f64, ay: f64, wx: f64, wy: f64) -> [i16; 4] {
 
 /// The power board's reply: volts, amps, watts.
 pub fn power_si(volts: i16, amps: i16, watts: i16) -> [f64; 3] {
-    [f64::from(volts) / 100.0, f64::from(amps) / 100.0, f64::from(watts) / 10.0]
+    [
+        f64::from(volts) / 100.0,
+        f64::from(amps) / 100.0,
+        f64::from(watts) / 10.0,
+    ]
 }
 
 /// A current reply's value as amps, by the board's channel count.
@@ -134,7 +161,11 @@ pub fn current_si(channels: u8, raw: u16) -> f64 {
 }
 
 fn sat16(x: f64) -> i16 {
-    if x.is_nan() { 0 } else { x.round().clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16 }
+    if x.is_nan() {
+        0
+    } else {
+        x.round().clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16
+    }
 }
 
 #[cfg(test)]
@@ -144,11 +175,36 @@ mod tests {
 
     /// The DRC-Hubo's distinct drive trains (protocol reference §2).
     const TRAINS: [JointScale; 5] = [
-        JointScale { drive: 10.0, driven: 25.0, harmonic: 100.0, encoder: 4000.0 }, // hip yaw, ankle pitch
-        JointScale { drive: 324.0, driven: 1024.0, harmonic: 160.0, encoder: 4000.0 }, // hip roll
-        JointScale { drive: 13.0, driven: 25.0, harmonic: 160.0, encoder: 4000.0 }, // DRC knee
-        JointScale { drive: 1.0, driven: 1.0, harmonic: 100.0, encoder: 4000.0 }, // shoulder roll
-        JointScale { drive: 1.0, driven: 2.0, harmonic: 100.0, encoder: 128.0 }, // DRC wrist roll
+        JointScale {
+            drive: 10.0,
+            driven: 25.0,
+            harmonic: 100.0,
+            encoder: 4000.0,
+        }, // hip yaw, ankle pitch
+        JointScale {
+            drive: 324.0,
+            driven: 1024.0,
+            harmonic: 160.0,
+            encoder: 4000.0,
+        }, // hip roll
+        JointScale {
+            drive: 13.0,
+            driven: 25.0,
+            harmonic: 160.0,
+            encoder: 4000.0,
+        }, // DRC knee
+        JointScale {
+            drive: 1.0,
+            driven: 1.0,
+            harmonic: 100.0,
+            encoder: 4000.0,
+        }, // shoulder roll
+        JointScale {
+            drive: 1.0,
+            driven: 2.0,
+            harmonic: 100.0,
+            encoder: 128.0,
+        }, // DRC wrist roll
     ];
 
     #[test]

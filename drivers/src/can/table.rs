@@ -161,16 +161,17 @@ struct SensorRepr {
 const DRCHUBO: &str = include_str!("../../data/drchubo-can.toml");
 const HUBOPLUS: &str = include_str!("../../data/huboplus-can.toml");
 
-
 impl CanTable {
     /// The DRC-Hubo table (`drivers/data/drchubo-can.toml`, built in).
     pub fn drchubo() -> Self {
-        Self::parse(DRCHUBO, "drivers/data/drchubo-can.toml").expect("the shipped drchubo CAN table is valid")
+        Self::parse(DRCHUBO, "drivers/data/drchubo-can.toml")
+            .expect("the shipped drchubo CAN table is valid")
     }
 
     /// The Hubo2+ table (`drivers/data/huboplus-can.toml`, built in).
     pub fn huboplus() -> Self {
-        Self::parse(HUBOPLUS, "drivers/data/huboplus-can.toml").expect("the shipped huboplus CAN table is valid")
+        Self::parse(HUBOPLUS, "drivers/data/huboplus-can.toml")
+            .expect("the shipped huboplus CAN table is valid")
     }
 
     /// A built-in table by variant name.
@@ -185,7 +186,10 @@ impl CanTable {
     /// Loads a table file.
     pub fn load(path: &Path) -> Result<Self, CanTableError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| CanTableError::Io { file: file.clone(), message: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| CanTableError::Io {
+            file: file.clone(),
+            message: e.to_string(),
+        })?;
         Self::parse(&text, &file)
     }
 
@@ -196,7 +200,15 @@ impl CanTable {
             line: e.span().map_or(0, |s| line_of(text, s.start)),
             message: e.message().to_owned(),
         })?;
-        let err = |line: usize, entry: String, field: &'static str, message: String| CanTableError::Field { file: file.to_owned(), line, entry, field, message };
+        let err = |line: usize, entry: String, field: &'static str, message: String| {
+            CanTableError::Field {
+                file: file.to_owned(),
+                line,
+                entry,
+                field,
+                message,
+            }
+        };
 
         let mut boards: Vec<Board> = Vec::new();
         for e in &repr.board {
@@ -209,18 +221,60 @@ impl CanTable {
                 "drc_wrist_fingers" => BoardKind::DrcWristFingers,
                 "huboplus_fingers" => BoardKind::HuboPlusFingers,
                 "power" => BoardKind::Power,
-                other => return Err(err(line, entry, "kind", format!("'{other}' is not one of jmc1, jmc2, drc_neck, drc_wrist_fingers, huboplus_fingers, power"))),
+                other => {
+                    return Err(err(
+                        line,
+                        entry,
+                        "kind",
+                        format!(
+                            "'{other}' is not one of jmc1, jmc2, drc_neck, drc_wrist_fingers, huboplus_fingers, power"
+                        ),
+                    ));
+                }
             };
             if b.number > u32::from(MAX_BOARD) {
-                return Err(err(line, entry, "number", format!("{:#x} is above the highest board number {MAX_BOARD:#x}", b.number)));
+                return Err(err(
+                    line,
+                    entry,
+                    "number",
+                    format!(
+                        "{:#x} is above the highest board number {MAX_BOARD:#x}",
+                        b.number
+                    ),
+                ));
             }
             if b.bus > 1 {
-                return Err(err(line, entry, "bus", format!("{} is not 0 (can0) or 1 (can1)", b.bus)));
+                return Err(err(
+                    line,
+                    entry,
+                    "bus",
+                    format!("{} is not 0 (can0) or 1 (can1)", b.bus),
+                ));
             }
-            if let Some(other) = boards.iter().find(|o| o.name == b.name || u32::from(o.number) == b.number) {
-                return Err(err(line, entry, if other.name == b.name { "name" } else { "number" }, format!("board '{}' already has this name or number {:#04x}", other.name, other.number)));
+            if let Some(other) = boards
+                .iter()
+                .find(|o| o.name == b.name || u32::from(o.number) == b.number)
+            {
+                return Err(err(
+                    line,
+                    entry,
+                    if other.name == b.name {
+                        "name"
+                    } else {
+                        "number"
+                    },
+                    format!(
+                        "board '{}' already has this name or number {:#04x}",
+                        other.name, other.number
+                    ),
+                ));
             }
-            boards.push(Board { name: b.name.clone(), number: b.number as u8, bus: b.bus as u8, kind });
+            boards.push(Board {
+                name: b.name.clone(),
+                number: b.number as u8,
+                bus: b.bus as u8,
+                kind,
+            });
         }
 
         let mut joints: Vec<CanJoint> = Vec::new();
@@ -229,28 +283,88 @@ impl CanTable {
             let (line, j) = (line_of(text, e.span().start), e.get_ref());
             let entry = format!("joint '{}'", j.name);
             let slot = hubo_ipc::slot_of(&j.name).ok_or_else(|| {
-                let hint = hubo_ipc::slots::closest_names(&j.name, 1).first().map(|s| format!(" (did you mean {s}?)")).unwrap_or_default();
-                err(line, entry.clone(), "name", format!("not a Hubo-ACH joint name{hint}"))
+                let hint = hubo_ipc::slots::closest_names(&j.name, 1)
+                    .first()
+                    .map(|s| format!(" (did you mean {s}?)"))
+                    .unwrap_or_default();
+                err(
+                    line,
+                    entry.clone(),
+                    "name",
+                    format!("not a Hubo-ACH joint name{hint}"),
+                )
             })?;
             if seen[slot] {
                 return Err(err(line, entry, "name", "listed twice".into()));
             }
             seen[slot] = true;
-            let board = boards.iter().position(|b| b.name == j.board).ok_or_else(|| err(line, entry.clone(), "board", format!("no board named '{}' in this table", j.board)))?;
+            let board = boards
+                .iter()
+                .position(|b| b.name == j.board)
+                .ok_or_else(|| {
+                    err(
+                        line,
+                        entry.clone(),
+                        "board",
+                        format!("no board named '{}' in this table", j.board),
+                    )
+                })?;
             let channels = boards[board].kind.channels();
             if j.channel >= u32::from(channels) {
-                return Err(err(line, entry, "channel", format!("{} does not exist on {} ({} channel(s))", j.channel, j.board, channels)));
+                return Err(err(
+                    line,
+                    entry,
+                    "channel",
+                    format!(
+                        "{} does not exist on {} ({} channel(s))",
+                        j.channel, j.board, channels
+                    ),
+                ));
             }
-            if let Some(other) = joints.iter().find(|o| o.board == board && u32::from(o.channel) == j.channel) {
-                return Err(err(line, entry, "channel", format!("{} channel {} already drives {}", j.board, j.channel, hubo_ipc::JOINT_NAMES[other.slot])));
+            if let Some(other) = joints
+                .iter()
+                .find(|o| o.board == board && u32::from(o.channel) == j.channel)
+            {
+                return Err(err(
+                    line,
+                    entry,
+                    "channel",
+                    format!(
+                        "{} channel {} already drives {}",
+                        j.board,
+                        j.channel,
+                        hubo_ipc::JOINT_NAMES[other.slot]
+                    ),
+                ));
             }
-            for (field, v) in [("drive", j.drive), ("driven", j.driven), ("harmonic", j.harmonic), ("encoder", j.encoder)] {
+            for (field, v) in [
+                ("drive", j.drive),
+                ("driven", j.driven),
+                ("harmonic", j.harmonic),
+                ("encoder", j.encoder),
+            ] {
                 if !(v.is_finite() && v > 0.0) {
-                    return Err(err(line, entry, field, format!("{v} must be a positive number")));
+                    return Err(err(
+                        line,
+                        entry,
+                        field,
+                        format!("{v} must be a positive number"),
+                    ));
                 }
             }
-            let scale = JointScale { drive: j.drive, driven: j.driven, harmonic: j.harmonic, encoder: j.encoder };
-            joints.push(CanJoint { slot, board, channel: j.channel as u8, scale, active: j.active });
+            let scale = JointScale {
+                drive: j.drive,
+                driven: j.driven,
+                harmonic: j.harmonic,
+                encoder: j.encoder,
+            };
+            joints.push(CanJoint {
+                slot,
+                board,
+                channel: j.channel as u8,
+                scale,
+                active: j.active,
+            });
         }
 
         let mut sensors: Vec<Sensor> = Vec::new();
@@ -260,25 +374,67 @@ impl CanTable {
             let kind = match s.kind.as_str() {
                 "ft" => SensorKind::Ft,
                 "imu" => SensorKind::Imu,
-                other => return Err(err(line, entry, "kind", format!("'{other}' is not ft or imu"))),
+                other => {
+                    return Err(err(
+                        line,
+                        entry,
+                        "kind",
+                        format!("'{other}' is not ft or imu"),
+                    ));
+                }
             };
             if !(1..=7).contains(&s.number) {
-                return Err(err(line, entry, "number", format!("{} is not a sensor number (1-7)", s.number)));
+                return Err(err(
+                    line,
+                    entry,
+                    "number",
+                    format!("{} is not a sensor number (1-7)", s.number),
+                ));
             }
             if s.bus > 1 {
-                return Err(err(line, entry, "bus", format!("{} is not 0 (can0) or 1 (can1)", s.bus)));
+                return Err(err(
+                    line,
+                    entry,
+                    "bus",
+                    format!("{} is not 0 (can0) or 1 (can1)", s.bus),
+                ));
             }
-            if let Some(other) = sensors.iter().find(|o| o.name == s.name || u32::from(o.number) == s.number) {
-                return Err(err(line, entry, "number", format!("sensor '{}' already has this name or number {}", other.name, other.number)));
+            if let Some(other) = sensors
+                .iter()
+                .find(|o| o.name == s.name || u32::from(o.number) == s.number)
+            {
+                return Err(err(
+                    line,
+                    entry,
+                    "number",
+                    format!(
+                        "sensor '{}' already has this name or number {}",
+                        other.name, other.number
+                    ),
+                ));
             }
-            sensors.push(Sensor { name: s.name.clone(), number: s.number as u8, bus: s.bus as u8, kind, active: s.active });
+            sensors.push(Sensor {
+                name: s.name.clone(),
+                number: s.number as u8,
+                bus: s.bus as u8,
+                kind,
+                active: s.active,
+            });
         }
-        Ok(Self { variant: repr.variant, boards, joints, sensors })
+        Ok(Self {
+            variant: repr.variant,
+            boards,
+            joints,
+            sensors,
+        })
     }
 
     /// The kind of board `number`, if this robot has it.
     pub fn board_kind(&self, number: u8) -> Option<BoardKind> {
-        self.boards.iter().find(|b| b.number == number).map(|b| b.kind)
+        self.boards
+            .iter()
+            .find(|b| b.number == number)
+            .map(|b| b.kind)
     }
 
     /// Whether sensor `number` exists on this robot.
@@ -300,20 +456,49 @@ mod tests {
     fn shipped_tables_load_and_agree_with_the_protocol_reference() {
         let drc = CanTable::drchubo();
         assert_eq!(drc.joints.len(), 34);
-        let counts = |t: &CanTable, name: &str| t.joint(hubo_ipc::slot_of(name).unwrap()).unwrap().scale.counts_per_rad();
+        let counts = |t: &CanTable, name: &str| {
+            t.joint(hubo_ipc::slot_of(name).unwrap())
+                .unwrap()
+                .scale
+                .counts_per_rad()
+        };
         // Protocol reference §2: counts/rad of the DRC differences and of common joints.
-        for (name, want) in [("LSP", 159154.9), ("LEB", 127324.0), ("LKN", 195883.0), ("LWP", 127324.0), ("LWR", 4074.4), ("LHR", 321925.3), ("WST", 159154.9)] {
-            assert!((counts(&drc, name) - want).abs() < 0.1, "drchubo {name}: {}", counts(&drc, name));
+        for (name, want) in [
+            ("LSP", 159154.9),
+            ("LEB", 127324.0),
+            ("LKN", 195883.0),
+            ("LWP", 127324.0),
+            ("LWR", 4074.4),
+            ("LHR", 321925.3),
+            ("WST", 159154.9),
+        ] {
+            assert!(
+                (counts(&drc, name) - want).abs() < 0.1,
+                "drchubo {name}: {}",
+                counts(&drc, name)
+            );
         }
         let plus = CanTable::huboplus();
-        for (name, want) in [("LSP", 92599.2), ("LEB", 63662.0), ("LKN", 101859.2), ("RF1", 5215.2)] {
-            assert!((counts(&plus, name) - want).abs() < 0.1, "huboplus {name}: {}", counts(&plus, name));
+        for (name, want) in [
+            ("LSP", 92599.2),
+            ("LEB", 63662.0),
+            ("LKN", 101859.2),
+            ("RF1", 5215.2),
+        ] {
+            assert!(
+                (counts(&plus, name) - want).abs() < 0.1,
+                "huboplus {name}: {}",
+                counts(&plus, name)
+            );
         }
         // Boards where the reference puts them.
         fn board_of<'t>(t: &'t CanTable, name: &str) -> &'t Board {
             &t.boards[t.joint(hubo_ipc::slot_of(name).unwrap()).unwrap().board]
         }
-        assert_eq!((board_of(&drc, "WST").number, board_of(&drc, "WST").bus), (0x23, 0));
+        assert_eq!(
+            (board_of(&drc, "WST").number, board_of(&drc, "WST").bus),
+            (0x23, 0)
+        );
         assert_eq!(board_of(&drc, "RF2").kind, BoardKind::DrcWristFingers);
         assert_eq!(board_of(&plus, "RF5").kind, BoardKind::HuboPlusFingers);
         assert_eq!(drc.board_kind(0x0E), Some(BoardKind::Power));
@@ -321,7 +506,12 @@ mod tests {
         // Every joint of the model's DRC-Hubo joint table has a board.
         let model = hubo_model::JointTable::drchubo();
         for slot in 0..NUM_SLOTS {
-            assert_eq!(model.limits(slot).is_some(), drc.joint(slot).is_some(), "{}", hubo_ipc::JOINT_NAMES[slot]);
+            assert_eq!(
+                model.limits(slot).is_some(),
+                drc.joint(slot).is_some(),
+                "{}",
+                hubo_ipc::JOINT_NAMES[slot]
+            );
         }
     }
 
@@ -332,21 +522,54 @@ mod tests {
                 "variant = \"t\"\n[[board]]\nname = \"A\"\nnumber = 1\nbus = 0\nkind = \"jmc2\"\n{extra}\n[[sensor]]\nname = \"S\"\nnumber = 1\nbus = 0\nkind = \"ft\"\nactive = true\n"
             )
         };
-        let joint = |name: &str, board: &str, channel: u32| format!("[[joint]]\nname = \"{name}\"\nboard = \"{board}\"\nchannel = {channel}\ndrive = 1\ndriven = 1\nharmonic = 100\nencoder = 4000\nactive = true\n");
+        let joint = |name: &str, board: &str, channel: u32| {
+            format!(
+                "[[joint]]\nname = \"{name}\"\nboard = \"{board}\"\nchannel = {channel}\ndrive = 1\ndriven = 1\nharmonic = 100\nencoder = 4000\nactive = true\n"
+            )
+        };
         let cases = [
             (base(&joint("RXX", "A", 0)), 7, "joint 'RXX', field 'name'"),
-            (base(&joint("RHY", "B", 0)), 7, "joint 'RHY', field 'board': no board named 'B'"),
-            (base(&joint("RHY", "A", 2)), 7, "joint 'RHY', field 'channel': 2 does not exist on A (2 channel(s))"),
-            (base(&(joint("RHY", "A", 0) + &joint("RHR", "A", 0))), 16, "joint 'RHR', field 'channel': A channel 0 already drives RHY"),
-            (base(&(joint("RHY", "A", 0) + &joint("RHY", "A", 1))), 16, "joint 'RHY', field 'name': listed twice"),
-            (base("[[board]]\nname = \"B\"\nnumber = 1\nbus = 0\nkind = \"jmc1\"\n"), 7, "board 'B', field 'number'"),
-            (base("[[board]]\nname = \"B\"\nnumber = 2\nbus = 3\nkind = \"jmc1\"\n"), 7, "board 'B', field 'bus'"),
+            (
+                base(&joint("RHY", "B", 0)),
+                7,
+                "joint 'RHY', field 'board': no board named 'B'",
+            ),
+            (
+                base(&joint("RHY", "A", 2)),
+                7,
+                "joint 'RHY', field 'channel': 2 does not exist on A (2 channel(s))",
+            ),
+            (
+                base(&(joint("RHY", "A", 0) + &joint("RHR", "A", 0))),
+                16,
+                "joint 'RHR', field 'channel': A channel 0 already drives RHY",
+            ),
+            (
+                base(&(joint("RHY", "A", 0) + &joint("RHY", "A", 1))),
+                16,
+                "joint 'RHY', field 'name': listed twice",
+            ),
+            (
+                base("[[board]]\nname = \"B\"\nnumber = 1\nbus = 0\nkind = \"jmc1\"\n"),
+                7,
+                "board 'B', field 'number'",
+            ),
+            (
+                base("[[board]]\nname = \"B\"\nnumber = 2\nbus = 3\nkind = \"jmc1\"\n"),
+                7,
+                "board 'B', field 'bus'",
+            ),
         ];
         for (text, line, want) in cases {
             let e = CanTable::parse(&text, "t.toml").unwrap_err().to_string();
-            assert!(e.starts_with(&format!("t.toml:{line}: {want}")), "{e}\n--- for ---\n{text}");
+            assert!(
+                e.starts_with(&format!("t.toml:{line}: {want}")),
+                "{e}\n--- for ---\n{text}"
+            );
         }
-        let e = CanTable::parse("variant = 1\n", "t.toml").unwrap_err().to_string();
+        let e = CanTable::parse("variant = 1\n", "t.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("t.toml:1:"), "{e}");
     }
 }

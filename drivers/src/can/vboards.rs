@@ -84,11 +84,22 @@ impl VirtualBoards {
     /// started), else unhomed with control off (just powered).
     pub fn new(table: CanTable, homed: bool) -> Self {
         let status = if homed {
-            JointStatus { driver_on: true, ctrl_on: true, home_flag: HOME_OK, ..JointStatus::default() }
+            JointStatus {
+                driver_on: true,
+                ctrl_on: true,
+                home_flag: HOME_OK,
+                ..JointStatus::default()
+            }
         } else {
             JointStatus::default()
         };
-        let mut joints = vec![Joint { status, ..Joint::default() }; table.joints.len()];
+        let mut joints = vec![
+            Joint {
+                status,
+                ..Joint::default()
+            };
+            table.joints.len()
+        ];
         for (j, cj) in joints.iter_mut().zip(&table.joints) {
             j.counts_per_rad = cj.scale.counts_per_rad();
             if table.boards[cj.board].kind == BoardKind::DrcWristFingers && cj.channel > 0 {
@@ -101,7 +112,18 @@ impl VirtualBoards {
             }
         }
         let n = table.boards.len();
-        Self { table, joints, silent: vec![false; n], garbage: vec![false; n], delay: vec![0.0; n], bus_off: [false; 2], ft: [[0.0; 3]; 8], imu: [0.0; 4], power: [48.0, 5.0, 240.0], decode_errors: 0 }
+        Self {
+            table,
+            joints,
+            silent: vec![false; n],
+            garbage: vec![false; n],
+            delay: vec![0.0; n],
+            bus_off: [false; 2],
+            ft: [[0.0; 3]; 8],
+            imu: [0.0; 4],
+            power: [48.0, 5.0, 240.0],
+            decode_errors: 0,
+        }
     }
 
     /// The table.
@@ -157,12 +179,20 @@ impl VirtualBoards {
 
     /// Joint `slot`'s position in encoder counts (for tests and the program's display).
     pub fn counts(&self, slot: usize) -> Option<f64> {
-        self.table.joints.iter().position(|j| j.slot == slot).map(|j| self.joints[j].counts)
+        self.table
+            .joints
+            .iter()
+            .position(|j| j.slot == slot)
+            .map(|j| self.joints[j].counts)
     }
 
     /// Joint `slot`'s status flags.
     pub fn status(&self, slot: usize) -> Option<JointStatus> {
-        self.table.joints.iter().position(|j| j.slot == slot).map(|j| self.joints[j].status)
+        self.table
+            .joints
+            .iter()
+            .position(|j| j.slot == slot)
+            .map(|j| self.joints[j].status)
     }
 
     /// Advances the joints by `dt` at time `now`.
@@ -178,9 +208,12 @@ impl VirtualBoards {
                     j.counts = 0.0;
                 }
             }
-            let servoing = !j.stuck && j.status.driver_on && (j.status.ctrl_on || j.homing_until.is_some());
+            let servoing =
+                !j.stuck && j.status.driver_on && (j.status.ctrl_on || j.homing_until.is_some());
             match j.finger_current {
-                Some(amps) if servoing && j.homing_until.is_none() => j.counts += amps * FINGER_RAD_S_PER_A * j.counts_per_rad * dt,
+                Some(amps) if servoing && j.homing_until.is_none() => {
+                    j.counts += amps * FINGER_RAD_S_PER_A * j.counts_per_rad * dt
+                }
                 _ if servoing => j.counts += (j.target - j.counts) * k,
                 _ => {}
             }
@@ -200,25 +233,84 @@ impl VirtualBoards {
             }
         };
         // Sensor requests and sensor commands address sensor boards.
-        let sensor_on_bus = |n: u8| table.sensors.iter().any(|s| s.number == n && s.bus == bus && s.active);
-        let reply = |frame: BoardFrame, delay: f64| Reply { bus, frame: frame.encode(), at: now + delay };
+        let sensor_on_bus = |n: u8| {
+            table
+                .sensors
+                .iter()
+                .any(|s| s.number == n && s.bus == bus && s.active)
+        };
+        let reply = |frame: BoardFrame, delay: f64| Reply {
+            bus,
+            frame: frame.encode(),
+            at: now + delay,
+        };
         match decoded {
             PcFrame::RequestFt { sensor } if sensor_on_bus(sensor) => {
-                let v = super::scale::ft_raw(self.ft[usize::from(sensor)][0], self.ft[usize::from(sensor)][1], self.ft[usize::from(sensor)][2]);
-                replies.push(reply(BoardFrame::Ft { sensor, mx: v[0], my: v[1], fz: v[2] }, 0.0));
+                let v = super::scale::ft_raw(
+                    self.ft[usize::from(sensor)][0],
+                    self.ft[usize::from(sensor)][1],
+                    self.ft[usize::from(sensor)][2],
+                );
+                replies.push(reply(
+                    BoardFrame::Ft {
+                        sensor,
+                        mx: v[0],
+                        my: v[1],
+                        fz: v[2],
+                    },
+                    0.0,
+                ));
             }
-            PcFrame::RequestImu { sensor } if sensor_on_bus(sensor) && table.sensors.iter().any(|s| s.number == sensor && s.kind == SensorKind::Imu) => {
+            PcFrame::RequestImu { sensor }
+                if sensor_on_bus(sensor)
+                    && table
+                        .sensors
+                        .iter()
+                        .any(|s| s.number == sensor && s.kind == SensorKind::Imu) =>
+            {
                 let v = super::scale::imu_raw(self.imu[0], self.imu[1], self.imu[2], self.imu[3]);
-                replies.push(reply(BoardFrame::Imu { sensor, ax: v[0], ay: v[1], wx: v[2], wy: v[3] }, 0.0));
+                replies.push(reply(
+                    BoardFrame::Imu {
+                        sensor,
+                        ax: v[0],
+                        ay: v[1],
+                        wx: v[2],
+                        wy: v[3],
+                    },
+                    0.0,
+                ));
             }
             PcFrame::RequestTilt { sensor } if sensor_on_bus(sensor) => {
-                replies.push(reply(BoardFrame::Tilt { sensor, ax: 0, ay: 0, az: 0 }, 0.0));
+                replies.push(reply(
+                    BoardFrame::Tilt {
+                        sensor,
+                        ax: 0,
+                        ay: 0,
+                        az: 0,
+                    },
+                    0.0,
+                ));
             }
-            PcFrame::RequestFt { .. } | PcFrame::RequestImu { .. } | PcFrame::RequestTilt { .. } | PcFrame::NullSensor { .. } | PcFrame::InitSensor { .. } => {}
+            PcFrame::RequestFt { .. }
+            | PcFrame::RequestImu { .. }
+            | PcFrame::RequestTilt { .. }
+            | PcFrame::NullSensor { .. }
+            | PcFrame::InitSensor { .. } => {}
             PcFrame::ReadPower => {
-                if let Some(b) = self.board_index(super::codec::POWER_BOARD).filter(|b| table.boards[*b].bus == bus && !self.silent[*b] && !self.bus_off[usize::from(bus)]) {
+                if let Some(b) = self.board_index(super::codec::POWER_BOARD).filter(|b| {
+                    table.boards[*b].bus == bus
+                        && !self.silent[*b]
+                        && !self.bus_off[usize::from(bus)]
+                }) {
                     let p = self.power;
-                    replies.push(reply(BoardFrame::Power { volts: (p[0] * 100.0) as i16, amps: (p[1] * 100.0) as i16, watts: (p[2] * 10.0) as i16 }, self.delay[b]));
+                    replies.push(reply(
+                        BoardFrame::Power {
+                            volts: (p[0] * 100.0) as i16,
+                            amps: (p[1] * 100.0) as i16,
+                            watts: (p[2] * 10.0) as i16,
+                        },
+                        self.delay[b],
+                    ));
                 }
             }
             other => self.handle_board(bus, other, now, replies),
@@ -228,19 +320,38 @@ impl VirtualBoards {
     fn handle_board(&mut self, bus: u8, f: PcFrame, now: f64, replies: &mut Vec<Reply>) {
         use PcFrame::*;
         let number = match f {
-            RefJmc { board, .. } | RefDrcNeck { board, .. } | RefDrcWristFingers { board, .. } | FingerDuty { board, .. } | GetEncoder { board, .. } | GetStatus { board } | GetCurrent { board }
-            | ZeroEncoder { board, .. } | Fet { board, .. } | CtrlOn { board } | CtrlOff { board } | Home { board, .. } | InitBoard { board } | PosGain { board, .. } | PosLimit { board, .. }
+            RefJmc { board, .. }
+            | RefDrcNeck { board, .. }
+            | RefDrcWristFingers { board, .. }
+            | FingerDuty { board, .. }
+            | GetEncoder { board, .. }
+            | GetStatus { board }
+            | GetCurrent { board }
+            | ZeroEncoder { board, .. }
+            | Fet { board, .. }
+            | CtrlOn { board }
+            | CtrlOff { board }
+            | Home { board, .. }
+            | InitBoard { board }
+            | PosGain { board, .. }
+            | PosLimit { board, .. }
             | MaxAccVel { board, .. } => board,
             _ => return,
         };
-        let Some(b) = self.board_index(number) else { return };
+        let Some(b) = self.board_index(number) else {
+            return;
+        };
         let board = &self.table.boards[b];
         if board.bus != bus || self.silent[b] || self.bus_off[usize::from(bus)] {
             return;
         }
         let (kind, delay, garbage) = (board.kind, self.delay[b], self.garbage[b]);
         let chans = self.channel_joints(b);
-        let reply = |frame: BoardFrame| Reply { bus, frame: frame.encode(), at: now + delay };
+        let reply = |frame: BoardFrame| Reply {
+            bus,
+            frame: frame.encode(),
+            at: now + delay,
+        };
         let joint = |ch: usize| chans[ch];
         match f {
             RefJmc { counts, .. } => {
@@ -250,13 +361,18 @@ impl VirtualBoards {
                     }
                 }
             }
-            RefDrcWristFingers { wrist_counts, finger_current, .. } => {
+            RefDrcWristFingers {
+                wrist_counts,
+                finger_current,
+                ..
+            } => {
                 if let Some(j) = joint(0) {
                     self.joints[j].target = f64::from(wrist_counts);
                 }
                 for (k, raw) in finger_current.iter().enumerate() {
                     if let Some(j) = joint(k + 1) {
-                        self.joints[j].finger_current = Some(super::scale::finger_current_to_amps(*raw));
+                        self.joints[j].finger_current =
+                            Some(super::scale::finger_current_to_amps(*raw));
                     }
                 }
             }
@@ -270,13 +386,38 @@ impl VirtualBoards {
             GetEncoder { choice, .. } => {
                 let c = |ch: usize| joint(ch).map_or(0.0, |j| self.joints[j].counts);
                 let frame = match kind {
-                    BoardKind::Jmc { channels } => BoardFrame::EncoderJmc { board: number, channels, counts: [c(0).round() as i32, if channels == 2 { c(1).round() as i32 } else { 0 }] },
-                    BoardKind::DrcNeck => BoardFrame::Encoder3 { board: number, raw: [0, 1, 2].map(|ch| c(ch).round().clamp(0.0, 4095.0) as i16) },
-                    BoardKind::DrcWristFingers => BoardFrame::Encoder3 { board: number, raw: [0, 1, 2].map(|ch| c(ch).round().clamp(-32768.0, 32767.0) as i16) },
+                    BoardKind::Jmc { channels } => BoardFrame::EncoderJmc {
+                        board: number,
+                        channels,
+                        counts: [
+                            c(0).round() as i32,
+                            if channels == 2 {
+                                c(1).round() as i32
+                            } else {
+                                0
+                            },
+                        ],
+                    },
+                    BoardKind::DrcNeck => BoardFrame::Encoder3 {
+                        board: number,
+                        raw: [0, 1, 2].map(|ch| c(ch).round().clamp(0.0, 4095.0) as i16),
+                    },
+                    BoardKind::DrcWristFingers => BoardFrame::Encoder3 {
+                        board: number,
+                        raw: [0, 1, 2].map(|ch| c(ch).round().clamp(-32768.0, 32767.0) as i16),
+                    },
                     BoardKind::HuboPlusFingers => {
                         let part = choice.min(1);
-                        let raw = if part == 0 { [0, 1, 2].map(|ch| c(ch).round() as i16) } else { [c(3).round() as i16, c(4).round() as i16, 0] };
-                        BoardFrame::EncoderFingers { board: number, part, raw }
+                        let raw = if part == 0 {
+                            [0, 1, 2].map(|ch| c(ch).round() as i16)
+                        } else {
+                            [c(3).round() as i16, c(4).round() as i16, 0]
+                        };
+                        BoardFrame::EncoderFingers {
+                            board: number,
+                            part,
+                            raw,
+                        }
                     }
                     BoardKind::Power => return,
                 };
@@ -295,11 +436,26 @@ impl VirtualBoards {
                         *s = self.joints[j].status;
                         if channels > 2 {
                             // The 1-byte layout carries no home flag or second error byte.
-                            *s = JointStatus { home_flag: 0, driver_fault: false, motor_fail_0: false, motor_fail_1: false, position_min_error: false, position_max_error: false, velocity_error: false, acceleration_error: false, temperature_error: false, ..*s };
+                            *s = JointStatus {
+                                home_flag: 0,
+                                driver_fault: false,
+                                motor_fail_0: false,
+                                motor_fail_1: false,
+                                position_min_error: false,
+                                position_max_error: false,
+                                velocity_error: false,
+                                acceleration_error: false,
+                                temperature_error: false,
+                                ..*s
+                            };
                         }
                     }
                 }
-                replies.push(reply(BoardFrame::Status { board: number, channels, flags }));
+                replies.push(reply(BoardFrame::Status {
+                    board: number,
+                    channels,
+                    flags,
+                }));
             }
             GetCurrent { .. } => {
                 // Idle current plus 1 A per 1000 counts of servo error (a finger: plus its
@@ -314,19 +470,38 @@ impl VirtualBoards {
                 for (ch, r) in raw.iter_mut().enumerate().take(usize::from(channels)) {
                     if let Some(j) = joint(ch) {
                         let j = &self.joints[j];
-                        let amps = IDLE_CURRENT_A + j.finger_current.map_or((j.target - j.counts).abs() / 1000.0, f64::abs);
+                        let amps = IDLE_CURRENT_A
+                            + j.finger_current
+                                .map_or((j.target - j.counts).abs() / 1000.0, f64::abs);
                         *r = (amps * per_amp).round().min(max) as u16;
                     }
                 }
-                replies.push(reply(BoardFrame::Current { board: number, channels, raw, temperature: if channels <= 3 { BOARD_TEMPERATURE_C } else { 0 } }));
+                replies.push(reply(BoardFrame::Current {
+                    board: number,
+                    channels,
+                    raw,
+                    temperature: if channels <= 3 {
+                        BOARD_TEMPERATURE_C
+                    } else {
+                        0
+                    },
+                }));
             }
             ZeroEncoder { channel, .. } => {
                 for ch in 0..5 {
-                    if let (Some(j), true) = (joint(ch), channel == Channel::All || channel == Channel::One(ch as u8)) {
+                    if let (Some(j), true) = (
+                        joint(ch),
+                        channel == Channel::All || channel == Channel::One(ch as u8),
+                    ) {
                         let s = &mut self.joints[j];
                         s.counts = 0.0;
                         s.target = 0.0;
-                        s.status = JointStatus { driver_on: s.status.driver_on, ctrl_on: s.status.ctrl_on, home_flag: s.status.home_flag, ..JointStatus::default() };
+                        s.status = JointStatus {
+                            driver_on: s.status.driver_on,
+                            ctrl_on: s.status.ctrl_on,
+                            home_flag: s.status.home_flag,
+                            ..JointStatus::default()
+                        };
                     }
                 }
             }
@@ -377,15 +552,52 @@ mod tests {
     fn a_joint_follows_its_reference_and_reports_it() {
         let mut v = boards();
         // JMC3 on can0: RAP (ch0), RAR (ch1).
-        assert!(ask(&mut v, 0, PcFrame::RefJmc { board: 3, counts: [10_000, -500] }, 0.0).is_empty());
+        assert!(
+            ask(
+                &mut v,
+                0,
+                PcFrame::RefJmc {
+                    board: 3,
+                    counts: [10_000, -500]
+                },
+                0.0
+            )
+            .is_empty()
+        );
         for k in 1..=100 {
             v.step(0.01, f64::from(k) * 0.01);
         }
-        let r = ask(&mut v, 0, PcFrame::GetEncoder { board: 3, choice: 0 }, 1.0);
+        let r = ask(
+            &mut v,
+            0,
+            PcFrame::GetEncoder {
+                board: 3,
+                choice: 0,
+            },
+            1.0,
+        );
         let t = CanTable::drchubo();
-        assert_eq!(BoardFrame::decode(&r[0].frame, |b| t.board_kind(b), |s| t.sensor_exists(s)), Ok(BoardFrame::EncoderJmc { board: 3, channels: 2, counts: [10_000, -500] }));
+        assert_eq!(
+            BoardFrame::decode(&r[0].frame, |b| t.board_kind(b), |s| t.sensor_exists(s)),
+            Ok(BoardFrame::EncoderJmc {
+                board: 3,
+                channels: 2,
+                counts: [10_000, -500]
+            })
+        );
         // The same board on the other bus does not exist.
-        assert!(ask(&mut v, 1, PcFrame::GetEncoder { board: 3, choice: 0 }, 1.0).is_empty());
+        assert!(
+            ask(
+                &mut v,
+                1,
+                PcFrame::GetEncoder {
+                    board: 3,
+                    choice: 0
+                },
+                1.0
+            )
+            .is_empty()
+        );
     }
 
     #[test]
@@ -393,7 +605,15 @@ mod tests {
         let mut v = VirtualBoards::new(CanTable::drchubo(), false);
         let rkn = hubo_ipc::slot_of("RKN").unwrap();
         assert_eq!(v.status(rkn).unwrap().home_flag, 0);
-        ask(&mut v, 0, PcFrame::Home { board: 2, channel: 0 }, 0.0);
+        ask(
+            &mut v,
+            0,
+            PcFrame::Home {
+                board: 2,
+                channel: 0,
+            },
+            0.0,
+        );
         v.step(0.5, 0.5);
         assert_eq!(v.status(rkn).unwrap().home_flag, 1);
         v.step(0.6, 1.1);
@@ -404,23 +624,111 @@ mod tests {
     fn faults_silence_a_board_delay_it_or_stick_an_encoder() {
         let mut v = boards();
         v.inject(Fault::Silent { board: 3, on: true });
-        assert!(ask(&mut v, 0, PcFrame::GetEncoder { board: 3, choice: 0 }, 0.0).is_empty());
-        assert_eq!(ask(&mut v, 0, PcFrame::GetEncoder { board: 2, choice: 0 }, 0.0).len(), 1, "other boards still answer");
-        v.inject(Fault::Silent { board: 3, on: false });
-        v.inject(Fault::Late { board: 3, delay_s: 0.02 });
-        assert_eq!(ask(&mut v, 0, PcFrame::GetEncoder { board: 3, choice: 0 }, 1.0)[0].at, 1.02);
+        assert!(
+            ask(
+                &mut v,
+                0,
+                PcFrame::GetEncoder {
+                    board: 3,
+                    choice: 0
+                },
+                0.0
+            )
+            .is_empty()
+        );
+        assert_eq!(
+            ask(
+                &mut v,
+                0,
+                PcFrame::GetEncoder {
+                    board: 2,
+                    choice: 0
+                },
+                0.0
+            )
+            .len(),
+            1,
+            "other boards still answer"
+        );
+        v.inject(Fault::Silent {
+            board: 3,
+            on: false,
+        });
+        v.inject(Fault::Late {
+            board: 3,
+            delay_s: 0.02,
+        });
+        assert_eq!(
+            ask(
+                &mut v,
+                0,
+                PcFrame::GetEncoder {
+                    board: 3,
+                    choice: 0
+                },
+                1.0
+            )[0]
+            .at,
+            1.02
+        );
         let rap = hubo_ipc::slot_of("RAP").unwrap();
-        v.inject(Fault::Stuck { slot: rap, on: true });
-        ask(&mut v, 0, PcFrame::RefJmc { board: 3, counts: [5000, 0] }, 1.0);
+        v.inject(Fault::Stuck {
+            slot: rap,
+            on: true,
+        });
+        ask(
+            &mut v,
+            0,
+            PcFrame::RefJmc {
+                board: 3,
+                counts: [5000, 0],
+            },
+            1.0,
+        );
         v.step(1.0, 2.0);
         assert_eq!(v.counts(rap), Some(0.0));
         // A bus that is off: none of its boards answer, the other bus's do.
         v.inject(Fault::BusOff { bus: 0, on: true });
-        assert!(ask(&mut v, 0, PcFrame::GetEncoder { board: 2, choice: 0 }, 2.0).is_empty());
+        assert!(
+            ask(
+                &mut v,
+                0,
+                PcFrame::GetEncoder {
+                    board: 2,
+                    choice: 0
+                },
+                2.0
+            )
+            .is_empty()
+        );
         assert!(ask(&mut v, 0, PcFrame::ReadPower, 2.0).is_empty());
-        assert_eq!(ask(&mut v, 1, PcFrame::GetEncoder { board: 0x20, choice: 0 }, 2.0).len(), 1);
+        assert_eq!(
+            ask(
+                &mut v,
+                1,
+                PcFrame::GetEncoder {
+                    board: 0x20,
+                    choice: 0
+                },
+                2.0
+            )
+            .len(),
+            1
+        );
         v.inject(Fault::BusOff { bus: 0, on: false });
-        assert_eq!(ask(&mut v, 0, PcFrame::GetEncoder { board: 2, choice: 0 }, 2.0).len(), 1);
+        assert_eq!(
+            ask(
+                &mut v,
+                0,
+                PcFrame::GetEncoder {
+                    board: 2,
+                    choice: 0
+                },
+                2.0
+            )
+            .len(),
+            1
+        );
         // Garbage is counted, not answered.
         let mut out = Vec::new();
         v.handle(0, &CanFrame::new(0x01, &[3, 0x03]), 2.0, &mut out);
@@ -431,22 +739,59 @@ mod tests {
     fn currents_grow_with_servo_error_and_drc_fingers_move_with_their_current() {
         let mut v = boards();
         let t = CanTable::drchubo();
-        let decode = |r: &Reply| BoardFrame::decode(&r.frame, |b| t.board_kind(b), |s| t.sensor_exists(s)).unwrap();
+        let decode = |r: &Reply| {
+            BoardFrame::decode(&r.frame, |b| t.board_kind(b), |s| t.sensor_exists(s)).unwrap()
+        };
         // JMC3 at rest: idle current on both channels, 0.01 A units.
         let r = ask(&mut v, 0, PcFrame::GetCurrent { board: 3 }, 0.0);
-        assert_eq!(decode(&r[0]), BoardFrame::Current { board: 3, channels: 2, raw: [20, 20, 0, 0, 0], temperature: BOARD_TEMPERATURE_C });
-        ask(&mut v, 0, PcFrame::RefJmc { board: 3, counts: [3000, 0] }, 0.0);
+        assert_eq!(
+            decode(&r[0]),
+            BoardFrame::Current {
+                board: 3,
+                channels: 2,
+                raw: [20, 20, 0, 0, 0],
+                temperature: BOARD_TEMPERATURE_C
+            }
+        );
+        ask(
+            &mut v,
+            0,
+            PcFrame::RefJmc {
+                board: 3,
+                counts: [3000, 0],
+            },
+            0.0,
+        );
         let r = ask(&mut v, 0, PcFrame::GetCurrent { board: 3 }, 0.0);
-        assert_eq!(decode(&r[0]), BoardFrame::Current { board: 3, channels: 2, raw: [320, 20, 0, 0, 0], temperature: BOARD_TEMPERATURE_C });
+        assert_eq!(
+            decode(&r[0]),
+            BoardFrame::Current {
+                board: 3,
+                channels: 2,
+                raw: [320, 20, 0, 0, 0],
+                temperature: BOARD_TEMPERATURE_C
+            }
+        );
         // EJMC4 (0x24): RWR on channel 0, RF1/RF2 on 1/2. +0.05 A opens RF1 at 0.5 rad/s.
         let rf1 = hubo_ipc::slot_of("RF1").unwrap();
         let j = t.joint(rf1).unwrap();
-        ask(&mut v, 1, PcFrame::RefDrcWristFingers { board: 0x24, wrist_counts: 0, finger_current: [5, 0] }, 0.0);
+        ask(
+            &mut v,
+            1,
+            PcFrame::RefDrcWristFingers {
+                board: 0x24,
+                wrist_counts: 0,
+                finger_current: [5, 0],
+            },
+            0.0,
+        );
         v.step(0.2, 0.2);
         let moved = v.counts(rf1).unwrap() / j.scale.counts_per_rad();
         assert!((moved - 0.1).abs() < 1e-9, "RF1 moved {moved} rad");
         let r = ask(&mut v, 1, PcFrame::GetCurrent { board: 0x24 }, 0.2);
-        let BoardFrame::Current { raw, .. } = decode(&r[0]) else { panic!() };
+        let BoardFrame::Current { raw, .. } = decode(&r[0]) else {
+            panic!()
+        };
         assert_eq!(raw[1], 63, "RF1: (0.2 + 0.05) A in 1/250 A"); // 62.5 rounds to 63
     }
 }

@@ -19,7 +19,10 @@ use iceoryx2::waitset::WaitSetRunResult;
 
 /// The stability process (thesis ch. 6): CWS, exact LP and ZMP on every state of hubod.
 #[derive(Parser, Debug)]
-#[command(version, after_help = "Examples:\n  hubo-stability                          # exact + zmp on instance 'hubo', SCHED_IDLE\n  hubo-stability --methods exact,linear,minkowski,zmp --decimate 10\n  hubo-stability --config /etc/hubo/stability.toml\n\nSee the result with `hubo stability`.")]
+#[command(
+    version,
+    after_help = "Examples:\n  hubo-stability                          # exact + zmp on instance 'hubo', SCHED_IDLE\n  hubo-stability --methods exact,linear,minkowski,zmp --decimate 10\n  hubo-stability --config /etc/hubo/stability.toml\n\nSee the result with `hubo stability`."
+)]
 struct Args {
     /// hubod instance [env HUBO_INSTANCE, default "hubo"].
     #[arg(long, env = "HUBO_INSTANCE")]
@@ -56,15 +59,27 @@ struct Config {
 
 impl Default for Config {
     fn default() -> Self {
-        Self { decimate: 1, priority: "idle".into(), methods: MethodSettings::default(), stance: StanceSettings::default() }
+        Self {
+            decimate: 1,
+            priority: "idle".into(),
+            methods: MethodSettings::default(),
+            stance: StanceSettings::default(),
+        }
     }
 }
 
 fn load(args: &Args) -> Result<Config> {
     let mut cfg = match &args.config {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            toml::from_str::<Config>(&text).map_err(|e| anyhow::anyhow!("{}: {}", p.display(), e.message()).context(e.span().map(|s| format!("at byte {}", s.start)).unwrap_or_default()))?
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            toml::from_str::<Config>(&text).map_err(|e| {
+                anyhow::anyhow!("{}: {}", p.display(), e.message()).context(
+                    e.span()
+                        .map(|s| format!("at byte {}", s.start))
+                        .unwrap_or_default(),
+                )
+            })?
         }
         None => Config::default(),
     };
@@ -94,7 +109,15 @@ fn priority(p: &str, apply: bool) -> Result<()> {
         "batch" => Some(libc::SCHED_BATCH),
         "normal" => None,
         other => {
-            let n: i32 = other.strip_prefix("nice:").and_then(|n| n.parse().ok()).filter(|n| (0..=19).contains(n)).with_context(|| format!("priority = '{other}': must be idle, batch, normal or nice:N with N 0-19"))?;
+            let n: i32 = other
+                .strip_prefix("nice:")
+                .and_then(|n| n.parse().ok())
+                .filter(|n| (0..=19).contains(n))
+                .with_context(|| {
+                    format!(
+                        "priority = '{other}': must be idle, batch, normal or nice:N with N 0-19"
+                    )
+                })?;
             if apply {
                 // SAFETY: setpriority on this process; no pointers.
                 if unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, n) } != 0 {
@@ -108,14 +131,23 @@ fn priority(p: &str, apply: bool) -> Result<()> {
         let param = libc::sched_param { sched_priority: 0 };
         // SAFETY: `param` is a valid sched_param; pid 0 is this process.
         if unsafe { libc::sched_setscheduler(0, policy, &param) } != 0 {
-            bail!("sched_setscheduler({p}): {}", std::io::Error::last_os_error());
+            bail!(
+                "sched_setscheduler({p}): {}",
+                std::io::Error::last_os_error()
+            );
         }
     }
     Ok(())
 }
 
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::try_from_env("HUBO_LOG").unwrap_or_else(|_| "info".into())).with_writer(std::io::stderr).init();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("HUBO_LOG")
+                .unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
     match run(Args::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
@@ -132,7 +164,9 @@ fn run(args: Args) -> Result<()> {
     let robot = RobotStance::new(hubo_model::Robot::drchubo()).map_err(anyhow::Error::msg)?;
     let endpoint = Endpoint::new(&instance, "stability")?;
     let publisher = endpoint.stability_publisher()?;
-    let end = args.duration.map(|d| Instant::now() + Duration::from_secs_f64(d));
+    let end = args
+        .duration
+        .map(|d| Instant::now() + Duration::from_secs_f64(d));
     tracing::info!(instance = instance.name(), methods = ?cfg.methods.run, priority = cfg.priority, decimate = cfg.decimate, "hubo-stability started");
     let mut methods = Methods::new();
     let mut out = StabilityFrame::zeroed();
@@ -157,8 +191,12 @@ fn run(args: Args) -> Result<()> {
         };
         waiting_logged = false;
         tracing::info!("connected to hubod's state");
-        let waitset = WaitSetBuilder::new().create::<hubo_ipc::channels::Transport>().map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-        let guard = waitset.attach_notification(reader.listener()).map_err(|e| anyhow::anyhow!("waitset attach: {e:?}"))?;
+        let waitset = WaitSetBuilder::new()
+            .create::<hubo_ipc::channels::Transport>()
+            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        let guard = waitset
+            .attach_notification(reader.listener())
+            .map_err(|e| anyhow::anyhow!("waitset attach: {e:?}"))?;
         let mut last_seq: Option<u64> = None;
         let mut last_frame = Instant::now();
         let mut stop = false;
@@ -173,7 +211,12 @@ fn run(args: Args) -> Result<()> {
                 },
                 Duration::from_millis(500),
             );
-            if woke.is_err() || matches!(woke, Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt)) {
+            if woke.is_err()
+                || matches!(
+                    woke,
+                    Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt)
+                )
+            {
                 stop = true;
                 break;
             }
@@ -230,7 +273,14 @@ fn run(args: Args) -> Result<()> {
                 tracing::warn!("publishing a stability result failed");
             }
             if results == 1 {
-                tracing::info!("first result: exact {}", if out.methods[m::EXACT].stable != 0 { "stable" } else { "not stable" });
+                tracing::info!(
+                    "first result: exact {}",
+                    if out.methods[m::EXACT].stable != 0 {
+                        "stable"
+                    } else {
+                        "not stable"
+                    }
+                );
             }
         }
         if stop {
@@ -249,7 +299,10 @@ mod tests {
         assert_eq!(toml::from_str::<Config>(text).unwrap(), Config::default());
         let args = |extra: &[&str]| Args::parse_from([&["hubo-stability"], extra].concat());
         let e = load(&args(&["--methods", "exact,wrong"])).unwrap_err();
-        assert_eq!(e.to_string(), "methods.run = 'wrong': must be one of exact, linear, minkowski, zmp");
+        assert_eq!(
+            e.to_string(),
+            "methods.run = 'wrong': must be one of exact, linear, minkowski, zmp"
+        );
         let e = load(&args(&["--priority", "nice:40"])).unwrap_err();
         assert!(e.to_string().contains("nice:N with N 0-19"), "{e}");
         let e = load(&args(&["--decimate", "0"])).unwrap_err();

@@ -6,20 +6,49 @@ use hubo_stability::{Caps, Stance, Wrench};
 
 /// s* by clarabel: `None` when infeasible at any scale. `tolerance`: clarabel's gap and
 /// feasibility tolerances (`None`: its defaults).
-pub fn clarabel_scale(stance: &Stance, req: &Wrench, caps: Caps, tolerance: Option<f64>) -> Option<f64> {
+pub fn clarabel_scale(
+    stance: &Stance,
+    req: &Wrench,
+    caps: Caps,
+    tolerance: Option<f64>,
+) -> Option<f64> {
     use clarabel::algebra::CscMatrix;
-    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT, ZeroConeT};
+    use clarabel::solver::{
+        DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+        SupportedConeT, ZeroConeT,
+    };
     let e = stance.edges;
     let n = stance.contacts.len() * e + 1;
     let mut rows: Vec<Vec<f64>> = Vec::new();
     let mut b = Vec::new();
     for k in 0..6 {
-        rows.push((0..n).map(|c| if c + 1 < n { stance.edge_wrench(c / e, c % e)[k] } else { 0.0 }).collect());
+        rows.push(
+            (0..n)
+                .map(|c| {
+                    if c + 1 < n {
+                        stance.edge_wrench(c / e, c % e)[k]
+                    } else {
+                        0.0
+                    }
+                })
+                .collect(),
+        );
         b.push(req[k]);
     }
     let groups: Vec<(Vec<usize>, f64)> = match caps {
-        Caps::PerBody => (0..stance.bodies.len()).map(|bi| ((0..stance.contacts.len()).filter(|i| stance.contacts[*i].body == bi).collect(), stance.bodies[bi].force_limit)).collect(),
-        Caps::PerContact => (0..stance.contacts.len()).map(|i| (vec![i], stance.bodies[stance.contacts[i].body].force_limit)).collect(),
+        Caps::PerBody => (0..stance.bodies.len())
+            .map(|bi| {
+                (
+                    (0..stance.contacts.len())
+                        .filter(|i| stance.contacts[*i].body == bi)
+                        .collect(),
+                    stance.bodies[bi].force_limit,
+                )
+            })
+            .collect(),
+        Caps::PerContact => (0..stance.contacts.len())
+            .map(|i| (vec![i], stance.bodies[stance.contacts[i].body].force_limit))
+            .collect(),
     };
     for (members, limit) in &groups {
         let mut row = vec![0.0; n];
@@ -44,7 +73,15 @@ pub fn clarabel_scale(stance: &Stance, req: &Wrench, caps: Caps, tolerance: Opti
     if let Some(t) = tolerance {
         settings.tol_gap_abs(t).tol_gap_rel(t).tol_feas(t);
     }
-    let mut solver = DefaultSolver::new(&CscMatrix::<f64>::zeros((n, n)), &q, &CscMatrix::from(&rows), &b, &cones, settings.build().unwrap()).unwrap();
+    let mut solver = DefaultSolver::new(
+        &CscMatrix::<f64>::zeros((n, n)),
+        &q,
+        &CscMatrix::from(&rows),
+        &b,
+        &cones,
+        settings.build().unwrap(),
+    )
+    .unwrap();
     solver.solve();
     match solver.solution.status {
         SolverStatus::Solved => Some(solver.solution.x[n - 1]),

@@ -47,13 +47,24 @@ fn main() -> Result<()> {
     let mut tx = endpoint.ref_sender()?;
     let start = Instant::now();
     match cli.mode {
-        Mode::Stream { joint, center, amplitude, freq, rate, duration } => {
+        Mode::Stream {
+            joint,
+            center,
+            amplitude,
+            freq,
+            rate,
+            duration,
+        } => {
             let slot = slot_of(&joint).context("joint")?;
             let period = Duration::from_secs_f64(1.0 / rate);
             while start.elapsed().as_secs_f64() < duration {
                 let t = start.elapsed().as_secs_f64();
                 let mut f = RefFrame::empty(RefKind::Stream);
-                f.set(slot, center + amplitude * (2.0 * std::f64::consts::PI * freq * t).sin(), RefMode::Direct);
+                f.set(
+                    slot,
+                    center + amplitude * (2.0 * std::f64::consts::PI * freq * t).sin(),
+                    RefMode::Direct,
+                );
                 tx.send(&f)?;
                 std::thread::sleep(period);
             }

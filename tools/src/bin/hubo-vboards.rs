@@ -7,14 +7,19 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use hubo_drivers::can::bus::{CanBus, ERROR_BUS_OFF, ERROR_PROTOCOL, ERROR_RESTARTED, Received, wait_readable};
-use hubo_drivers::can::vboards::{Fault, Reply, VirtualBoards};
 use hubo_drivers::can::CanTable;
+use hubo_drivers::can::bus::{
+    CanBus, ERROR_BUS_OFF, ERROR_PROTOCOL, ERROR_RESTARTED, Received, wait_readable,
+};
+use hubo_drivers::can::vboards::{Fault, Reply, VirtualBoards};
 
 /// Virtual Hubo boards on CAN.
 #[derive(Parser, Debug)]
-#[command(version, after_help = "Examples:\n  hubo-vboards --bus vcan0,vcan1\n  hubo-vboards --bus vcan0,vcan1 --silent JMC3 --stuck RKN\n  hubo-vboards --bus vcan0,vcan1 --faults faults.txt\n\n\
-Fault file lines: `TIME_S silent BOARD`, `TIME_S answer BOARD`, `TIME_S late BOARD MS`,\n`TIME_S stuck JOINT`, `TIME_S unstuck JOINT`, `TIME_S garbage BOARD` (wrong-length replies),\n`TIME_S clean BOARD` (times from start; # comments),\n`TIME_S error BUS` (an error frame on bus 0 or 1), `TIME_S busoff BUS MS` (a bus-off error frame;\nthe bus's boards stay silent for MS, then a restarted error frame).\nControl file: the same lines without the time, appended while it runs (echo \"silent JMC3\" >> FILE).")]
+#[command(
+    version,
+    after_help = "Examples:\n  hubo-vboards --bus vcan0,vcan1\n  hubo-vboards --bus vcan0,vcan1 --silent JMC3 --stuck RKN\n  hubo-vboards --bus vcan0,vcan1 --faults faults.txt\n\n\
+Fault file lines: `TIME_S silent BOARD`, `TIME_S answer BOARD`, `TIME_S late BOARD MS`,\n`TIME_S stuck JOINT`, `TIME_S unstuck JOINT`, `TIME_S garbage BOARD` (wrong-length replies),\n`TIME_S clean BOARD` (times from start; # comments),\n`TIME_S error BUS` (an error frame on bus 0 or 1), `TIME_S busoff BUS MS` (a bus-off error frame;\nthe bus's boards stay silent for MS, then a restarted error frame).\nControl file: the same lines without the time, appended while it runs (echo \"silent JMC3\" >> FILE)."
+)]
 struct Args {
     /// Joint table: drchubo, huboplus, or a CAN table file.
     #[arg(long, default_value = "drchubo")]
@@ -43,7 +48,12 @@ struct Args {
 }
 
 fn board_number(table: &CanTable, name: &str) -> Result<u8> {
-    table.boards.iter().find(|b| b.name.eq_ignore_ascii_case(name)).map(|b| b.number).with_context(|| format!("no board '{name}' in the {} table", table.variant))
+    table
+        .boards
+        .iter()
+        .find(|b| b.name.eq_ignore_ascii_case(name))
+        .map(|b| b.number)
+        .with_context(|| format!("no board '{name}' in the {} table", table.variant))
 }
 
 fn joint_slot(name: &str) -> Result<usize> {
@@ -62,7 +72,11 @@ enum Action {
 }
 
 fn millis(w: &[&str]) -> Result<f64> {
-    let ms: f64 = w.get(2).context("missing time, ms")?.parse().context("ms is not a number")?;
+    let ms: f64 = w
+        .get(2)
+        .context("missing time, ms")?
+        .parse()
+        .context("ms is not a number")?;
     if !(0.0..=10_000.0).contains(&ms) {
         bail!("{ms} ms must be 0-10000");
     }
@@ -79,23 +93,54 @@ fn fault_words(table: &CanTable, w: &[&str]) -> Result<Action> {
             other => bail!("bus '{other}' must be 0 or 1"),
         }
     };
-    Ok(Action::Fault(match *w.first().context("missing fault")? {
-        "error" => return Ok(Action::ErrorFrame { bus: bus()? }),
-        "busoff" => return Ok(Action::BusOff { bus: bus()?, s: millis(w)? / 1000.0 }),
-        "silent" => Fault::Silent { board: board_number(table, arg)?, on: true },
-        "answer" => Fault::Silent { board: board_number(table, arg)?, on: false },
-        "late" => Fault::Late { board: board_number(table, arg)?, delay_s: millis(w)? / 1000.0 },
-        "stuck" => Fault::Stuck { slot: joint_slot(arg)?, on: true },
-        "unstuck" => Fault::Stuck { slot: joint_slot(arg)?, on: false },
-        "garbage" => Fault::Garbage { board: board_number(table, arg)?, on: true },
-        "clean" => Fault::Garbage { board: board_number(table, arg)?, on: false },
-        other => bail!("unknown fault '{other}' (silent, answer, late, stuck, unstuck, garbage, clean, error, busoff)"),
-    }))
+    Ok(Action::Fault(
+        match *w.first().context("missing fault")? {
+            "error" => return Ok(Action::ErrorFrame { bus: bus()? }),
+            "busoff" => {
+                return Ok(Action::BusOff {
+                    bus: bus()?,
+                    s: millis(w)? / 1000.0,
+                });
+            }
+            "silent" => Fault::Silent {
+                board: board_number(table, arg)?,
+                on: true,
+            },
+            "answer" => Fault::Silent {
+                board: board_number(table, arg)?,
+                on: false,
+            },
+            "late" => Fault::Late {
+                board: board_number(table, arg)?,
+                delay_s: millis(w)? / 1000.0,
+            },
+            "stuck" => Fault::Stuck {
+                slot: joint_slot(arg)?,
+                on: true,
+            },
+            "unstuck" => Fault::Stuck {
+                slot: joint_slot(arg)?,
+                on: false,
+            },
+            "garbage" => Fault::Garbage {
+                board: board_number(table, arg)?,
+                on: true,
+            },
+            "clean" => Fault::Garbage {
+                board: board_number(table, arg)?,
+                on: false,
+            },
+            other => bail!(
+                "unknown fault '{other}' (silent, answer, late, stuck, unstuck, garbage, clean, error, busoff)"
+            ),
+        },
+    ))
 }
 
 /// Parses a fault file into (time, fault), sorted by time; errors name the line.
 fn fault_file(table: &CanTable, path: &PathBuf) -> Result<Vec<(f64, Action)>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut out = Vec::new();
     for (n, line) in text.lines().enumerate() {
         let line = line.split('#').next().unwrap_or("").trim();
@@ -105,7 +150,11 @@ fn fault_file(table: &CanTable, path: &PathBuf) -> Result<Vec<(f64, Action)>> {
         let at = |e: anyhow::Error| e.context(format!("{}:{}: `{line}`", path.display(), n + 1));
         let w: Vec<&str> = line.split_whitespace().collect();
         let parse = || -> Result<(f64, Action)> {
-            let t: f64 = w.first().context("missing time")?.parse().context("time is not a number")?;
+            let t: f64 = w
+                .first()
+                .context("missing time")?
+                .parse()
+                .context("time is not a number")?;
             if !(t.is_finite() && t >= 0.0) {
                 bail!("time {t} must be ≥ 0");
             }
@@ -133,10 +182,16 @@ fn run(args: Args) -> Result<()> {
         None => CanTable::load(std::path::Path::new(&args.table))?,
     };
     if args.bus.len() != 2 {
-        bail!("--bus takes two interfaces (bus 0, bus 1), got {}", args.bus.len());
+        bail!(
+            "--bus takes two interfaces (bus 0, bus 1), got {}",
+            args.bus.len()
+        );
     }
     // A bus that fails (interface down) is reopened every 100 ms, like the driver does.
-    let mut buses = [Some(CanBus::open(&args.bus[0])?), Some(CanBus::open(&args.bus[1])?)];
+    let mut buses = [
+        Some(CanBus::open(&args.bus[0])?),
+        Some(CanBus::open(&args.bus[1])?),
+    ];
     let mut reopen_at = [0.0f64; 2];
     let mut down = [false; 2]; // logged once per outage
     let mut timed = match &args.faults {
@@ -146,12 +201,25 @@ fn run(args: Args) -> Result<()> {
     timed.reverse(); // pop from the end, earliest first
     let mut boards = VirtualBoards::new(table.clone(), !args.unhomed);
     for b in &args.silent {
-        boards.inject(Fault::Silent { board: board_number(&table, b)?, on: true });
+        boards.inject(Fault::Silent {
+            board: board_number(&table, b)?,
+            on: true,
+        });
     }
     for j in &args.stuck {
-        boards.inject(Fault::Stuck { slot: joint_slot(j)?, on: true });
+        boards.inject(Fault::Stuck {
+            slot: joint_slot(j)?,
+            on: true,
+        });
     }
-    eprintln!("hubo-vboards: {} boards, {} sensors of {} on {} / {}", table.boards.len(), table.sensors.len(), table.variant, args.bus[0], args.bus[1]);
+    eprintln!(
+        "hubo-vboards: {} boards, {} sensors of {} on {} / {}",
+        table.boards.len(),
+        table.sensors.len(),
+        table.variant,
+        args.bus[0],
+        args.bus[1]
+    );
 
     // The control file: read what was appended since last time, every 20 ms.
     let mut control_read = 0usize;
@@ -168,12 +236,19 @@ fn run(args: Args) -> Result<()> {
             eprintln!("hubo-vboards: sending an error frame: {e}");
         }
     };
-    let act = |a: Action, now: f64, boards: &mut VirtualBoards, buses: &[Option<CanBus>; 2], restart_at: &mut [Option<f64>; 2]| match a {
+    let act = |a: Action,
+               now: f64,
+               boards: &mut VirtualBoards,
+               buses: &[Option<CanBus>; 2],
+               restart_at: &mut [Option<f64>; 2]| match a {
         Action::Fault(f) => boards.inject(f),
         Action::ErrorFrame { bus } => error_frame(buses, bus, ERROR_PROTOCOL),
         Action::BusOff { bus, s } => {
             error_frame(buses, bus, ERROR_BUS_OFF);
-            boards.inject(Fault::BusOff { bus: bus as u8, on: true });
+            boards.inject(Fault::BusOff {
+                bus: bus as u8,
+                on: true,
+            });
             restart_at[bus] = Some(now + s);
         }
     };
@@ -190,7 +265,10 @@ fn run(args: Args) -> Result<()> {
         for bus in 0..2 {
             if restart_at[bus].is_some_and(|t| now >= t) {
                 restart_at[bus] = None;
-                boards.inject(Fault::BusOff { bus: bus as u8, on: false });
+                boards.inject(Fault::BusOff {
+                    bus: bus as u8,
+                    on: false,
+                });
                 error_frame(&buses, bus, ERROR_RESTARTED);
                 eprintln!("hubo-vboards: {now:.3} s: bus {bus} restarted");
             }
@@ -202,9 +280,16 @@ fn run(args: Args) -> Result<()> {
             let text = std::fs::read_to_string(path).unwrap_or_default();
             if text.len() > control_read {
                 // Only whole lines: a writer may be mid-line.
-                let end = text[control_read..].rfind('\n').map_or(control_read, |i| control_read + i + 1);
+                let end = text[control_read..]
+                    .rfind('\n')
+                    .map_or(control_read, |i| control_read + i + 1);
                 for line in text[control_read..end].lines() {
-                    let w: Vec<&str> = line.split('#').next().unwrap_or("").split_whitespace().collect();
+                    let w: Vec<&str> = line
+                        .split('#')
+                        .next()
+                        .unwrap_or("")
+                        .split_whitespace()
+                        .collect();
                     if w.is_empty() {
                         continue;
                     }

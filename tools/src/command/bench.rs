@@ -62,13 +62,28 @@ enum What {
 
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     match args.what {
-        What::Ipc { samples, rate, dma_latency, json } => ipc(samples, rate, dma_latency, json),
+        What::Ipc {
+            samples,
+            rate,
+            dma_latency,
+            json,
+        } => ipc(samples, rate, dma_latency, json),
         What::Loop { duration, json } => loop_bench(instance, duration, json),
-        What::IpcPeer { transport, reader, samples, target } => peer(&transport, &reader, samples, &target),
+        What::IpcPeer {
+            transport,
+            reader,
+            samples,
+            target,
+        } => peer(&transport, &reader, samples, &target),
     }
 }
 
-const CONFIGS: [(&str, &str); 4] = [("iceoryx2", "wait"), ("uds", "wait"), ("iceoryx2", "poll"), ("uds", "poll")];
+const CONFIGS: [(&str, &str); 4] = [
+    ("iceoryx2", "wait"),
+    ("uds", "wait"),
+    ("iceoryx2", "poll"),
+    ("uds", "poll"),
+];
 const FRAME_BYTES: usize = std::mem::size_of::<StateFrame>();
 
 fn frame_bytes(f: &StateFrame) -> &[u8] {
@@ -81,7 +96,10 @@ fn ipc(samples: u64, rate: f64, dma: bool, as_json: bool) -> Result<ExitCode> {
         bail!("--rate must be 1-100000 Hz and --samples > 0");
     }
     let _dma = if dma {
-        let mut f = std::fs::OpenOptions::new().write(true).open("/dev/cpu_dma_latency").context("--dma-latency: opening /dev/cpu_dma_latency")?;
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/cpu_dma_latency")
+            .context("--dma-latency: opening /dev/cpu_dma_latency")?;
         f.write_all(&0i32.to_ne_bytes())?;
         Some(f)
     } else {
@@ -90,16 +108,33 @@ fn ipc(samples: u64, rate: f64, dma: bool, as_json: bool) -> Result<ExitCode> {
     let exe = std::env::current_exe()?;
     let mut results = Vec::new();
     for (transport, reader) in CONFIGS {
-        let target = format!("bench{}{}{}", std::process::id(), &transport[..1], &reader[..1]);
-        eprintln!("bench ipc: {transport} / {reader} reader, {samples} frames of {FRAME_BYTES} B at {rate} Hz ...");
+        let target = format!(
+            "bench{}{}{}",
+            std::process::id(),
+            &transport[..1],
+            &reader[..1]
+        );
+        eprintln!(
+            "bench ipc: {transport} / {reader} reader, {samples} frames of {FRAME_BYTES} B at {rate} Hz ..."
+        );
         let r = run_config(&exe, transport, reader, samples, rate, &target)?;
         results.push(r);
     }
     if as_json {
-        println!("{}", serde_json::to_string_pretty(&json!({"frame_bytes": FRAME_BYTES, "rate_hz": rate, "dma_latency": dma, "results": results}))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &json!({"frame_bytes": FRAME_BYTES, "rate_hz": rate, "dma_latency": dma, "results": results})
+            )?
+        );
     } else {
-        println!("frame {FRAME_BYTES} B, {rate} Hz, {samples} frames per row, cpu_dma_latency held: {dma}; latency in µs");
-        println!("{:<9} {:<6} {:>8} {:>8} {:>8} {:>8} {:>8} {:>6}", "transport", "reader", "p50", "p99", "p99.9", "max", "mean", "lost");
+        println!(
+            "frame {FRAME_BYTES} B, {rate} Hz, {samples} frames per row, cpu_dma_latency held: {dma}; latency in µs"
+        );
+        println!(
+            "{:<9} {:<6} {:>8} {:>8} {:>8} {:>8} {:>8} {:>6}",
+            "transport", "reader", "p50", "p99", "p99.9", "max", "mean", "lost"
+        );
         for r in &results {
             let l = &r["latency_us"];
             println!(
@@ -118,18 +153,48 @@ fn ipc(samples: u64, rate: f64, dma: bool, as_json: bool) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn run_config(exe: &std::path::Path, transport: &str, reader: &str, samples: u64, rate: f64, target: &str) -> Result<serde_json::Value> {
+fn run_config(
+    exe: &std::path::Path,
+    transport: &str,
+    reader: &str,
+    samples: u64,
+    rate: f64,
+    target: &str,
+) -> Result<serde_json::Value> {
     let period_ns = (1e9 / rate) as u64;
     let sock_path = std::env::temp_dir().join(format!("{target}.sock"));
     let _ = std::fs::remove_file(&sock_path);
     // The sending side is set up before the peer starts, so the peer can connect at once.
     let instance = Instance::new(target)?;
     let endpoint = Endpoint::new(&instance, "bench-pub")?;
-    let publisher = if transport == "iceoryx2" { Some(endpoint.state_publisher()?) } else { None };
-    let listener = if transport == "uds" { Some(UnixListener::bind(&sock_path)?) } else { None };
-    let peer_target = if transport == "uds" { sock_path.display().to_string() } else { target.to_owned() };
+    let publisher = if transport == "iceoryx2" {
+        Some(endpoint.state_publisher()?)
+    } else {
+        None
+    };
+    let listener = if transport == "uds" {
+        Some(UnixListener::bind(&sock_path)?)
+    } else {
+        None
+    };
+    let peer_target = if transport == "uds" {
+        sock_path.display().to_string()
+    } else {
+        target.to_owned()
+    };
     let mut child = Command::new(exe)
-        .args(["bench", "ipc-peer", "--transport", transport, "--reader", reader, "--samples", &samples.to_string(), "--target", &peer_target])
+        .args([
+            "bench",
+            "ipc-peer",
+            "--transport",
+            transport,
+            "--reader",
+            reader,
+            "--samples",
+            &samples.to_string(),
+            "--target",
+            &peer_target,
+        ])
         .stdout(Stdio::piped())
         .spawn()?;
     let mut out = BufReader::new(child.stdout.take().expect("piped"));
@@ -150,7 +215,8 @@ fn run_config(exe: &std::path::Path, transport: &str, reader: &str, samples: u64
         next += period_ns;
         frame.header = Header::new(seq, monotonic_ns());
         if let Some(p) = &publisher {
-            p.publish(&frame).map_err(|_| anyhow::anyhow!("publish failed"))?;
+            p.publish(&frame)
+                .map_err(|_| anyhow::anyhow!("publish failed"))?;
         }
         if let Some(s) = &mut stream {
             s.write_all(frame_bytes(&frame))?;
@@ -160,7 +226,8 @@ fn run_config(exe: &std::path::Path, transport: &str, reader: &str, samples: u64
     out.read_to_string(&mut result)?;
     child.wait()?;
     let _ = std::fs::remove_file(&sock_path);
-    let mut v: serde_json::Value = serde_json::from_str(&result).with_context(|| format!("bench peer output: {result}"))?;
+    let mut v: serde_json::Value =
+        serde_json::from_str(&result).with_context(|| format!("bench peer output: {result}"))?;
     v["transport"] = json!(transport);
     v["reader"] = json!(reader);
     Ok(v)
@@ -188,9 +255,13 @@ fn peer(transport: &str, reader: &str, samples: u64, target: &str) -> Result<Exi
             use iceoryx2::prelude::*;
             let instance = Instance::new(target)?;
             let client = Client::connect(&instance, "bench-sub")?;
-            let waitset = WaitSetBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<hubo_ipc::channels::Transport>()
+            let waitset = WaitSetBuilder::new()
+                .signal_handling_mode(SignalHandlingMode::Disabled)
+                .create::<hubo_ipc::channels::Transport>()
                 .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-            let guard = waitset.attach_notification(client.state.listener()).map_err(|e| anyhow::anyhow!("attach: {e:?}"))?;
+            let guard = waitset
+                .attach_notification(client.state.listener())
+                .map_err(|e| anyhow::anyhow!("attach: {e:?}"))?;
             println!("ready");
             std::io::stdout().flush()?;
             let mut last_rx = Instant::now();
@@ -229,7 +300,11 @@ fn peer(transport: &str, reader: &str, samples: u64, target: &str) -> Result<Exi
                 match s.read(&mut buf[filled..]) {
                     Ok(0) => break,
                     Ok(n) => filled += n,
-                    Err(e) if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::TimedOut => continue,
+                    Err(e)
+                        if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::TimedOut =>
+                    {
+                        continue;
+                    }
                     Err(e) => return Err(e.into()),
                 }
                 if filled == FRAME_BYTES {
@@ -246,8 +321,13 @@ fn peer(transport: &str, reader: &str, samples: u64, target: &str) -> Result<Exi
         _ => bail!("transport must be iceoryx2 or uds"),
     }
     let received = lat.len() as u64;
-    let summary = Summary::of(&mut lat).map(|s| s.json()).unwrap_or(json!(null));
-    println!("{}", json!({"samples": samples, "received": received, "lost": samples - received.min(samples), "latency_us": summary}));
+    let summary = Summary::of(&mut lat)
+        .map(|s| s.json())
+        .unwrap_or(json!(null));
+    println!(
+        "{}",
+        json!({"samples": samples, "received": received, "lost": samples - received.min(samples), "latency_us": summary})
+    );
     Ok(ExitCode::SUCCESS)
 }
 
@@ -255,10 +335,17 @@ fn loop_bench(instance: &Instance, duration: f64, as_json: bool) -> Result<ExitC
     let client = Client::connect(instance, "bench-loop")?;
     let period_ns = client.current(Duration::from_secs(1))?.timing.period_ns;
     let baseline = spawn_baseline_sleeper(period_ns, duration);
-    let c = super::jitter::collect(&mut hubo_tools::connect::Follower::new(instance, "bench-loop"), duration, !as_json, None)?;
+    let c = super::jitter::collect(
+        &mut hubo_tools::connect::Follower::new(instance, "bench-loop"),
+        duration,
+        !as_json,
+        None,
+    )?;
     let (last, gaps) = (c.first, c.gaps);
     let frames = c.latency.len();
-    let (mut base, base_fifo) = baseline.join().map_err(|_| anyhow::anyhow!("baseline thread panicked"))?;
+    let (mut base, base_fifo) = baseline
+        .join()
+        .map_err(|_| anyhow::anyhow!("baseline thread panicked"))?;
     let base_s = Summary::of(&mut base).context("no baseline samples")?;
     let lat_s = c.latency.summary_us().context("no frames")?;
     let per_s = c.period.summary_us().context("no frames")?;
@@ -272,12 +359,30 @@ fn loop_bench(instance: &Instance, duration: f64, as_json: bool) -> Result<ExitC
     if as_json {
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
-        println!("hubod '{}' at {:.0} Hz for {duration} s: {frames} cycles, {overruns} overruns, {missed} missed deadlines, {gaps} frames missed by this reader [{}]",
-            instance.name(), 1e9 / last.timing.period_ns as f64, flags.join(" "));
-        println!("{:<44} {:>9} {:>9} {:>9} {:>9} {:>9}", "µs", "p50", "p99", "p99.9", "max", "mean");
-        let base_name = if base_fifo { "baseline: bare sleep loop, same run, FIFO 49" } else { "baseline: bare sleep loop, same run, OTHER" };
-        for (name, s) in [("hubod wake-up latency", lat_s), ("hubod cycle period", per_s), (base_name, base_s)] {
-            println!("{:<44} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}", name, s.p50, s.p99, s.p999, s.max, s.mean);
+        println!(
+            "hubod '{}' at {:.0} Hz for {duration} s: {frames} cycles, {overruns} overruns, {missed} missed deadlines, {gaps} frames missed by this reader [{}]",
+            instance.name(),
+            1e9 / last.timing.period_ns as f64,
+            flags.join(" ")
+        );
+        println!(
+            "{:<44} {:>9} {:>9} {:>9} {:>9} {:>9}",
+            "µs", "p50", "p99", "p99.9", "max", "mean"
+        );
+        let base_name = if base_fifo {
+            "baseline: bare sleep loop, same run, FIFO 49"
+        } else {
+            "baseline: bare sleep loop, same run, OTHER"
+        };
+        for (name, s) in [
+            ("hubod wake-up latency", lat_s),
+            ("hubod cycle period", per_s),
+            (base_name, base_s),
+        ] {
+            println!(
+                "{:<44} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
+                name, s.p50, s.p99, s.p999, s.max, s.mean
+            );
         }
     }
     Ok(ExitCode::SUCCESS)
@@ -285,18 +390,33 @@ fn loop_bench(instance: &Instance, duration: f64, as_json: bool) -> Result<ExitC
 
 /// A bare absolute-deadline sleep loop at `period_ns` for `duration` s, SCHED_FIFO 49 if
 /// permitted (as hubod's loop): the machine's own wake-up latency, measured beside hubod's.
-fn spawn_baseline_sleeper(period_ns: u64, duration: f64) -> std::thread::JoinHandle<(Vec<f64>, bool)> {
+fn spawn_baseline_sleeper(
+    period_ns: u64,
+    duration: f64,
+) -> std::thread::JoinHandle<(Vec<f64>, bool)> {
     std::thread::spawn(move || {
         let param = libc::sched_param { sched_priority: 49 };
         // SAFETY: plain syscall on the calling thread.
-        let fifo = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) } == 0;
+        let fifo =
+            unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) }
+                == 0;
         let n = (duration * 1e9 / period_ns.max(1) as f64) as usize;
         let mut lat = Vec::with_capacity(n + 1);
         let mut next = monotonic_ns() + period_ns;
         for _ in 0..n {
-            let ts = libc::timespec { tv_sec: (next / 1_000_000_000) as libc::time_t, tv_nsec: (next % 1_000_000_000) as libc::c_long };
+            let ts = libc::timespec {
+                tv_sec: (next / 1_000_000_000) as libc::time_t,
+                tv_nsec: (next % 1_000_000_000) as libc::c_long,
+            };
             // SAFETY: valid timespec, absolute time, no remainder needed.
-            unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+            unsafe {
+                libc::clock_nanosleep(
+                    libc::CLOCK_MONOTONIC,
+                    libc::TIMER_ABSTIME,
+                    &ts,
+                    std::ptr::null_mut(),
+                )
+            };
             let now = monotonic_ns();
             lat.push((now as f64 - next as f64) * 1e-3);
             next += period_ns;

@@ -9,10 +9,12 @@ use hubo_ipc::{Endpoint, Instance};
 
 /// `hubo cmd estop|release|home|ctrl|zero|null-ft|null-imu|init|fet|status`
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Board commands (home, ctrl, zero, null-ft, null-imu, init, fet) go to the Hubo boards through\n\
+#[command(
+    after_help = "Board commands (home, ctrl, zero, null-ft, null-imu, init, fet) go to the Hubo boards through\n\
 the can backend; other backends refuse them. Joints by Hubo-ACH name (or `all`); FT sensors\n\
 RHFT, LHFT, RFFT, LFFT (or `all`). Each prints hubod's reply; exit 1 if refused.\n\
-Examples: hubo cmd home all; hubo cmd ctrl RKN on; hubo cmd null-ft RFFT")]
+Examples: hubo cmd home all; hubo cmd ctrl RKN on; hubo cmd null-ft RFFT"
+)]
 pub struct Args {
     #[command(subcommand)]
     what: What,
@@ -60,7 +62,14 @@ fn joint_arg(name: &str) -> Result<i32> {
         Some(s) => Ok(s as i32),
         None => {
             let hint = hubo_ipc::slots::closest_names(name, 3);
-            anyhow::bail!("'{name}' is not a joint name{}", if hint.is_empty() { String::new() } else { format!(" (did you mean {}?)", hint.join(", ")) })
+            anyhow::bail!(
+                "'{name}' is not a joint name{}",
+                if hint.is_empty() {
+                    String::new()
+                } else {
+                    format!(" (did you mean {}?)", hint.join(", "))
+                }
+            )
         }
     }
 }
@@ -73,14 +82,23 @@ fn sensor_arg(name: &str) -> Result<i32> {
         .iter()
         .position(|n| n.eq_ignore_ascii_case(name))
         .map(|i| i as i32)
-        .ok_or_else(|| anyhow::anyhow!("'{name}' is not an FT sensor ({} or all)", hubo_ipc::wire::FT_NAMES.join(", ")))
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "'{name}' is not an FT sensor ({} or all)",
+                hubo_ipc::wire::FT_NAMES.join(", ")
+            )
+        })
 }
 
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     let mut session = Session::new(instance)?;
     let (ok, text) = session.execute(&args.what, Duration::from_secs_f64(args.timeout))?;
     println!("{text}");
-    Ok(if ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 /// A connection for console commands: one command client, kept (the console sends many).
@@ -93,7 +111,11 @@ pub struct Session<'a> {
 impl<'a> Session<'a> {
     /// Connects lazily: the first command opens the channel.
     pub fn new(instance: &'a Instance) -> Result<Self> {
-        Ok(Self { instance, endpoint: Endpoint::new(instance, &format!("cmd-{}", std::process::id()))?, client: None })
+        Ok(Self {
+            instance,
+            endpoint: Endpoint::new(instance, &format!("cmd-{}", std::process::id()))?,
+            client: None,
+        })
     }
 
     /// Runs one console command; returns whether hubod took it and the text to show (its reply,
@@ -104,21 +126,41 @@ impl<'a> Session<'a> {
             What::Estop => CommandRequest::new(0, CommandCode::EStop, ALL_JOINTS),
             What::Release => CommandRequest::new(0, CommandCode::Release, ALL_JOINTS),
             What::Home { joint } => CommandRequest::new(0, CommandCode::Home, joint_arg(joint)?),
-            What::Ctrl { joint, state } => CommandRequest::new(0, if matches!(state, OnOff::On) { CommandCode::CtrlOn } else { CommandCode::CtrlOff }, joint_arg(joint)?),
-            What::Zero { joint } => CommandRequest::new(0, CommandCode::ZeroEncoder, joint_arg(joint)?),
-            What::NullFt { sensor } => CommandRequest::new(0, CommandCode::NullFt, sensor_arg(sensor)?),
+            What::Ctrl { joint, state } => CommandRequest::new(
+                0,
+                if matches!(state, OnOff::On) {
+                    CommandCode::CtrlOn
+                } else {
+                    CommandCode::CtrlOff
+                },
+                joint_arg(joint)?,
+            ),
+            What::Zero { joint } => {
+                CommandRequest::new(0, CommandCode::ZeroEncoder, joint_arg(joint)?)
+            }
+            What::NullFt { sensor } => {
+                CommandRequest::new(0, CommandCode::NullFt, sensor_arg(sensor)?)
+            }
             What::NullImu => CommandRequest::new(0, CommandCode::NullImu, ALL_JOINTS),
-            What::Init { joint } => CommandRequest::new(0, CommandCode::InitBoard, joint_arg(joint)?),
+            What::Init { joint } => {
+                CommandRequest::new(0, CommandCode::InitBoard, joint_arg(joint)?)
+            }
             What::Fet { joint, .. } => CommandRequest::new(0, CommandCode::Fet, joint_arg(joint)?),
         };
-        if let What::Fet { state: OnOff::On, .. } = what {
+        if let What::Fet {
+            state: OnOff::On, ..
+        } = what
+        {
             req.args[0] = 1.0;
         }
         if self.client.is_none() {
             self.client = Some(self.endpoint.command_client()?);
         }
         let reply = self.client.as_mut().expect("opened").call(req, timeout)?;
-        Ok((reply.status() == Some(CommandStatus::Ok), reply.message().to_owned()))
+        Ok((
+            reply.status() == Some(CommandStatus::Ok),
+            reply.message().to_owned(),
+        ))
     }
 }
 
@@ -128,15 +170,36 @@ fn status(instance: &Instance, joint: &str) -> Result<(bool, String)> {
     let slot = joint_arg(joint)?;
     let client = hubo_tools::connect::Client::connect(instance, "status")?;
     let frame = client.current(Duration::from_secs(1))?;
-    let mut out = format!("{:<5} {:>9} {:>9} {:>7}  flags", "joint", "position", "goal", "amps");
+    let mut out = format!(
+        "{:<5} {:>9} {:>9} {:>7}  flags",
+        "joint", "position", "goal", "amps"
+    );
     for (s, j) in frame.joints.iter().enumerate() {
-        let picked = if slot == ALL_JOINTS { j.flags & f::ACTIVE != 0 } else { s as i32 == slot };
+        let picked = if slot == ALL_JOINTS {
+            j.flags & f::ACTIVE != 0
+        } else {
+            s as i32 == slot
+        };
         if !picked {
             continue;
         }
-        let amps = if j.flags & f::CURRENT != 0 { format!("{:.2}", j.current) } else { "-".into() };
-        let flags: Vec<&str> = hubo_tools::show::joint_flag_names(j.flags).into_iter().filter(|n| *n != "current").collect();
-        out.push_str(&format!("\n{:<5} {:>9.4} {:>9.4} {:>7}  {}", hubo_ipc::JOINT_NAMES[s], j.position + 0.0, j.goal + 0.0, amps, flags.join(" ")));
+        let amps = if j.flags & f::CURRENT != 0 {
+            format!("{:.2}", j.current)
+        } else {
+            "-".into()
+        };
+        let flags: Vec<&str> = hubo_tools::show::joint_flag_names(j.flags)
+            .into_iter()
+            .filter(|n| *n != "current")
+            .collect();
+        out.push_str(&format!(
+            "\n{:<5} {:>9.4} {:>9.4} {:>7}  {}",
+            hubo_ipc::JOINT_NAMES[s],
+            j.position + 0.0,
+            j.goal + 0.0,
+            amps,
+            flags.join(" ")
+        ));
     }
     Ok((true, out))
 }

@@ -20,7 +20,9 @@ use super::cmd::{Session, What};
 
 /// `hubo console`
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Commands: estop, release, home J|all, ctrl J|all on|off, zero J, null-ft S|all, null-imu,\ninit J|all, fet J on|off, status J|all; help; quit. Tab completes names.\nExample: printf 'status all\\nhome RKN\\n' | hubo console")]
+#[command(
+    after_help = "Commands: estop, release, home J|all, ctrl J|all on|off, zero J, null-ft S|all, null-imu,\ninit J|all, fet J on|off, status J|all; help; quit. Tab completes names.\nExample: printf 'status all\\nhome RKN\\n' | hubo console"
+)]
 pub struct Args {
     /// How long to wait for each reply, s.
     #[arg(long, default_value_t = 2.0, value_name = "S", value_parser = hubo_tools::args::seconds(0.01, 60.0))]
@@ -35,7 +37,10 @@ struct Line {
     what: What,
 }
 
-const WORDS: [&str; 14] = ["estop", "release", "home", "ctrl", "zero", "null-ft", "null-imu", "init", "fet", "status", "help", "quit", "on", "off"];
+const WORDS: [&str; 14] = [
+    "estop", "release", "home", "ctrl", "zero", "null-ft", "null-imu", "init", "fet", "status",
+    "help", "quit", "on", "off",
+];
 
 /// Completes the word under the cursor: a command first, then joint names, sensors, all, on/off.
 struct Names;
@@ -43,7 +48,12 @@ struct Names;
 impl Completer for Names {
     type Candidate = Pair;
 
-    fn complete(&self, line: &str, pos: usize, _: &Context<'_>) -> rustyline::Result<(usize, Vec<Pair>)> {
+    fn complete(
+        &self,
+        line: &str,
+        pos: usize,
+        _: &Context<'_>,
+    ) -> rustyline::Result<(usize, Vec<Pair>)> {
         let start = line[..pos].rfind(char::is_whitespace).map_or(0, |i| i + 1);
         let word = &line[start..pos];
         let first = line[..start].trim().is_empty();
@@ -51,11 +61,25 @@ impl Completer for Names {
         if first {
             pool.extend(WORDS.iter().take(12));
         } else {
-            pool.extend(hubo_ipc::JOINT_NAMES.iter().filter(|n| !n.starts_with("unused")));
+            pool.extend(
+                hubo_ipc::JOINT_NAMES
+                    .iter()
+                    .filter(|n| !n.starts_with("unused")),
+            );
             pool.extend(hubo_ipc::wire::FT_NAMES);
             pool.extend(["all", "on", "off"]);
         }
-        let hits = pool.into_iter().filter(|c| c.to_ascii_lowercase().starts_with(&word.to_ascii_lowercase())).map(|c| Pair { display: c.to_owned(), replacement: c.to_owned() }).collect();
+        let hits = pool
+            .into_iter()
+            .filter(|c| {
+                c.to_ascii_lowercase()
+                    .starts_with(&word.to_ascii_lowercase())
+            })
+            .map(|c| Pair {
+                display: c.to_owned(),
+                replacement: c.to_owned(),
+            })
+            .collect();
         Ok((start, hits))
     }
 }
@@ -79,15 +103,23 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
                 Step::Done => {}
             }
         }
-        return Ok(if refused == 0 { ExitCode::SUCCESS } else { ExitCode::from(1) });
+        return Ok(if refused == 0 {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::from(1)
+        });
     }
     let mut editor: Editor<Names, DefaultHistory> = Editor::new()?;
     editor.set_helper(Some(Names));
-    let history = std::env::var_os("HOME").map(|h| std::path::PathBuf::from(h).join(".hubo_history"));
+    let history =
+        std::env::var_os("HOME").map(|h| std::path::PathBuf::from(h).join(".hubo_history"));
     if let Some(h) = &history {
         let _ = editor.load_history(h);
     }
-    println!("hubo console on instance '{}': `help` lists the commands, Tab completes, Ctrl-D quits", instance.name());
+    println!(
+        "hubo console on instance '{}': `help` lists the commands, Tab completes, Ctrl-D quits",
+        instance.name()
+    );
     loop {
         match editor.readline("hubo> ") {
             Ok(line) => {
@@ -122,7 +154,9 @@ fn one(session: &mut Session, line: &str, timeout: Duration) -> Step {
         None => return Step::Done,
         Some("quit" | "exit") => return Step::Quit,
         Some("help") => {
-            println!("estop | release | home J|all | ctrl J|all on|off | zero J | null-ft S|all | null-imu | init J|all | fet J on|off | status J|all | quit");
+            println!(
+                "estop | release | home J|all | ctrl J|all on|off | zero J | null-ft S|all | null-imu | init J|all | fet J on|off | status J|all | quit"
+            );
             return Step::Done;
         }
         _ => {}

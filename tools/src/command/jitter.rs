@@ -16,7 +16,9 @@ use serde_json::json;
 
 /// `hubo jitter [--duration S] [--plot FILE] [--cyclictest-hist FILE] [--vs-cyclictest]`
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Examples:\n  hubo jitter --duration 60 --plot jitter.png\n  hubo jitter --vs-cyclictest --duration 30 --plot vs.svg\n  hubo jitter --cyclictest-hist hist.txt   # plot it with cyclictest's own scripts\n\n--vs-cyclictest needs cyclictest (Debian: rt-tests); it runs at the daemon's period, SCHED_FIFO at\n--priority, with its histogram at 1 µs, during the same interval.")]
+#[command(
+    after_help = "Examples:\n  hubo jitter --duration 60 --plot jitter.png\n  hubo jitter --vs-cyclictest --duration 30 --plot vs.svg\n  hubo jitter --cyclictest-hist hist.txt   # plot it with cyclictest's own scripts\n\n--vs-cyclictest needs cyclictest (Debian: rt-tests); it runs at the daemon's period, SCHED_FIFO at\n--priority, with its histogram at 1 µs, during the same interval."
+)]
 pub struct Args {
     /// How long to record, s.
     #[arg(long, default_value_t = 10.0)]
@@ -71,7 +73,12 @@ pub struct Collected {
 
 /// Reads every state frame for `duration` s (a progress line on stderr when `progress`),
 /// following hubod through restarts; wake-up latencies also go into `bins` when given.
-pub fn collect(follower: &mut Follower, duration: f64, progress: bool, bins: Option<Histogram>) -> Result<Collected> {
+pub fn collect(
+    follower: &mut Follower,
+    duration: f64,
+    progress: bool,
+    bins: Option<Histogram>,
+) -> Result<Collected> {
     let first = loop {
         match follower.next(Duration::from_secs(1))? {
             Followed::Frame { frame, .. } | Followed::Restarted(frame) => break *frame,
@@ -93,10 +100,11 @@ pub fn collect(follower: &mut Follower, duration: f64, progress: bool, bins: Opt
     let (mut run_first, mut last) = (first.timing, first.timing);
     let start = Instant::now();
     let mut shown = 0u64;
-    let end_run = |c: &mut Collected, a: &hubo_ipc::wire::LoopTiming, b: &hubo_ipc::wire::LoopTiming| {
-        c.overruns += b.overruns - a.overruns;
-        c.missed_deadlines += b.missed_deadlines - a.missed_deadlines;
-    };
+    let end_run =
+        |c: &mut Collected, a: &hubo_ipc::wire::LoopTiming, b: &hubo_ipc::wire::LoopTiming| {
+            c.overruns += b.overruns - a.overruns;
+            c.missed_deadlines += b.missed_deadlines - a.missed_deadlines;
+        };
     while start.elapsed().as_secs_f64() < duration {
         let f = match follower.next(Duration::from_millis(200))? {
             Followed::Frame { frame, gap } => {
@@ -107,7 +115,10 @@ pub fn collect(follower: &mut Follower, duration: f64, progress: bool, bins: Opt
                 end_run(&mut c, &run_first, &last);
                 c.resumed_at_seq.push(frame.header.seq);
                 if progress {
-                    eprintln!("\nhubod restarted: following it from its cycle {}", frame.header.seq);
+                    eprintln!(
+                        "\nhubod restarted: following it from its cycle {}",
+                        frame.header.seq
+                    );
                 }
                 run_first = frame.timing;
                 frame
@@ -122,14 +133,21 @@ pub fn collect(follower: &mut Follower, duration: f64, progress: bool, bins: Opt
         if t.cycle_period_ns > 0 {
             c.period.add_ns(t.cycle_period_ns);
         }
-        for (s, ns) in c.phases.iter_mut().zip([t.read_ns, t.update_ns, t.write_ns]) {
+        for (s, ns) in c
+            .phases
+            .iter_mut()
+            .zip([t.read_ns, t.update_ns, t.write_ns])
+        {
             s.add_ns(ns);
         }
         last = f.timing;
         let secs = start.elapsed().as_secs();
         if progress && secs > shown {
             shown = secs;
-            eprint!("\rrecording: {secs}/{duration:.0} s, {} cycles", c.latency.len());
+            eprint!(
+                "\rrecording: {secs}/{duration:.0} s, {} cycles",
+                c.latency.len()
+            );
         }
     }
     end_run(&mut c, &run_first, &last);
@@ -140,7 +158,12 @@ pub fn collect(follower: &mut Follower, duration: f64, progress: bool, bins: Opt
 }
 
 /// cyclictest at `period_us` for `duration` s; its histogram (1 µs bins up to `max_us`).
-fn spawn_cyclictest(period_us: u64, duration: f64, priority: u32, max_us: f64) -> Result<std::process::Child> {
+fn spawn_cyclictest(
+    period_us: u64,
+    duration: f64,
+    priority: u32,
+    max_us: f64,
+) -> Result<std::process::Child> {
     Command::new("cyclictest")
         .args(["-t1", "-q", "-m", &format!("-p{priority}"), &format!("-i{period_us}"), &format!("-D{}", duration.ceil() as u64), &format!("-h{}", max_us as u64)])
         .stdout(Stdio::piped())
@@ -151,25 +174,57 @@ fn spawn_cyclictest(period_us: u64, duration: f64, priority: u32, max_us: f64) -
 
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     if !(args.duration > 0.0 && args.duration <= 86_400.0) {
-        bail!("--duration {}: must be > 0 and at most 86400 s", args.duration);
+        bail!(
+            "--duration {}: must be > 0 and at most 86400 s",
+            args.duration
+        );
     }
     if !(args.bin_us > 0.0 && args.max_us > args.bin_us && args.max_us / args.bin_us <= 1e7) {
-        bail!("--bin-us {} / --max-us {}: need 0 < bin < max and at most 10^7 bins", args.bin_us, args.max_us);
+        bail!(
+            "--bin-us {} / --max-us {}: need 0 < bin < max and at most 10^7 bins",
+            args.bin_us,
+            args.max_us
+        );
     }
     let mut follower = Follower::new(instance, "jitter");
-    let period_ns = Client::connect(instance, "jitter")?.current(Duration::from_secs(1))?.timing.period_ns;
-    let cyclic = if args.vs_cyclictest { Some(spawn_cyclictest(period_ns / 1000, args.duration, args.priority, args.max_us)?) } else { None };
+    let period_ns = Client::connect(instance, "jitter")?
+        .current(Duration::from_secs(1))?
+        .timing
+        .period_ns;
+    let cyclic = if args.vs_cyclictest {
+        Some(spawn_cyclictest(
+            period_ns / 1000,
+            args.duration,
+            args.priority,
+            args.max_us,
+        )?)
+    } else {
+        None
+    };
     let bins = (args.max_us / args.bin_us).ceil() as usize;
-    let c = collect(&mut follower, args.duration, !args.json, Some(Histogram::new(args.bin_us, bins)))?;
-    let lat = c.latency_bins.as_ref().expect("collect fills the bins it was given");
+    let c = collect(
+        &mut follower,
+        args.duration,
+        !args.json,
+        Some(Histogram::new(args.bin_us, bins)),
+    )?;
+    let lat = c
+        .latency_bins
+        .as_ref()
+        .expect("collect fills the bins it was given");
     let cyclic = match cyclic {
         Some(child) => {
             let out = child.wait_with_output()?;
             if !out.status.success() {
-                bail!("cyclictest failed ({}): {}", out.status, String::from_utf8_lossy(&out.stderr).trim());
+                bail!(
+                    "cyclictest failed ({}): {}",
+                    out.status,
+                    String::from_utf8_lossy(&out.stderr).trim()
+                );
             }
             let text = String::from_utf8_lossy(&out.stdout);
-            let parsed = parse_cyclictest(&text).map_err(|e| anyhow::anyhow!("cyclictest's histogram: {e}"))?;
+            let parsed = parse_cyclictest(&text)
+                .map_err(|e| anyhow::anyhow!("cyclictest's histogram: {e}"))?;
             Some(parsed.column(0))
         }
         None => None,
@@ -203,29 +258,63 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
             args.duration,
             c.latency.len(),
             c.gaps,
-            if c.resumed_at_seq.is_empty() { String::new() } else { format!(", {} restarts of hubod followed", c.resumed_at_seq.len()) }
+            if c.resumed_at_seq.is_empty() {
+                String::new()
+            } else {
+                format!(", {} restarts of hubod followed", c.resumed_at_seq.len())
+            }
         );
-        println!("{:<18} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}", "µs", "min", "mean", "p50", "p99", "p99.9", "max");
+        println!(
+            "{:<18} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+            "µs", "min", "mean", "p50", "p99", "p99.9", "max"
+        );
         for (name, s) in &rows {
             if let Some(s) = s {
-                println!("{name:<18} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}", s.min, s.mean, s.p50, s.p99, s.p999, s.max);
+                println!(
+                    "{name:<18} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
+                    s.min, s.mean, s.p50, s.p99, s.p999, s.max
+                );
             }
         }
         if let Some(h) = &cyclic {
-            println!("{:<18} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}   (1 µs bins, same interval, FIFO {})", "cyclictest", h.min, h.mean(), h.percentile(0.5), h.percentile(0.99), h.percentile(0.999), h.max, args.priority);
+            println!(
+                "{:<18} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}   (1 µs bins, same interval, FIFO {})",
+                "cyclictest",
+                h.min,
+                h.mean(),
+                h.percentile(0.5),
+                h.percentile(0.99),
+                h.percentile(0.999),
+                h.max,
+                args.priority
+            );
         }
         println!("\nwake-up latency of hubod:");
         print!("{}", ascii(lat, 24, 50));
     }
     if let Some(path) = &args.cyclictest_hist {
-        let text = cyclictest_text(&[lat], &format!("hubo jitter: wake-up latency of hubod '{}', {} cycles at {} µs, bins of {} µs", instance.name(), c.latency.len(), period_ns / 1000, args.bin_us));
+        let text = cyclictest_text(
+            &[lat],
+            &format!(
+                "hubo jitter: wake-up latency of hubod '{}', {} cycles at {} µs, bins of {} µs",
+                instance.name(),
+                c.latency.len(),
+                period_ns / 1000,
+                args.bin_us
+            ),
+        );
         std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
         if !args.json {
             println!("wrote {}", path.display());
         }
     }
     if let Some(path) = &args.plot {
-        let title = format!("wake-up latency, hubod '{}' at {:.0} Hz, {} s", instance.name(), 1e9 / period_ns as f64, args.duration);
+        let title = format!(
+            "wake-up latency, hubod '{}' at {:.0} Hz, {} s",
+            instance.name(),
+            1e9 / period_ns as f64,
+            args.duration
+        );
         let mut series = vec![("hubod", lat)];
         if let Some(h) = &cyclic {
             series.push(("cyclictest", h));
@@ -239,7 +328,10 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
 }
 
 fn write_picture(svg: &str, path: &Path) -> Result<()> {
-    if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) {
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+    {
         super::view::write_png(svg, path)
     } else {
         std::fs::write(path, svg).with_context(|| format!("writing {}", path.display()))

@@ -12,9 +12,11 @@ use hubo_tools::connect::Client;
 
 /// `hubo pose JOINT=RAD... [--mode filter|direct] [--wait [--tolerance R] [--timeout S]]`
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Joint names are Hubo-ACH's (REB, LKN, WST, ...) or OpenHubo's (REP, LKP, TSY, ...), any case.\n\
+#[command(
+    after_help = "Joint names are Hubo-ACH's (REB, LKN, WST, ...) or OpenHubo's (REP, LKP, TSY, ...), any case.\n\
 Values are radians and must be inside the joint's limits (`hubo read --json` shows them).\n\
-Example: hubo pose REP=-1.57 LEP=-1.57 --wait")]
+Example: hubo pose REP=-1.57 LEP=-1.57 --wait"
+)]
 pub struct Args {
     /// Goals as JOINT=RADIANS.
     #[arg(required = true, value_name = "JOINT=RAD")]
@@ -44,9 +46,14 @@ enum Mode {
 pub fn parse_goals(goals: &[String]) -> Result<Vec<(usize, f64)>> {
     let mut out: Vec<(usize, f64)> = Vec::new();
     for g in goals {
-        let (name, value) = g.split_once('=').with_context(|| format!("'{g}' is not JOINT=RADIANS (e.g. REP=-1.57)"))?;
+        let (name, value) = g
+            .split_once('=')
+            .with_context(|| format!("'{g}' is not JOINT=RADIANS (e.g. REP=-1.57)"))?;
         let slot = slot_of(name).ok_or_else(|| UnknownJoint::new(name))?;
-        let v: f64 = value.trim().parse().with_context(|| format!("{name}: '{value}' is not a number of radians"))?;
+        let v: f64 = value
+            .trim()
+            .parse()
+            .with_context(|| format!("{name}: '{value}' is not a number of radians"))?;
         if !v.is_finite() {
             bail!("{name}: {v} is not a finite number of radians");
         }
@@ -63,10 +70,18 @@ pub fn check_limits(goals: &[(usize, f64)], state: &StateFrame) -> Result<()> {
     for &(slot, v) in goals {
         let j = &state.joints[slot];
         if j.flags & joint_flags::ACTIVE == 0 {
-            bail!("{} is not driven on this robot (hubod's joint table has no limits for it)", JOINT_NAMES[slot]);
+            bail!(
+                "{} is not driven on this robot (hubod's joint table has no limits for it)",
+                JOINT_NAMES[slot]
+            );
         }
         if v < j.lower || v > j.upper {
-            bail!("{} = {v} is outside its limits [{}, {}] rad", JOINT_NAMES[slot], j.lower, j.upper);
+            bail!(
+                "{} = {v} is outside its limits [{}, {}] rad",
+                JOINT_NAMES[slot],
+                j.lower,
+                j.upper
+            );
         }
     }
     Ok(())
@@ -75,7 +90,10 @@ pub fn check_limits(goals: &[(usize, f64)], state: &StateFrame) -> Result<()> {
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     let goals = parse_goals(&args.goals)?;
     if args.wait && !(args.tolerance > 0.0 && args.tolerance.is_finite()) {
-        bail!("--tolerance {} must be a positive number of radians", args.tolerance);
+        bail!(
+            "--tolerance {} must be a positive number of radians",
+            args.tolerance
+        );
     }
     let client = Client::connect(instance, "pose")?;
     let state = client.current(Duration::from_secs(1))?;
@@ -93,15 +111,27 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     if !args.wait {
         return Ok(ExitCode::SUCCESS);
     }
-    wait_until_reached(&client, &goals, args.tolerance, Duration::from_secs_f64(args.timeout))
+    wait_until_reached(
+        &client,
+        &goals,
+        args.tolerance,
+        Duration::from_secs_f64(args.timeout),
+    )
 }
 
 /// Sends the frame and confirms from the state stream that hubod took it (the goals show up);
 /// resends a few times in case the publisher was not yet connected.
-fn send_until_taken(client: &Client, sender: &mut hubo_ipc::RefSender, frame: &RefFrame, goals: &[(usize, f64)]) -> Result<()> {
+fn send_until_taken(
+    client: &Client,
+    sender: &mut hubo_ipc::RefSender,
+    frame: &RefFrame,
+    goals: &[(usize, f64)],
+) -> Result<()> {
     use hubo_ipc::wire::Rejection;
     let mut seq = 0;
-    let refused_before = client.current(Duration::from_secs(1))?.rejected(Rejection::EStopActive);
+    let refused_before = client
+        .current(Duration::from_secs(1))?
+        .rejected(Rejection::EStopActive);
     for _ in 0..10 {
         sender.send(frame)?;
         let deadline = Instant::now() + Duration::from_millis(200);
@@ -110,10 +140,16 @@ fn send_until_taken(client: &Client, sender: &mut hubo_ipc::RefSender, frame: &R
             seq = f.header.seq;
             // In e-stop: report it once hubod has seen (and refused) this frame, so that the
             // refusal is on record in its counters and not lost with our publisher.
-            if f.daemon_flags & hubo_ipc::wire::daemon_flags::ESTOP != 0 && (f.rejected(Rejection::EStopActive) > refused_before || Instant::now() >= deadline) {
+            if f.daemon_flags & hubo_ipc::wire::daemon_flags::ESTOP != 0
+                && (f.rejected(Rejection::EStopActive) > refused_before
+                    || Instant::now() >= deadline)
+            {
                 bail!("hubod is in e-stop and refuses references: `hubo cmd release` first");
             }
-            if goals.iter().all(|&(s, v)| (f.joints[s].goal - v).abs() < 1e-9) {
+            if goals
+                .iter()
+                .all(|&(s, v)| (f.joints[s].goal - v).abs() < 1e-9)
+            {
                 return Ok(());
             }
         }
@@ -121,17 +157,28 @@ fn send_until_taken(client: &Client, sender: &mut hubo_ipc::RefSender, frame: &R
     bail!("hubod did not take the reference within 2 s (see `hubo read` for refusals)")
 }
 
-fn wait_until_reached(client: &Client, goals: &[(usize, f64)], tol: f64, timeout: Duration) -> Result<ExitCode> {
+fn wait_until_reached(
+    client: &Client,
+    goals: &[(usize, f64)],
+    tol: f64,
+    timeout: Duration,
+) -> Result<ExitCode> {
     let start = Instant::now();
     let tty = std::io::stderr().is_terminal();
     let mut seq = 0;
     loop {
         let f = client.next(seq, Duration::from_secs(1))?;
         seq = f.header.seq;
-        let errors: Vec<(usize, f64)> = goals.iter().map(|&(s, v)| (s, f.joints[s].position - v)).collect();
+        let errors: Vec<(usize, f64)> = goals
+            .iter()
+            .map(|&(s, v)| (s, f.joints[s].position - v))
+            .collect();
         let worst = errors.iter().map(|(_, e)| e.abs()).fold(0.0, f64::max);
         if tty {
-            eprint!("\rwaiting: largest error {worst:.4} rad, {:.1} s   ", start.elapsed().as_secs_f64());
+            eprint!(
+                "\rwaiting: largest error {worst:.4} rad, {:.1} s   ",
+                start.elapsed().as_secs_f64()
+            );
         }
         if worst <= tol {
             if tty {
@@ -143,10 +190,16 @@ fn wait_until_reached(client: &Client, goals: &[(usize, f64)], tol: f64, timeout
             if tty {
                 eprintln!();
             }
-            eprintln!("hubo pose: joints not within {tol} rad after {:.1} s:", timeout.as_secs_f64());
+            eprintln!(
+                "hubo pose: joints not within {tol} rad after {:.1} s:",
+                timeout.as_secs_f64()
+            );
             for (s, e) in errors.iter().filter(|(_, e)| e.abs() > tol) {
                 let j = &f.joints[*s];
-                eprintln!("  {}: position {:.4}, goal {:.4}, error {:+.4} rad", JOINT_NAMES[*s], j.position, j.goal, e);
+                eprintln!(
+                    "  {}: position {:.4}, goal {:.4}, error {:+.4} rad",
+                    JOINT_NAMES[*s], j.position, j.goal, e
+                );
             }
             return Ok(ExitCode::from(1));
         }
@@ -170,11 +223,24 @@ mod tests {
     #[test]
     fn typos_suggest_close_names() {
         let e = parse_goals(&s(&["RBE=1"])).unwrap_err().to_string();
-        assert!(e.contains("unknown joint 'RBE'") && e.contains("REB"), "{e}");
+        assert!(
+            e.contains("unknown joint 'RBE'") && e.contains("REB"),
+            "{e}"
+        );
         assert!(parse_goals(&s(&["REB"])).is_err());
-        assert!(parse_goals(&s(&["REB=abc"])).unwrap_err().to_string().contains("not a number"));
+        assert!(
+            parse_goals(&s(&["REB=abc"]))
+                .unwrap_err()
+                .to_string()
+                .contains("not a number")
+        );
         assert!(parse_goals(&s(&["REB=nan"])).is_err());
-        assert!(parse_goals(&s(&["REB=1", "rep=2"])).unwrap_err().to_string().contains("twice"));
+        assert!(
+            parse_goals(&s(&["REB=1", "rep=2"]))
+                .unwrap_err()
+                .to_string()
+                .contains("twice")
+        );
     }
 
     #[test]
@@ -186,6 +252,11 @@ mod tests {
         assert!(check_limits(&[(14, -1.0)], &f).is_ok());
         let e = check_limits(&[(14, -3.0)], &f).unwrap_err().to_string();
         assert_eq!(e, "REB = -3 is outside its limits [-2.66, 0.35] rad");
-        assert!(check_limits(&[(34, 0.1)], &f).unwrap_err().to_string().contains("not driven"));
+        assert!(
+            check_limits(&[(34, 0.1)], &f)
+                .unwrap_err()
+                .to_string()
+                .contains("not driven")
+        );
     }
 }

@@ -11,7 +11,9 @@ use hubo_tools::show;
 
 /// `hubo read [--watch] [--json] [--all]`
 #[derive(clap::Args, Debug)]
-#[command(after_help = "With --watch, a daemon that stops or dies is waited for and reconnected to by itself.\nWith --watch --json, one JSON object per line.")]
+#[command(
+    after_help = "With --watch, a daemon that stops or dies is waited for and reconnected to by itself.\nWith --watch --json, one JSON object per line."
+)]
 pub struct Args {
     /// Keep refreshing until interrupted.
     #[arg(long, short)]
@@ -46,7 +48,10 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
                 std::thread::sleep(interval);
             }
             Followed::Waiting if !waiting_said => {
-                eprintln!("hubo read: no state from hubod on instance '{}'; waiting for it...", instance.name());
+                eprintln!(
+                    "hubo read: no state from hubod on instance '{}'; waiting for it...",
+                    instance.name()
+                );
                 waiting_said = true;
             }
             Followed::Waiting => {}

@@ -17,7 +17,9 @@ use serde_json::{Value, json};
 
 /// `hubo record --out FILE.mcap [--duration S]`, `hubo record export FILE.mcap --csv DIR`
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Channels: /hubo/state (every cycle) and /hubo/stability (when hubo-stability runs), JSON\nmessages with a JSON Schema. Ctrl-C (or SIGTERM) ends a recording cleanly. The file's metadata\n`hubo.recording` says how many frames the recorder missed (the state channel keeps only the latest).\nExamples:\n  hubo record --out run.mcap --duration 60\n  hubo record export run.mcap --csv run/")]
+#[command(
+    after_help = "Channels: /hubo/state (every cycle) and /hubo/stability (when hubo-stability runs), JSON\nmessages with a JSON Schema. Ctrl-C (or SIGTERM) ends a recording cleanly. The file's metadata\n`hubo.recording` says how many frames the recorder missed (the state channel keeps only the latest).\nExamples:\n  hubo record --out run.mcap --duration 60\n  hubo record export run.mcap --csv run/"
+)]
 pub struct Args {
     #[command(subcommand)]
     export: Option<Export>,
@@ -48,7 +50,10 @@ const STATE_TOPIC: &str = "/hubo/state";
 const STABILITY_TOPIC: &str = "/hubo/stability";
 
 fn schema(title: &str, keys: &[(&str, &str)]) -> Vec<u8> {
-    let props: serde_json::Map<String, Value> = keys.iter().map(|(k, t)| ((*k).to_owned(), json!({"type": t}))).collect();
+    let props: serde_json::Map<String, Value> = keys
+        .iter()
+        .map(|(k, t)| ((*k).to_owned(), json!({"type": t})))
+        .collect();
     serde_json::to_vec(&json!({"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title, "type": "object", "properties": props})).expect("a JSON value")
 }
 
@@ -56,7 +61,9 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     if let Some(Export::Export { file, csv }) = &args.export {
         return export(file, csv);
     }
-    let Some(out) = &args.out else { bail!("give --out FILE.mcap (or `hubo record export FILE --csv DIR`)") };
+    let Some(out) = &args.out else {
+        bail!("give --out FILE.mcap (or `hubo record export FILE --csv DIR`)")
+    };
     if let Some(d) = args.duration
         && !(d > 0.0 && d.is_finite())
     {
@@ -65,15 +72,40 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).context("installing the Ctrl-C handler")?;
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
+            .context("installing the Ctrl-C handler")?;
     }
     let mut follower = Follower::new(instance, "record");
     let endpoint = Endpoint::new(instance, "record-stability")?;
     let file = std::fs::File::create(out).with_context(|| format!("creating {}", out.display()))?;
     // The writer streams compressed chunks to the file: memory stays bounded however long it runs.
     let mut w = mcap::Writer::new(BufWriter::new(file))?;
-    let state_schema = w.add_schema("hubo.StateFrame", "jsonschema", &schema("hubo.StateFrame", &[("seq", "integer"), ("stamp_ns", "integer"), ("robot_time_s", "number"), ("joints", "array"), ("timing", "object")]))?;
-    let stab_schema = w.add_schema("hubo.StabilityFrame", "jsonschema", &schema("hubo.StabilityFrame", &[("seq", "integer"), ("state_seq", "integer"), ("methods", "object")]))?;
+    let state_schema = w.add_schema(
+        "hubo.StateFrame",
+        "jsonschema",
+        &schema(
+            "hubo.StateFrame",
+            &[
+                ("seq", "integer"),
+                ("stamp_ns", "integer"),
+                ("robot_time_s", "number"),
+                ("joints", "array"),
+                ("timing", "object"),
+            ],
+        ),
+    )?;
+    let stab_schema = w.add_schema(
+        "hubo.StabilityFrame",
+        "jsonschema",
+        &schema(
+            "hubo.StabilityFrame",
+            &[
+                ("seq", "integer"),
+                ("state_seq", "integer"),
+                ("methods", "object"),
+            ],
+        ),
+    )?;
     let state_ch = w.add_channel(state_schema, STATE_TOPIC, "json", &BTreeMap::new())?;
     let stab_ch = w.add_channel(stab_schema, STABILITY_TOPIC, "json", &BTreeMap::new())?;
     let mut stability = endpoint.stability_reader().ok();
@@ -85,7 +117,11 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     let start = Instant::now();
     let mut shown = 0;
     let mut last_stability_seq = 0;
-    while !stop.load(Ordering::Relaxed) && args.duration.is_none_or(|d| start.elapsed().as_secs_f64() < d) {
+    while !stop.load(Ordering::Relaxed)
+        && args
+            .duration
+            .is_none_or(|d| start.elapsed().as_secs_f64() < d)
+    {
         let f = match follower.next(Duration::from_millis(200))? {
             Followed::Frame { frame, gap } => {
                 missed += gap; // 0 for the first frame read
@@ -94,7 +130,10 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
             Followed::Restarted(frame) => {
                 resumed_at_seq.push(frame.header.seq);
                 if !args.json {
-                    eprintln!("\nhubod restarted: recording on from its cycle {}", frame.header.seq);
+                    eprintln!(
+                        "\nhubod restarted: recording on from its cycle {}",
+                        frame.header.seq
+                    );
                 }
                 frame
             }
@@ -104,7 +143,15 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
         seq = f.header.seq;
         let data = serde_json::to_vec(&hubo_tools::show::json(&f, instance.name(), false))?;
         bytes += data.len() as u64;
-        w.write_to_known_channel(&mcap::records::MessageHeader { channel_id: state_ch, sequence: frames as u32, log_time: hubo_ipc::monotonic_ns(), publish_time: f.header.stamp_ns }, &data)?;
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: state_ch,
+                sequence: frames as u32,
+                log_time: hubo_ipc::monotonic_ns(),
+                publish_time: f.header.stamp_ns,
+            },
+            &data,
+        )?;
         frames += 1;
         if stability.is_none() && frames % 100 == 0 {
             stability = endpoint.stability_reader().ok();
@@ -115,13 +162,25 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
         {
             last_stability_seq = s.header.seq;
             let data = serde_json::to_vec(&super::stability::frame_json(&s))?;
-            w.write_to_known_channel(&mcap::records::MessageHeader { channel_id: stab_ch, sequence: results as u32, log_time: hubo_ipc::monotonic_ns(), publish_time: s.header.stamp_ns }, &data)?;
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: stab_ch,
+                    sequence: results as u32,
+                    log_time: hubo_ipc::monotonic_ns(),
+                    publish_time: s.header.stamp_ns,
+                },
+                &data,
+            )?;
             results += 1;
         }
         let secs = start.elapsed().as_secs();
         if !args.json && secs > shown {
             shown = secs;
-            eprint!("\rrecording {}: {frames} states, {results} stability results, {missed} missed, {:.1} MB of JSON", out.display(), bytes as f64 / 1e6);
+            eprint!(
+                "\rrecording {}: {frames} states, {results} stability results, {missed} missed, {:.1} MB of JSON",
+                out.display(),
+                bytes as f64 / 1e6
+            );
         }
     }
     if !args.json {
@@ -129,26 +188,56 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     }
     let first_seq = first_seq.unwrap_or(0);
     let restarts: Vec<String> = resumed_at_seq.iter().map(u64::to_string).collect();
-    let mut meta: BTreeMap<String, String> = [("frames", frames), ("missed", missed), ("first_seq", first_seq), ("last_seq", seq), ("stability_results", results), ("restarts", resumed_at_seq.len() as u64)].iter().map(|(k, v)| ((*k).to_owned(), v.to_string())).collect();
+    let mut meta: BTreeMap<String, String> = [
+        ("frames", frames),
+        ("missed", missed),
+        ("first_seq", first_seq),
+        ("last_seq", seq),
+        ("stability_results", results),
+        ("restarts", resumed_at_seq.len() as u64),
+    ]
+    .iter()
+    .map(|(k, v)| ((*k).to_owned(), v.to_string()))
+    .collect();
     // The first cycle recorded of each restarted daemon (1: nothing of it lost).
     meta.insert("resumed_at_seq".into(), restarts.join(","));
-    w.write_metadata(&mcap::records::Metadata { name: "hubo.recording".into(), metadata: meta })?;
+    w.write_metadata(&mcap::records::Metadata {
+        name: "hubo.recording".into(),
+        metadata: meta,
+    })?;
     w.finish()?;
     if args.json {
-        println!("{}", json!({"file": out.display().to_string(), "frames": frames, "missed": missed, "first_seq": first_seq, "last_seq": seq, "stability_results": results, "restarts": resumed_at_seq.len(), "resumed_at_seq": resumed_at_seq}));
+        println!(
+            "{}",
+            json!({"file": out.display().to_string(), "frames": frames, "missed": missed, "first_seq": first_seq, "last_seq": seq, "stability_results": results, "restarts": resumed_at_seq.len(), "resumed_at_seq": resumed_at_seq})
+        );
     } else {
-        println!("wrote {}: {frames} states (cycles {first_seq}-{seq}, {missed} missed by the recorder), {results} stability results", out.display());
+        println!(
+            "wrote {}: {frames} states (cycles {first_seq}-{seq}, {missed} missed by the recorder), {results} stability results",
+            out.display()
+        );
     }
     Ok(ExitCode::SUCCESS)
 }
 
 /// A JSON value as (dotted key, value) leaves, in order.
 fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, String)>) {
-    let key = |k: &str| if prefix.is_empty() { k.to_owned() } else { format!("{prefix}.{k}") };
+    let key = |k: &str| {
+        if prefix.is_empty() {
+            k.to_owned()
+        } else {
+            format!("{prefix}.{k}")
+        }
+    };
     match v {
         Value::Object(m) => m.iter().for_each(|(k, v)| flatten(&key(k), v, out)),
-        Value::Array(a) => a.iter().enumerate().for_each(|(i, v)| flatten(&key(&i.to_string()), v, out)),
-        Value::String(s) => out.push((prefix.to_owned(), format!("\"{}\"", s.replace('"', "\"\"")))),
+        Value::Array(a) => a
+            .iter()
+            .enumerate()
+            .for_each(|(i, v)| flatten(&key(&i.to_string()), v, out)),
+        Value::String(s) => {
+            out.push((prefix.to_owned(), format!("\"{}\"", s.replace('"', "\"\""))))
+        }
         Value::Null => out.push((prefix.to_owned(), String::new())),
         other => out.push((prefix.to_owned(), other.to_string())),
     }
@@ -157,18 +246,27 @@ fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, String)>) {
 fn export(file: &Path, dir: &Path) -> Result<ExitCode> {
     let bytes = std::fs::read(file).with_context(|| format!("reading {}", file.display()))?;
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut writers: BTreeMap<String, (BufWriter<std::fs::File>, Vec<String>, u64)> = BTreeMap::new();
+    let mut writers: BTreeMap<String, (BufWriter<std::fs::File>, Vec<String>, u64)> =
+        BTreeMap::new();
     for msg in mcap::MessageStream::new(&bytes)? {
         let msg = msg?;
-        let name = msg.channel.topic.trim_start_matches("/hubo/").replace('/', "_");
-        let v: Value = serde_json::from_slice(&msg.data).with_context(|| format!("a message on {} is not JSON", msg.channel.topic))?;
+        let name = msg
+            .channel
+            .topic
+            .trim_start_matches("/hubo/")
+            .replace('/', "_");
+        let v: Value = serde_json::from_slice(&msg.data)
+            .with_context(|| format!("a message on {} is not JSON", msg.channel.topic))?;
         let mut leaves = Vec::new();
         flatten("", &v, &mut leaves);
         let entry = match writers.get_mut(&name) {
             Some(e) => e,
             None => {
                 let path = dir.join(format!("{name}.csv"));
-                let mut f = BufWriter::new(std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?);
+                let mut f = BufWriter::new(
+                    std::fs::File::create(&path)
+                        .with_context(|| format!("creating {}", path.display()))?,
+                );
                 let header: Vec<String> = leaves.iter().map(|(k, _)| k.clone()).collect();
                 writeln!(f, "{}", header.join(","))?;
                 writers.insert(name.clone(), (f, header, 0));
@@ -176,8 +274,15 @@ fn export(file: &Path, dir: &Path) -> Result<ExitCode> {
             }
         };
         // Columns by the first message's keys (a later message with other keys fills what matches).
-        let by_key: BTreeMap<&str, &str> = leaves.iter().map(|(k, v)| (k.as_str(), v.as_str())).collect();
-        let row: Vec<&str> = entry.1.iter().map(|k| by_key.get(k.as_str()).copied().unwrap_or("")).collect();
+        let by_key: BTreeMap<&str, &str> = leaves
+            .iter()
+            .map(|(k, v)| (k.as_str(), v.as_str()))
+            .collect();
+        let row: Vec<&str> = entry
+            .1
+            .iter()
+            .map(|k| by_key.get(k.as_str()).copied().unwrap_or(""))
+            .collect();
         writeln!(entry.0, "{}", row.join(","))?;
         entry.2 += 1;
     }

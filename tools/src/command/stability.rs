@@ -18,7 +18,9 @@ use serde_json::{Value, json};
 
 /// `hubo stability [--watch] [--json]` or `hubo stability check FILE`
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Needs `hubo-stability` running for the live view (it publishes on <instance>/stability).\n\nExamples:\n  hubo stability --watch\n  hubo stability check stance.toml --json")]
+#[command(
+    after_help = "Needs `hubo-stability` running for the live view (it publishes on <instance>/stability).\n\nExamples:\n  hubo stability --watch\n  hubo stability check stance.toml --json"
+)]
 pub struct Args {
     #[command(subcommand)]
     check: Option<Check>,
@@ -52,13 +54,22 @@ enum Check {
 }
 
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
-    if let Some(Check::Check { file, json, max_depth, budget }) = &args.check {
+    if let Some(Check::Check {
+        file,
+        json,
+        max_depth,
+        budget,
+    }) = &args.check
+    {
         return check(file, *json, *max_depth, *budget);
     }
     let endpoint = Endpoint::new(instance, "stability-cli")?;
     let reader = endpoint.stability_reader()?;
     let Some(mut f) = reader.wait(Duration::from_secs(2))? else {
-        bail!("hubo-stability on instance '{}' published nothing for 2 s (is hubod running?)", instance.name());
+        bail!(
+            "hubo-stability on instance '{}' published nothing for 2 s (is hubod running?)",
+            instance.name()
+        );
     };
     let interval = Duration::from_secs_f64(args.interval);
     loop {
@@ -84,13 +95,25 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
 }
 
 fn method_json(r: &MethodResult) -> Value {
-    let num = |v: f64| if v.is_finite() { json!(v) } else if v.is_nan() { Value::Null } else { json!(if v > 0.0 { "inf" } else { "-inf" }) };
+    let num = |v: f64| {
+        if v.is_finite() {
+            json!(v)
+        } else if v.is_nan() {
+            Value::Null
+        } else {
+            json!(if v > 0.0 { "inf" } else { "-inf" })
+        }
+    };
     json!({"ran": r.ran != 0, "stable": r.stable != 0, "margin": num(r.margin), "scale": num(r.scale), "compute_us": r.compute_ns as f64 * 1e-3})
 }
 
 /// A result as JSON (also what `hubo record` writes).
 pub fn frame_json(f: &StabilityFrame) -> Value {
-    let methods: serde_json::Map<String, Value> = m::NAMES.iter().enumerate().map(|(k, n)| ((*n).to_owned(), method_json(&f.methods[k]))).collect();
+    let methods: serde_json::Map<String, Value> = m::NAMES
+        .iter()
+        .enumerate()
+        .map(|(k, n)| ((*n).to_owned(), method_json(&f.methods[k])))
+        .collect();
     json!({
         "seq": f.header.seq, "state_seq": f.state_seq, "age_ms": (hubo_ipc::monotonic_ns().saturating_sub(f.state_stamp_ns)) as f64 * 1e-6,
         "skipped": f.skipped, "contacts": f.contacts, "bodies": f.bodies,
@@ -101,16 +124,41 @@ pub fn frame_json(f: &StabilityFrame) -> Value {
 
 fn frame_table(f: &StabilityFrame, instance: &Instance) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "hubo-stability '{}'  result {}  of state {}  skipped {}  contacts {} on {} bodies", instance.name(), f.header.seq, f.state_seq, f.skipped, f.contacts, f.bodies);
+    let _ = writeln!(
+        s,
+        "hubo-stability '{}'  result {}  of state {}  skipped {}  contacts {} on {} bodies",
+        instance.name(),
+        f.header.seq,
+        f.state_seq,
+        f.skipped,
+        f.contacts,
+        f.bodies
+    );
     let r = &f.required;
-    let _ = writeln!(s, "required  force [{:.1} {:.1} {:.1}] N  moment [{:.2} {:.2} {:.2}] N·m", r[0], r[1], r[2], r[3], r[4], r[5]);
+    let _ = writeln!(
+        s,
+        "required  force [{:.1} {:.1} {:.1}] N  moment [{:.2} {:.2} {:.2}] N·m",
+        r[0], r[1], r[2], r[3], r[4], r[5]
+    );
     let _ = writeln!(
         s,
         "zmp  {}   cop  {}",
-        if f.zmp_available != 0 { format!("({:.3}, {:.3}) m", f.zmp[0], f.zmp[1]) } else { "-".into() },
-        if f.cop_available != 0 { format!("({:.3}, {:.3}) m", f.cop[0], f.cop[1]) } else { "-".into() }
+        if f.zmp_available != 0 {
+            format!("({:.3}, {:.3}) m", f.zmp[0], f.zmp[1])
+        } else {
+            "-".into()
+        },
+        if f.cop_available != 0 {
+            format!("({:.3}, {:.3}) m", f.cop[0], f.cop[1])
+        } else {
+            "-".into()
+        }
     );
-    let _ = writeln!(s, "{:<10} {:<8} {:>12} {:>10} {:>10}", "method", "verdict", "margin", "scale s*", "time µs");
+    let _ = writeln!(
+        s,
+        "{:<10} {:<8} {:>12} {:>10} {:>10}",
+        "method", "verdict", "margin", "scale s*", "time µs"
+    );
     for (k, name) in m::NAMES.iter().enumerate() {
         let x = &f.methods[k];
         if x.ran == 0 {
@@ -126,8 +174,16 @@ fn frame_table(f: &StabilityFrame, instance: &Instance) -> String {
             s,
             "{name:<10} {:<8} {:>12} {:>10} {:>10.1}",
             if x.stable != 0 { "STABLE" } else { "unstable" },
-            if x.margin.is_nan() { "-".to_owned() } else { format!("{:.3}{unit}", x.margin) },
-            if x.scale.is_nan() { "-".to_owned() } else { format!("{:.3}", x.scale) },
+            if x.margin.is_nan() {
+                "-".to_owned()
+            } else {
+                format!("{:.3}{unit}", x.margin)
+            },
+            if x.scale.is_nan() {
+                "-".to_owned()
+            } else {
+                format!("{:.3}", x.scale)
+            },
             x.compute_ns as f64 * 1e-3
         );
     }
@@ -140,12 +196,21 @@ fn check(path: &PathBuf, json_out: bool, max_depth: usize, budget: usize) -> Res
     let (stance, req) = (&file.stance, file.required());
     let mut rows: Vec<Value> = Vec::new();
     let mut methods = Methods::new();
-    let settings = MethodSettings { run: vec!["exact".into(), "linear".into(), "zmp".into()], ..MethodSettings::default() };
+    let settings = MethodSettings {
+        run: vec!["exact".into(), "linear".into(), "zmp".into()],
+        ..MethodSettings::default()
+    };
     let report = methods.run(stance, &req, &settings);
     let mut exact = Exact::new();
     let per_contact = exact.check(stance, &req, Caps::PerContact);
     // Only for groups the stance has (Table 6.4 scales feet or fingers alone).
-    let group_scale = |exact: &mut Exact, g: Group| if stance.bodies.iter().any(|b| b.group == g) { exact.group_scale(stance, &req, Caps::PerBody, g).scale } else { None };
+    let group_scale = |exact: &mut Exact, g: Group| {
+        if stance.bodies.iter().any(|b| b.group == g) {
+            exact.group_scale(stance, &req, Caps::PerBody, g).scale
+        } else {
+            None
+        }
+    };
     rows.push(json!({"method": "exact (per body)", "stable": report.methods[m::EXACT].stable != 0, "scale": finite(report.methods[m::EXACT].scale),
         "push_margin_n": report.methods[m::EXACT].margin, "compute_us": report.methods[m::EXACT].compute_ns as f64 * 1e-3,
         "feet_scale": group_scale(&mut exact, Group::Feet).map(finite), "palms_scale": group_scale(&mut exact, Group::Palms).map(finite), "fingers_scale": group_scale(&mut exact, Group::Fingers).map(finite)}));
@@ -157,7 +222,8 @@ fn check(path: &PathBuf, json_out: bool, max_depth: usize, budget: usize) -> Res
     for depth in 2..=max_depth.min(bodies.max(2)) {
         let size = minkowski_size(stance, depth);
         let t = Instant::now();
-        let res = minkowski_points(stance, depth, budget).and_then(|(p, complete)| Ok((Hull::new(&p)?, complete, p.len())));
+        let res = minkowski_points(stance, depth, budget)
+            .and_then(|(p, complete)| Ok((Hull::new(&p)?, complete, p.len())));
         let us = t.elapsed().as_secs_f64() * 1e6;
         rows.push(match res {
             Ok((h, complete, n)) => json!({"method": format!("minkowski depth {depth}{}", if depth >= bodies { " (full)" } else { "" }), "stable": h.contains(&req),
@@ -171,10 +237,22 @@ fn check(path: &PathBuf, json_out: bool, max_depth: usize, budget: usize) -> Res
         rows.push(json!({"method": "zmp", "note": "not flat ground (contacts not coplanar against gravity)"}));
     }
     if json_out {
-        println!("{}", json!({"file": path.display().to_string(), "contacts": stance.contacts.len(), "bodies": bodies, "required": req.as_slice(), "methods": rows, "notes": report.notes}));
+        println!(
+            "{}",
+            json!({"file": path.display().to_string(), "contacts": stance.contacts.len(), "bodies": bodies, "required": req.as_slice(), "methods": rows, "notes": report.notes})
+        );
     } else {
-        println!("{}: {} contacts on {} bodies, mass {} kg", path.display(), stance.contacts.len(), bodies, file.mass);
-        println!("{:<28} {:<8} {:>12} {:>10} {:>10}  notes", "method", "verdict", "margin", "scale", "time µs");
+        println!(
+            "{}: {} contacts on {} bodies, mass {} kg",
+            path.display(),
+            stance.contacts.len(),
+            bodies,
+            file.mass
+        );
+        println!(
+            "{:<28} {:<8} {:>12} {:>10} {:>10}  notes",
+            "method", "verdict", "margin", "scale", "time µs"
+        );
         for r in &rows {
             let num = |k: &str| r.get(k).and_then(Value::as_f64);
             let verdict = match r.get("stable").and_then(Value::as_bool) {
@@ -182,8 +260,13 @@ fn check(path: &PathBuf, json_out: bool, max_depth: usize, budget: usize) -> Res
                 Some(false) => "unstable",
                 None => "-",
             };
-            let margin = num("margin").or(num("push_margin_n")).or(num("margin_m")).map_or("-".into(), |v| format!("{v:.3}"));
-            let scale = r.get("scale").map_or("-".into(), |v| v.as_f64().map_or(v.to_string(), |x| format!("{x:.3}")));
+            let margin = num("margin")
+                .or(num("push_margin_n"))
+                .or(num("margin_m"))
+                .map_or("-".into(), |v| format!("{v:.3}"));
+            let scale = r.get("scale").map_or("-".into(), |v| {
+                v.as_f64().map_or(v.to_string(), |x| format!("{x:.3}"))
+            });
             let time = num("compute_us").map_or("-".into(), |v| format!("{v:.1}"));
             let mut notes = Vec::new();
             for k in ["feet_scale", "palms_scale", "fingers_scale"] {
@@ -199,7 +282,15 @@ fn check(path: &PathBuf, json_out: bool, max_depth: usize, budget: usize) -> Res
                     notes.push(v.to_owned());
                 }
             }
-            println!("{:<28} {:<8} {:>12} {:>10} {:>10}  {}", r["method"].as_str().unwrap_or(""), verdict, margin, scale, time, notes.join(", "));
+            println!(
+                "{:<28} {:<8} {:>12} {:>10} {:>10}  {}",
+                r["method"].as_str().unwrap_or(""),
+                verdict,
+                margin,
+                scale,
+                time,
+                notes.join(", ")
+            );
         }
         for n in &report.notes {
             println!("note: {n}");
@@ -209,7 +300,11 @@ fn check(path: &PathBuf, json_out: bool, max_depth: usize, budget: usize) -> Res
 }
 
 fn finite(v: f64) -> Value {
-    if v.is_finite() { json!(v) } else { json!("inf") }
+    if v.is_finite() {
+        json!(v)
+    } else {
+        json!("inf")
+    }
 }
 
 /// The smallest uniform force-limit scale at which the hull method of `depth` contains the
@@ -220,8 +315,13 @@ fn hull_scale(stance: &Stance, req: &Wrench, depth: usize, budget: usize) -> Opt
         for b in &mut s.bodies {
             b.force_limit *= k;
         }
-        let pts = if depth == 1 { linear_points(&s).ok() } else { minkowski_points(&s, depth, budget).ok().map(|p| p.0) };
-        pts.and_then(|p| Hull::new(&p).ok()).is_some_and(|h| h.contains(req))
+        let pts = if depth == 1 {
+            linear_points(&s).ok()
+        } else {
+            minkowski_points(&s, depth, budget).ok().map(|p| p.0)
+        };
+        pts.and_then(|p| Hull::new(&p).ok())
+            .is_some_and(|h| h.contains(req))
     };
     let (mut lo, mut hi) = (0.0, 50.0);
     if !contains(hi) {

@@ -15,7 +15,9 @@ use hubo_tools::show::{daemon_flag_names, joint_flag_names};
 
 /// `hubo top [--interval S] [--iterations N]`
 #[derive(clap::Args, Debug)]
-#[command(after_help = "q or Ctrl-C quits. Without a terminal (or with --iterations), it prints that many views and exits.")]
+#[command(
+    after_help = "q or Ctrl-C quits. Without a terminal (or with --iterations), it prints that many views and exits."
+)]
 pub struct Args {
     /// Refresh interval, s.
     #[arg(long, default_value_t = 0.5, value_name = "S", value_parser = hubo_tools::args::seconds(0.05, 60.0))]
@@ -72,10 +74,24 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     }
 }
 
-fn render(instance: &Instance, f: &StateFrame, f0: &StateFrame, lat: &mut [f64], st: Option<&hubo_ipc::wire::StabilityFrame>) -> String {
+fn render(
+    instance: &Instance,
+    f: &StateFrame,
+    f0: &StateFrame,
+    lat: &mut [f64],
+    st: Option<&hubo_ipc::wire::StabilityFrame>,
+) -> String {
     let mut s = String::new();
     let t = &f.timing;
-    let _ = writeln!(s, "hubod '{}'  {}  cycle {}  robot time {:.1} s  [{}]", instance.name(), hubo_ipc::wire::backend_kind::name(f.backend), f.header.seq, f.robot_time_ns as f64 * 1e-9, daemon_flag_names(f.daemon_flags).join(" "));
+    let _ = writeln!(
+        s,
+        "hubod '{}'  {}  cycle {}  robot time {:.1} s  [{}]",
+        instance.name(),
+        hubo_ipc::wire::backend_kind::name(f.backend),
+        f.header.seq,
+        f.robot_time_ns as f64 * 1e-9,
+        daemon_flag_names(f.daemon_flags).join(" ")
+    );
     lat.sort_by(f64::total_cmp);
     let p = |q: f64| lat[((q * lat.len() as f64).ceil() as usize).clamp(1, lat.len()) - 1];
     let _ = writeln!(
@@ -92,8 +108,21 @@ fn render(instance: &Instance, f: &StateFrame, f0: &StateFrame, lat: &mut [f64],
     );
     for tr in f.traj.iter().filter(|t| t.id != 0) {
         let status = traj_status::NAMES.get(tr.status as usize).unwrap_or(&"?");
-        let err = if tr.error_slot >= 0 { format!("  {} off by {:.3} rad", JOINT_NAMES[tr.error_slot as usize], tr.error) } else { String::new() };
-        let _ = writeln!(s, "traj  {status}  {:.2}/{:.2} s  waypoint {}{err}", tr.time_s.min(tr.duration_s), tr.duration_s, tr.point);
+        let err = if tr.error_slot >= 0 {
+            format!(
+                "  {} off by {:.3} rad",
+                JOINT_NAMES[tr.error_slot as usize], tr.error
+            )
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            s,
+            "traj  {status}  {:.2}/{:.2} s  waypoint {}{err}",
+            tr.time_s.min(tr.duration_s),
+            tr.duration_s,
+            tr.point
+        );
     }
     match st {
         Some(r) => {
@@ -101,10 +130,20 @@ fn render(instance: &Instance, f: &StateFrame, f0: &StateFrame, lat: &mut [f64],
             let _ = writeln!(
                 s,
                 "stability  {}  s* {:.3}  push margin {:.0} N  zmp {}  contacts {} on {} bodies",
-                if e.ran == 0 { "-" } else if e.stable != 0 { "STABLE" } else { "UNSTABLE" },
+                if e.ran == 0 {
+                    "-"
+                } else if e.stable != 0 {
+                    "STABLE"
+                } else {
+                    "UNSTABLE"
+                },
                 e.scale,
                 e.margin,
-                if r.zmp_available != 0 { format!("({:.3}, {:.3}) m", r.zmp[0], r.zmp[1]) } else { "-".into() },
+                if r.zmp_available != 0 {
+                    format!("({:.3}, {:.3}) m", r.zmp[0], r.zmp[1])
+                } else {
+                    "-".into()
+                },
                 r.contacts,
                 r.bodies
             );
@@ -115,12 +154,21 @@ fn render(instance: &Instance, f: &StateFrame, f0: &StateFrame, lat: &mut [f64],
     }
     if f.bus.available != 0 {
         let b = &f.bus;
-        let _ = writeln!(s, "can  open {:02b}  missed {}  decode errors {}  error frames {} (bus-off {})  failures {}", b.open, b.missed_replies, b.decode_errors, b.error_frames, b.bus_off, b.bus_failures);
+        let _ = writeln!(
+            s,
+            "can  open {:02b}  missed {}  decode errors {}  error frames {} (bus-off {})  failures {}",
+            b.open, b.missed_replies, b.decode_errors, b.error_frames, b.bus_off, b.bus_failures
+        );
     }
     // Joints: faulted ones first, then the rest in slot order, four per line.
-    let mut joints: Vec<usize> = (0..hubo_ipc::NUM_SLOTS).filter(|s| f.joints[*s].flags & jf::ACTIVE != 0).collect();
+    let mut joints: Vec<usize> = (0..hubo_ipc::NUM_SLOTS)
+        .filter(|s| f.joints[*s].flags & jf::ACTIVE != 0)
+        .collect();
     joints.sort_by_key(|s| (f.joints[*s].flags & (jf::FAULT | jf::BOARD_ERROR) == 0, *s));
-    let faults = joints.iter().filter(|s| f.joints[**s].flags & (jf::FAULT | jf::BOARD_ERROR) != 0).count();
+    let faults = joints
+        .iter()
+        .filter(|s| f.joints[**s].flags & (jf::FAULT | jf::BOARD_ERROR) != 0)
+        .count();
     let _ = writeln!(s, "joints  {} active, {faults} faulted", joints.len());
     for row in joints.chunks(4) {
         for slot in row {
@@ -137,10 +185,18 @@ fn render(instance: &Instance, f: &StateFrame, f0: &StateFrame, lat: &mut [f64],
                     _ => None,
                 })
                 .collect();
-            let _ = write!(s, "{:<4} {:>8.3} {:<3}  ", JOINT_NAMES[*slot], j.position + 0.0, marks);
+            let _ = write!(
+                s,
+                "{:<4} {:>8.3} {:<3}  ",
+                JOINT_NAMES[*slot],
+                j.position + 0.0,
+                marks
+            );
         }
         s.push('\n');
     }
-    s.push_str("flags: F fault  B board error  E e-stop hold  S slew-limited  C clamped  H stale hold\n");
+    s.push_str(
+        "flags: F fault  B board error  E e-stop hold  S slew-limited  C clamped  H stale hold\n",
+    );
     s
 }

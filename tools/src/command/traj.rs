@@ -14,7 +14,9 @@ use serde_json::json;
 
 /// `hubo traj run|cancel|check`
 #[derive(clap::Args, Debug)]
-#[command(after_help = "File formats (CSV `t,JOINT,...`, TOML, JSON): see the model crate's `trajectory` module.\nWith hubod running, the limits and the start (current) position are its own; without, the\nbuilt-in DRC-Hubo table (or --limits FILE) and the home position.")]
+#[command(
+    after_help = "File formats (CSV `t,JOINT,...`, TOML, JSON): see the model crate's `trajectory` module.\nWith hubod running, the limits and the start (current) position are its own; without, the\nbuilt-in DRC-Hubo table (or --limits FILE) and the home position."
+)]
 pub struct Args {
     #[command(subcommand)]
     what: What,
@@ -84,18 +86,62 @@ enum What {
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     let (file, limits, as_json) = match args.what {
         What::Check { file, limits, json } => (file, limits, json),
-        What::Cancel => return send(instance, cancel_request()).map(|(ok, msg)| {
-            println!("{msg}");
-            if ok { ExitCode::SUCCESS } else { ExitCode::from(1) }
-        }),
-        What::Run { file, wait, path_tolerance, goal_tolerance, goal_time, json } => return run_file(instance, &file, wait, path_tolerance, goal_tolerance, goal_time, json),
-        What::Walk { steps, length, height, hip_height, out, wait, json } => {
-            let params = hubo_model::walk::WalkParams { steps, length, height, hip_height, ..hubo_model::walk::WalkParams::default() };
+        What::Cancel => {
+            return send(instance, cancel_request()).map(|(ok, msg)| {
+                println!("{msg}");
+                if ok {
+                    ExitCode::SUCCESS
+                } else {
+                    ExitCode::from(1)
+                }
+            });
+        }
+        What::Run {
+            file,
+            wait,
+            path_tolerance,
+            goal_tolerance,
+            goal_time,
+            json,
+        } => {
+            return run_file(
+                instance,
+                &file,
+                wait,
+                path_tolerance,
+                goal_tolerance,
+                goal_time,
+                json,
+            );
+        }
+        What::Walk {
+            steps,
+            length,
+            height,
+            hip_height,
+            out,
+            wait,
+            json,
+        } => {
+            let params = hubo_model::walk::WalkParams {
+                steps,
+                length,
+                height,
+                hip_height,
+                ..hubo_model::walk::WalkParams::default()
+            };
             let w = hubo_model::walk::plan(&params).map_err(|e| anyhow::anyhow!("{e}"))?;
             let t = w.trajectory;
             if let Some(path) = out {
-                std::fs::write(&path, csv_of(&t)).with_context(|| format!("writing {}", path.display()))?;
-                println!("wrote {}: {} steps, {} waypoints, {:.2} s", path.display(), steps, t.times.len(), t.duration());
+                std::fs::write(&path, csv_of(&t))
+                    .with_context(|| format!("writing {}", path.display()))?;
+                println!(
+                    "wrote {}: {} steps, {} waypoints, {:.2} s",
+                    path.display(),
+                    steps,
+                    t.times.len(),
+                    t.duration()
+                );
                 return Ok(ExitCode::SUCCESS);
             }
             return run_trajectory(instance, "walk", t, wait, 1.0, json);
@@ -104,41 +150,76 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     let name = file.display().to_string();
     let text = std::fs::read_to_string(&file).with_context(|| format!("reading {name}"))?;
     // The daemon's limits and position when it runs; else a table and home.
-    let (table, start, against) = match Client::connect(instance, "traj-check").and_then(|c| c.current(Duration::from_secs(1))) {
+    let (table, start, against) = match Client::connect(instance, "traj-check")
+        .and_then(|c| c.current(Duration::from_secs(1)))
+    {
         Ok(f) if limits.is_none() => {
             let mut t = [None; NUM_SLOTS];
             let mut q = [0.0; NUM_SLOTS];
             for s in 0..NUM_SLOTS {
                 let j = &f.joints[s];
                 if j.flags & hubo_ipc::wire::joint_flags::ACTIVE != 0 {
-                    t[s] = Some(JointLimits { lower: j.lower, upper: j.upper, velocity: j.max_velocity, torque: f64::NAN });
+                    t[s] = Some(JointLimits {
+                        lower: j.lower,
+                        upper: j.upper,
+                        velocity: j.max_velocity,
+                        torque: f64::NAN,
+                    });
                 }
                 q[s] = j.position;
             }
-            (t, q, format!("hubod '{}' (its limits, from its current position)", instance.name()))
+            (
+                t,
+                q,
+                format!(
+                    "hubod '{}' (its limits, from its current position)",
+                    instance.name()
+                ),
+            )
         }
         _ => {
             let table = match &limits {
                 Some(p) => JointTable::load(p)?,
                 None => JointTable::drchubo(),
             };
-            (*table.slots(), [0.0; NUM_SLOTS], format!("the {} joint table, from home (no hubod running)", table.variant()))
+            (
+                *table.slots(),
+                [0.0; NUM_SLOTS],
+                format!(
+                    "the {} joint table, from home (no hubod running)",
+                    table.variant()
+                ),
+            )
         }
     };
-    let result = Trajectory::parse(&text, &name).and_then(|t| t.validate(&table, &start, &name).map(|_| t));
+    let result =
+        Trajectory::parse(&text, &name).and_then(|t| t.validate(&table, &start, &name).map(|_| t));
     match result {
         Ok(t) => {
             let joints: Vec<&str> = t.joints.iter().map(|s| JOINT_NAMES[*s]).collect();
             if as_json {
-                println!("{}", json!({"file": name, "valid": true, "against": against, "points": t.times.len(), "joints": joints, "duration_s": t.duration(), "interpolation": format!("{:?}", t.interpolation).to_lowercase()}));
+                println!(
+                    "{}",
+                    json!({"file": name, "valid": true, "against": against, "points": t.times.len(), "joints": joints, "duration_s": t.duration(), "interpolation": format!("{:?}", t.interpolation).to_lowercase()})
+                );
             } else {
-                println!("{name}: valid against {against}: {} points, {} joints ({}), {:.2} s, {:?} interpolation", t.times.len(), joints.len(), joints.join(" "), t.duration(), t.interpolation);
+                println!(
+                    "{name}: valid against {against}: {} points, {} joints ({}), {:.2} s, {:?} interpolation",
+                    t.times.len(),
+                    joints.len(),
+                    joints.join(" "),
+                    t.duration(),
+                    t.interpolation
+                );
             }
             Ok(ExitCode::SUCCESS)
         }
         Err(e) => {
             if as_json {
-                println!("{}", json!({"file": name, "valid": false, "against": against, "line": e.line, "column": e.column, "reason": e.reason}));
+                println!(
+                    "{}",
+                    json!({"file": name, "valid": false, "against": against, "line": e.line, "column": e.column, "reason": e.reason})
+                );
             } else {
                 eprintln!("{e}");
             }
@@ -164,7 +245,11 @@ fn empty_request() -> Box<TrajRequest> {
 /// The request for `t`.
 fn request_of(t: &Trajectory, goal_time: f64) -> Result<Box<TrajRequest>> {
     use hubo_ipc::wire::MAX_TRAJ_POINTS;
-    anyhow::ensure!(t.times.len() <= MAX_TRAJ_POINTS, "{} waypoints: hubod takes at most {MAX_TRAJ_POINTS}", t.times.len());
+    anyhow::ensure!(
+        t.times.len() <= MAX_TRAJ_POINTS,
+        "{} waypoints: hubod takes at most {MAX_TRAJ_POINTS}",
+        t.times.len()
+    );
     let mut r = empty_request();
     r.op = traj_op::RUN;
     r.interpolation = match t.interpolation {
@@ -197,10 +282,22 @@ fn send_with_id(instance: &Instance, req: Box<TrajRequest>) -> Result<(bool, Str
     let endpoint = hubo_ipc::Endpoint::new(instance, &format!("traj-{}", std::process::id()))?;
     let mut client = endpoint.traj_client()?;
     let reply = client.call(*req, Duration::from_secs(3))?;
-    Ok((reply.status() == Some(hubo_ipc::wire::CommandStatus::Ok), reply.message().to_owned(), reply.id))
+    Ok((
+        reply.status() == Some(hubo_ipc::wire::CommandStatus::Ok),
+        reply.message().to_owned(),
+        reply.id,
+    ))
 }
 
-fn run_file(instance: &Instance, file: &Path, wait: bool, path_tol: Option<f64>, goal_tol: Option<f64>, goal_time: f64, as_json: bool) -> Result<ExitCode> {
+fn run_file(
+    instance: &Instance,
+    file: &Path,
+    wait: bool,
+    path_tol: Option<f64>,
+    goal_tol: Option<f64>,
+    goal_time: f64,
+    as_json: bool,
+) -> Result<ExitCode> {
     let name = file.display().to_string();
     let text = std::fs::read_to_string(file).with_context(|| format!("reading {name}"))?;
     let mut t = match Trajectory::parse(&text, &name) {
@@ -210,7 +307,10 @@ fn run_file(instance: &Instance, file: &Path, wait: bool, path_tol: Option<f64>,
             return Ok(ExitCode::from(1));
         }
     };
-    for (v, out) in [(path_tol, &mut t.path_tolerance), (goal_tol, &mut t.goal_tolerance)] {
+    for (v, out) in [
+        (path_tol, &mut t.path_tolerance),
+        (goal_tol, &mut t.goal_tolerance),
+    ] {
         if let Some(x) = v {
             anyhow::ensure!(x.is_finite() && x > 0.0, "tolerance {x}: must be > 0 rad");
             out.iter_mut().for_each(|o| *o = x);
@@ -222,9 +322,20 @@ fn run_file(instance: &Instance, file: &Path, wait: bool, path_tol: Option<f64>,
 /// A trajectory as CSV (`t,JOINT,...,JOINT:v,...`).
 fn csv_of(t: &Trajectory) -> String {
     let names: Vec<&str> = t.joints.iter().map(|s| JOINT_NAMES[*s]).collect();
-    let mut out = format!("t,{},{}\n", names.join(","), names.iter().map(|n| format!("{n}:v")).collect::<Vec<_>>().join(","));
+    let mut out = format!(
+        "t,{},{}\n",
+        names.join(","),
+        names
+            .iter()
+            .map(|n| format!("{n}:v"))
+            .collect::<Vec<_>>()
+            .join(",")
+    );
     for k in 0..t.times.len() {
-        let row: Vec<String> = std::iter::once(format!("{:.4}", t.times[k])).chain(t.positions[k].iter().map(|v| format!("{v:.6}"))).chain(t.velocities[k].iter().map(|v| format!("{v:.6}"))).collect();
+        let row: Vec<String> = std::iter::once(format!("{:.4}", t.times[k]))
+            .chain(t.positions[k].iter().map(|v| format!("{v:.6}")))
+            .chain(t.velocities[k].iter().map(|v| format!("{v:.6}")))
+            .collect();
         out.push_str(&row.join(","));
         out.push('\n');
     }
@@ -232,15 +343,31 @@ fn csv_of(t: &Trajectory) -> String {
 }
 
 /// Sends `t` to hubod and, with `wait`, follows it to its end.
-fn run_trajectory(instance: &Instance, name: &str, t: Trajectory, wait: bool, goal_time: f64, as_json: bool) -> Result<ExitCode> {
-    anyhow::ensure!(goal_time.is_finite() && (0.0..=60.0).contains(&goal_time), "--goal-time {goal_time}: must be 0-60 s");
+fn run_trajectory(
+    instance: &Instance,
+    name: &str,
+    t: Trajectory,
+    wait: bool,
+    goal_time: f64,
+    as_json: bool,
+) -> Result<ExitCode> {
+    anyhow::ensure!(
+        goal_time.is_finite() && (0.0..=60.0).contains(&goal_time),
+        "--goal-time {goal_time}: must be 0-60 s"
+    );
     let client = Client::connect(instance, "traj-run")?;
     let (ok, msg, id) = send_with_id(instance, request_of(&t, goal_time)?)?;
     if !ok {
         // hubod names the point; show the file's line for it.
-        let point: Option<usize> = msg.strip_prefix("point ").and_then(|r| r.split(':').next()).and_then(|n| n.trim().parse().ok());
+        let point: Option<usize> = msg
+            .strip_prefix("point ")
+            .and_then(|r| r.split(':').next())
+            .and_then(|n| n.trim().parse().ok());
         let line = point.and_then(|p| t.lines.get(p.wrapping_sub(1))).copied();
-        eprintln!("{name}{}: refused by hubod: {msg}", line.map(|l| format!(":{l}")).unwrap_or_default());
+        eprintln!(
+            "{name}{}: refused by hubod: {msg}",
+            line.map(|l| format!(":{l}")).unwrap_or_default()
+        );
         return Ok(ExitCode::from(1));
     }
     if !as_json {
@@ -260,16 +387,35 @@ fn run_trajectory(instance: &Instance, name: &str, t: Trajectory, wait: bool, go
         let f = client.next(seq, Duration::from_secs(2))?;
         seq = f.header.seq;
         let Some(p) = f.traj.iter().find(|t| t.id == id).copied() else {
-            anyhow::ensure!(!seen, "trajectory {id} was replaced, and its record with it");
-            anyhow::ensure!(started.elapsed() < Duration::from_secs(5), "hubod did not start trajectory {id}");
+            anyhow::ensure!(
+                !seen,
+                "trajectory {id} was replaced, and its record with it"
+            );
+            anyhow::ensure!(
+                started.elapsed() < Duration::from_secs(5),
+                "hubod did not start trajectory {id}"
+            );
             continue;
         };
         seen = true;
         if bar_shown && (drawn.elapsed() >= Duration::from_millis(100) || p.status != st::RUNNING) {
             drawn = std::time::Instant::now();
-            let frac = if p.duration_s > 0.0 { (p.time_s / p.duration_s).clamp(0.0, 1.0) } else { 1.0 };
+            let frac = if p.duration_s > 0.0 {
+                (p.time_s / p.duration_s).clamp(0.0, 1.0)
+            } else {
+                1.0
+            };
             let bar = (frac * 30.0).round() as usize;
-            eprint!("\r[{}{}] {:5.2}/{:.2} s  point {}/{}  {}   ", "=".repeat(bar), " ".repeat(30 - bar), p.time_s.min(p.duration_s), p.duration_s, p.point, t.times.len(), st::NAMES.get(p.status as usize).unwrap_or(&"?"));
+            eprint!(
+                "\r[{}{}] {:5.2}/{:.2} s  point {}/{}  {}   ",
+                "=".repeat(bar),
+                " ".repeat(30 - bar),
+                p.time_s.min(p.duration_s),
+                p.duration_s,
+                p.point,
+                t.times.len(),
+                st::NAMES.get(p.status as usize).unwrap_or(&"?")
+            );
         }
         if p.status != st::RUNNING {
             if bar_shown {
@@ -278,13 +424,23 @@ fn run_trajectory(instance: &Instance, name: &str, t: Trajectory, wait: bool, go
             let joint = (p.error_slot >= 0).then(|| JOINT_NAMES[p.error_slot as usize]);
             let status = st::NAMES.get(p.status as usize).copied().unwrap_or("?");
             if as_json {
-                println!("{}", json!({"id": id, "status": status, "time_s": p.time_s, "duration_s": p.duration_s, "points_passed": p.point, "error_joint": joint, "error_rad": joint.map(|_| p.error)}));
+                println!(
+                    "{}",
+                    json!({"id": id, "status": status, "time_s": p.time_s, "duration_s": p.duration_s, "points_passed": p.point, "error_joint": joint, "error_rad": joint.map(|_| p.error)})
+                );
             } else if let Some(j) = joint {
-                println!("trajectory {status}: {j} was {:.4} rad from where it should be (tolerance broken); the joints hold", p.error);
+                println!(
+                    "trajectory {status}: {j} was {:.4} rad from where it should be (tolerance broken); the joints hold",
+                    p.error
+                );
             } else {
                 println!("trajectory {status} after {:.2} s", p.time_s);
             }
-            return Ok(if p.status == st::SUCCEEDED { ExitCode::SUCCESS } else { ExitCode::from(1) });
+            return Ok(if p.status == st::SUCCEEDED {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            });
         }
     }
 }

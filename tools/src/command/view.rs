@@ -13,9 +13,11 @@ use hubo_tools::view::{Snapshot, render_svg};
 
 /// `hubo view [--scene FILE] [--out FILE.svg|FILE.png]`
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Draws the side and front views of the robot's collision shapes in the scene, with the\n\
+#[command(
+    after_help = "Draws the side and front views of the robot's collision shapes in the scene, with the\n\
 contact forces measured by its FT sensors. Give the same --scene file as hubod's.\n\
-An --out name ending in .png is rendered by rsvg-convert (Debian: librsvg2-bin).")]
+An --out name ending in .png is rendered by rsvg-convert (Debian: librsvg2-bin)."
+)]
 pub struct Args {
     /// Scene file (hubod's --scene); default: a flat floor.
     #[arg(long, value_name = "FILE")]
@@ -42,10 +44,15 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
         f.header.seq
     );
     let svg = render_svg(&robot, &scene, &snap, &title);
-    if args.out.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) {
+    if args
+        .out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+    {
         write_png(&svg, &args.out)?;
     } else {
-        std::fs::write(&args.out, svg).with_context(|| format!("writing {}", args.out.display()))?;
+        std::fs::write(&args.out, svg)
+            .with_context(|| format!("writing {}", args.out.display()))?;
     }
     println!("wrote {}", args.out.display());
     Ok(ExitCode::SUCCESS)
@@ -62,8 +69,16 @@ pub fn write_png(svg: &str, out: &std::path::Path) -> Result<()> {
         .stdin(Stdio::piped())
         .spawn()
         .context("PNG output needs rsvg-convert (Debian package librsvg2-bin); or write an .svg")?;
-    child.stdin.take().expect("piped stdin").write_all(svg.as_bytes())?;
+    child
+        .stdin
+        .take()
+        .expect("piped stdin")
+        .write_all(svg.as_bytes())?;
     let status = child.wait()?;
-    anyhow::ensure!(status.success(), "rsvg-convert failed ({status}) writing {}", out.display());
+    anyhow::ensure!(
+        status.success(),
+        "rsvg-convert failed ({status}) writing {}",
+        out.display()
+    );
     Ok(())
 }
