@@ -1,33 +1,49 @@
 #!/usr/bin/env bash
-# Installs what hubo-rs needs on a fresh Debian machine with Rust: a C compiler, urdfdom's
-# check_urdf (the tests check our URDF with the standard parser), rsvg-convert (hubo view --out
-# x.png), can-utils, QEMU and a Debian kernel when this kernel has no vcan (the CAN tests run in
-# a guest then, tests/vcan/run.sh), libclang (qhull's bindings, for the stability crate's hull
-# methods), cyclictest (hubo jitter --vs-cyclictest), systemd-analyze (the units' checks; systemd
-# need not run), cargo-nextest, and cargo-fuzz with nightly Rust (scripts/fuzz.sh). Safe to run again.
+# Installs what hubo-rs needs on a fresh Debian machine with Rust. Safe to run again.
+#
+#   scripts/setup.sh          # everything the tests need (scripts/test.sh runs this)
+#   scripts/setup.sh --build  # only what building hubo-rs needs (scripts/demo.sh runs this)
+#
+# To build: a C compiler and libclang (qhull's bindings, for the stability crate's hull methods).
+# To test, also: urdfdom's check_urdf (our URDF through the standard parser), rsvg-convert
+# (hubo view --out x.png), can-utils, cyclictest (hubo jitter --vs-cyclictest), systemd-analyze
+# (the units' checks; systemd need not run), QEMU with a Debian kernel and a static busybox when
+# this kernel has no vcan (the CAN tests then run in a guest, tests/vcan/run.sh), cargo-nextest,
+# and cargo-fuzz with nightly Rust (scripts/fuzz.sh).
 set -euo pipefail
+case "${1:-}" in
+  "") all=1 ;;
+  --build) all=0 ;;
+  -h|--help) sed -n '2,12s/^# \{0,1\}//p' "$0"; exit 0 ;;
+  *) echo "setup.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
+esac
 need_apt=()
 command -v cc >/dev/null 2>&1 || need_apt+=(build-essential)
-command -v check_urdf >/dev/null 2>&1 || need_apt+=(liburdfdom-tools)
-command -v rsvg-convert >/dev/null 2>&1 || need_apt+=(librsvg2-bin)
-command -v candump >/dev/null 2>&1 || need_apt+=(can-utils)
-command -v cyclictest >/dev/null 2>&1 || need_apt+=(rt-tests)
-command -v systemd-analyze >/dev/null 2>&1 || need_apt+=(systemd)
 ls /usr/lib/llvm-*/lib/libclang.so >/dev/null 2>&1 || need_apt+=(libclang-dev)
-# The CAN tests need the kernel's vcan. Without it here, tests/vcan/run.sh boots Debian's kernel
-# in QEMU instead: install that (and a static busybox for the guest's initramfs).
-if ! { ip link show vcan0 >/dev/null 2>&1 || modinfo vcan >/dev/null 2>&1; }; then
-  command -v qemu-system-x86_64 >/dev/null 2>&1 || need_apt+=(qemu-system-x86)
-  ls /boot/vmlinuz-* >/dev/null 2>&1 || need_apt+=(linux-image-amd64)
-  [ -x /bin/busybox ] || need_apt+=(busybox-static)
-  command -v cpio >/dev/null 2>&1 || need_apt+=(cpio)
+if [ "$all" = 1 ]; then
+  command -v check_urdf >/dev/null 2>&1 || need_apt+=(liburdfdom-tools)
+  command -v rsvg-convert >/dev/null 2>&1 || need_apt+=(librsvg2-bin)
+  command -v candump >/dev/null 2>&1 || need_apt+=(can-utils)
+  command -v cyclictest >/dev/null 2>&1 || need_apt+=(rt-tests)
+  command -v systemd-analyze >/dev/null 2>&1 || need_apt+=(systemd)
+  # The CAN tests need the kernel's vcan. Without it here, tests/vcan/run.sh boots Debian's
+  # kernel in QEMU instead: install that (and a static busybox for the guest's initramfs).
+  if ! { ip link show vcan0 >/dev/null 2>&1 || modinfo vcan >/dev/null 2>&1; }; then
+    command -v qemu-system-x86_64 >/dev/null 2>&1 || need_apt+=(qemu-system-x86)
+    ls /boot/vmlinuz-* >/dev/null 2>&1 || need_apt+=(linux-image-amd64)
+    [ -x /bin/busybox ] || need_apt+=(busybox-static)
+    command -v cpio >/dev/null 2>&1 || need_apt+=(cpio)
+  fi
 fi
 if [ ${#need_apt[@]} -gt 0 ]; then
   echo "setup: installing ${need_apt[*]} (apt)"
-  if [ "$(id -u)" -eq 0 ]; then apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${need_apt[@]}"
-  else sudo apt-get update -qq && sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${need_apt[@]}"; fi
+  sudo=()
+  [ "$(id -u)" -eq 0 ] || sudo=(sudo)
+  "${sudo[@]}" apt-get update -qq
+  "${sudo[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${need_apt[@]}"
 fi
 command -v cargo >/dev/null 2>&1 || { echo "setup: cargo not found; install Rust (rustup) first" >&2; exit 2; }
+[ "$all" = 1 ] || exit 0
 if ! cargo nextest --version >/dev/null 2>&1; then
   echo "setup: installing cargo-nextest"
   cargo install cargo-nextest --locked
