@@ -217,6 +217,7 @@ fn run(args: Args) -> Result<()> {
                 }
             }
             Box::new(hubo_drivers::can::CanBackend::new(
+                &table,
                 can_table,
                 cfg.can.clone(),
             ))

@@ -392,7 +392,7 @@ impl Runner {
             }
             // Freed by the worker; if its queue is full (it is stuck), leak rather than free here.
             if let Err(a) = inbox.retired.push(a) {
-                std::mem::forget(a);
+                Box::leak(a);
             }
         }
     }

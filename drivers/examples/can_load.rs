@@ -33,18 +33,18 @@ fn main() {
         reply_timeout_s: 0.05,
         ..CanSettings::default()
     };
-    let mut backend = CanBackend::new(table.clone(), settings);
+    let mut backend = CanBackend::new(&hubo_model::JointTable::drchubo(), table.clone(), settings);
     let mut m = Measured::default();
     backend
         .start(&mut m)
         .expect("open vcan0/vcan1 (run through tests/vcan/run.sh)");
     let taps = [
-        CanBus::open("vcan0").unwrap(),
-        CanBus::open("vcan1").unwrap(),
+        CanBus::open("vcan0").expect("vcan0 (sudo ip link add dev vcan0 type vcan)"),
+        CanBus::open("vcan1").expect("vcan1 (sudo ip link add dev vcan1 type vcan)"),
     ];
     // Drain what start-up put on the bus.
     for t in &taps {
-        while t.recv(Duration::from_millis(20)).unwrap().is_some() {}
+        while t.recv(Duration::from_millis(20)).expect("bus").is_some() {}
     }
     let mut cmd = Command::default();
     for j in table.joints.iter().filter(|j| j.active) {
@@ -54,10 +54,10 @@ fn main() {
     let (mut frames, mut bits) = ([0u64; 2], [0u64; 2]);
     let started = Instant::now();
     for _ in 0..cycles {
-        backend.write(&cmd).unwrap();
-        backend.read(0.01, &mut m).unwrap();
+        backend.write(&cmd).expect("write");
+        backend.read(0.01, &mut m).expect("read");
         for (b, t) in taps.iter().enumerate() {
-            while let Some(r) = t.recv(Duration::ZERO).unwrap() {
+            while let Some(r) = t.recv(Duration::ZERO).expect("bus") {
                 if let Received::Frame(f) = r {
                     frames[b] += 1;
                     bits[b] += u64::from(frame_bits(f.len));
@@ -67,7 +67,7 @@ fn main() {
     }
     let wall = started.elapsed().as_secs_f64();
     for t in &taps {
-        while let Some(Received::Frame(f)) = t.recv(Duration::from_millis(50)).unwrap() {
+        while let Some(Received::Frame(f)) = t.recv(Duration::from_millis(50)).expect("bus") {
             let b = usize::from(t.name() == "vcan1");
             frames[b] += 1;
             bits[b] += u64::from(frame_bits(f.len));

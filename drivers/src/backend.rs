@@ -1,4 +1,6 @@
+use hubo_ipc::JOINT_NAMES;
 use hubo_ipc::wire::{BaseState, BusState, FtState, ImuState, NUM_SLOTS, PadContacts, PowerState};
+use hubo_model::JointLimits;
 
 /// What a backend measured, filled in place each cycle (preallocated by hubod).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -81,13 +83,26 @@ impl Command {
         }
     }
 
-    /// Copies the active slots' positions into `target`, after checking that every one is finite
-    /// (defence in depth behind hubod's safety layer): a bad command changes nothing.
-    pub fn store_into(&self, target: &mut [f64; NUM_SLOTS]) -> Result<(), BackendError> {
-        if let Some(slot) =
-            (0..NUM_SLOTS).find(|s| self.active[*s] && !self.position[*s].is_finite())
-        {
-            return Err(BackendError::InvalidCommand { slot: slot as u8 });
+    /// Checks the command against the robot's joints and copies the active slots' positions into
+    /// `target` (defence in depth behind hubod's safety layer). Every backend calls it first in
+    /// `write`, so all refuse a bad command the same way, and a refused command changes nothing.
+    pub fn store_into(
+        &self,
+        limits: &[Option<JointLimits>; NUM_SLOTS],
+        target: &mut [f64; NUM_SLOTS],
+    ) -> Result<(), BackendError> {
+        for slot in (0..NUM_SLOTS).filter(|s| self.active[*s]) {
+            let v = self.position[slot];
+            let why = match &limits[slot] {
+                None => CommandFault::NotAJoint,
+                Some(_) if !v.is_finite() => CommandFault::NotFinite,
+                Some(l) if !l.contains(v) => CommandFault::OutOfLimits,
+                Some(_) => continue,
+            };
+            return Err(BackendError::InvalidCommand {
+                slot: slot as u8,
+                why,
+            });
         }
         for slot in (0..NUM_SLOTS).filter(|s| self.active[*s]) {
             target[slot] = self.position[slot];
@@ -119,11 +134,30 @@ pub enum BackendError {
     #[error("device {0} is unavailable")]
     DeviceUnavailable(&'static str),
     /// A command reached the backend that the safety layer should have stopped.
-    #[error("refused a non-finite command for slot {slot}")]
+    #[error("refused the command for {} (slot {slot}): {why}", JOINT_NAMES[usize::from(*slot)])]
     InvalidCommand {
         /// The slot.
         slot: u8,
+        /// What is wrong with it.
+        why: CommandFault,
     },
+}
+
+/// What is wrong with a refused command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum CommandFault {
+    /// NaN or infinite.
+    #[error("not a finite number")]
+    NotFinite,
+    /// Outside the joint's position limits.
+    #[error("outside the joint's limits")]
+    OutOfLimits,
+    /// Marked active, but the robot has no such joint.
+    #[error("not a joint of this robot")]
+    NotAJoint,
+    /// Inside the limits, but not representable in the board's frame (CAN).
+    #[error("does not fit the board's reference frame")]
+    NotEncodable,
 }
 
 /// A command to the robot's boards (Hubo-ACH's console commands). `slot` `None` = all.

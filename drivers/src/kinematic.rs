@@ -3,12 +3,13 @@
 //! motions quickly and for tests of everything above the backend.
 
 use hubo_ipc::wire::{NUM_SLOTS, backend_kind};
-use hubo_model::JointTable;
+use hubo_model::{JointLimits, JointTable};
 
 use crate::{Backend, BackendError, Command, Measured, follow};
 
 /// See the module docs.
 pub struct KinematicBackend {
+    limits: [Option<JointLimits>; NUM_SLOTS],
     max_velocity: [f64; NUM_SLOTS],
     position: [f64; NUM_SLOTS],
     target: [f64; NUM_SLOTS],
@@ -27,6 +28,7 @@ impl KinematicBackend {
             }
         }
         Self {
+            limits: *table.slots(),
             max_velocity,
             position,
             target: position,
@@ -85,7 +87,7 @@ impl Backend for KinematicBackend {
         if !self.started {
             return Err(BackendError::NotStarted);
         }
-        cmd.store_into(&mut self.target)
+        cmd.store_into(&self.limits, &mut self.target)
     }
 
     fn stop(&mut self) -> Result<(), BackendError> {
@@ -129,11 +131,16 @@ mod tests {
         let mut b = KinematicBackend::new(&table);
         let mut m = Measured::default();
         b.start(&mut m).unwrap();
-        let mut cmd = Command::default();
-        cmd.active = [true; NUM_SLOTS];
+        let mut cmd = Command::for_table(&table, &m.position);
         cmd.position[3] = 0.2;
         cmd.position[5] = f64::NAN;
-        assert_eq!(b.write(&cmd), Err(BackendError::InvalidCommand { slot: 5 }));
+        assert_eq!(
+            b.write(&cmd),
+            Err(BackendError::InvalidCommand {
+                slot: 5,
+                why: crate::CommandFault::NotFinite
+            })
+        );
         b.read(0.01, &mut m).unwrap();
         assert_eq!(m.position[3], 0.0);
     }

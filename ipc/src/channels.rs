@@ -313,8 +313,14 @@ impl Endpoint {
     fn version_req() -> AttributeVerifier {
         AttributeVerifier::new()
             .require(
-                &WIRE_VERSION_KEY.try_into().unwrap(),
-                &WIRE_VERSION.to_string().as_str().try_into().unwrap(),
+                &WIRE_VERSION_KEY
+                    .try_into()
+                    .expect("the key is a short constant"),
+                &WIRE_VERSION
+                    .to_string()
+                    .as_str()
+                    .try_into()
+                    .expect("a number fits an attribute value"),
             )
             .expect("one attribute fits")
     }

@@ -31,4 +31,4 @@ pub use channels::{
     TrajServer, monotonic_ns,
 };
 pub use pose::Pose;
-pub use slots::{JOINT_NAMES, NUM_SLOTS, slot_of};
+pub use slots::{JOINT_NAMES, NUM_SLOTS, UnknownJoint, joint_slot, slot_of};

@@ -3,7 +3,7 @@
 use core::ops::{Index, IndexMut};
 
 use crate::channels::{Endpoint, Instance, IpcError, RefSender};
-use crate::slots::slot_of;
+use crate::slots::{UnknownJoint, joint_slot};
 use crate::wire::{RefFrame, RefKind, RefMode};
 
 /// A set of joint goals that is sent as one masked reference frame. Only the joints set here are
@@ -42,7 +42,7 @@ impl Pose {
 
     /// Sets one joint's goal by name or alias; unknown names are an error that suggests names.
     pub fn set(&mut self, joint: &str, value: f64) -> Result<(), UnknownJoint> {
-        let slot = slot_of(joint).ok_or_else(|| UnknownJoint::new(joint))?;
+        let slot = joint_slot(joint)?;
         self.frame.set(slot, value, self.mode);
         Ok(())
     }
@@ -63,39 +63,11 @@ impl Pose {
     }
 }
 
-/// A joint name that is neither a Hubo-ACH name nor an OpenHubo alias.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown joint '{name}'{}", suggestion(.closest))]
-pub struct UnknownJoint {
-    /// The name given.
-    pub name: String,
-    /// Known names closest to it.
-    pub closest: Vec<&'static str>,
-}
-
-impl UnknownJoint {
-    /// The error for `name`, with suggestions.
-    pub fn new(name: &str) -> Self {
-        Self {
-            name: name.to_owned(),
-            closest: crate::slots::closest_names(name, 4),
-        }
-    }
-}
-
-fn suggestion(closest: &[&str]) -> String {
-    if closest.is_empty() {
-        "; run `hubo read` for the list of joints".to_owned()
-    } else {
-        format!("; did you mean {}?", closest.join(", "))
-    }
-}
-
 impl Index<&str> for Pose {
     type Output = f64;
     /// Panics on an unknown joint name (like a map index); use [`Pose::set`] to get an error.
     fn index(&self, joint: &str) -> &f64 {
-        let slot = slot_of(joint).unwrap_or_else(|| panic!("{}", UnknownJoint::new(joint)));
+        let slot = joint_slot(joint).unwrap_or_else(|e| panic!("{e}"));
         &self.frame.value[slot]
     }
 }
@@ -103,7 +75,7 @@ impl Index<&str> for Pose {
 impl IndexMut<&str> for Pose {
     /// Marks the joint as set, in the current mode. Panics on an unknown joint name.
     fn index_mut(&mut self, joint: &str) -> &mut f64 {
-        let slot = slot_of(joint).unwrap_or_else(|| panic!("{}", UnknownJoint::new(joint)));
+        let slot = joint_slot(joint).unwrap_or_else(|e| panic!("{e}"));
         self.frame.mask |= 1 << slot;
         self.frame.mode[slot] = self.mode as u8;
         &mut self.frame.value[slot]

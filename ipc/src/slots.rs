@@ -51,6 +51,40 @@ pub fn slot_of(name: &str) -> Option<usize> {
         .position(|n| n.eq_ignore_ascii_case(canonical))
 }
 
+/// The slot of a joint name, or an error that suggests the closest known names: the one
+/// "did you mean" of hubo-rs (the CLI, trajectory files, joint and CAN tables all use it).
+pub fn joint_slot(name: &str) -> Result<usize, UnknownJoint> {
+    slot_of(name).ok_or_else(|| UnknownJoint::new(name))
+}
+
+/// A joint name that is neither a Hubo-ACH name nor an OpenHubo alias.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("'{name}' is not a joint name ({})", suggestion(.closest))]
+pub struct UnknownJoint {
+    /// The name given.
+    pub name: String,
+    /// Known names closest to it, best first.
+    pub closest: Vec<&'static str>,
+}
+
+impl UnknownJoint {
+    /// The error for `name`, with suggestions.
+    pub fn new(name: &str) -> Self {
+        Self {
+            name: name.to_owned(),
+            closest: closest_names(name, 3),
+        }
+    }
+}
+
+fn suggestion(closest: &[&str]) -> String {
+    if closest.is_empty() {
+        "`hubo read --all` lists the joints".to_owned()
+    } else {
+        format!("did you mean {}?", closest.join(", "))
+    }
+}
+
 /// The known names (canonical and aliases) closest to a mistyped one, best first, at most `max`.
 pub fn closest_names(typo: &str, max: usize) -> Vec<&'static str> {
     let typo = typo.to_ascii_uppercase();

@@ -38,7 +38,9 @@ fn main() {
         // Soles flat on the rung, the rung 4 cm ahead of the sole's centre.
         let sole = Vector3::new(feet.x - 0.04, 0.0885 * y, feet.z + radius + 0.005);
         goals.push(Goal {
-            link: robot.link(&format!("{side}_foot_pad")).unwrap(),
+            link: robot
+                .link(&format!("{side}_foot_pad"))
+                .expect("the URDF has foot pads"),
             pose: Isometry3::from_parts(Translation3::from(sole), UnitQuaternion::identity()),
         });
         // Palms against the rung's near side, hands pointing up, so the fingers reach over it;
@@ -52,7 +54,9 @@ fn main() {
             ])),
         );
         goals.push(Goal {
-            link: robot.link(&format!("{side}_palm_pad")).unwrap(),
+            link: robot
+                .link(&format!("{side}_palm_pad"))
+                .expect("the URDF has palm pads"),
             pose: Isometry3::from_parts(Translation3::from(palm), turn),
         });
     }
@@ -60,7 +64,7 @@ fn main() {
         "HY", "HR", "HP", "KN", "AP", "AR", "SP", "SR", "SY", "EB", "WY", "WR", "WP",
     ]
     .iter()
-    .flat_map(|j| ["R", "L"].map(|s| slot_of(&format!("{s}{j}")).unwrap()))
+    .flat_map(|j| ["R", "L"].map(|s| slot_of(&format!("{s}{j}")).expect("a leg joint")))
     .collect();
     let mut seed = [0.0; NUM_SLOTS];
     for (name, v) in [
@@ -71,7 +75,7 @@ fn main() {
         ("RKN", 0.3),
         ("LKN", 0.3),
     ] {
-        seed[slot_of(name).unwrap()] = v;
+        seed[slot_of(name).expect("a joint name")] = v;
     }
     let q = solve(&robot, &base, &seed, &slots, &goals).unwrap_or_else(|e| panic!("{e}"));
     let t = base.translation.vector;

@@ -31,11 +31,37 @@ impl JointLimits {
     }
 }
 
+/// Which part of the body a joint moves: what code asks instead of reading a joint's name
+/// (the simulator's gain groups, Hubo-ACH's wrist homing rule, ...). `part` in the table file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JointPart {
+    /// The waist (WST).
+    Waist,
+    /// The neck (NKY, NK1, NK2).
+    Neck,
+    /// Shoulder pitch, roll and yaw.
+    Shoulder,
+    /// The elbow.
+    Elbow,
+    /// Wrist yaw, roll and pitch.
+    Wrist,
+    /// A finger (or a DRC hand's finger channel).
+    Finger,
+    /// Hip yaw, roll and pitch.
+    Hip,
+    /// The knee.
+    Knee,
+    /// Ankle pitch and roll.
+    Ankle,
+}
+
 /// A robot variant's joints, indexed by slot. `None` = the variant does not have that joint.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JointTable {
     variant: String,
     joints: [Option<JointLimits>; NUM_SLOTS],
+    parts: [Option<JointPart>; NUM_SLOTS],
 }
 
 /// A joint table file that cannot be used.
@@ -86,6 +112,7 @@ struct FileRepr {
 #[serde(deny_unknown_fields)]
 struct JointRepr {
     name: String,
+    part: JointPart,
     lower: f64,
     upper: f64,
     velocity: f64,
@@ -131,6 +158,7 @@ impl JointTable {
             message: e.message().to_owned(),
         })?;
         let mut joints = [None; NUM_SLOTS];
+        let mut parts = [None; NUM_SLOTS];
         for entry in &repr.joint {
             let line = line_of(text, entry.span().start);
             let j = entry.get_ref();
@@ -185,10 +213,12 @@ impl JointTable {
                 velocity: j.velocity,
                 torque: j.torque,
             });
+            parts[slot] = Some(j.part);
         }
         Ok(Self {
             variant: repr.variant,
             joints,
+            parts,
         })
     }
 
@@ -200,6 +230,11 @@ impl JointTable {
     /// The limits of a slot, `None` if the variant does not have that joint.
     pub fn limits(&self, slot: usize) -> Option<&JointLimits> {
         self.joints.get(slot).and_then(Option::as_ref)
+    }
+
+    /// The part of the body a slot's joint moves, `None` if the variant does not have it.
+    pub fn part(&self, slot: usize) -> Option<JointPart> {
+        self.parts.get(slot).copied().flatten()
     }
 
     /// Per slot, `Some(limits)` for the variant's joints.
@@ -235,7 +270,7 @@ mod tests {
     #[test]
     fn bad_files_name_line_and_field() {
         let e = JointTable::parse(
-            &one("name = \"REB\"\nlower = 1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0"),
+            &one("name = \"REB\"\npart = \"elbow\"\nlower = 1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0"),
             "f.toml",
         )
         .unwrap_err();
@@ -245,14 +280,14 @@ mod tests {
         );
 
         let e = JointTable::parse(
-            &one("name = \"RBE\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0"),
+            &one("name = \"RBE\"\npart = \"elbow\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0"),
             "f.toml",
         )
         .unwrap_err();
         assert!(e.to_string().contains("field 'name'"), "{e}");
 
         let e = JointTable::parse(
-            &one("name = \"REB\"\nlower = -1.0\nupper = 0.5\nvelocity = -1.0\ntorque = 1.0"),
+            &one("name = \"REB\"\npart = \"elbow\"\nlower = -1.0\nupper = 0.5\nvelocity = -1.0\ntorque = 1.0"),
             "f.toml",
         )
         .unwrap_err();
@@ -262,7 +297,7 @@ mod tests {
         );
 
         let e = JointTable::parse(
-            &one("name = \"REB\"\nlower = -1.0\nupper = \"high\"\nvelocity = 1.0\ntorque = 1.0"),
+            &one("name = \"REB\"\npart = \"elbow\"\nlower = -1.0\nupper = \"high\"\nvelocity = 1.0\ntorque = 1.0"),
             "f.toml",
         )
         .unwrap_err();
@@ -274,12 +309,14 @@ mod tests {
             _ => panic!("{e}"),
         }
 
-        let e = JointTable::parse(&one("name = \"REB\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0\nspeed = 3"), "f.toml").unwrap_err();
+        let e = JointTable::parse(&one("name = \"REB\"\npart = \"elbow\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0\nspeed = 3"), "f.toml").unwrap_err();
         assert!(e.to_string().contains("speed"), "{e}");
 
         let text = format!(
-            "{}\n[[joint]]\nname = \"REB\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0\n",
-            one("name = \"REB\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0")
+            "{}\n[[joint]]\nname = \"REB\"\npart = \"elbow\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0\n",
+            one(
+                "name = \"REB\"\npart = \"elbow\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0"
+            )
         );
         let e = JointTable::parse(&text, "f.toml").unwrap_err();
         assert!(e.to_string().contains("listed twice"), "{e}");

@@ -15,7 +15,7 @@ pub mod scene;
 pub mod trajectory;
 pub mod walk;
 
-pub use joint_table::{JointLimits, JointTable, ModelError, line_of};
+pub use joint_table::{JointLimits, JointPart, JointTable, ModelError, line_of};
 pub use robot::Robot;
 pub use scene::Scene;
 pub use trajectory::{Interpolation, Trajectory, TrajectoryError};

@@ -404,7 +404,7 @@ mod tests {
         let table = JointTable::drchubo();
         for slot in 0..NUM_SLOTS {
             let name = hubo_ipc::JOINT_NAMES[slot];
-            if table.limits(slot).is_some() && !name.starts_with("NK") {
+            if table.limits(slot).is_some() && table.part(slot) != Some(crate::JointPart::Neck) {
                 assert!(driven[slot], "{name} has no URDF joint");
             }
         }

@@ -17,7 +17,7 @@
 //! velocities = [0.0, 0.0]         # optional
 //! ```
 
-use hubo_ipc::slots::{JOINT_NAMES, NUM_SLOTS, closest_names, slot_of};
+use hubo_ipc::slots::{JOINT_NAMES, NUM_SLOTS};
 use serde::Deserialize;
 
 use crate::JointLimits;
@@ -77,17 +77,7 @@ pub const DEFAULT_PATH_TOLERANCE: f64 = 0.2;
 pub const DEFAULT_GOAL_TOLERANCE: f64 = 0.02;
 
 fn joint_slot(name: &str) -> Result<usize, String> {
-    slot_of(name).ok_or_else(|| {
-        let hint = closest_names(name, 3);
-        format!(
-            "'{name}' is not a joint name{}",
-            if hint.is_empty() {
-                String::new()
-            } else {
-                format!(" (did you mean {}?)", hint.join(", "))
-            }
-        )
-    })
+    hubo_ipc::joint_slot(name).map_err(|e| e.to_string())
 }
 
 impl Trajectory {

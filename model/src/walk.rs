@@ -174,9 +174,9 @@ pub fn plan(p: &WalkParams) -> Result<Walk, WalkError> {
             p.hip_height
         ));
     }
-    if !(p.crouch_s.is_finite() && (0.5..=10.0).contains(&p.crouch_s))
-        || !(p.dt.is_finite() && (0.01..=0.2).contains(&p.dt))
-    {
+    let crouch_ok = p.crouch_s.is_finite() && (0.5..=10.0).contains(&p.crouch_s);
+    let dt_ok = p.dt.is_finite() && (0.01..=0.2).contains(&p.dt);
+    if !(crouch_ok && dt_ok) {
         return bad(format!(
             "crouch {} s / dt {} s: must be 0.5-10 / 0.01-0.2",
             p.crouch_s, p.dt

@@ -8,7 +8,7 @@ use hubo_ipc::wire::{
     backend_kind,
 };
 use hubo_model::robot::{Drive, JointKind, ShapeKind};
-use hubo_model::{JointTable, Robot, Scene};
+use hubo_model::{JointLimits, JointPart, JointTable, Robot, Scene};
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use rapier3d::glamx::glam::{Mat3, Quat, Vec3};
 use rapier3d::prelude::*;
@@ -152,6 +152,8 @@ pub struct SimBackend {
     pelvis: RigidBodyHandle,
     /// FT sensors in Hubo-ACH's order: RHFT, LHFT, RFFT, LFFT.
     pads: [Pad; 4],
+    /// The joint table's limits: what `write` accepts.
+    limits: [Option<JointLimits>; NUM_SLOTS],
     target: [f64; NUM_SLOTS],
     /// Slots with no URDF joint (the neck): ideal, velocity-limited followers.
     ideal: [bool; NUM_SLOTS],
@@ -239,7 +241,7 @@ impl SimBackend {
                 limit: "is not a Hubo-ACH joint name",
             })?;
             let canonical = hubo_ipc::JOINT_NAMES[slot];
-            if canonical.as_bytes()[1] == b'F' {
+            if table.part(slot) == Some(JointPart::Finger) {
                 return Err(SimError::Setting {
                     field: "sim.split_at",
                     value: name.clone(),
@@ -316,8 +318,10 @@ impl SimBackend {
             }
             start[slot] = value;
         }
-        let mut world = PhysicsWorld::default();
-        world.gravity = Vec3::new(0.0, 0.0, -9.81);
+        let mut world = PhysicsWorld {
+            gravity: Vec3::new(0.0, 0.0, -9.81),
+            ..PhysicsWorld::default()
+        };
         world.integration_parameters.dt = cfg.dt as f32;
         world.integration_parameters.num_solver_iterations = cfg.solver_iterations;
         // One Coulomb friction constraint per contact point: rapier's default "simplified" model
@@ -483,16 +487,10 @@ impl SimBackend {
                 SimError::Model(format!("joint {name} is not in the joint table"))
             })?;
             let finger = finger_slots.contains(&drive.slot);
-            // Hubo-ACH names: side letter, then the part (RWY wrist, RSP shoulder, REB elbow).
-            let part = if name == "WST" {
-                'H'
-            } else {
-                name[1..].chars().next().unwrap_or('H')
-            };
-            let motor_gain = match part {
+            let motor_gain = match table.part(drive.slot) {
                 _ if finger => cfg.motor_gain_hands,
-                'W' => cfg.motor_gain_hands,
-                'S' | 'E' => cfg.motor_gain_arms,
+                Some(JointPart::Wrist | JointPart::Finger) => cfg.motor_gain_hands,
+                Some(JointPart::Shoulder | JointPart::Elbow) => cfg.motor_gain_arms,
                 _ => cfg.motor_gain_legs,
             };
             let max_torque = if finger {
@@ -641,6 +639,7 @@ impl SimBackend {
             joints,
             pelvis,
             pads,
+            limits: *table.slots(),
             target: start,
             ideal,
             ideal_position: start,
@@ -887,7 +886,7 @@ impl Backend for SimBackend {
         if !self.started {
             return Err(BackendError::NotStarted);
         }
-        cmd.store_into(&mut self.target)
+        cmd.store_into(&self.limits, &mut self.target)
     }
 
     fn stop(&mut self) -> Result<(), BackendError> {

@@ -65,13 +65,14 @@ fn main() {
             (
                 "linear hull (thesis)",
                 time(50, || {
-                    Hull::new(&linear_points(stance).unwrap()).is_ok_and(|h| h.contains(&req))
+                    Hull::new(&linear_points(stance).expect("points"))
+                        .is_ok_and(|h| h.contains(&req))
                 }),
             ),
             (
                 "minkowski depth 2 (thesis)",
                 time(if stance.bodies.len() > 4 { 5 } else { 50 }, || {
-                    Hull::new(&minkowski_points(stance, 2, 100_000).unwrap().0)
+                    Hull::new(&minkowski_points(stance, 2, 100_000).expect("points").0)
                         .is_ok_and(|h| h.contains(&req))
                 }),
             ),

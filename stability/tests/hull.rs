@@ -102,7 +102,7 @@ fn partial_minkowski_sums_grow_with_depth_and_reach_exact_at_full_depth() {
             let tol = 1e-7 * req.norm();
             // Monotone in depth.
             assert!(
-                !(m[0] > tol && m[1] < -tol) && !(m[1] > tol && m[2] < -tol),
+                !((m[0] > tol && m[1] < -tol) || (m[1] > tol && m[2] < -tol)),
                 "case {case}: margins by depth {m:?}"
             );
             // Full depth is the exact per-body set.

@@ -5,6 +5,14 @@
 //! (`target/<profile>/hubod`); build them first with `cargo build --workspace --bins` (the
 //! README's test command does).
 
+pub mod alloc;
+pub mod conformance;
+
+// The unit tests of the suite count allocations.
+#[cfg(test)]
+#[global_allocator]
+static ALLOC: alloc::Counting = alloc::Counting;
+
 use std::io::Read;
 use std::path::PathBuf;
 use std::process::{Child, Command, Output, Stdio};

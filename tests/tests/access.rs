@@ -3,6 +3,8 @@
 //! denied: join the hubo group" and moves nothing. Runs as root (as CI does): it switches user
 //! with util-linux's `setpriv`.
 
+#![allow(clippy::unwrap_used)] // helpers of a test crate: a panic is the failed test
+
 use std::os::unix::fs::PermissionsExt;
 use std::process::Command;
 
@@ -37,9 +39,9 @@ fn hubo_as_other(inst: &str, in_group: bool, args: &[&str]) -> std::process::Out
 #[test]
 fn only_the_group_reaches_hubod_others_are_told_to_join_it_and_an_open_directory_is_refused() {
     // SAFETY: geteuid has no preconditions.
+    let euid = unsafe { libc::geteuid() };
     assert_eq!(
-        unsafe { libc::geteuid() },
-        0,
+        euid, 0,
         "this test switches users with setpriv: run it as root (CI does)"
     );
     open_directory_is_refused();

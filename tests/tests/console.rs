@@ -2,6 +2,8 @@
 //! each with its reply; refusals carry their reason (the board commands against the CAN backend
 //! are in `vcan.rs`).
 
+#![allow(clippy::unwrap_used)] // helpers of a test crate: a panic is the failed test
+
 use std::io::Write;
 use std::process::{Command, Stdio};
 

@@ -92,21 +92,24 @@ fn pose_wait_then_read_json_shows_joints_at_targets() {
 fn pose_errors_name_the_problem_and_move_nothing() {
     let inst = unique_instance("poseerr");
     let _d = Daemon::start(&inst, &[]);
+    // A name that is no joint is a usage error (2); a value hubod's limits refuse is a refused
+    // request (1), as the README's exit codes say.
     let out = hubo(&inst, &["pose", "RBE=-1.0"]);
     assert_eq!(out.status.code(), Some(2));
     let err = text(&out.stderr);
     assert!(
-        err.contains("unknown joint 'RBE'") && err.contains("REB"),
+        err.contains("'RBE' is not a joint name (did you mean") && err.contains("REB"),
         "{err}"
     );
     let out = hubo(&inst, &["pose", "REB=-3.0"]);
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(1));
     let err = text(&out.stderr);
     assert!(
         err.contains("REB = -3 is outside its limits [-2.66, 0.35]"),
         "{err}"
     );
     let out = hubo(&inst, &["pose", "RF4=0.1"]);
+    assert_eq!(out.status.code(), Some(1));
     assert!(
         text(&out.stderr).contains("not driven"),
         "{}",
@@ -464,8 +467,16 @@ fn estop_holds_and_refuses_until_release() {
     let held = frames.last().unwrap().joints[reb].command;
     assert!(held < -0.1 && held > -2.0, "{held}");
     assert!(frames.last().unwrap().joints[reb].flags & joint_flags::ESTOP_HOLD != 0);
+    // Refused during e-stop: exit 1 (the request was refused), with and without --wait.
     let out = hubo(&inst, &["pose", "REB=0.0"]);
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        text(&out.stderr).contains("e-stop"),
+        "{}",
+        text(&out.stderr)
+    );
+    let out = hubo(&inst, &["pose", "REB=-0.2", "--wait"]);
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
     assert!(
         text(&out.stderr).contains("e-stop"),
         "{}",
@@ -505,7 +516,7 @@ fn config_errors_name_the_key() {
     }
     // A malformed joint table is refused with its line and field.
     let limits = dir.join("limits.toml");
-    std::fs::write(&limits, "variant = \"x\"\n\n[[joint]]\nname = \"REB\"\nlower = 0.5\nupper = -0.5\nvelocity = 1.0\ntorque = 1.0\n").unwrap();
+    std::fs::write(&limits, "variant = \"x\"\n\n[[joint]]\nname = \"REB\"\npart = \"elbow\"\nlower = 0.5\nupper = -0.5\nvelocity = 1.0\ntorque = 1.0\n").unwrap();
     let out = Command::new(bin("hubod"))
         .args(["--no-rt", "--instance", &unique_instance("lim"), "--limits"])
         .arg(&limits)

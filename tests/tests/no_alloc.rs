@@ -2,8 +2,6 @@
 //! with the real iceoryx2 channels, while a client streams references (good and bad) and sends
 //! e-stop / release commands through the command relay.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
@@ -16,41 +14,8 @@ use hubod::Daemon;
 use hubod::config::{ClockMode, Config};
 use hubod::logq::LogQueue;
 
-struct Counting;
-
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-fn note() {
-    if COUNTING.with(Cell::get) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: forwards to the system allocator; counting has no effect on the memory returned.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        note();
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static ALLOC: hubo_tests::alloc::Counting = hubo_tests::alloc::Counting;
 
 #[test]
 fn loop_allocates_nothing_over_1000_cycles() {
@@ -120,11 +85,8 @@ fn loop_allocates_nothing_over_1000_cycles() {
     daemon.run(&never, Some(50), None);
     log.drain();
 
-    ALLOCATIONS.store(0, Ordering::Relaxed);
-    COUNTING.with(|c| c.set(true));
-    daemon.run(&never, Some(1500), None);
-    COUNTING.with(|c| c.set(false));
-    let allocations = ALLOCATIONS.load(Ordering::Relaxed);
+    assert!(hubo_tests::alloc::installed());
+    let ((), counts) = hubo_tests::alloc::count(|| daemon.run(&never, Some(1500), None));
 
     stop.store(true, Ordering::Relaxed);
     client.join().unwrap();
@@ -134,7 +96,8 @@ fn loop_allocates_nothing_over_1000_cycles() {
         "the client barely sent anything"
     );
     assert_eq!(
-        allocations, 0,
-        "the loop allocated {allocations} times in 1500 cycles"
+        counts,
+        hubo_tests::alloc::Counts::default(),
+        "the loop allocated or freed in 1500 cycles"
     );
 }

@@ -3,6 +3,8 @@
 //! WATCHDOG_USEC, pings stop within one interval when the loop stalls (the test-only switch
 //! HUBOD_TEST_STALL_AFTER_CYCLES), STOPPING=1 on SIGTERM.
 
+#![allow(clippy::unwrap_used)] // helpers of a test crate: a panic is the failed test
+
 use std::os::unix::net::UnixDatagram;
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
@@ -13,10 +15,10 @@ use hubo_tests::{Reader, unique_instance};
 const WATCHDOG: Duration = Duration::from_millis(400);
 
 /// hubod under a fake systemd: the messages it sends, with when they came.
-fn start(
-    inst: &str,
-    stall_after: Option<u64>,
-) -> (std::process::Child, Arc<Mutex<Vec<(Instant, String)>>>) {
+/// What the listener heard, with when.
+type Heard = Arc<Mutex<Vec<(Instant, String)>>>;
+
+fn start(inst: &str, stall_after: Option<u64>) -> (std::process::Child, Heard) {
     let path = std::env::temp_dir().join(format!("{inst}.notify"));
     let _ = std::fs::remove_file(&path);
     let sock = UnixDatagram::bind(&path).unwrap();

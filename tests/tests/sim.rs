@@ -1,5 +1,7 @@
 //! The simulator backend through hubod and its channels, in lock-step (issue 3).
 
+#![allow(clippy::unwrap_used)] // helpers of a test crate: a panic is the failed test
+
 use std::time::Duration;
 
 use hubo_ipc::wire::{StateFrame, daemon_flags};

@@ -1,6 +1,8 @@
 //! The stability process against hubod on the simulator (issue 5): live results that follow the
 //! pose, SIGKILL and restart without disturbing the daemon, and the gravity wrench from the IMU.
 
+#![allow(clippy::unwrap_used)] // helpers of a test crate: a panic is the failed test
+
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 

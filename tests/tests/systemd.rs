@@ -2,6 +2,8 @@
 //! (it only warns on unknown keys), and hubod.service's offline security exposure is ≤ 4.0.
 //! systemd need not run; scripts/setup.sh installs the tool.
 
+#![allow(clippy::unwrap_used)] // helpers of a test crate: a panic is the failed test
+
 use std::process::Command;
 
 /// The unit, with its binaries pointed at this build (verify checks that they exist).

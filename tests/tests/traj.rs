@@ -1,5 +1,7 @@
 //! Trajectory files checked as hubod would (issue 6, the part that is done: `hubo traj check`).
 
+#![allow(clippy::unwrap_used)] // helpers of a test crate: a panic is the failed test
+
 use hubo_tests::{Daemon, unique_instance};
 
 fn check(inst: &str, file: &std::path::Path) -> (Option<i32>, serde_json::Value) {

@@ -3,6 +3,8 @@
 //! that. Outside it these tests fail, on purpose: a CAN test that quietly passes without a bus
 //! would prove nothing.
 
+#![allow(clippy::unwrap_used)] // helpers of a test crate: a panic is the failed test
+
 use std::process::Command;
 use std::time::Duration;
 
@@ -806,4 +808,50 @@ fn currents_temperatures_power_and_drc_fingers_come_from_the_boards() {
         f.joints[lf2].position
     );
     let _ = std::fs::remove_file(config);
+}
+
+#[global_allocator]
+static ALLOC: hubo_tests::alloc::Counting = hubo_tests::alloc::Counting;
+
+/// The Backend contract (`hubo_tests::conformance`, the same body the kinematic and simulated
+/// robots pass) on the CAN driver, against every DRC-Hubo board emulated by hubo-vboards.
+#[test]
+fn the_can_backend_keeps_the_backend_contract_on_the_virtual_boards() {
+    vcan();
+    use hubo_drivers::can::{CanBackend, CanSettings, scale};
+    use hubo_tests::conformance::{Clock, Spec, check};
+    let _boards = Boards::start(&[]);
+    let table = hubo_model::JointTable::drchubo();
+    let can = CanTable::drchubo();
+    // One encoder count of the coarsest joint (the neck's 12 bits over a turn).
+    let resolution = can
+        .joints
+        .iter()
+        .filter(|j| j.active)
+        .map(|j| j.scale.to_rad(1).abs())
+        .fold(scale::neck_to_rad(1) - scale::neck_to_rad(0), f64::max);
+    // Every joint but the DRC fingers, which take a current (their position loop closes in the
+    // driver, so they creep on toward a goal instead of stepping to it).
+    let moving = (0..hubo_ipc::NUM_SLOTS)
+        .filter(|s| table.limits(*s).is_some())
+        .filter(|s| !["RF1", "RF2", "LF1", "LF2"].contains(&hubo_ipc::JOINT_NAMES[*s]))
+        .collect();
+    let settings = CanSettings {
+        buses: ["vcan0".into(), "vcan1".into()],
+        reply_timeout_s: PERIOD_S / 2.0,
+        fault_after_cycles: 10,
+        ..CanSettings::default()
+    };
+    let spec = Spec {
+        table: table.clone(),
+        dt: PERIOD_S,
+        moving,
+        alloc_budget_per_cycle: 0.0,
+        resolution,
+        speed_margin: 0.0,
+        clock: Clock::Real,
+    };
+    let mut backend = CanBackend::new(&table, can, settings);
+    let r = check(&mut backend, &spec).unwrap_or_else(|e| panic!("{e}"));
+    println!("can: {r:?}");
 }

@@ -4,6 +4,7 @@
 
 pub mod args;
 pub mod connect;
+pub mod exit;
 pub mod jitter;
 pub mod show;
 pub mod stats;

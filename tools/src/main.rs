@@ -67,20 +67,5 @@ fn main() -> ExitCode {
             Command::Top(a) => command::top::run(&instance, a),
             Command::Record(a) => command::record::run(&instance, a),
         });
-    match result {
-        Ok(code) => code,
-        // Output piped into `head` and closed: not an error (as ripgrep does).
-        Err(e)
-            if e.chain().any(|c| {
-                c.downcast_ref::<std::io::Error>()
-                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
-            }) =>
-        {
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("hubo: {e:#}");
-            ExitCode::from(2)
-        }
-    }
+    hubo_tools::exit::report(result)
 }

@@ -14,6 +14,7 @@ use super::codec::{BoardFrame, BoardKind, Channel, IMU_SENSOR, JointStatus, Null
 use super::scale;
 use super::table::{CanTable, SensorKind};
 use crate::{Backend, BackendError, BoardCommand, Command, Hold, HoldAt, Measured, Refusal};
+use hubo_model::{JointLimits, JointPart, JointTable};
 
 /// Settings of the `can` backend (the `[can]` table of hubod's config).
 #[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -111,6 +112,10 @@ struct BoardState {
 
 /// See the module docs.
 pub struct CanBackend {
+    /// The joint table's limits: what `write` accepts.
+    limits: [Option<JointLimits>; NUM_SLOTS],
+    /// Wrist joints (the joint table's `part`): their boards report homed as 2.
+    wrist: [bool; NUM_SLOTS],
     table: CanTable,
     settings: CanSettings,
     buses: [Option<CanBus>; 2],
@@ -154,8 +159,9 @@ fn ft_slot(sensor: u8) -> Option<usize> {
 }
 
 impl CanBackend {
-    /// A backend for `table` on the buses of `settings` (opened by `start`).
-    pub fn new(table: CanTable, settings: CanSettings) -> Self {
+    /// A backend for the boards of `table` on the buses of `settings` (opened by `start`),
+    /// accepting commands inside the limits of `joints`.
+    pub fn new(joints: &JointTable, table: CanTable, settings: CanSettings) -> Self {
         let mut boards = vec![BoardState::default(); table.boards.len()];
         for j in table.joints.iter().filter(|j| j.active) {
             boards[j.board].polled = true;
@@ -165,7 +171,10 @@ impl CanBackend {
             .iter()
             .find(|b| b.kind == BoardKind::Power)
             .map(|b| b.bus);
+        let wrist = std::array::from_fn(|s| joints.part(s) == Some(JointPart::Wrist));
         Self {
+            limits: *joints.slots(),
+            wrist,
             table,
             settings,
             buses: [None, None],
@@ -435,17 +444,15 @@ impl CanBackend {
             if now >= deadline {
                 break;
             }
-            let ready = match super::bus::wait_readable(
+            // On an error, let the reads find out which bus failed.
+            let ready = super::bus::wait_readable(
                 [self.buses[0].as_ref(), self.buses[1].as_ref()],
                 deadline - now,
-            ) {
-                Ok(r) => r,
-                Err(_) => [true; 2], // let the reads find out which bus failed
-            };
+            )
+            .unwrap_or([true; 2]);
             for (b, _) in ready.iter().enumerate().filter(|(_, r)| **r) {
                 // Drain what is queued: replies of both buses arrive together.
-                loop {
-                    let Some(bus) = &self.buses[b] else { break };
+                while let Some(bus) = &self.buses[b] {
                     match bus.try_recv() {
                         Ok(Some(Received::Frame(f))) => {
                             self.counters.frames_received += 1;
@@ -563,7 +570,7 @@ impl Backend for CanBackend {
         if !self.started {
             return Err(BackendError::NotStarted);
         }
-        cmd.store_into(&mut self.target)?;
+        cmd.store_into(&self.limits, &mut self.target)?;
         // One reference frame per board with active joints.
         for b in 0..self.table.boards.len() {
             if !self.boards[b].polled {
@@ -585,13 +592,19 @@ impl Backend for CanBackend {
                 let ch = usize::from(j.channel);
                 let target = self.target[j.slot];
                 if kind == BoardKind::DrcNeck {
-                    neck[ch] = scale::neck_to_raw(target)
-                        .map_err(|_| BackendError::InvalidCommand { slot: j.slot as u8 })?;
+                    neck[ch] =
+                        scale::neck_to_raw(target).map_err(|_| BackendError::InvalidCommand {
+                            slot: j.slot as u8,
+                            why: crate::CommandFault::NotEncodable,
+                        })?;
                 } else {
-                    counts[ch] = j
-                        .scale
-                        .to_counts(target)
-                        .map_err(|_| BackendError::InvalidCommand { slot: j.slot as u8 })?;
+                    counts[ch] =
+                        j.scale
+                            .to_counts(target)
+                            .map_err(|_| BackendError::InvalidCommand {
+                                slot: j.slot as u8,
+                                why: crate::CommandFault::NotEncodable,
+                            })?;
                 }
             }
             let frame = match kind {
@@ -615,8 +628,12 @@ impl Backend for CanBackend {
                         let amps = self.settings.drc_finger_gain_a_per_rad
                             * (self.target[j.slot] - self.position[j.slot]);
                         finger_current[usize::from(j.channel) - 1] =
-                            scale::finger_current_to_raw(amps)
-                                .map_err(|_| BackendError::InvalidCommand { slot: j.slot as u8 })?;
+                            scale::finger_current_to_raw(amps).map_err(|_| {
+                                BackendError::InvalidCommand {
+                                    slot: j.slot as u8,
+                                    why: crate::CommandFault::NotEncodable,
+                                }
+                            })?;
                     }
                     PcFrame::RefDrcWristFingers {
                         board: number,
@@ -829,9 +846,8 @@ impl CanBackend {
     /// channels report no home flag, so their joints count as homed.
     fn homed(&self, j: &super::table::CanJoint) -> bool {
         let flag = self.status[j.slot].home_flag;
-        let name = hubo_ipc::JOINT_NAMES[j.slot];
         flag == super::codec::HOME_OK
-            || (flag == 2 && name.as_bytes().get(1) == Some(&b'W'))
+            || (flag == 2 && self.wrist[j.slot])
             || self.table.boards[j.board].kind.channels() >= 3
     }
 }

@@ -282,18 +282,8 @@ impl CanTable {
         for e in &repr.joint {
             let (line, j) = (line_of(text, e.span().start), e.get_ref());
             let entry = format!("joint '{}'", j.name);
-            let slot = hubo_ipc::slot_of(&j.name).ok_or_else(|| {
-                let hint = hubo_ipc::slots::closest_names(&j.name, 1)
-                    .first()
-                    .map(|s| format!(" (did you mean {s}?)"))
-                    .unwrap_or_default();
-                err(
-                    line,
-                    entry.clone(),
-                    "name",
-                    format!("not a Hubo-ACH joint name{hint}"),
-                )
-            })?;
+            let slot = hubo_ipc::joint_slot(&j.name)
+                .map_err(|e| err(line, entry.clone(), "name", e.to_string()))?;
             if seen[slot] {
                 return Err(err(line, entry, "name", "listed twice".into()));
             }

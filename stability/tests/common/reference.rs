@@ -79,9 +79,9 @@ pub fn clarabel_scale(
         &CscMatrix::from(&rows),
         &b,
         &cones,
-        settings.build().unwrap(),
+        settings.build().expect("valid settings"),
     )
-    .unwrap();
+    .expect("a well-formed problem");
     solver.solve();
     match solver.solution.status {
         SolverStatus::Solved => Some(solver.solution.x[n - 1]),

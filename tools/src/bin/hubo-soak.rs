@@ -157,6 +157,7 @@ impl Proc {
         let Some(status) = c.try_wait()? else {
             return Ok(None);
         };
+        #[allow(clippy::zombie_processes)] // reaped: try_wait above returned its status
         let mut child = self.child.take().expect("present");
         if self.kind == Kind::Reporter && !self.killed {
             let mut text = String::new();

@@ -56,10 +56,6 @@ fn board_number(table: &CanTable, name: &str) -> Result<u8> {
         .with_context(|| format!("no board '{name}' in the {} table", table.variant))
 }
 
-fn joint_slot(name: &str) -> Result<usize> {
-    hubo_ipc::slot_of(name).with_context(|| format!("'{name}' is not a Hubo-ACH joint name"))
-}
-
 /// What a fault line asks for.
 #[derive(Debug, Clone, Copy)]
 enum Action {
@@ -115,11 +111,11 @@ fn fault_words(table: &CanTable, w: &[&str]) -> Result<Action> {
                 delay_s: millis(w)? / 1000.0,
             },
             "stuck" => Fault::Stuck {
-                slot: joint_slot(arg)?,
+                slot: hubo_ipc::joint_slot(arg)?,
                 on: true,
             },
             "unstuck" => Fault::Stuck {
-                slot: joint_slot(arg)?,
+                slot: hubo_ipc::joint_slot(arg)?,
                 on: false,
             },
             "garbage" => Fault::Garbage {
@@ -208,7 +204,7 @@ fn run(args: Args) -> Result<()> {
     }
     for j in &args.stuck {
         boards.inject(Fault::Stuck {
-            slot: joint_slot(j)?,
+            slot: hubo_ipc::joint_slot(j)?,
             on: true,
         });
     }
@@ -322,8 +318,7 @@ fn run(args: Args) -> Result<()> {
             wait_readable([buses[0].as_ref(), buses[1].as_ref()], wait).unwrap_or([true; 2])
         };
         for (i, _) in ready.iter().enumerate().filter(|(_, r)| **r) {
-            loop {
-                let Some(bus) = &buses[i] else { break };
+            while let Some(bus) = &buses[i] {
                 match bus.try_recv() {
                     Ok(Some(Received::Frame(f))) => {
                         if down[i] {

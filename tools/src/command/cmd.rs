@@ -58,20 +58,7 @@ fn joint_arg(name: &str) -> Result<i32> {
     if name.eq_ignore_ascii_case("all") {
         return Ok(ALL_JOINTS);
     }
-    match hubo_ipc::slot_of(name) {
-        Some(s) => Ok(s as i32),
-        None => {
-            let hint = hubo_ipc::slots::closest_names(name, 3);
-            anyhow::bail!(
-                "'{name}' is not a joint name{}",
-                if hint.is_empty() {
-                    String::new()
-                } else {
-                    format!(" (did you mean {}?)", hint.join(", "))
-                }
-            )
-        }
-    }
+    Ok(hubo_ipc::joint_slot(name)? as i32)
 }
 
 fn sensor_arg(name: &str) -> Result<i32> {

@@ -148,7 +148,7 @@ enum Step {
 }
 
 /// Runs one line and prints what came of it.
-fn one(session: &mut Session, line: &str, timeout: Duration) -> Step {
+fn one(session: &mut Session<'_>, line: &str, timeout: Duration) -> Step {
     let words: Vec<&str> = line.split_whitespace().collect();
     match words.first().copied() {
         None => return Step::Done,

@@ -79,11 +79,9 @@ pub fn collect(
     progress: bool,
     bins: Option<Histogram>,
 ) -> Result<Collected> {
-    let first = loop {
-        match follower.next(Duration::from_secs(1))? {
-            Followed::Frame { frame, .. } | Followed::Restarted(frame) => break *frame,
-            Followed::Waiting => bail!("no state from hubod within 1 s: is it running?"),
-        }
+    let first = match follower.next(Duration::from_secs(1))? {
+        Followed::Frame { frame, .. } | Followed::Restarted(frame) => *frame,
+        Followed::Waiting => bail!("no state from hubod within 1 s: is it running?"),
     };
     let mut c = Collected {
         first,

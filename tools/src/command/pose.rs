@@ -5,9 +5,8 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use hubo_ipc::pose::UnknownJoint;
 use hubo_ipc::wire::{RefFrame, RefKind, RefMode, StateFrame, joint_flags};
-use hubo_ipc::{Instance, JOINT_NAMES, slot_of};
+use hubo_ipc::{Instance, JOINT_NAMES};
 use hubo_tools::connect::Client;
 
 /// `hubo pose JOINT=RAD... [--mode filter|direct] [--wait [--tolerance R] [--timeout S]]`
@@ -49,7 +48,7 @@ pub fn parse_goals(goals: &[String]) -> Result<Vec<(usize, f64)>> {
         let (name, value) = g
             .split_once('=')
             .with_context(|| format!("'{g}' is not JOINT=RADIANS (e.g. REP=-1.57)"))?;
-        let slot = slot_of(name).ok_or_else(|| UnknownJoint::new(name))?;
+        let slot = hubo_ipc::joint_slot(name)?;
         let v: f64 = value
             .trim()
             .parse()
@@ -70,13 +69,13 @@ pub fn check_limits(goals: &[(usize, f64)], state: &StateFrame) -> Result<()> {
     for &(slot, v) in goals {
         let j = &state.joints[slot];
         if j.flags & joint_flags::ACTIVE == 0 {
-            bail!(
+            hubo_tools::refuse!(
                 "{} is not driven on this robot (hubod's joint table has no limits for it)",
                 JOINT_NAMES[slot]
             );
         }
         if v < j.lower || v > j.upper {
-            bail!(
+            hubo_tools::refuse!(
                 "{} = {v} is outside its limits [{}, {}] rad",
                 JOINT_NAMES[slot],
                 j.lower,
@@ -144,7 +143,9 @@ fn send_until_taken(
                 && (f.rejected(Rejection::EStopActive) > refused_before
                     || Instant::now() >= deadline)
             {
-                bail!("hubod is in e-stop and refuses references: `hubo cmd release` first");
+                hubo_tools::refuse!(
+                    "hubod is in e-stop and refuses references: `hubo cmd release` first"
+                );
             }
             if goals
                 .iter()
@@ -154,7 +155,9 @@ fn send_until_taken(
             }
         }
     }
-    bail!("hubod did not take the reference within 2 s (see `hubo read` for refusals)")
+    hubo_tools::refuse!(
+        "hubod did not take the reference within 2 s (see `hubo read` for refusals)"
+    )
 }
 
 fn wait_until_reached(
@@ -224,7 +227,7 @@ mod tests {
     fn typos_suggest_close_names() {
         let e = parse_goals(&s(&["RBE=1"])).unwrap_err().to_string();
         assert!(
-            e.contains("unknown joint 'RBE'") && e.contains("REB"),
+            e.contains("'RBE' is not a joint name (did you mean") && e.contains("REB"),
             "{e}"
         );
         assert!(parse_goals(&s(&["REB"])).is_err());

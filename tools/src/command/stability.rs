@@ -191,7 +191,12 @@ fn frame_table(f: &StabilityFrame, instance: &Instance) -> String {
 }
 
 /// Every method on a stance file, side by side.
-fn check(path: &PathBuf, json_out: bool, max_depth: usize, budget: usize) -> Result<ExitCode> {
+fn check(
+    path: &std::path::Path,
+    json_out: bool,
+    max_depth: usize,
+    budget: usize,
+) -> Result<ExitCode> {
     let file = StanceFile::load(path)?;
     let (stance, req) = (&file.stance, file.required());
     let mut rows: Vec<Value> = Vec::new();
