@@ -2,7 +2,7 @@
 # Sets up, builds, starts hubod with the kinematic backend, and moves the arms with `hubo demo`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh --build   # a C compiler and libclang: nothing the demo does not need
+bash scripts/setup.sh --build   # a C compiler, libclang, mold: nothing the demo does not need
 echo "demo: building hubod and hubo (release) ..."
 cargo build --release -q -p hubod -p hubo-tools
 instance="demo$$"

@@ -4,6 +4,7 @@
 #   scripts/fuzz.sh                      # every target, 20 s each (what CI runs)
 #   scripts/fuzz.sh --time 600 wire_frames
 #   scripts/fuzz.sh --json               # one JSON summary line per target on stdout
+#   scripts/fuzz.sh --build-only         # build the targets, run nothing (scripts/test.sh)
 #
 # Each target starts from its committed seeds (fuzz/seeds/TARGET: example files, and every input
 # that once crashed it — so old crashes are re-run as regressions) plus the working corpus in
@@ -11,14 +12,16 @@
 # fuzz/artifacts/TARGET/; reproduce with `cargo +nightly fuzz run TARGET FILE` from fuzz/, fix it,
 # and copy the file into fuzz/seeds/TARGET/ (and add a unit test where the bug was).
 set -euo pipefail
-cd "$(dirname "$0")/../fuzz"
+self=$(realpath "$0")
+cd "$(dirname "$self")/../fuzz"
 
-usage() { sed -n '2,12s/^# \{0,1\}//p' "$0"; }
-secs=20 json=0 targets=()
+usage() { sed -n '2,13s/^# \{0,1\}//p' "$self"; }
+secs=20 json=0 build_only=0 targets=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --time) secs="${2:?--time needs seconds}"; shift 2 ;;
     --json) json=1; shift ;;
+    --build-only) build_only=1; shift ;;
     -h|--help) usage; exit 0 ;;
     -*) echo "fuzz.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
     *) targets+=("$1"); shift ;;
@@ -45,6 +48,7 @@ log "fuzz: building ${#targets[@]} target(s) (sanitizer: $sanitizer)"
 blog=$(mktemp)
 "${fuzz[@]}" build -s "$sanitizer" >"$blog" 2>&1 || { cat "$blog" >&2; exit 1; }
 rm -f "$blog"
+[ "$build_only" = 0 ] || exit 0
 
 failed=0
 for t in "${targets[@]}"; do

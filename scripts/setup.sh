@@ -4,7 +4,8 @@
 #   scripts/setup.sh          # everything the tests need (scripts/test.sh runs this)
 #   scripts/setup.sh --build  # only what building hubo-rs needs (scripts/demo.sh runs this)
 #
-# To build: a C compiler and libclang (qhull's bindings, for the stability crate's hull methods).
+# To build: a C compiler, libclang (qhull's bindings, for the stability crate's hull methods) and
+# the mold linker (.cargo/config.toml: links the test binaries several times faster than ld).
 # To test, also: urdfdom's check_urdf (our URDF through the standard parser), rsvg-convert
 # (hubo view --out x.png), can-utils, cyclictest (hubo jitter --vs-cyclictest), systemd-analyze
 # (the units' checks; systemd need not run), QEMU with a Debian kernel and a static busybox when
@@ -20,6 +21,7 @@ esac
 need_apt=()
 command -v cc >/dev/null 2>&1 || need_apt+=(build-essential)
 ls /usr/lib/llvm-*/lib/libclang.so >/dev/null 2>&1 || need_apt+=(libclang-dev)
+command -v mold >/dev/null 2>&1 || need_apt+=(mold)
 if [ "$all" = 1 ]; then
   command -v check_urdf >/dev/null 2>&1 || need_apt+=(liburdfdom-tools)
   command -v rsvg-convert >/dev/null 2>&1 || need_apt+=(librsvg2-bin)

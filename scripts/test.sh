@@ -1,18 +1,58 @@
 #!/usr/bin/env bash
-# Sets up and runs every test: unit tests, doc tests, the end-to-end tests that start real
-# hubod / hubo processes talking over real iceoryx2 shared memory, and the CAN tests on the
-# kernel's vcan (natively, or in a QEMU guest: tests/vcan/run.sh), then the fuzz targets for 20 s each.
+# Sets up and runs every test (CI runs this, through .ci/run), cheapest check first:
+#   1. format and lints (cargo fmt --check, cargo clippy -D warnings): a bad commit fails here;
+#   2. one build of every target (binaries, tests, examples: one feature set, nothing built twice);
+#   3. the CAN tests in the vcan guest (tests/vcan/run.sh) in the background, beside the doc
+#      tests and nextest (unit tests and the end-to-end tests that start real hubod / hubo
+#      processes over real iceoryx2 shared memory), while the fuzz targets build at idle priority;
+#   4. every fuzz target for 20 s from its seeds, two at a time.
+# Each stage's start is printed with the time so far: the README's breakdown comes from it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+start=$SECONDS
+stage() { printf '\ntest.sh: %s  [%d s]\n' "$*" $((SECONDS - start)); }
+
 bash scripts/setup.sh
-# The end-to-end tests run the workspace's binaries: build them first.
-cargo build --workspace --bins --locked
-cargo test --doc --workspace --locked
-# CAN tests: one test binary, run where vcan0/vcan1 exist.
+
+stage "format and lints"
+cargo fmt --all --check
+(cd fuzz && cargo fmt --check)
+cargo clippy --workspace --all-targets --locked -- -D warnings
+
+stage "build"
+cargo build --workspace --all-targets --locked
 vcan_tests=$(cargo test -p hubo-tests --test vcan --no-run --locked --message-format=json 2>/dev/null |
   grep '"kind":\["test"\].*"name":"vcan"' | sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -1)
-[ -x "$vcan_tests" ] || { echo "test.sh: could not build the vcan test binary" >&2; exit 1; }
-bash tests/vcan/run.sh "$vcan_tests" --test-threads=1
-cargo nextest run --workspace --locked --no-fail-fast -E 'not binary(vcan)'
-# Every fuzz target, 20 s each from its seeds (which hold every input that once crashed it).
-bash scripts/fuzz.sh --time 20
+[ -x "$vcan_tests" ] || { echo "test.sh: could not find the vcan test binary" >&2; exit 1; }
+
+stage "CAN tests in the guest, fuzz build (idle priority), doc tests and nextest"
+logs=$(mktemp -d)
+trap 'rm -rf "$logs"' EXIT
+bash tests/vcan/run.sh "$vcan_tests" --test-threads=1 >"$logs/vcan" 2>&1 &
+vcan=$!
+nice -n 19 bash scripts/fuzz.sh --build-only >"$logs/fuzz-build" 2>&1 &
+fuzz_build=$!
+failed=()
+cargo test --doc --workspace --locked || failed+=("doc tests")
+cargo nextest run --workspace --locked --no-fail-fast -E 'not binary(vcan)' || failed+=(nextest)
+stage "waiting for the CAN tests"
+wait "$vcan" || failed+=("CAN tests")
+cat "$logs/vcan"
+stage "waiting for the fuzz build"
+wait "$fuzz_build" || { cat "$logs/fuzz-build"; failed+=("fuzz build"); }
+if [ ${#failed[@]} -gt 0 ]; then
+  echo "test.sh: failed: ${failed[*]}" >&2
+  exit 1
+fi
+
+stage "fuzz targets, 20 s each, one per core"
+bash scripts/fuzz.sh --time 20 can_decode trajectory_file >"$logs/fuzz-1" 2>&1 &
+fuzz_1=$!
+bash scripts/fuzz.sh --time 20 config_files wire_frames || failed+=(fuzz)
+wait "$fuzz_1" || failed+=(fuzz)
+cat "$logs/fuzz-1"
+if [ ${#failed[@]} -gt 0 ]; then
+  echo "test.sh: failed: ${failed[*]}" >&2
+  exit 1
+fi
+stage "done"

@@ -51,7 +51,7 @@ pub struct Config {
     /// Scene file for the `sim` backend (TOML); empty = a flat floor, robot standing at home.
     pub scene_file: String,
     /// Simulator settings.
-    pub sim: hubo_sim::SimConfig,
+    pub sim: hubo_model::sim::SimConfig,
     /// CAN table of the `can` backend: "drchubo", "huboplus", or a table file.
     pub can_table: String,
     /// Settings of the `can` backend.
@@ -107,7 +107,7 @@ impl Default for Config {
             duration_s: 0.0,
             command_timeout_s: 1.0,
             scene_file: String::new(),
-            sim: hubo_sim::SimConfig::default(),
+            sim: hubo_model::sim::SimConfig::default(),
             can_table: "drchubo".into(),
             can: hubo_drivers::can::CanSettings::default(),
             filter: FilterConfig::default(),

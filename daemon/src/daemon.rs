@@ -196,9 +196,9 @@ impl Daemon {
     }
 
     /// Runs cycles until `stop` is set, `max_cycles` ran or robot time reached `max_robot_time_ns`,
-    /// then publishes a last frame marked STOPPING. Allocation-free with the kinematic backend;
-    /// rapier 0.36, inside the sim backend's `read`, allocates about 15 times per physics step
-    /// (`cargo run --release -p hubo-sim --example alloc_count`).
+    /// then publishes a last frame marked STOPPING. Allocation-free with the kinematic and CAN
+    /// backends; rapier 0.36, inside the sim backend's `read`, allocates about 32 times per
+    /// physics step (the Backend conformance suite measures it: `tests/tests/conformance.rs`).
     pub fn run(
         &mut self,
         stop: &AtomicBool,

@@ -8,7 +8,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::{Context, Result};
 use clap::Parser;
 use hubo_drivers::{Backend, KinematicBackend};
-use hubo_model::{JointTable, Robot, Scene};
+use hubo_model::JointTable;
+#[cfg(feature = "sim")]
+use hubo_model::{Robot, Scene};
 use hubod::config::{BackendChoice, ClockMode, Config};
 use hubod::logq::LogQueue;
 use hubod::{Daemon, rt};
@@ -179,6 +181,7 @@ fn run(args: Args) -> Result<()> {
     };
     let backend: Box<dyn Backend> = match cfg.backend {
         BackendChoice::Kinematic => Box::new(KinematicBackend::new(&table)),
+        #[cfg(feature = "sim")]
         BackendChoice::Sim => {
             let scene = match cfg.scene_path() {
                 Some(p) => Scene::load(&p)?,
@@ -190,6 +193,10 @@ fn run(args: Args) -> Result<()> {
                 &scene,
                 cfg.sim.clone(),
             )?)
+        }
+        #[cfg(not(feature = "sim"))]
+        BackendChoice::Sim => {
+            anyhow::bail!("backend 'sim': this hubod was built without the simulator (feature 'sim')")
         }
         BackendChoice::Can => {
             let can_table = match hubo_drivers::can::CanTable::builtin(&cfg.can_table) {

@@ -12,6 +12,7 @@ pub mod ik;
 mod joint_table;
 pub mod robot;
 pub mod scene;
+pub mod sim;
 pub mod trajectory;
 pub mod walk;
 

@@ -4,33 +4,7 @@
 //! part left to the multibody's implicit joint damping — implicit in velocity, as
 //! `simulate_joint` models it (the impulse joints of `split_at` damp explicitly).
 
-/// Gains of one joint's servo. Defaults are eq. 3.8's.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ServoGains {
-    /// Proportional gain, 1/s (desired velocity per rad of error).
-    pub kp: f64,
-    /// Integral gain, 1/s².
-    pub ki: f64,
-    /// Derivative gain (dimensionless).
-    pub kd: f64,
-    /// Integral decay per step (1 = no decay).
-    pub kf: f64,
-    /// Derivative low-pass: weight of the previous filtered value (0 = no filtering).
-    pub ka: f64,
-}
-
-impl Default for ServoGains {
-    fn default() -> Self {
-        Self {
-            kp: 150.0,
-            ki: 0.0,
-            kd: 0.9,
-            kf: 0.9998,
-            ka: 0.1,
-        }
-    }
-}
+pub use hubo_model::sim::ServoGains;
 
 /// One joint's servo state.
 #[derive(Debug, Clone, Copy, PartialEq)]

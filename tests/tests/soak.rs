@@ -1,6 +1,9 @@
 //! The short soak of issue 7, as CI runs it: hubod (sim backend), hubo-stability and four
-//! clients (pose loop, trajectory loop, recorder, jitter) for 150 s, each killed with SIGKILL once
-//! and restarted, the daemon last. The long soak is the same command for longer (README).
+//! clients (pose loop, trajectory loop, recorder, jitter) for 60 s, each killed with SIGKILL once
+//! and restarted, the daemon last. 60 s is what its points need: seven kills about 7 s apart,
+//! each client resumed and working again before the next, the recorder and jitter tool across
+//! the daemon's restart. How it holds up over hours is the long soak's question (RELIABILITY.md:
+//! the same command for longer).
 
 use std::process::Command;
 
@@ -13,7 +16,7 @@ fn short_soak_survives_a_kill_of_every_process_and_clients_resume_within_a_secon
     let run = Command::new(bin("hubo-soak"))
         .args([
             "--duration",
-            "150",
+            "60",
             "--kills",
             "--json",
             "--resume-limit",
