@@ -196,7 +196,9 @@ fn run(args: Args) -> Result<()> {
         }
         #[cfg(not(feature = "sim"))]
         BackendChoice::Sim => {
-            anyhow::bail!("backend 'sim': this hubod was built without the simulator (feature 'sim')")
+            anyhow::bail!(
+                "backend 'sim': this hubod was built without the simulator (feature 'sim')"
+            )
         }
         BackendChoice::Can => {
             let can_table = match hubo_drivers::can::CanTable::builtin(&cfg.can_table) {

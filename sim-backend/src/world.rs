@@ -1,6 +1,5 @@
 //! Building the rapier world from the model and scene, stepping it, and reading the sensors.
 
-
 use hubo_drivers::{Backend, BackendError, Command, Measured, follow};
 use hubo_ipc::wire::{
     BaseState, ContactPoint, FtState, ImuState, MAX_PAD_CONTACTS, NUM_SLOTS, PadContacts,

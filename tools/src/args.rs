@@ -19,6 +19,21 @@ pub fn seconds(
     }
 }
 
+/// The live-view options of `hubo read` and `hubo stability`: one definition, so they read and
+/// check the same everywhere.
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct Live {
+    /// Keep refreshing until interrupted.
+    #[arg(long, short)]
+    pub watch: bool,
+    /// Refresh interval for --watch, s.
+    #[arg(long, default_value_t = 0.2, value_name = "S", value_parser = seconds(0.01, 60.0))]
+    pub interval: f64,
+    /// JSON instead of a table (one object per line with --watch).
+    #[arg(long)]
+    pub json: bool,
+}
+
 #[cfg(test)]
 mod tests {
     use super::seconds;

@@ -15,28 +15,21 @@ use hubo_tools::show;
     after_help = "With --watch, a daemon that stops or dies is waited for and reconnected to by itself.\nWith --watch --json, one JSON object per line."
 )]
 pub struct Args {
-    /// Keep refreshing until interrupted.
-    #[arg(long, short)]
-    watch: bool,
-    /// Refresh interval for --watch, s.
-    #[arg(long, default_value_t = 0.2, value_name = "S", value_parser = hubo_tools::args::seconds(0.01, 60.0))]
-    interval: f64,
-    /// JSON instead of a table.
-    #[arg(long)]
-    json: bool,
+    #[command(flatten)]
+    live: hubo_tools::args::Live,
     /// Also show slots this robot does not drive.
     #[arg(long)]
     all: bool,
 }
 
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
-    if !args.watch {
+    if !args.live.watch {
         let client = Client::connect(instance, "read")?;
         let f = client.current(Duration::from_secs(1))?;
         print(&f, instance, &args)?;
         return Ok(ExitCode::SUCCESS);
     }
-    let interval = Duration::from_secs_f64(args.interval);
+    let interval = Duration::from_secs_f64(args.live.interval);
     // The follower reconnects by itself when hubod stops, dies or restarts.
     let mut follower = Follower::new(instance, "read");
     let mut waiting_said = false;
@@ -61,10 +54,10 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
 
 fn print(f: &hubo_ipc::wire::StateFrame, instance: &Instance, args: &Args) -> Result<()> {
     let mut out = std::io::stdout().lock();
-    if args.json {
+    if args.live.json {
         writeln!(out, "{}", show::json(f, instance.name(), args.all))?;
     } else {
-        if args.watch {
+        if args.live.watch {
             write!(out, "\x1b[H\x1b[2J")?; // clear screen
         }
         write!(out, "{}", show::table(f, instance.name(), args.all))?;

@@ -24,15 +24,8 @@ use serde_json::{Value, json};
 pub struct Args {
     #[command(subcommand)]
     check: Option<Check>,
-    /// Keep refreshing until interrupted.
-    #[arg(long, short)]
-    watch: bool,
-    /// Refresh interval for --watch, s.
-    #[arg(long, default_value_t = 0.2, value_name = "S", value_parser = hubo_tools::args::seconds(0.01, 60.0))]
-    interval: f64,
-    /// JSON instead of a table (one object per line with --watch).
-    #[arg(long)]
-    json: bool,
+    #[command(flatten)]
+    live: hubo_tools::args::Live,
 }
 
 #[derive(clap::Subcommand, Debug)]
@@ -71,18 +64,18 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
             instance.name()
         );
     };
-    let interval = Duration::from_secs_f64(args.interval);
+    let interval = Duration::from_secs_f64(args.live.interval);
     loop {
-        if args.json {
+        if args.live.json {
             println!("{}", frame_json(&f));
         } else {
-            if args.watch {
+            if args.live.watch {
                 print!("\x1b[2J\x1b[H"); // clear the terminal
             }
             print!("{}", frame_table(&f, instance));
         }
         std::io::stdout().flush()?;
-        if !args.watch {
+        if !args.live.watch {
             return Ok(ExitCode::SUCCESS);
         }
         let next = Instant::now() + interval;
