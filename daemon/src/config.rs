@@ -6,6 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
+use hubo_model::{FileError, SettingError};
 use serde::{Deserialize, Serialize};
 
 /// Which backend hubod drives.
@@ -143,49 +144,22 @@ impl Default for RealtimeConfig {
     }
 }
 
-/// A configuration that cannot be used.
+/// A configuration that cannot be used: where in its file, or which key, value and limit.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
-    /// The file could not be read.
-    #[error("{file}: {message}")]
-    Io {
-        /// The file.
-        file: String,
-        /// Why.
-        message: String,
-    },
-    /// Not TOML, an unknown key or a wrong type.
-    #[error("{file}:{line}: {key}: {message}")]
-    Parse {
-        /// The file.
-        file: String,
-        /// 1-based line.
-        line: usize,
-        /// The key, as far as it can be told.
-        key: String,
-        /// The parser's message.
-        message: String,
-    },
-    /// A value out of range.
-    #[error("{key} = {value}: {limit}")]
-    Range {
-        /// Dotted key, e.g. `filter.time_constant_s`.
-        key: &'static str,
-        /// The value given.
-        value: String,
-        /// The limit it breaks.
-        limit: &'static str,
-    },
+    /// Unreadable, not TOML, an unknown key or a wrong type: the file, line and key.
+    #[error(transparent)]
+    File(#[from] FileError),
+    /// A value out of range (from the file or a flag).
+    #[error(transparent)]
+    Range(#[from] SettingError),
 }
 
 impl Config {
     /// Reads and checks a file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
-            file: file.clone(),
-            message: e.to_string(),
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|e| FileError::unreadable(&file, &e))?;
         Self::parse(&text, &file)
     }
 
@@ -193,17 +167,7 @@ impl Config {
     pub fn parse(text: &str, file: &str) -> Result<Self, ConfigError> {
         let cfg: Config = toml::from_str(text).map_err(|e| {
             let offset = e.span().map_or(0, |s| s.start);
-            let line = text[..offset.min(text.len())]
-                .bytes()
-                .filter(|b| *b == b'\n')
-                .count()
-                + 1;
-            ConfigError::Parse {
-                file: file.to_owned(),
-                line,
-                key: key_near(text, offset, e.message()),
-                message: e.message().to_owned(),
-            }
+            FileError::toml(file, text, &e).field(key_near(text, offset, e.message()))
         })?;
         cfg.validate()?;
         Ok(cfg)
@@ -221,11 +185,7 @@ impl Config {
             if v.is_finite() && v >= lo && v <= hi {
                 Ok(())
             } else {
-                Err(ConfigError::Range {
-                    key,
-                    value: v.to_string(),
-                    limit,
-                })
+                Err(SettingError::new(key, v, limit).into())
             }
         }
         range(
@@ -264,48 +224,44 @@ impl Config {
             "must be between 0.01 and 60 s",
         )?;
         if self.command_timeout_s < 2.0 * self.period_s {
-            return Err(ConfigError::Range {
+            return Err(ConfigError::Range(SettingError {
                 key: "command_timeout_s",
                 value: self.command_timeout_s.to_string(),
                 limit: "must be at least twice period_s (the loop answers commands once per cycle)",
-            });
+            }));
         }
         let steps = self.period_s / self.sim.dt;
         if self.backend == BackendChoice::Sim
             && (steps.round() < 1.0 || (steps - steps.round()).abs() > 1e-6)
         {
-            return Err(ConfigError::Range {
+            return Err(ConfigError::Range(SettingError {
                 key: "sim.dt",
                 value: self.sim.dt.to_string(),
                 limit: "must divide period_s into a whole number of physics steps",
-            });
+            }));
         }
-        if let Err(e) = self.can.validate() {
-            return Err(ConfigError::Range {
-                key: e.key,
-                value: e.value,
-                limit: e.limit,
-            });
-        }
+        self.can.validate()?;
         // The replies are awaited inside the cycle: waiting longer than half of it would break the period.
         if self.backend == BackendChoice::Can && self.can.reply_timeout_s > 0.5 * self.period_s {
-            return Err(ConfigError::Range {
+            return Err(ConfigError::Range(SettingError {
                 key: "can.reply_timeout_s",
                 value: self.can.reply_timeout_s.to_string(),
                 limit: "must be at most half of period_s (replies are awaited inside the cycle)",
-            });
+            }));
         }
         if !(1..=99).contains(&self.realtime.priority) {
-            return Err(ConfigError::Range {
+            return Err(ConfigError::Range(SettingError {
                 key: "realtime.priority",
                 value: self.realtime.priority.to_string(),
                 limit: "must be 1-99",
-            });
+            }));
         }
-        hubo_ipc::Instance::new(&self.instance).map_err(|_| ConfigError::Range {
-            key: "instance",
-            value: self.instance.clone(),
-            limit: "must be 1-32 letters, digits, '_' or '-'",
+        hubo_ipc::Instance::new(&self.instance).map_err(|_| {
+            ConfigError::Range(SettingError {
+                key: "instance",
+                value: self.instance.clone(),
+                limit: "must be 1-32 letters, digits, '_' or '-'",
+            })
         })?;
         Ok(())
     }
@@ -357,12 +313,12 @@ mod tests {
     fn unknown_key_is_named() {
         let e = Config::parse("perod_s = 0.01\n", "c.toml").unwrap_err();
         assert!(
-            matches!(&e, ConfigError::Parse { key, line: 1, .. } if key == "perod_s"),
+            matches!(&e, ConfigError::File(f) if f.field.as_deref() == Some("perod_s") && f.line == 1),
             "{e}"
         );
         let e = Config::parse("[filter]\ntau = 0.1\n", "c.toml").unwrap_err();
         assert!(
-            matches!(&e, ConfigError::Parse { key, line: 2, .. } if key == "tau"),
+            matches!(&e, ConfigError::File(f) if f.field.as_deref() == Some("tau") && f.line == 2),
             "{e}"
         );
     }
@@ -372,7 +328,7 @@ mod tests {
         let e =
             Config::parse("backend = \"kinematic\"\nperiod_s = \"fast\"\n", "c.toml").unwrap_err();
         assert!(
-            matches!(&e, ConfigError::Parse { key, line: 2, .. } if key == "period_s"),
+            matches!(&e, ConfigError::File(f) if f.field.as_deref() == Some("period_s") && f.line == 2),
             "{e}"
         );
         assert!(e.to_string().contains("period_s"), "{e}");

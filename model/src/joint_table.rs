@@ -6,6 +6,8 @@ use hubo_ipc::slots::{JOINT_NAMES, NUM_SLOTS, slot_of};
 use serde::Deserialize;
 use toml::Spanned;
 
+use crate::errors::{FileError, line_of};
+
 /// The limits hubod enforces for one joint.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JointLimits {
@@ -64,43 +66,6 @@ pub struct JointTable {
     parts: [Option<JointPart>; NUM_SLOTS],
 }
 
-/// A joint table file that cannot be used.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ModelError {
-    /// The file could not be read.
-    #[error("{file}: {message}")]
-    Io {
-        /// The file.
-        file: String,
-        /// What went wrong.
-        message: String,
-    },
-    /// The file is not valid TOML or does not have the expected shape.
-    #[error("{file}:{line}: {message}")]
-    Syntax {
-        /// The file.
-        file: String,
-        /// 1-based line.
-        line: usize,
-        /// The parser's message (it names the key).
-        message: String,
-    },
-    /// A value is out of range or inconsistent.
-    #[error("{file}:{line}: joint '{joint}', field '{field}': {message}")]
-    Field {
-        /// The file.
-        file: String,
-        /// 1-based line of the joint's entry.
-        line: usize,
-        /// The joint's name as written.
-        joint: String,
-        /// The field.
-        field: &'static str,
-        /// What is wrong, with the value and the limit.
-        message: String,
-    },
-}
-
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct FileRepr {
@@ -124,16 +89,6 @@ struct JointRepr {
 
 const DRCHUBO: &str = include_str!("../data/drchubo.toml");
 
-/// The 1-based line of byte `offset` in `text` (for errors on TOML entries; shared by the other
-/// table parsers).
-pub fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())]
-        .bytes()
-        .filter(|b| *b == b'\n')
-        .count()
-        + 1
-}
-
 impl JointTable {
     /// The table shipped for DRC-Hubo (`model/data/drchubo.toml`, built into the binary).
     pub fn drchubo() -> Self {
@@ -141,33 +96,23 @@ impl JointTable {
     }
 
     /// Loads a table from a file.
-    pub fn load(path: &Path) -> Result<Self, ModelError> {
+    pub fn load(path: &Path) -> Result<Self, FileError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ModelError::Io {
-            file: file.clone(),
-            message: e.to_string(),
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|e| FileError::unreadable(&file, &e))?;
         Self::parse(&text, &file)
     }
 
     /// Parses a table; `file` names it in errors.
-    pub fn parse(text: &str, file: &str) -> Result<Self, ModelError> {
-        let repr: FileRepr = toml::from_str(text).map_err(|e| ModelError::Syntax {
-            file: file.to_owned(),
-            line: e.span().map_or(0, |s| line_of(text, s.start)),
-            message: e.message().to_owned(),
-        })?;
+    pub fn parse(text: &str, file: &str) -> Result<Self, FileError> {
+        let repr: FileRepr = toml::from_str(text).map_err(|e| FileError::toml(file, text, &e))?;
         let mut joints = [None; NUM_SLOTS];
         let mut parts = [None; NUM_SLOTS];
         for entry in &repr.joint {
             let line = line_of(text, entry.span().start);
             let j = entry.get_ref();
-            let err = |field: &'static str, message: String| ModelError::Field {
-                file: file.to_owned(),
-                line,
-                joint: j.name.clone(),
-                field,
-                message,
+            let err = |field: &str, message: String| {
+                FileError::new(file, line, message)
+                    .field(format!("joint '{}', field '{field}'", j.name))
             };
             // Canonical names only: a data file should say exactly which slot it means.
             let slot = slot_of(&j.name)
@@ -301,13 +246,9 @@ mod tests {
             "f.toml",
         )
         .unwrap_err();
-        match &e {
-            ModelError::Syntax { line, message, .. } => {
-                assert_eq!(*line, 6, "{e}");
-                assert!(message.contains("invalid type"), "{e}");
-            }
-            _ => panic!("{e}"),
-        }
+        // `upper` is line 7 of the file `one` makes (header, blank, [[joint]], name, part, lower).
+        assert_eq!(e.line, 7, "{e}");
+        assert!(e.reason.contains("invalid type"), "{e}");
 
         let e = JointTable::parse(&one("name = \"REB\"\npart = \"elbow\"\nlower = -1.0\nupper = 0.5\nvelocity = 1.0\ntorque = 1.0\nspeed = 3"), "f.toml").unwrap_err();
         assert!(e.to_string().contains("speed"), "{e}");

@@ -8,6 +8,7 @@
 #![warn(missing_docs)]
 
 pub mod drchubo_urdf;
+mod errors;
 pub mod ik;
 mod joint_table;
 pub mod robot;
@@ -16,7 +17,8 @@ pub mod sim;
 pub mod trajectory;
 pub mod walk;
 
-pub use joint_table::{JointLimits, JointPart, JointTable, ModelError, line_of};
+pub use errors::{FileError, SettingError, line_of};
+pub use joint_table::{JointLimits, JointPart, JointTable};
 pub use robot::Robot;
 pub use scene::Scene;
-pub use trajectory::{Interpolation, Trajectory, TrajectoryError};
+pub use trajectory::{Interpolation, Trajectory};

@@ -8,7 +8,7 @@ use nalgebra::{
 
 use hubo_ipc::slots::{NUM_SLOTS, slot_of};
 
-use crate::ModelError;
+use crate::FileError;
 
 /// A collision primitive.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -135,11 +135,8 @@ impl Robot {
     }
 
     /// Parses URDF text; `file` names it in errors.
-    pub fn from_urdf(text: &str, file: &str) -> Result<Self, ModelError> {
-        let err = |message: String| ModelError::Io {
-            file: file.to_owned(),
-            message,
-        };
+    pub fn from_urdf(text: &str, file: &str) -> Result<Self, FileError> {
+        let err = |message: String| FileError::new(file, 0, message);
         let urdf =
             urdf_rs::read_from_string(text).map_err(|e| err(format!("not valid URDF: {e}")))?;
         let mut links = Vec::with_capacity(urdf.links.len());
@@ -171,7 +168,7 @@ impl Robot {
                     }?;
                     Ok(Shape { kind, pose: iso(&c.origin.xyz, &c.origin.rpy) })
                 })
-                .collect::<Result<Vec<_>, ModelError>>()?;
+                .collect::<Result<Vec<_>, FileError>>()?;
             links.push(Link {
                 name: l.name.clone(),
                 mass: i.mass.value,

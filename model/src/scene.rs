@@ -9,6 +9,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::robot::ShapeKind;
+use crate::{FileError, SettingError};
 
 /// A scene file (TOML). Every table and key is optional; defaults in brackets.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -179,27 +180,15 @@ pub enum ScenePart {
     Stringer,
 }
 
-/// An impossible scene: the field, its value and the limit.
+/// An impossible scene: where in its file, or which field, value and limit.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SceneError {
     /// Unreadable file or bad TOML (the message names the key).
-    #[error("{file}: {message}")]
-    Parse {
-        /// The file.
-        file: String,
-        /// What is wrong.
-        message: String,
-    },
+    #[error(transparent)]
+    File(#[from] FileError),
     /// A value outside its range.
-    #[error("{field} = {value}: {limit}")]
-    Range {
-        /// Dotted field name.
-        field: &'static str,
-        /// The value.
-        value: String,
-        /// The limit it breaks.
-        limit: &'static str,
-    },
+    #[error(transparent)]
+    Setting(#[from] SettingError),
 }
 
 fn check(
@@ -212,11 +201,7 @@ fn check(
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
     } else {
-        Err(SceneError::Range {
-            field,
-            value: v.to_string(),
-            limit,
-        })
+        Err(SettingError::new(field, v, limit).into())
     }
 }
 
@@ -230,11 +215,7 @@ fn count(
     if (lo..=hi).contains(&v) {
         Ok(())
     } else {
-        Err(SceneError::Range {
-            field,
-            value: v.to_string(),
-            limit,
-        })
+        Err(SettingError::new(field, v, limit).into())
     }
 }
 
@@ -249,19 +230,13 @@ impl Scene {
     /// Reads and checks a scene file.
     pub fn load(path: &Path) -> Result<Self, SceneError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Parse {
-            file: file.clone(),
-            message: e.to_string(),
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|e| FileError::unreadable(&file, &e))?;
         Self::parse(&text, &file)
     }
 
     /// Parses and checks TOML text.
     pub fn parse(text: &str, file: &str) -> Result<Self, SceneError> {
-        let scene: Scene = toml::from_str(text).map_err(|e| SceneError::Parse {
-            file: file.to_owned(),
-            message: e.to_string(),
-        })?;
+        let scene: Scene = toml::from_str(text).map_err(|e| FileError::toml(file, text, &e))?;
         scene.validate()?;
         Ok(scene)
     }
@@ -350,11 +325,11 @@ impl Scene {
                 "must be between 0.005 and 0.2 m",
             )?;
             if l.rung_diameter >= l.rung_spacing {
-                return Err(SceneError::Range {
-                    field: "ladder.rung_diameter",
+                return Err(SceneError::Setting(SettingError {
+                    key: "ladder.rung_diameter",
                     value: l.rung_diameter.to_string(),
                     limit: "must be smaller than ladder.rung_spacing",
-                });
+                }));
             }
             check(
                 "ladder.stringer_spacing",
@@ -397,11 +372,11 @@ impl Scene {
                 "must be between 0.01 and 5 m",
             )?;
             if !["x", "y", "z"].contains(&b.axis.as_str()) {
-                return Err(SceneError::Range {
-                    field: "bars.axis",
+                return Err(SceneError::Setting(SettingError {
+                    key: "bars.axis",
                     value: b.axis.clone(),
                     limit: "must be \"x\", \"y\" or \"z\"",
-                });
+                }));
             }
             check(
                 "bars.mass",
@@ -431,11 +406,11 @@ impl Scene {
         }
         for (name, v) in &self.start.joints {
             if hubo_ipc::slot_of(name).is_none() {
-                return Err(SceneError::Range {
-                    field: "start.joints",
+                return Err(SceneError::Setting(SettingError {
+                    key: "start.joints",
                     value: name.clone(),
                     limit: "is not a Hubo-ACH joint name",
-                });
+                }));
             }
             check(
                 "start.joints",

@@ -18,6 +18,8 @@
 //! ```
 
 use hubo_ipc::slots::{JOINT_NAMES, NUM_SLOTS};
+
+use crate::FileError;
 use serde::Deserialize;
 
 use crate::JointLimits;
@@ -57,20 +59,6 @@ pub struct Trajectory {
     pub lines: Vec<usize>,
 }
 
-/// Why a trajectory is refused: where (line, column when known) and why.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{file}:{line}{}: {reason}", column.map(|c| format!(":{c}")).unwrap_or_default())]
-pub struct TrajectoryError {
-    /// File name (or what the text came from).
-    pub file: String,
-    /// 1-based line; 0 for the whole file.
-    pub line: usize,
-    /// 1-based column, when known.
-    pub column: Option<usize>,
-    /// What is wrong, naming the joint, the value and the limit.
-    pub reason: String,
-}
-
 /// Default path tolerance, rad, when a file gives none.
 pub const DEFAULT_PATH_TOLERANCE: f64 = 0.2;
 /// Default goal tolerance, rad.
@@ -82,7 +70,7 @@ fn joint_slot(name: &str) -> Result<usize, String> {
 
 impl Trajectory {
     /// Parses `text` by the file's extension (`.csv`, `.toml`, `.json`).
-    pub fn parse(text: &str, file: &str) -> Result<Self, TrajectoryError> {
+    pub fn parse(text: &str, file: &str) -> Result<Self, FileError> {
         let lower = file.to_ascii_lowercase();
         if lower.ends_with(".csv") {
             Self::parse_csv(text, file)
@@ -91,7 +79,8 @@ impl Trajectory {
         } else if lower.ends_with(".toml") {
             Self::parse_structured(text, file, false)
         } else {
-            Err(TrajectoryError {
+            Err(FileError {
+                field: None,
                 file: file.into(),
                 line: 0,
                 column: None,
@@ -101,8 +90,9 @@ impl Trajectory {
     }
 
     /// CSV with a `t,JOINT,...` header.
-    pub fn parse_csv(text: &str, file: &str) -> Result<Self, TrajectoryError> {
-        let err = |line: usize, column: Option<usize>, reason: String| TrajectoryError {
+    pub fn parse_csv(text: &str, file: &str) -> Result<Self, FileError> {
+        let err = |line: usize, column: Option<usize>, reason: String| FileError {
+            field: None,
             file: file.into(),
             line,
             column,
@@ -224,7 +214,7 @@ impl Trajectory {
     }
 
     /// TOML or JSON (see the module docs).
-    pub fn parse_structured(text: &str, file: &str, json: bool) -> Result<Self, TrajectoryError> {
+    pub fn parse_structured(text: &str, file: &str, json: bool) -> Result<Self, FileError> {
         #[derive(Deserialize)]
         #[serde(untagged)]
         enum Tolerance {
@@ -251,7 +241,8 @@ impl Trajectory {
         fn cubic() -> Interpolation {
             Interpolation::Cubic
         }
-        let err = |line: usize, column: Option<usize>, reason: String| TrajectoryError {
+        let err = |line: usize, column: Option<usize>, reason: String| FileError {
+            field: None,
             file: file.into(),
             line,
             column,
@@ -391,9 +382,10 @@ impl Trajectory {
     }
 
     /// Checks the times and fills missing velocities.
-    fn finish(mut self, file: &str) -> Result<Self, TrajectoryError> {
+    fn finish(mut self, file: &str) -> Result<Self, FileError> {
         if self.times.is_empty() {
-            return Err(TrajectoryError {
+            return Err(FileError {
+                field: None,
                 file: file.into(),
                 line: 0,
                 column: None,
@@ -413,7 +405,8 @@ impl Trajectory {
                 None
             };
             if let Some(reason) = bad {
-                return Err(TrajectoryError {
+                return Err(FileError {
+                    field: None,
                     file: file.into(),
                     line: self.lines[k],
                     column: Some(1),
@@ -459,8 +452,9 @@ impl Trajectory {
         limits: &[Option<JointLimits>; NUM_SLOTS],
         start: &[f64; NUM_SLOTS],
         file: &str,
-    ) -> Result<(), TrajectoryError> {
-        let err = |line: usize, reason: String| TrajectoryError {
+    ) -> Result<(), FileError> {
+        let err = |line: usize, reason: String| FileError {
+            field: None,
             file: file.into(),
             line,
             column: None,

@@ -6,7 +6,7 @@ use hubo_ipc::wire::{
     backend_kind,
 };
 use hubo_model::robot::{Drive, JointKind, ShapeKind};
-use hubo_model::{JointLimits, JointPart, JointTable, Robot, Scene};
+use hubo_model::{JointLimits, JointPart, JointTable, Robot, Scene, SettingError};
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use rapier3d::glamx::glam::{Mat3, Quat, Vec3};
 use rapier3d::prelude::*;
@@ -18,15 +18,8 @@ pub use hubo_model::sim::SimConfig;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
     /// A setting out of range.
-    #[error("{field} = {value}: {limit}")]
-    Setting {
-        /// Field name.
-        field: &'static str,
-        /// Value.
-        value: String,
-        /// Limit.
-        limit: &'static str,
-    },
+    #[error(transparent)]
+    Setting(#[from] SettingError),
     /// A start angle outside the joint's limits.
     #[error(
         "scene start.joints: {joint} = {value} rad is outside the joint's limits [{lower}, {upper}]"
@@ -181,40 +174,42 @@ impl SimBackend {
         cfg: SimConfig,
     ) -> Result<Self, SimError> {
         if !(1e-4..=0.01).contains(&cfg.dt) {
-            return Err(SimError::Setting {
-                field: "sim.dt",
+            return Err(SimError::Setting(SettingError {
+                key: "sim.dt",
                 value: cfg.dt.to_string(),
                 limit: "must be between 0.0001 and 0.01 s",
-            });
+            }));
         }
         for name in &cfg.split_at {
-            let slot = hubo_ipc::slot_of(name).ok_or_else(|| SimError::Setting {
-                field: "sim.split_at",
-                value: name.clone(),
-                limit: "is not a Hubo-ACH joint name",
+            let slot = hubo_ipc::slot_of(name).ok_or_else(|| {
+                SimError::Setting(SettingError {
+                    key: "sim.split_at",
+                    value: name.clone(),
+                    limit: "is not a Hubo-ACH joint name",
+                })
             })?;
             let canonical = hubo_ipc::JOINT_NAMES[slot];
             if table.part(slot) == Some(JointPart::Finger) {
-                return Err(SimError::Setting {
-                    field: "sim.split_at",
+                return Err(SimError::Setting(SettingError {
+                    key: "sim.split_at",
                     value: name.clone(),
                     limit: "finger joints always stay in their hand's multibody",
-                });
+                }));
             }
             if !robot.joints.iter().any(|j| j.name == canonical) {
-                return Err(SimError::Setting {
-                    field: "sim.split_at",
+                return Err(SimError::Setting(SettingError {
+                    key: "sim.split_at",
                     value: name.clone(),
                     limit: "is not a joint of the robot model",
-                });
+                }));
             }
         }
         if !(1..=50).contains(&cfg.solver_iterations) {
-            return Err(SimError::Setting {
-                field: "sim.solver_iterations",
+            return Err(SimError::Setting(SettingError {
+                key: "sim.solver_iterations",
                 value: cfg.solver_iterations.to_string(),
                 limit: "must be 1-50",
-            });
+            }));
         }
         for (field, v) in [
             ("sim.motor_gain_legs", cfg.motor_gain_legs),
@@ -222,44 +217,44 @@ impl SimBackend {
             ("sim.motor_gain_hands", cfg.motor_gain_hands),
         ] {
             if !(v.is_finite() && v > 0.0 && v < 1e6) {
-                return Err(SimError::Setting {
-                    field,
-                    value: v.to_string(),
-                    limit: "must be > 0 and < 1e6",
-                });
+                return Err(SettingError::new(field, v, "must be > 0 and < 1e6").into());
             }
         }
         if let Some(t) = cfg.finger_torque_limit
             && !(t.is_finite() && t > 0.0 && t <= 100.0)
         {
-            return Err(SimError::Setting {
-                field: "sim.finger_torque_limit",
+            return Err(SimError::Setting(SettingError {
+                key: "sim.finger_torque_limit",
                 value: t.to_string(),
                 limit: "must be > 0 and ≤ 100 N·m",
-            });
+            }));
         }
         for name in cfg.joint_gains.keys() {
             if hubo_ipc::slot_of(name).is_none() {
-                return Err(SimError::Setting {
-                    field: "sim.joint_gains",
+                return Err(SimError::Setting(SettingError {
+                    key: "sim.joint_gains",
                     value: name.clone(),
                     limit: "is not a Hubo-ACH joint name",
-                });
+                }));
             }
         }
 
         // Start angles by slot; the daemon takes them as its first references.
         let mut start = [0.0; NUM_SLOTS];
         for (name, &value) in &scene.start.joints {
-            let slot = hubo_ipc::slot_of(name).ok_or_else(|| SimError::Setting {
-                field: "scene start.joints",
-                value: name.clone(),
-                limit: "is not a Hubo-ACH joint name",
+            let slot = hubo_ipc::slot_of(name).ok_or_else(|| {
+                SimError::Setting(SettingError {
+                    key: "scene start.joints",
+                    value: name.clone(),
+                    limit: "is not a Hubo-ACH joint name",
+                })
             })?;
-            let lim = table.limits(slot).ok_or_else(|| SimError::Setting {
-                field: "scene start.joints",
-                value: name.clone(),
-                limit: "is not a joint of this robot",
+            let lim = table.limits(slot).ok_or_else(|| {
+                SimError::Setting(SettingError {
+                    key: "scene start.joints",
+                    value: name.clone(),
+                    limit: "is not a joint of this robot",
+                })
             })?;
             if !lim.contains(value) {
                 return Err(SimError::StartAngle {

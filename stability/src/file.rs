@@ -69,17 +69,7 @@ fn default_edges() -> usize {
     4
 }
 
-/// A stance file that cannot be used: where and why.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{file}:{line}: {reason}")]
-pub struct FileError {
-    /// The file.
-    pub file: String,
-    /// 1-based line (0: the whole file).
-    pub line: usize,
-    /// What is wrong, naming the field, the value and the limit.
-    pub reason: String,
-}
+pub use hubo_model::FileError;
 
 /// A stance with its robot: what `hubo stability check` evaluates.
 #[derive(Debug, Clone, PartialEq)]
@@ -98,21 +88,13 @@ impl StanceFile {
     /// Reads and checks `path`.
     pub fn load(path: &Path) -> Result<Self, FileError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| FileError {
-            file: file.clone(),
-            line: 0,
-            reason: e.to_string(),
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|e| FileError::unreadable(&file, &e))?;
         Self::parse(&text, &file)
     }
 
     /// Parses and checks `text`; `file` names it in errors.
     pub fn parse(text: &str, file: &str) -> Result<Self, FileError> {
-        let err = |line: usize, reason: String| FileError {
-            file: file.to_owned(),
-            line,
-            reason,
-        };
+        let err = |line: usize, reason: String| FileError::new(file, line, reason);
         let f: File = toml::from_str(text).map_err(|e| {
             err(
                 e.span().map_or(0, |s| hubo_model::line_of(text, s.start)),

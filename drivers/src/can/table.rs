@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use hubo_ipc::wire::NUM_SLOTS;
-use hubo_model::line_of;
+use hubo_model::{FileError, line_of};
 use serde::Deserialize;
 use toml::Spanned;
 
@@ -75,43 +75,6 @@ pub struct CanTable {
     pub joints: Vec<CanJoint>,
     /// Sensor boards.
     pub sensors: Vec<Sensor>,
-}
-
-/// A table that cannot be used.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum CanTableError {
-    /// Unreadable file.
-    #[error("{file}: {message}")]
-    Io {
-        /// File.
-        file: String,
-        /// Why.
-        message: String,
-    },
-    /// Bad TOML, an unknown key or a wrong type.
-    #[error("{file}:{line}: {message}")]
-    Syntax {
-        /// File.
-        file: String,
-        /// 1-based line.
-        line: usize,
-        /// What is wrong.
-        message: String,
-    },
-    /// A value that breaks a rule.
-    #[error("{file}:{line}: {entry}, field '{field}': {message}")]
-    Field {
-        /// File.
-        file: String,
-        /// 1-based line of the entry.
-        line: usize,
-        /// Which entry (e.g. "joint 'RHY'").
-        entry: String,
-        /// Field.
-        field: &'static str,
-        /// What is wrong.
-        message: String,
-    },
 }
 
 #[derive(Deserialize)]
@@ -184,30 +147,17 @@ impl CanTable {
     }
 
     /// Loads a table file.
-    pub fn load(path: &Path) -> Result<Self, CanTableError> {
+    pub fn load(path: &Path) -> Result<Self, FileError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| CanTableError::Io {
-            file: file.clone(),
-            message: e.to_string(),
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|e| FileError::unreadable(&file, &e))?;
         Self::parse(&text, &file)
     }
 
     /// Parses and checks a table; `file` names it in errors.
-    pub fn parse(text: &str, file: &str) -> Result<Self, CanTableError> {
-        let repr: FileRepr = toml::from_str(text).map_err(|e| CanTableError::Syntax {
-            file: file.to_owned(),
-            line: e.span().map_or(0, |s| line_of(text, s.start)),
-            message: e.message().to_owned(),
-        })?;
+    pub fn parse(text: &str, file: &str) -> Result<Self, FileError> {
+        let repr: FileRepr = toml::from_str(text).map_err(|e| FileError::toml(file, text, &e))?;
         let err = |line: usize, entry: String, field: &'static str, message: String| {
-            CanTableError::Field {
-                file: file.to_owned(),
-                line,
-                entry,
-                field,
-                message,
-            }
+            FileError::new(file, line, message).field(format!("{entry}, field '{field}'"))
         };
 
         let mut boards: Vec<Board> = Vec::new();

@@ -71,15 +71,11 @@ impl Default for Config {
 fn load(args: &Args) -> Result<Config> {
     let mut cfg = match &args.config {
         Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            toml::from_str::<Config>(&text).map_err(|e| {
-                anyhow::anyhow!("{}: {}", p.display(), e.message()).context(
-                    e.span()
-                        .map(|s| format!("at byte {}", s.start))
-                        .unwrap_or_default(),
-                )
-            })?
+            let file = p.display().to_string();
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| hubo_model::FileError::unreadable(&file, &e))?;
+            toml::from_str::<Config>(&text)
+                .map_err(|e| hubo_model::FileError::toml(&file, &text, &e))?
         }
         None => Config::default(),
     };
