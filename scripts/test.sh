@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Sets up and runs every test (CI runs this, through .ci/run), cheapest check first:
 #   1. format and lints (cargo fmt --check, cargo clippy -D warnings): a bad commit fails here;
+#      from here on the fuzz targets build in the background at idle priority;
 #   2. one build of every target (binaries, tests, examples: one feature set, nothing built twice);
 #   3. the CAN tests in the vcan guest (tests/vcan/run.sh) in the background, beside the doc
 #      tests and nextest (unit tests and the end-to-end tests that start real hubod / hubo
-#      processes over real iceoryx2 shared memory), while the fuzz targets build at idle priority;
+#      processes over real iceoryx2 shared memory);
 #   4. every fuzz target for 20 s from its seeds, two at a time.
 # Each stage's start is printed with the time so far: the README's breakdown comes from it.
 set -euo pipefail
@@ -17,21 +18,26 @@ bash scripts/setup.sh
 stage "format and lints"
 cargo fmt --all --check
 (cd fuzz && cargo fmt --check)
+logs=$(mktemp -d)
+# On any exit, nothing of ours keeps running in the background.
+trap 'kill $(jobs -p) 2>/dev/null; rm -rf "$logs"' EXIT
+# The fuzz targets build from here on at idle priority: they take only what the main build and
+# the tests leave of the CPU (the serial tail of the build, the tests' waiting).
+nice -n 19 bash scripts/fuzz.sh --build-only >"$logs/fuzz-build" 2>&1 &
+fuzz_build=$!
 cargo clippy --workspace --all-targets --locked -- -D warnings
 
 stage "build"
 cargo build --workspace --all-targets --locked
-vcan_tests=$(cargo test -p hubo-tests --test vcan --no-run --locked --message-format=json 2>/dev/null |
+# The CAN test binary's path, from the build just made (`--workspace`, as above: a `-p` here
+# would resolve other features and rebuild the dependencies).
+vcan_tests=$(cargo test --workspace --no-run --locked --message-format=json 2>/dev/null |
   grep '"kind":\["test"\].*"name":"vcan"' | sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -1)
 [ -x "$vcan_tests" ] || { echo "test.sh: could not find the vcan test binary" >&2; exit 1; }
 
-stage "CAN tests in the guest, fuzz build (idle priority), doc tests and nextest"
-logs=$(mktemp -d)
-trap 'rm -rf "$logs"' EXIT
+stage "CAN tests in the guest beside doc tests and nextest"
 bash tests/vcan/run.sh "$vcan_tests" --test-threads=1 >"$logs/vcan" 2>&1 &
 vcan=$!
-nice -n 19 bash scripts/fuzz.sh --build-only >"$logs/fuzz-build" 2>&1 &
-fuzz_build=$!
 failed=()
 cargo test --doc --workspace --locked || failed+=("doc tests")
 cargo nextest run --workspace --locked --no-fail-fast -E 'not binary(vcan)' || failed+=(nextest)

@@ -68,7 +68,7 @@ fn main() {
     let wall = started.elapsed().as_secs_f64();
     for t in &taps {
         while let Some(Received::Frame(f)) = t.recv(Duration::from_millis(50)).expect("bus") {
-            let b = usize::from(t.name() == "vcan1");
+            let b = usize::from(t.name().as_str() == "vcan1");
             frames[b] += 1;
             bits[b] += u64::from(frame_bits(f.len));
         }

@@ -130,9 +130,14 @@ pub enum BackendError {
     /// `read`/`write` before `start`, or after `stop`.
     #[error("backend is not started")]
     NotStarted,
-    /// A device could not be opened or went away.
-    #[error("device {0} is unavailable")]
-    DeviceUnavailable(&'static str),
+    /// A CAN bus could not be opened: which one, its interface and the OS's reason.
+    #[error("CAN bus {bus}: {error}")]
+    Bus {
+        /// Bus index (0: legs, waist, foot sensors, IMU; 1: arms, neck, hands).
+        bus: u8,
+        /// The interface and the errno.
+        error: crate::can::bus::BusError,
+    },
     /// A command reached the backend that the safety layer should have stopped.
     #[error("refused the command for {} (slot {slot}): {why}", JOINT_NAMES[usize::from(*slot)])]
     InvalidCommand {

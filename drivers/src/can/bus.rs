@@ -30,52 +30,125 @@ pub enum Received {
     },
 }
 
-/// A bus that cannot be used.
-#[derive(Debug, thiserror::Error)]
+/// A network interface's name (at most 15 bytes, Linux's `IFNAMSIZ` less the NUL), kept inline
+/// so that errors carrying it are `Copy` and never allocate, even on the loop's failure path.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct IfName {
+    bytes: [u8; 15],
+    len: u8,
+}
+
+impl IfName {
+    /// `name`, or `None` if it is empty or longer than 15 bytes.
+    pub fn new(name: &str) -> Option<Self> {
+        let b = name.as_bytes();
+        if b.is_empty() || b.len() > 15 {
+            return None;
+        }
+        let mut bytes = [0; 15];
+        bytes[..b.len()].copy_from_slice(b);
+        Some(Self {
+            bytes,
+            len: b.len() as u8,
+        })
+    }
+
+    /// The name.
+    pub fn as_str(&self) -> &str {
+        // Made from a &str, cut nowhere: valid UTF-8.
+        std::str::from_utf8(&self.bytes[..usize::from(self.len)]).unwrap_or("?")
+    }
+}
+
+impl std::fmt::Display for IfName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::fmt::Debug for IfName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}", self.as_str())
+    }
+}
+
+/// An OS error number with its text when shown (`No such device (os error 19)`): `Copy`, so a
+/// bus error allocates nothing until someone prints it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Errno(pub i32);
+
+impl Errno {
+    fn of(e: &std::io::Error) -> Self {
+        // Errors the socketcan crate makes itself carry no errno: EIO stands for them.
+        Self(e.raw_os_error().unwrap_or(libc::EIO))
+    }
+}
+
+impl std::fmt::Display for Errno {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        std::io::Error::from_raw_os_error(self.0).fmt(f)
+    }
+}
+
+/// A bus that cannot be used: the interface and the OS's reason.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum BusError {
+    /// The name is empty or longer than 15 bytes (its length).
+    #[error("an interface name has 1-15 characters, not {0}")]
+    BadName(usize),
     /// Opening failed (no such interface, no CAN in this kernel, no permission).
-    #[error("CAN interface {name}: {source}")]
+    #[error("CAN interface {name}: {errno}")]
     Open {
         /// Interface.
-        name: String,
+        name: IfName,
         /// Why.
-        source: std::io::Error,
+        errno: Errno,
     },
     /// Reading or writing failed (the interface went down, buffer full, bus-off).
-    #[error("CAN interface {name}: {source}")]
+    #[error("CAN interface {name}: {errno}")]
     Io {
         /// Interface.
-        name: String,
+        name: IfName,
         /// Why.
-        source: std::io::Error,
+        errno: Errno,
     },
 }
 
 /// An open CAN interface.
 pub struct CanBus {
-    name: String,
+    name: IfName,
     socket: CanSocket,
 }
 
 impl CanBus {
     /// Opens `name` (non-blocking) and asks the kernel for error frames too.
     pub fn open(name: &str) -> Result<Self, BusError> {
-        let open = |source| BusError::Open {
-            name: name.to_owned(),
-            source,
+        let Some(ifname) = IfName::new(name) else {
+            return Err(BusError::BadName(name.len()));
+        };
+        let open = |source: std::io::Error| BusError::Open {
+            name: ifname,
+            errno: Errno::of(&source),
         };
         let socket = CanSocket::open(name).map_err(open)?;
         socket.set_error_filter_accept_all().map_err(open)?;
         socket.set_nonblocking(true).map_err(open)?;
         Ok(Self {
-            name: name.to_owned(),
+            name: ifname,
             socket,
         })
     }
 
     /// The interface's name.
-    pub fn name(&self) -> &str {
-        &self.name
+    pub fn name(&self) -> IfName {
+        self.name
+    }
+
+    fn io(&self, source: &std::io::Error) -> BusError {
+        BusError::Io {
+            name: self.name,
+            errno: Errno::of(source),
+        }
     }
 
     /// Sends one frame.
@@ -83,24 +156,14 @@ impl CanBus {
         let id = StandardId::new(f.id).expect("CanFrame ids are 11-bit");
         let frame =
             socketcan::CanFrame::new(id, f.bytes()).expect("CanFrame holds at most 8 bytes");
-        self.socket
-            .write_frame(&frame)
-            .map_err(|source| BusError::Io {
-                name: self.name.clone(),
-                source,
-            })
+        self.socket.write_frame(&frame).map_err(|e| self.io(&e))
     }
 
     /// Sends an error frame of class `bits` (`ERROR_*`), as a controller reports a bus error.
     /// For tests and the virtual boards: on vcan the kernel delivers it like a real one.
     pub fn send_error(&self, bits: u32) -> Result<(), BusError> {
         let frame = socketcan::CanErrorFrame::new_error(bits, &[]).expect("no data");
-        self.socket
-            .write_frame(&frame)
-            .map_err(|source| BusError::Io {
-                name: self.name.clone(),
-                source,
-            })
+        self.socket.write_frame(&frame).map_err(|e| self.io(&e))
     }
 
     /// The next frame, waiting at most `timeout`; `None` when nothing came.
@@ -122,12 +185,7 @@ impl CanBus {
             Err(e) if matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::WouldBlock) => {
                 return Ok(None);
             }
-            Err(source) => {
-                return Err(BusError::Io {
-                    name: self.name.clone(),
-                    source,
-                });
-            }
+            Err(source) => return Err(self.io(&source)),
         };
         Ok(Some(match frame {
             socketcan::CanFrame::Error(e) => Received::Error(e.error_bits()),
@@ -168,12 +226,10 @@ pub fn wait_readable(
         if source.kind() == ErrorKind::Interrupted {
             return Ok([false; 2]);
         }
-        let name = buses
-            .iter()
-            .flatten()
-            .next()
-            .map_or(String::new(), |b| b.name.clone());
-        return Err(BusError::Io { name, source });
+        let Some(bus) = buses.iter().flatten().next() else {
+            return Ok([false; 2]);
+        };
+        return Err(bus.io(&source));
     }
     Ok([fds[0].revents != 0, fds[1].revents != 0])
 }

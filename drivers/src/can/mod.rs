@@ -4,6 +4,7 @@
 pub mod backend;
 pub mod bus;
 pub mod codec;
+pub mod cycle;
 pub mod frame;
 pub mod scale;
 pub mod table;
@@ -11,5 +12,6 @@ pub mod vboards;
 
 pub use backend::{CanBackend, CanSettings};
 pub use codec::{BoardFrame, BoardKind, DecodeError, EncodeError, JointStatus, PcFrame};
+pub use cycle::{Cycle, Outbox};
 pub use frame::CanFrame;
-pub use table::{CanTable, CanTableError};
+pub use table::CanTable;

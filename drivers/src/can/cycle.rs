@@ -1,0 +1,1151 @@
+//! The CAN cycle as pure logic: what the driver sends each cycle and what it concludes from the
+//! replies. No sockets, no clock: frames go out through an [`Outbox`] of fixed capacity and come
+//! in through [`Cycle::received`]; the backend (`backend.rs`) is the thin I/O shell that moves
+//! them to and from the buses. So every fault rule — a board that misses `fault_after_cycles`
+//! cycles in a row faults its joints and recovers when it answers, undecodable frames, error
+//! frames and bus-offs counted, a failed bus closed and reopened every `reopen_every_cycles` —
+//! is unit-tested here against the virtual boards, cycle by cycle, without a bus.
+//!
+//! One read cycle: [`Cycle::begin_read`] queues every board's encoder request, one board's status
+//! and currents (in turn), the power board once a round and every sensor; replies go to
+//! [`Cycle::received`] until [`Cycle::expecting`] is 0 or the shell's reply timeout passes;
+//! [`Cycle::end_read`] updates the faults and fills the measurement. [`Cycle::command`] queues one
+//! reference frame per board. Nothing here allocates after [`Cycle::new`].
+
+use hubo_ipc::wire::{BusState, FtState, ImuState, NUM_SLOTS, PowerState};
+use hubo_model::{JointLimits, JointPart, JointTable};
+
+use super::CanSettings;
+use super::bus::{ERROR_BUS_OFF, Received};
+use super::codec::{BoardFrame, BoardKind, Channel, IMU_SENSOR, JointStatus, NullKind, PcFrame};
+use super::frame::CanFrame;
+use super::scale;
+use super::table::{CanJoint, CanTable, SensorKind};
+use crate::{BackendError, BoardCommand, Command, Hold, HoldAt, Measured, Refusal};
+
+/// Frames to send, in order, each with its bus: filled by the cycle, emptied by the shell.
+/// Its capacity is fixed at construction to the most frames one step can queue.
+#[derive(Debug, Clone)]
+pub struct Outbox {
+    frames: Vec<(u8, CanFrame)>,
+    capacity: usize,
+}
+
+impl Outbox {
+    fn with_capacity(capacity: usize) -> Self {
+        Self {
+            frames: Vec::with_capacity(capacity),
+            capacity,
+        }
+    }
+
+    fn push(&mut self, bus: u8, frame: CanFrame) {
+        // Never full: the capacity is the most one step queues (see `Cycle::new`).
+        debug_assert!(self.frames.len() < self.capacity, "CAN outbox full");
+        if self.frames.len() < self.capacity {
+            self.frames.push((bus, frame));
+        }
+    }
+
+    /// The frames queued, oldest first.
+    pub fn frames(&self) -> &[(u8, CanFrame)] {
+        &self.frames
+    }
+
+    /// Empties it (keeps the capacity).
+    pub fn clear(&mut self) {
+        self.frames.clear();
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct BoardState {
+    /// Has active joints: gets references and encoder requests.
+    polled: bool,
+    answered: bool,
+    missed: u32,
+    faulted: bool,
+}
+
+/// An encoder value as a board reports it.
+#[derive(Clone, Copy)]
+enum Raw {
+    Counts(i32),
+    Neck(u16),
+}
+
+/// Hubo-ACH's FT slots: sensor number → index in state (`R_HAND 0, L_HAND 1, R_FOOT 2, L_FOOT 3`).
+fn ft_slot(sensor: u8) -> Option<usize> {
+    match sensor {
+        6 => Some(0),
+        7 => Some(1),
+        1 => Some(2),
+        2 => Some(3),
+        _ => None,
+    }
+}
+
+/// See the module docs.
+pub struct Cycle {
+    /// The joint table's limits: what `command` accepts.
+    limits: [Option<JointLimits>; NUM_SLOTS],
+    /// Wrist joints (the joint table's `part`): their boards report homed as 2.
+    wrist: [bool; NUM_SLOTS],
+    table: CanTable,
+    fault_after_cycles: u32,
+    reopen_every_cycles: u32,
+    drc_finger_gain_a_per_rad: f64,
+    outbox: Outbox,
+    /// Replies still expected this cycle.
+    expected: usize,
+    /// Which buses the shell has open, and cycles until a closed one is tried again.
+    open: [bool; 2],
+    reopen_in: [u32; 2],
+    boards: Vec<BoardState>,
+    target: [f64; NUM_SLOTS],
+    position: [f64; NUM_SLOTS],
+    previous: [f64; NUM_SLOTS],
+    ft: [FtState; 4],
+    imu: [ImuState; 3],
+    counters: BusState,
+    /// Motor currents (A) and board temperatures (°C) per slot, and whether one came yet.
+    current: [f64; NUM_SLOTS],
+    temperature: [f32; NUM_SLOTS],
+    current_seen: [bool; NUM_SLOTS],
+    /// The power board's bus, if the table has one.
+    power_bus: Option<u8>,
+    power: PowerState,
+    /// Status flags per slot, from the boards' status replies (one board polled per cycle).
+    status: [JointStatus; NUM_SLOTS],
+    status_next: usize,
+}
+
+impl Cycle {
+    /// The cycle for the boards of `table`, accepting commands inside the limits of `joints`;
+    /// `settings` gives the fault, reopen and finger rules. Both buses start closed.
+    pub fn new(joints: &JointTable, table: CanTable, settings: &CanSettings) -> Self {
+        let mut boards = vec![BoardState::default(); table.boards.len()];
+        for j in table.joints.iter().filter(|j| j.active) {
+            boards[j.board].polled = true;
+        }
+        let power_bus = table
+            .boards
+            .iter()
+            .find(|b| b.kind == BoardKind::Power)
+            .map(|b| b.bus);
+        // The most frames one step queues: a read (two encoder requests per board, status and
+        // current of one, the power board, every sensor), a command (one per board), or a board
+        // command (one per joint, board or sensor).
+        let capacity = 2 * table.boards.len() + 3 + table.sensors.len() + table.joints.len();
+        Self {
+            limits: *joints.slots(),
+            wrist: std::array::from_fn(|s| joints.part(s) == Some(JointPart::Wrist)),
+            fault_after_cycles: settings.fault_after_cycles,
+            reopen_every_cycles: settings.reopen_every_cycles,
+            drc_finger_gain_a_per_rad: settings.drc_finger_gain_a_per_rad,
+            outbox: Outbox::with_capacity(capacity),
+            expected: 0,
+            open: [false; 2],
+            reopen_in: [0; 2],
+            table,
+            boards,
+            target: [0.0; NUM_SLOTS],
+            position: [0.0; NUM_SLOTS],
+            previous: [0.0; NUM_SLOTS],
+            ft: [FtState::default(); 4],
+            imu: [ImuState::default(); 3],
+            counters: BusState {
+                available: 1,
+                ..BusState::default()
+            },
+            current: [0.0; NUM_SLOTS],
+            temperature: [0.0; NUM_SLOTS],
+            current_seen: [false; NUM_SLOTS],
+            power_bus,
+            power: PowerState::default(),
+            status: [JointStatus::default(); NUM_SLOTS],
+            status_next: 0,
+        }
+    }
+
+    /// The bus counters so far.
+    pub fn counters(&self) -> BusState {
+        self.counters
+    }
+
+    /// What to send, with each frame's bus.
+    pub fn outbox(&self) -> &Outbox {
+        &self.outbox
+    }
+
+    /// The shell sent what was queued (or lost it with a failed bus): start empty.
+    pub fn clear_outbox(&mut self) {
+        self.outbox.clear();
+    }
+
+    /// Replies still expected this cycle.
+    pub fn expecting(&self) -> usize {
+        self.expected
+    }
+
+    /// The shell opened bus `bus` (at start, or a reopen).
+    pub fn bus_opened(&mut self, bus: usize) {
+        self.open[bus] = true;
+    }
+
+    /// The shell closed bus `bus` on purpose (stop).
+    pub fn bus_closed(&mut self, bus: usize) {
+        self.open[bus] = false;
+    }
+
+    /// How many boards the table has.
+    pub fn board_count(&self) -> usize {
+        self.boards.len()
+    }
+
+    /// A frame went out on a bus.
+    pub fn sent(&mut self) {
+        self.counters.frames_sent += 1;
+    }
+
+    /// Sending to or receiving from bus `bus` failed: the shell closes it; it is tried again in
+    /// `reopen_every_cycles` cycles.
+    pub fn bus_failed(&mut self, bus: usize) {
+        self.counters.bus_failures += 1;
+        self.open[bus] = false;
+        self.reopen_in[bus] = self.reopen_every_cycles;
+    }
+
+    /// Called once per read cycle: the closed buses whose wait is over, which the shell should
+    /// try to open now (a failed attempt is another `bus_failed`, without counting).
+    pub fn reopen_due(&mut self) -> [bool; 2] {
+        let mut due = [false; 2];
+        for b in 0..2 {
+            if !self.open[b] {
+                if self.reopen_in[b] == 0 {
+                    due[b] = true;
+                    self.reopen_in[b] = self.reopen_every_cycles;
+                } else {
+                    self.reopen_in[b] -= 1;
+                }
+            }
+        }
+        due
+    }
+
+    fn send(&mut self, bus: u8, f: PcFrame) {
+        // A frame that does not encode is a table bug caught at load; never sent half-made.
+        if let Ok(frame) = f.encode() {
+            self.outbox.push(bus, frame);
+        }
+    }
+
+    /// Queues the requests of one read cycle.
+    pub fn begin_read(&mut self) {
+        self.expected = self.request();
+    }
+
+    /// One thing that came off bus `bus`.
+    pub fn received(&mut self, r: Received) {
+        match r {
+            Received::Frame(f) => {
+                self.counters.frames_received += 1;
+                self.expected = self.expected.saturating_sub(1);
+                self.decode(&f);
+            }
+            Received::Error(bits) => {
+                self.counters.error_frames += 1;
+                if bits & ERROR_BUS_OFF != 0 {
+                    self.counters.bus_off += 1;
+                }
+            }
+            Received::Foreign { .. } => self.counters.decode_errors += 1,
+        }
+    }
+
+    /// Ends a read cycle `dt` after the previous one: faults from who answered, and the
+    /// measurement.
+    pub fn end_read(&mut self, dt: f64, out: &mut Measured) {
+        self.fill(dt, out);
+    }
+
+    /// Whether every polled board answered in this cycle.
+    pub fn all_answered(&self) -> bool {
+        self.boards.iter().all(|b| !b.polled || b.answered)
+    }
+
+    /// Ends start-up: a board that never answered starts faulted; reference = measured position.
+    pub fn end_start(&mut self, out: &mut Measured) {
+        for b in &mut self.boards {
+            if b.polled && !b.answered {
+                b.missed = self.fault_after_cycles;
+                b.faulted = true;
+            }
+        }
+        self.target = self.position;
+        self.previous = self.position;
+        self.fill(0.0, out);
+    }
+
+    /// Queues one reference frame per board with active joints for `cmd`. A command that is
+    /// refused (not finite, outside the limits, not encodable) queues nothing and changes nothing.
+    pub fn command(&mut self, cmd: &Command) -> Result<(), BackendError> {
+        let mut checked = self.target;
+        cmd.store_into(&self.limits, &mut checked)?;
+        let before = self.outbox.frames.len();
+        if let Err(e) = self.queue_references(cmd) {
+            self.outbox.frames.truncate(before);
+            return Err(e);
+        }
+        self.target = checked;
+        Ok(())
+    }
+
+    fn queue_references(&mut self, cmd: &Command) -> Result<(), BackendError> {
+        for b in 0..self.table.boards.len() {
+            if !self.boards[b].polled {
+                continue;
+            }
+            let (number, bus, kind) = (
+                self.table.boards[b].number,
+                self.table.boards[b].bus,
+                self.table.boards[b].kind,
+            );
+            let mut counts = [0i32; 3];
+            let mut neck = [0u16; 3];
+            for j in self
+                .table
+                .joints
+                .iter()
+                .filter(|j| j.board == b && j.active && j.channel < 3)
+            {
+                let ch = usize::from(j.channel);
+                let target = cmd.position[j.slot];
+                if kind == BoardKind::DrcNeck {
+                    neck[ch] =
+                        scale::neck_to_raw(target).map_err(|_| BackendError::InvalidCommand {
+                            slot: j.slot as u8,
+                            why: crate::CommandFault::NotEncodable,
+                        })?;
+                } else {
+                    counts[ch] =
+                        j.scale
+                            .to_counts(target)
+                            .map_err(|_| BackendError::InvalidCommand {
+                                slot: j.slot as u8,
+                                why: crate::CommandFault::NotEncodable,
+                            })?;
+                }
+            }
+            let frame = match kind {
+                BoardKind::Jmc { channels } => PcFrame::RefJmc {
+                    board: number,
+                    counts: [counts[0], if channels == 2 { counts[1] } else { counts[0] }],
+                },
+                BoardKind::DrcNeck => PcFrame::RefDrcNeck {
+                    board: number,
+                    raw: neck,
+                },
+                BoardKind::DrcWristFingers => {
+                    // The fingers take a current: a proportional position loop here closes it.
+                    let mut finger_current = [0i16; 2];
+                    for j in self
+                        .table
+                        .joints
+                        .iter()
+                        .filter(|j| j.board == b && j.active && (1..=2).contains(&j.channel))
+                    {
+                        let amps = self.drc_finger_gain_a_per_rad
+                            * (cmd.position[j.slot] - self.position[j.slot]);
+                        finger_current[usize::from(j.channel) - 1] =
+                            scale::finger_current_to_raw(amps).map_err(|_| {
+                                BackendError::InvalidCommand {
+                                    slot: j.slot as u8,
+                                    why: crate::CommandFault::NotEncodable,
+                                }
+                            })?;
+                    }
+                    PcFrame::RefDrcWristFingers {
+                        board: number,
+                        wrist_counts: counts[0],
+                        finger_current,
+                    }
+                }
+                BoardKind::HuboPlusFingers => PcFrame::FingerDuty {
+                    board: number,
+                    duty: [0; 5],
+                },
+                BoardKind::Power => continue,
+            };
+            self.send(bus, frame);
+        }
+        Ok(())
+    }
+
+    /// Queues the requests of one cycle; returns how many replies to expect.
+    fn request(&mut self) -> usize {
+        let mut expected = 0;
+        for i in 0..self.boards.len() {
+            self.boards[i].answered = false;
+            if !self.boards[i].polled {
+                continue;
+            }
+            let (number, bus, kind) = (
+                self.table.boards[i].number,
+                self.table.boards[i].bus,
+                self.table.boards[i].kind,
+            );
+            self.send(
+                bus,
+                PcFrame::GetEncoder {
+                    board: number,
+                    choice: 0,
+                },
+            );
+            expected += 1;
+            if kind == BoardKind::HuboPlusFingers {
+                self.send(
+                    bus,
+                    PcFrame::GetEncoder {
+                        board: number,
+                        choice: 1,
+                    },
+                );
+                expected += 1;
+            }
+        }
+        // Status and currents: one board per cycle, in turn (Hubo-ACH polled the status of only
+        // two joints, by a bug, and currents of 1/20 of the boards); the supply once a round.
+        let n = self.boards.len();
+        for k in 0..n {
+            let i = (self.status_next + k) % n;
+            if self.boards[i].polled {
+                let (number, bus) = (self.table.boards[i].number, self.table.boards[i].bus);
+                self.send(bus, PcFrame::GetStatus { board: number });
+                self.send(bus, PcFrame::GetCurrent { board: number });
+                expected += 2;
+                if Some(i) == self.boards.iter().position(|b| b.polled) {
+                    // A new round.
+                    if let Some(bus) = self.power_bus {
+                        self.send(bus, PcFrame::ReadPower);
+                        expected += 1;
+                    }
+                }
+                self.status_next = (i + 1) % n;
+                break;
+            }
+        }
+        for i in 0..self.table.sensors.len() {
+            let s = &self.table.sensors[i];
+            if !s.active {
+                continue;
+            }
+            let (number, bus, kind) = (s.number, s.bus, s.kind);
+            match kind {
+                SensorKind::Ft => self.send(bus, PcFrame::RequestFt { sensor: number }),
+                SensorKind::Imu => self.send(bus, PcFrame::RequestImu { sensor: number }),
+            }
+            expected += 1;
+        }
+        expected
+    }
+
+    fn decode(&mut self, frame: &CanFrame) {
+        let table = &self.table;
+        let decoded =
+            BoardFrame::decode(frame, |b| table.board_kind(b), |s| table.sensor_exists(s));
+        let Ok(reply) = decoded else {
+            self.counters.decode_errors += 1;
+            return;
+        };
+        match reply {
+            BoardFrame::EncoderJmc {
+                board,
+                channels,
+                counts,
+            } => {
+                for (ch, c) in counts.iter().enumerate().take(usize::from(channels)) {
+                    self.set_position(board, ch, Raw::Counts(*c));
+                }
+            }
+            BoardFrame::Encoder3 { board, raw } => {
+                let neck = self.table.board_kind(board) == Some(BoardKind::DrcNeck);
+                for (ch, r) in raw.iter().enumerate() {
+                    self.set_position(
+                        board,
+                        ch,
+                        if neck {
+                            Raw::Neck(*r as u16)
+                        } else {
+                            Raw::Counts(i32::from(*r))
+                        },
+                    );
+                }
+            }
+            BoardFrame::EncoderFingers { board, part, raw } => {
+                let first = if part == 0 { 0 } else { 3 };
+                for (k, r) in raw.iter().enumerate().take(if part == 0 { 3 } else { 2 }) {
+                    self.set_position(board, first + k, Raw::Counts(i32::from(*r)));
+                }
+            }
+            BoardFrame::Ft { sensor, mx, my, fz } => {
+                if let Some(slot) = ft_slot(sensor) {
+                    let [mx, my, fz] = scale::ft_si(mx, my, fz);
+                    self.ft[slot] = FtState {
+                        available: 1,
+                        reserved: 0,
+                        force: [0.0, 0.0, fz],
+                        torque: [mx, my, 0.0],
+                    };
+                }
+            }
+            BoardFrame::Status {
+                board,
+                channels,
+                flags,
+            } => {
+                if let Some(b) = self.table.boards.iter().position(|x| x.number == board) {
+                    for j in self
+                        .table
+                        .joints
+                        .iter()
+                        .filter(|j| j.board == b && j.channel < channels)
+                    {
+                        self.status[j.slot] = flags[usize::from(j.channel)];
+                    }
+                }
+            }
+            BoardFrame::Current {
+                board,
+                channels,
+                raw,
+                temperature,
+            } => {
+                if let Some(b) = self.table.boards.iter().position(|x| x.number == board) {
+                    for j in self
+                        .table
+                        .joints
+                        .iter()
+                        .filter(|j| j.board == b && j.channel < channels)
+                    {
+                        self.current[j.slot] =
+                            scale::current_si(channels, raw[usize::from(j.channel)]);
+                        self.temperature[j.slot] = f32::from(temperature);
+                        self.current_seen[j.slot] = true;
+                    }
+                }
+            }
+            BoardFrame::Power { volts, amps, watts } => {
+                let [volts, amps, watts] = scale::power_si(volts, amps, watts);
+                self.power = PowerState {
+                    available: 1,
+                    reserved: 0,
+                    volts,
+                    amps,
+                    watts,
+                };
+            }
+            BoardFrame::Imu {
+                sensor,
+                ax,
+                ay,
+                wx,
+                wy,
+            } if sensor == IMU_SENSOR => {
+                let [ax, ay, wx, wy] = scale::imu_si(ax, ay, wx, wy);
+                // Hubo's IMU reports tilt angles, not accelerations: kept in `accel` as Hubo-ACH did.
+                self.imu[2] = ImuState {
+                    available: 1,
+                    reserved: 0,
+                    accel: [ax, ay, 0.0],
+                    gyro: [wx, wy, 0.0],
+                };
+            }
+            _ => {}
+        }
+    }
+
+    /// A board answered: the joint on `channel` is at `raw`.
+    fn set_position(&mut self, board: u8, channel: usize, raw: Raw) {
+        let Some(b) = self.table.boards.iter().position(|x| x.number == board) else {
+            return;
+        };
+        self.boards[b].answered = true;
+        if let Some(j) = self
+            .table
+            .joints
+            .iter()
+            .find(|j| j.board == b && usize::from(j.channel) == channel)
+        {
+            self.position[j.slot] = match raw {
+                Raw::Counts(c) => j.scale.to_rad(c),
+                Raw::Neck(n) => scale::neck_to_rad(n),
+            };
+        }
+    }
+
+    fn update_faults(&mut self, out: &mut Measured) {
+        for b in &mut self.boards {
+            if !b.polled {
+                continue;
+            }
+            if b.answered {
+                b.missed = 0;
+                b.faulted = false;
+            } else {
+                b.missed = b.missed.saturating_add(1);
+                self.counters.missed_replies += 1;
+                if b.missed >= self.fault_after_cycles {
+                    b.faulted = true;
+                }
+            }
+        }
+        out.fault = [false; NUM_SLOTS];
+        out.board_flags = [0; NUM_SLOTS];
+        for j in &self.table.joints {
+            let st = self.status[j.slot];
+            // A joint is faulted when its board is silent or reports an error.
+            out.fault[j.slot] = j.active && (self.boards[j.board].faulted || st.is_error());
+            use hubo_ipc::wire::joint_flags as f;
+            out.board_flags[j.slot] = if self.homed(j) { f::HOMED } else { 0 }
+                | if st.ctrl_on { f::CTRL_ON } else { 0 }
+                | if st.driver_on { f::DRIVER_ON } else { 0 }
+                | if st.is_error() { f::BOARD_ERROR } else { 0 }
+                | if self.current_seen[j.slot] {
+                    f::CURRENT
+                } else {
+                    0
+                };
+        }
+    }
+
+    /// Board commands (Hubo-ACH's console commands): their frames go into the outbox; returns
+    /// which references hubod must hold, or why the command is refused (then nothing is queued).
+    pub fn board_command(&mut self, cmd: BoardCommand) -> Result<HoldAt, Refusal> {
+        let before = self.outbox.frames.len();
+        let result = self.queue_board_command(cmd);
+        if result.is_err() {
+            self.outbox.frames.truncate(before);
+        }
+        result
+    }
+
+    fn queue_board_command(&mut self, cmd: BoardCommand) -> Result<HoldAt, Refusal> {
+        let mut hold = [Hold::Keep; NUM_SLOTS];
+        let selected = |slot: Option<usize>| -> Result<Option<usize>, Refusal> {
+            match slot {
+                Some(s) if !self.table.joints.iter().any(|j| j.slot == s && j.active) => {
+                    Err(Refusal {
+                        reason: "is not an active joint of this robot's CAN table",
+                        slot: Some(s),
+                    })
+                }
+                other => Ok(other),
+            }
+        };
+        let picks =
+            |slot: Option<usize>, j: &CanJoint| j.active && slot.is_none_or(|s| s == j.slot);
+        match cmd {
+            BoardCommand::Home { slot } => {
+                let slot = selected(slot)?;
+                for i in 0..self.table.joints.len() {
+                    let j = self.table.joints[i];
+                    if picks(slot, &j) {
+                        let (number, bus) = (
+                            self.table.boards[j.board].number,
+                            self.table.boards[j.board].bus,
+                        );
+                        self.send(
+                            bus,
+                            PcFrame::Home {
+                                board: number,
+                                channel: j.channel,
+                            },
+                        );
+                        hold[j.slot] = Hold::At(0.0);
+                    }
+                }
+            }
+            BoardCommand::Ctrl { slot, on } => {
+                let slot = selected(slot)?;
+                if on {
+                    // Hubo-ACH's rule: control on only for homed joints (wrists report 2).
+                    if let Some(j) = self
+                        .table
+                        .joints
+                        .iter()
+                        .find(|j| picks(slot, j) && !self.homed(j))
+                    {
+                        return Err(Refusal {
+                            reason: "is not homed: `hubo cmd home` it first",
+                            slot: Some(j.slot),
+                        });
+                    }
+                }
+                for b in 0..self.table.boards.len() {
+                    if !self
+                        .table
+                        .joints
+                        .iter()
+                        .any(|j| j.board == b && picks(slot, j))
+                    {
+                        continue;
+                    }
+                    let (number, bus) = (self.table.boards[b].number, self.table.boards[b].bus);
+                    self.send(
+                        bus,
+                        if on {
+                            PcFrame::CtrlOn { board: number }
+                        } else {
+                            PcFrame::CtrlOff { board: number }
+                        },
+                    );
+                }
+                for j in self.table.joints.iter().filter(|j| picks(slot, j)) {
+                    hold[j.slot] = Hold::Measured;
+                }
+            }
+            BoardCommand::ZeroEncoder { slot } => {
+                selected(Some(slot))?;
+                let j = *self.table.joint(slot).expect("selected");
+                let name = hubo_ipc::JOINT_NAMES[slot];
+                if !self.status[slot].is_error() && name != "RWP" && name != "LWP" {
+                    return Err(Refusal {
+                        reason: "has no fault to reset (zero acts on a faulted joint, or RWP/LWP)",
+                        slot: Some(slot),
+                    });
+                }
+                let (number, bus) = (
+                    self.table.boards[j.board].number,
+                    self.table.boards[j.board].bus,
+                );
+                self.send(
+                    bus,
+                    PcFrame::ZeroEncoder {
+                        board: number,
+                        channel: Channel::One(j.channel),
+                    },
+                );
+                hold[slot] = Hold::At(0.0);
+            }
+            BoardCommand::NullFt { sensor } => {
+                // State's FT order (RHFT, LHFT, RFFT, LFFT) to sensor numbers.
+                let numbers = [6u8, 7, 1, 2];
+                for (i, number) in numbers.iter().enumerate() {
+                    if sensor.is_some_and(|s| s != i) {
+                        continue;
+                    }
+                    match self
+                        .table
+                        .sensors
+                        .iter()
+                        .find(|s| s.number == *number && s.active)
+                    {
+                        Some(s) => {
+                            let bus = s.bus;
+                            self.send(
+                                bus,
+                                PcFrame::NullSensor {
+                                    sensor: *number,
+                                    kind: NullKind::Ft,
+                                },
+                            );
+                        }
+                        None if sensor.is_some() => {
+                            return Err(Refusal {
+                                reason: "that FT sensor is not on this robot",
+                                slot: None,
+                            });
+                        }
+                        None => {}
+                    }
+                }
+            }
+            BoardCommand::NullImu => {
+                let Some(s) = self
+                    .table
+                    .sensors
+                    .iter()
+                    .find(|s| s.number == IMU_SENSOR && s.active)
+                else {
+                    return Err(Refusal {
+                        reason: "this robot has no active IMU board",
+                        slot: None,
+                    });
+                };
+                let bus = s.bus;
+                self.send(
+                    bus,
+                    PcFrame::NullSensor {
+                        sensor: IMU_SENSOR,
+                        kind: NullKind::Imu,
+                    },
+                );
+            }
+            BoardCommand::InitBoard { slot } | BoardCommand::Fet { slot, .. } => {
+                let slot = selected(slot)?;
+                for b in 0..self.table.boards.len() {
+                    if !self
+                        .table
+                        .joints
+                        .iter()
+                        .any(|j| j.board == b && picks(slot, j))
+                    {
+                        continue;
+                    }
+                    let (number, bus) = (self.table.boards[b].number, self.table.boards[b].bus);
+                    let frame = match cmd {
+                        BoardCommand::Fet { on, .. } => PcFrame::Fet { board: number, on },
+                        _ => PcFrame::InitBoard { board: number },
+                    };
+                    self.send(bus, frame);
+                }
+            }
+        }
+        Ok(hold)
+    }
+
+    /// Homed as the board reports it: home flag 6, or 2 for wrists; boards of 3 or more
+    /// channels report no home flag, so their joints count as homed.
+    fn homed(&self, j: &CanJoint) -> bool {
+        let flag = self.status[j.slot].home_flag;
+        flag == super::codec::HOME_OK
+            || (flag == 2 && self.wrist[j.slot])
+            || self.table.boards[j.board].kind.channels() >= 3
+    }
+
+    fn fill(&mut self, dt: f64, out: &mut Measured) {
+        self.update_faults(out);
+        for j in &self.table.joints {
+            out.position[j.slot] = self.position[j.slot];
+            out.velocity[j.slot] = if dt > 0.0 {
+                (self.position[j.slot] - self.previous[j.slot]) / dt
+            } else {
+                0.0
+            };
+        }
+        self.previous = self.position;
+        out.ft = self.ft;
+        out.imu = self.imu;
+        out.current = self.current;
+        out.temperature = self.temperature;
+        out.power = self.power;
+        self.counters.open = u32::from(self.open[0]) | u32::from(self.open[1]) << 1;
+        out.bus = self.counters;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The cycle against the virtual boards in-process: every fault kind of the vcan tests
+    //! (`tests/tests/vcan.rs`), with its timing in cycles, and no bus.
+
+    use super::*;
+    use crate::can::vboards::{Fault, Reply, VirtualBoards};
+    use hubo_ipc::slot_of;
+
+    const DT: f64 = 0.01;
+    /// Replies due later than this after the requests miss the cycle (the shell's timeout).
+    const REPLY_TIMEOUT: f64 = 0.002;
+
+    /// The cycle, the boards, and the buses between them as the shell would move frames.
+    struct Rig {
+        cycle: Cycle,
+        boards: VirtualBoards,
+        now: f64,
+        m: Measured,
+        /// Replies on their way (late ones cross cycles).
+        pending: Vec<Reply>,
+        /// Buses that are down: sending fails (a cable pulled, the interface down).
+        down: [bool; 2],
+    }
+
+    impl Rig {
+        fn new() -> Self {
+            let settings = CanSettings::default();
+            let mut r = Self {
+                cycle: Cycle::new(&JointTable::drchubo(), CanTable::drchubo(), &settings),
+                boards: VirtualBoards::new(CanTable::drchubo(), true),
+                now: 0.0,
+                m: Measured::default(),
+                pending: vec![],
+                down: [false; 2],
+            };
+            r.cycle.bus_opened(0);
+            r.cycle.bus_opened(1);
+            for _ in 0..3 + r.cycle.board_count() {
+                r.exchange();
+            }
+            let mut m = Measured::default();
+            r.cycle.end_start(&mut m);
+            r.m = m;
+            r
+        }
+
+        /// Sends the outbox as the shell does: a downed bus fails (and is closed).
+        fn flush(&mut self) {
+            let frames: Vec<(u8, CanFrame)> = self.cycle.outbox().frames().to_vec();
+            self.cycle.clear_outbox();
+            let mut closed = [false; 2];
+            for (bus, f) in frames {
+                let b = usize::from(bus);
+                if closed[b] || !self.cycle.open[b] {
+                    continue;
+                }
+                if self.down[b] {
+                    closed[b] = true;
+                    self.cycle.bus_failed(b);
+                    continue;
+                }
+                self.cycle.sent();
+                self.boards.handle(bus, &f, self.now, &mut self.pending);
+            }
+        }
+
+        fn exchange(&mut self) {
+            self.cycle.begin_read();
+            self.flush();
+            let due = self.now + REPLY_TIMEOUT;
+            let (now, later): (Vec<Reply>, Vec<Reply>) =
+                self.pending.drain(..).partition(|r| r.at <= due);
+            self.pending = later;
+            for r in now {
+                if self.cycle.open[usize::from(r.bus)] {
+                    self.cycle.received(Received::Frame(r.frame));
+                }
+            }
+        }
+
+        /// One loop cycle: read (reopening what is due), then write the command that holds.
+        fn step(&mut self) -> &Measured {
+            for (b, due) in self.cycle.reopen_due().into_iter().enumerate() {
+                if due && !self.down[b] {
+                    self.cycle.bus_opened(b);
+                }
+            }
+            self.exchange();
+            self.cycle.end_read(DT, &mut self.m);
+            let hold = Command::for_table(&JointTable::drchubo(), &self.cycle.target);
+            self.cycle.command(&hold).unwrap();
+            self.flush();
+            self.boards.step(DT, self.now);
+            self.now += DT;
+            &self.m
+        }
+
+        fn faulted(&self, name: &str) -> bool {
+            self.m.fault[slot_of(name).unwrap()]
+        }
+    }
+
+    /// The board of a joint, by number.
+    fn board_of(name: &str) -> u8 {
+        let t = CanTable::drchubo();
+        let j = t.joint(slot_of(name).unwrap()).unwrap();
+        t.boards[j.board].number
+    }
+
+    /// Every active joint's `(slot, faulted)`.
+    fn faults(m: &Measured) -> Vec<usize> {
+        (0..NUM_SLOTS).filter(|s| m.fault[*s]).collect()
+    }
+
+    #[test]
+    fn a_healthy_robot_has_no_faults_and_every_reply_comes() {
+        let mut r = Rig::new();
+        for _ in 0..20 {
+            r.step();
+        }
+        assert!(faults(&r.m).is_empty(), "{:?}", faults(&r.m));
+        let c = r.cycle.counters();
+        assert_eq!(
+            (c.missed_replies, c.decode_errors, c.bus_failures),
+            (0, 0, 0)
+        );
+        assert_eq!(c.open, 0b11);
+        assert!(c.frames_sent > 0 && c.frames_received > 0);
+    }
+
+    #[test]
+    fn a_silent_board_faults_exactly_its_joints_after_fault_after_cycles_and_recovers() {
+        let mut r = Rig::new();
+        r.step();
+        let board = board_of("RKN");
+        r.boards.inject(Fault::Silent { board, on: true });
+        // Cycles 1 and 2 of silence: missed, not yet faulted; cycle 3 (fault_after_cycles): faulted.
+        for n in 1..=3 {
+            r.step();
+            assert_eq!(r.faulted("RKN"), n >= 3, "after {n} silent cycles");
+        }
+        let t = CanTable::drchubo();
+        let on_board: Vec<usize> = t
+            .joints
+            .iter()
+            .filter(|j| j.active && t.boards[j.board].number == board)
+            .map(|j| j.slot)
+            .collect();
+        assert_eq!(faults(&r.m), on_board, "only the silent board's joints");
+        assert_eq!(r.cycle.counters().missed_replies, 3);
+        r.boards.inject(Fault::Silent { board, on: false });
+        r.step();
+        assert!(
+            faults(&r.m).is_empty(),
+            "recovers the first cycle it answers"
+        );
+    }
+
+    #[test]
+    fn replies_late_by_more_than_fault_after_cycles_fault_until_the_late_ones_arrive() {
+        let mut r = Rig::new();
+        r.step();
+        let board = board_of("LSP");
+        // Five cycles late: nothing from the board for five cycles (faulted at the third), then
+        // the reply to the first request arrives with the sixth, and every cycle after: the
+        // protocol has no sequence numbers, so steady late replies look timely (as on vcan).
+        r.boards.inject(Fault::Late {
+            board,
+            delay_s: 5.0 * DT,
+        });
+        for n in 1..=7 {
+            r.step();
+            assert_eq!(r.faulted("LSP"), (3..=5).contains(&n), "cycle {n}");
+            assert!(!r.faulted("RSP"), "cycle {n}: another board");
+        }
+    }
+
+    #[test]
+    fn wrong_length_replies_are_counted_and_fault_their_board() {
+        let mut r = Rig::new();
+        let board = board_of("REB");
+        r.boards.inject(Fault::Garbage { board, on: true });
+        for _ in 0..3 {
+            r.step();
+        }
+        assert!(r.faulted("REB") && !r.faulted("LEB"));
+        assert!(r.cycle.counters().decode_errors >= 3);
+        r.boards.inject(Fault::Garbage { board, on: false });
+        r.step();
+        assert!(!r.faulted("REB"));
+    }
+
+    #[test]
+    fn a_stuck_encoder_faults_its_joint_through_the_board_status() {
+        let mut r = Rig::new();
+        let rhp = slot_of("RHP").unwrap();
+        r.boards.inject(Fault::Stuck {
+            slot: rhp,
+            on: true,
+        });
+        // Command the joint away: the stuck encoder shows as a big position error.
+        let table = JointTable::drchubo();
+        let mut cmd = Command::for_table(&table, &r.cycle.target);
+        cmd.position[rhp] = -0.5;
+        r.cycle.command(&cmd).unwrap();
+        r.flush();
+        // Status is polled one board per cycle: within one round it is seen.
+        for _ in 0..=r.cycle.board_count() {
+            r.boards.step(DT, r.now);
+            r.exchange();
+            r.cycle.end_read(DT, &mut r.m);
+            r.cycle.command(&cmd).unwrap();
+            r.flush();
+            r.now += DT;
+        }
+        assert!(r.m.fault[rhp], "the stuck joint is faulted");
+        assert_eq!(faults(&r.m), vec![rhp], "and only it");
+        assert!(r.m.board_flags[rhp] & hubo_ipc::wire::joint_flags::BOARD_ERROR != 0);
+    }
+
+    #[test]
+    fn a_bus_that_fails_is_closed_its_joints_fault_and_it_is_reopened_when_due() {
+        let mut r = Rig::new();
+        r.step();
+        r.down[1] = true;
+        r.step();
+        let c = r.cycle.counters();
+        assert_eq!(
+            (c.bus_failures, c.open),
+            (1, 0b01),
+            "bus 1 closed at the first failure"
+        );
+        for _ in 0..3 {
+            r.step();
+        }
+        assert!(r.faulted("REB") && !r.faulted("RKN"), "bus 1's joints only");
+        // Reopened only when reopen_every_cycles (100) have passed, then its boards answer.
+        r.down[1] = false;
+        for _ in 0..50 {
+            r.step();
+        }
+        assert_eq!(r.cycle.counters().open, 0b01, "not before it is due");
+        for _ in 0..60 {
+            r.step();
+        }
+        assert_eq!(r.cycle.counters().open, 0b11);
+        assert!(faults(&r.m).is_empty());
+        assert_eq!(r.cycle.counters().bus_failures, 1);
+    }
+
+    #[test]
+    fn error_frames_and_bus_offs_are_counted_and_fault_nothing() {
+        let mut r = Rig::new();
+        r.cycle
+            .received(Received::Error(crate::can::bus::ERROR_PROTOCOL));
+        r.cycle.received(Received::Error(ERROR_BUS_OFF));
+        r.cycle.received(Received::Foreign { id: 0x1234_5678 });
+        r.step();
+        let c = r.cycle.counters();
+        assert_eq!((c.error_frames, c.bus_off, c.decode_errors), (2, 1, 1));
+        assert!(faults(&r.m).is_empty());
+    }
+
+    #[test]
+    fn status_and_currents_are_polled_one_board_per_cycle_and_the_power_board_once_a_round() {
+        let mut r = Rig::new();
+        let polled = r.cycle.boards.iter().filter(|b| b.polled).count();
+        let count = |r: &Rig, f: fn(&PcFrame) -> bool| {
+            r.cycle
+                .outbox()
+                .frames()
+                .iter()
+                .filter(|(_, fr)| {
+                    PcFrame::decode(fr, |b| r.cycle.table.board_kind(b)).is_ok_and(|p| f(&p))
+                })
+                .count()
+        };
+        let mut power = 0;
+        for _ in 0..polled {
+            r.cycle.begin_read();
+            assert_eq!(count(&r, |p| matches!(p, PcFrame::GetStatus { .. })), 1);
+            assert_eq!(count(&r, |p| matches!(p, PcFrame::GetCurrent { .. })), 1);
+            power += count(&r, |p| matches!(p, PcFrame::ReadPower));
+            r.cycle.clear_outbox();
+            r.cycle.end_read(DT, &mut r.m);
+        }
+        assert_eq!(
+            power, 1,
+            "the power board once per round of {polled} boards"
+        );
+    }
+
+    #[test]
+    fn a_refused_command_queues_nothing_and_changes_nothing() {
+        let mut r = Rig::new();
+        let table = JointTable::drchubo();
+        let before = r.cycle.target;
+        let mut cmd = Command::for_table(&table, &before);
+        let reb = slot_of("REB").unwrap();
+        cmd.position[reb] = f64::NAN;
+        assert!(r.cycle.command(&cmd).is_err());
+        assert!(r.cycle.outbox().frames().is_empty());
+        assert_eq!(r.cycle.target, before);
+        // A board command refused: nothing queued either.
+        let lsp = slot_of("LSP").unwrap();
+        assert!(
+            r.cycle
+                .board_command(BoardCommand::ZeroEncoder { slot: lsp })
+                .is_err()
+        );
+        assert!(r.cycle.outbox().frames().is_empty());
+    }
+}
