@@ -20,6 +20,7 @@
 
 pub mod exact;
 pub mod file;
+#[cfg(feature = "hull")]
 pub mod hull;
 pub mod methods;
 pub mod robot;

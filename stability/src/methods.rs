@@ -5,6 +5,7 @@ use hubo_ipc::wire::{MethodResult, stability_method as m};
 use nalgebra::{Rotation3, Vector2, Vector3};
 
 use crate::exact::{Caps, Exact};
+#[cfg(feature = "hull")]
 use crate::hull::{Hull, linear_points, minkowski_points};
 use crate::stance::{Stance, Wrench};
 use crate::zmp::{polygon_margin, support_polygon, zmp};
@@ -151,28 +152,7 @@ impl Methods {
                 continue;
             }
             let mut note = None;
-            out[k] = timed(&mut |r| {
-                let points = if k == m::LINEAR {
-                    linear_points(stance)
-                } else {
-                    minkowski_points(stance, cfg.minkowski_depth, cfg.minkowski_budget).map(|(p, complete)| {
-                        if !complete {
-                            note = Some(format!("minkowski: stopped at the budget of {} points (a subset: conservative)", cfg.minkowski_budget));
-                        }
-                        p
-                    })
-                };
-                match points.and_then(|p| Hull::new(&p)) {
-                    Ok(h) => {
-                        r.margin = h.margin(required);
-                        r.stable = u32::from(r.margin > 0.0);
-                    }
-                    Err(e) => {
-                        note = Some(format!("{name}: {e}"));
-                        r.margin = f64::NAN;
-                    }
-                }
-            });
+            out[k] = timed(&mut |r| hull_method(k, stance, required, cfg, r, &mut note));
             notes.extend(note);
         }
         if cfg.runs("zmp") {
@@ -193,6 +173,68 @@ impl Methods {
             notes,
         }
     }
+}
+
+/// The thesis's linear (`k` = LINEAR) or partial-Minkowski hull method into `r`; `note` says
+/// why it could not run, or that the sum stopped at its budget.
+#[cfg(feature = "hull")]
+fn hull_method(
+    k: usize,
+    stance: &Stance,
+    required: &Wrench,
+    cfg: &MethodSettings,
+    r: &mut MethodResult,
+    note: &mut Option<String>,
+) {
+    let name = if k == m::LINEAR {
+        "linear"
+    } else {
+        "minkowski"
+    };
+    let points = if k == m::LINEAR {
+        linear_points(stance)
+    } else {
+        minkowski_points(stance, cfg.minkowski_depth, cfg.minkowski_budget).map(|(p, complete)| {
+            if !complete {
+                *note = Some(format!(
+                    "minkowski: stopped at the budget of {} points (a subset: conservative)",
+                    cfg.minkowski_budget
+                ));
+            }
+            p
+        })
+    };
+    match points.and_then(|p| Hull::new(&p)) {
+        Ok(h) => {
+            r.margin = h.margin(required);
+            r.stable = u32::from(r.margin > 0.0);
+        }
+        Err(e) => {
+            *note = Some(format!("{name}: {e}"));
+            r.margin = f64::NAN;
+        }
+    }
+}
+
+/// Without qhull (the fuzz build) the hull methods do not run, and say so.
+#[cfg(not(feature = "hull"))]
+fn hull_method(
+    k: usize,
+    _stance: &Stance,
+    _required: &Wrench,
+    _cfg: &MethodSettings,
+    r: &mut MethodResult,
+    note: &mut Option<String>,
+) {
+    let name = if k == m::LINEAR {
+        "linear"
+    } else {
+        "minkowski"
+    };
+    r.ran = 0;
+    *note = Some(format!(
+        "{name}: this build has no hull methods (feature 'hull')"
+    ));
 }
 
 /// CPU time of this thread, ns: what a method costs. (The process runs at idle priority, so wall
