@@ -20,7 +20,7 @@ cargo fmt --all --check
 (cd fuzz && cargo fmt --check)
 logs=$(mktemp -d)
 # On any exit, nothing of ours keeps running in the background.
-trap 'kill $(jobs -p) 2>/dev/null; rm -rf "$logs"' EXIT
+trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$logs"' EXIT
 # The fuzz targets build from here on at idle priority: they take only what the main build and
 # the tests leave of the CPU (the serial tail of the build, the tests' waiting).
 nice -n 19 bash scripts/fuzz.sh --build-only >"$logs/fuzz-build" 2>&1 &

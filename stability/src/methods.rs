@@ -176,8 +176,8 @@ impl Methods {
 }
 
 /// The thesis's linear (`k` = LINEAR) or partial-Minkowski hull method into `r`; `note` says
-/// why it could not run, or that the sum stopped at its budget.
-#[cfg(feature = "hull")]
+/// why it could not run, or that the sum stopped at its budget. Without qhull (the fuzz build,
+/// feature `hull` off) it does not run, and says so.
 fn hull_method(
     k: usize,
     stance: &Stance,
@@ -191,50 +191,42 @@ fn hull_method(
     } else {
         "minkowski"
     };
-    let points = if k == m::LINEAR {
-        linear_points(stance)
-    } else {
-        minkowski_points(stance, cfg.minkowski_depth, cfg.minkowski_budget).map(|(p, complete)| {
-            if !complete {
-                *note = Some(format!(
-                    "minkowski: stopped at the budget of {} points (a subset: conservative)",
-                    cfg.minkowski_budget
-                ));
+    #[cfg(not(feature = "hull"))]
+    {
+        let _ = (stance, required, cfg);
+        r.ran = 0;
+        *note = Some(format!(
+            "{name}: this build has no hull methods (feature 'hull')"
+        ));
+    }
+    #[cfg(feature = "hull")]
+    {
+        let points = if k == m::LINEAR {
+            linear_points(stance)
+        } else {
+            minkowski_points(stance, cfg.minkowski_depth, cfg.minkowski_budget).map(
+                |(p, complete)| {
+                    if !complete {
+                        *note = Some(format!(
+                            "minkowski: stopped at the budget of {} points (a subset: conservative)",
+                            cfg.minkowski_budget
+                        ));
+                    }
+                    p
+                },
+            )
+        };
+        match points.and_then(|p| Hull::new(&p)) {
+            Ok(h) => {
+                r.margin = h.margin(required);
+                r.stable = u32::from(r.margin > 0.0);
             }
-            p
-        })
-    };
-    match points.and_then(|p| Hull::new(&p)) {
-        Ok(h) => {
-            r.margin = h.margin(required);
-            r.stable = u32::from(r.margin > 0.0);
-        }
-        Err(e) => {
-            *note = Some(format!("{name}: {e}"));
-            r.margin = f64::NAN;
+            Err(e) => {
+                *note = Some(format!("{name}: {e}"));
+                r.margin = f64::NAN;
+            }
         }
     }
-}
-
-/// Without qhull (the fuzz build) the hull methods do not run, and say so.
-#[cfg(not(feature = "hull"))]
-fn hull_method(
-    k: usize,
-    _stance: &Stance,
-    _required: &Wrench,
-    _cfg: &MethodSettings,
-    r: &mut MethodResult,
-    note: &mut Option<String>,
-) {
-    let name = if k == m::LINEAR {
-        "linear"
-    } else {
-        "minkowski"
-    };
-    r.ran = 0;
-    *note = Some(format!(
-        "{name}: this build has no hull methods (feature 'hull')"
-    ));
 }
 
 /// CPU time of this thread, ns: what a method costs. (The process runs at idle priority, so wall

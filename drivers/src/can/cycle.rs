@@ -85,6 +85,15 @@ fn ft_slot(sensor: u8) -> Option<usize> {
     }
 }
 
+/// The joints on board number `board`'s first `channels` channels.
+fn joints_on(table: &CanTable, board: u8, channels: u8) -> impl Iterator<Item = &CanJoint> {
+    let index = table.boards.iter().position(|x| x.number == board);
+    table
+        .joints
+        .iter()
+        .filter(move |j| Some(j.board) == index && j.channel < channels)
+}
+
 /// See the module docs.
 pub struct Cycle {
     /// The joint table's limits: what `command` accepts.
@@ -504,15 +513,8 @@ impl Cycle {
                 channels,
                 flags,
             } => {
-                if let Some(b) = self.table.boards.iter().position(|x| x.number == board) {
-                    for j in self
-                        .table
-                        .joints
-                        .iter()
-                        .filter(|j| j.board == b && j.channel < channels)
-                    {
-                        self.status[j.slot] = flags[usize::from(j.channel)];
-                    }
+                for j in joints_on(&self.table, board, channels) {
+                    self.status[j.slot] = flags[usize::from(j.channel)];
                 }
             }
             BoardFrame::Current {
@@ -521,18 +523,10 @@ impl Cycle {
                 raw,
                 temperature,
             } => {
-                if let Some(b) = self.table.boards.iter().position(|x| x.number == board) {
-                    for j in self
-                        .table
-                        .joints
-                        .iter()
-                        .filter(|j| j.board == b && j.channel < channels)
-                    {
-                        self.current[j.slot] =
-                            scale::current_si(channels, raw[usize::from(j.channel)]);
-                        self.temperature[j.slot] = f32::from(temperature);
-                        self.current_seen[j.slot] = true;
-                    }
+                for j in joints_on(&self.table, board, channels) {
+                    self.current[j.slot] = scale::current_si(channels, raw[usize::from(j.channel)]);
+                    self.temperature[j.slot] = f32::from(temperature);
+                    self.current_seen[j.slot] = true;
                 }
             }
             BoardFrame::Power { volts, amps, watts } => {
