@@ -9,12 +9,11 @@ use anyhow::{Context, Result};
 use hubo_drivers::{Backend, Command, Measured};
 use hubo_ipc::channels::{Endpoint, Instance, RefReceiver, SourceId};
 use hubo_ipc::wire::{
-    CommandCode, CommandReply, CommandRequest, CommandStatus, Header, LoopTiming, NUM_SLOTS,
-    Rejection, StateFrame, daemon_flags, joint_flags,
+    Header, LoopTiming, NUM_SLOTS, Rejection, StateFrame, daemon_flags, joint_flags,
 };
 use hubo_model::JointTable;
 
-use crate::commands::{self, CommandInbox};
+use crate::commands::{self, CommandInbox, handle_command};
 use crate::config::{ClockMode, Config};
 use crate::control::{ControlSettings, Controller};
 use crate::logq::{LogQueue, LogRecord};
@@ -56,8 +55,6 @@ pub struct Daemon {
     backend_error: bool,
     /// For the systemd watchdog: when the loop last finished a cycle.
     health: Option<std::sync::Arc<crate::notify::Health>>,
-    /// Test-only fault switch (`HUBOD_TEST_STALL_AFTER_CYCLES`): the loop stalls after this cycle.
-    stall_after: Option<u64>,
 }
 
 impl Daemon {
@@ -150,7 +147,6 @@ impl Daemon {
             last_wake_ns: 0,
             backend_error: false,
             health: None,
-            stall_after: None,
         })
     }
 
@@ -172,12 +168,6 @@ impl Daemon {
     /// Reports each cycle to `health` (the systemd watchdog's source).
     pub fn set_health(&mut self, health: std::sync::Arc<crate::notify::Health>) {
         self.health = Some(health);
-    }
-
-    /// A test-only fault: after `cycles` cycles the loop stalls (publishes nothing, reports no
-    /// health) until stopped — to test that the watchdog notices.
-    pub fn stall_after(&mut self, cycles: u64) {
-        self.stall_after = Some(cycles);
     }
 
     /// Robot time so far, s.
@@ -236,12 +226,6 @@ impl Daemon {
             self.cycle(latency, cycle_period, dt_ns, &schedule);
             if let Some(h) = &self.health {
                 h.cycled(monotonic_ns());
-            }
-            if self.stall_after.is_some_and(|n| self.seq >= n) {
-                while !stop.load(Ordering::Relaxed) {
-                    std::thread::sleep(std::time::Duration::from_millis(10));
-                }
-                break;
             }
             if self.clock == ClockMode::Realtime {
                 let skipped = schedule.advance(monotonic_ns());
@@ -369,212 +353,6 @@ impl Daemon {
         // readers a moment to take the STOPPING frame.
         std::thread::sleep(std::time::Duration::from_millis(200));
         Ok(())
-    }
-}
-
-/// A reply text built on the stack: commands are handled inside the loop, which never allocates.
-struct ReplyText {
-    buf: [u8; hubo_ipc::wire::REPLY_MESSAGE_LEN],
-    len: usize,
-}
-
-impl core::fmt::Write for ReplyText {
-    fn write_str(&mut self, s: &str) -> core::fmt::Result {
-        for c in s.chars() {
-            let mut b = [0u8; 4];
-            let e = c.encode_utf8(&mut b).as_bytes();
-            if self.len + e.len() > self.buf.len() {
-                return Ok(()); // cut, at a character boundary
-            }
-            self.buf[self.len..self.len + e.len()].copy_from_slice(e);
-            self.len += e.len();
-        }
-        Ok(())
-    }
-}
-
-fn reply_with(id: u64, status: CommandStatus, args: core::fmt::Arguments<'_>) -> CommandReply {
-    let mut t = ReplyText {
-        buf: [0; hubo_ipc::wire::REPLY_MESSAGE_LEN],
-        len: 0,
-    };
-    let _ = core::fmt::write(&mut t, args);
-    CommandReply::new(
-        id,
-        status,
-        core::str::from_utf8(&t.buf[..t.len]).unwrap_or(""),
-    )
-}
-
-fn board_command<S: Copy + Eq>(
-    ctl: &mut Controller<S>,
-    backend: &mut dyn Backend,
-    measured: &[f64; NUM_SLOTS],
-    req: &CommandRequest,
-    code: CommandCode,
-) -> CommandReply {
-    use hubo_drivers::{BoardCommand, Hold};
-    let all = req.joint == hubo_ipc::wire::ALL_JOINTS;
-    let slot = if all {
-        None
-    } else {
-        usize::try_from(req.joint).ok().filter(|s| *s < NUM_SLOTS)
-    };
-    let (what, needs_joint) = match code {
-        CommandCode::NullFt => ("FT sensor", false),
-        CommandCode::NullImu => ("", false),
-        _ => ("joint", true),
-    };
-    if !all && slot.is_none() && code != CommandCode::NullImu {
-        ctl.count(Rejection::BadCommand);
-        return reply_with(
-            req.id,
-            CommandStatus::Invalid,
-            format_args!(
-                "{what} index {} is not valid (0-{} or all)",
-                req.joint,
-                if needs_joint { NUM_SLOTS - 1 } else { 3 }
-            ),
-        );
-    }
-    let cmd = match code {
-        CommandCode::Home => BoardCommand::Home { slot },
-        CommandCode::CtrlOn => BoardCommand::Ctrl { slot, on: true },
-        CommandCode::CtrlOff => BoardCommand::Ctrl { slot, on: false },
-        CommandCode::ZeroEncoder => match slot {
-            Some(s) => BoardCommand::ZeroEncoder { slot: s },
-            None => {
-                return reply_with(
-                    req.id,
-                    CommandStatus::Invalid,
-                    format_args!("zero takes one joint, not all"),
-                );
-            }
-        },
-        CommandCode::NullFt => match slot {
-            Some(s) if s >= 4 => {
-                return reply_with(
-                    req.id,
-                    CommandStatus::Invalid,
-                    format_args!(
-                        "FT sensor index {s} is not valid (0-3: RHFT LHFT RFFT LFFT, or all)"
-                    ),
-                );
-            }
-            s => BoardCommand::NullFt { sensor: s },
-        },
-        CommandCode::NullImu => BoardCommand::NullImu,
-        CommandCode::InitBoard => BoardCommand::InitBoard { slot },
-        CommandCode::Fet => BoardCommand::Fet {
-            slot,
-            on: req.args[0] != 0.0,
-        },
-        CommandCode::EStop | CommandCode::Release => unreachable!("not a board command"),
-    };
-    let name = |s: Option<usize>| s.map_or("all", |s| hubo_ipc::JOINT_NAMES[s]);
-    match backend.board_command(cmd) {
-        Ok(hold) => {
-            for (s, h) in hold.iter().enumerate() {
-                match h {
-                    Hold::Keep => {}
-                    Hold::Measured => ctl.hold_at(s, measured[s]),
-                    Hold::At(v) => ctl.hold_at(s, *v),
-                }
-            }
-            reply_with(
-                req.id,
-                CommandStatus::Ok,
-                format_args!(
-                    "{code:?} {}: sent",
-                    if code == CommandCode::NullImu {
-                        "IMU"
-                    } else {
-                        name(slot)
-                    }
-                ),
-            )
-        }
-        Err(r) => reply_with(
-            req.id,
-            CommandStatus::Refused,
-            format_args!(
-                "{code:?} refused{}{}: {}",
-                if r.slot.is_some() { " for " } else { "" },
-                r.slot.map_or("", |s| hubo_ipc::JOINT_NAMES[s]),
-                r.reason
-            ),
-        ),
-    }
-}
-
-/// One command from a client, validated (version, code, joint index, e-stop rules) before it
-/// reaches the backend; the reply says what was done or why not. Called by the loop.
-pub fn handle_command<S: Copy + Eq>(
-    ctl: &mut Controller<S>,
-    log: &LogQueue,
-    backend: &mut dyn Backend,
-    measured: &[f64; NUM_SLOTS],
-    req: &CommandRequest,
-) -> CommandReply {
-    if req.header.check().is_err() {
-        ctl.count(Rejection::WrongVersion);
-        return CommandReply::new(
-            req.id,
-            CommandStatus::Invalid,
-            "wrong wire version: rebuild the client from hubod's source",
-        );
-    }
-    match CommandCode::from_wire(req.code) {
-        Some(CommandCode::EStop) => {
-            let already = ctl.estopped();
-            ctl.estop(measured);
-            if !already {
-                log.push(LogRecord::EStop { engaged: true });
-            }
-            CommandReply::new(
-                req.id,
-                CommandStatus::Ok,
-                "e-stop engaged: holding position; references are refused until release",
-            )
-        }
-        Some(CommandCode::Release) => {
-            if ctl.release() {
-                log.push(LogRecord::EStop { engaged: false });
-                CommandReply::new(
-                    req.id,
-                    CommandStatus::Ok,
-                    "e-stop released: joints hold until a new reference arrives",
-                )
-            } else {
-                CommandReply::new(
-                    req.id,
-                    CommandStatus::Ok,
-                    "e-stop was not engaged; nothing to release",
-                )
-            }
-        }
-        Some(code) => {
-            if ctl.estopped()
-                && matches!(
-                    code,
-                    CommandCode::Home
-                        | CommandCode::CtrlOn
-                        | CommandCode::ZeroEncoder
-                        | CommandCode::Fet
-                )
-            {
-                return CommandReply::new(
-                    req.id,
-                    CommandStatus::Refused,
-                    "in e-stop: `hubo cmd release` first (only ctrl off, null and init are taken during e-stop)",
-                );
-            }
-            board_command(ctl, backend, measured, req, code)
-        }
-        None => {
-            ctl.count(Rejection::BadCommand);
-            CommandReply::new(req.id, CommandStatus::Invalid, "unknown command code")
-        }
     }
 }
 

@@ -2,7 +2,7 @@
 //! and the iceoryx2 channels that clients use.
 //!
 //! - [`control`]: pure control core (reference merge, safety, filter)
-//! - [`daemon`]: the loop and its channels
+//! - [`daemon`]: the loop and its channels; [`commands`]: the command channel and its answers
 //! - [`config`]: the TOML configuration
 //! - [`traj`]: trajectories, validated off the loop and run inside it
 //! - [`timing`], [`rt`], [`logq`]: deadlines, real-time set-up, logging off the loop
@@ -17,6 +17,7 @@ pub mod logq;
 pub mod notify;
 pub mod publish;
 pub mod rt;
+pub mod stall;
 pub mod timing;
 pub mod traj;
 pub mod worker;

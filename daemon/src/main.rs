@@ -249,6 +249,13 @@ fn run(args: Args) -> Result<()> {
         ),
         Err(_) => None,
     };
+    let backend: Box<dyn Backend> = match stall_after {
+        Some(n) => {
+            tracing::warn!("test fault switch: the loop stalls after cycle {n}");
+            Box::new(hubod::stall::StallAfter::new(backend, n, stop.clone()))
+        }
+        None => backend,
+    };
     let rt_state = rt::setup_process(&cfg.realtime);
     let log = LogQueue::new(1024);
     let log_stop = Arc::new(AtomicBool::new(false));
@@ -282,10 +289,6 @@ fn run(args: Args) -> Result<()> {
                 rt::prefault_stack(1 << 20);
                 daemon.set_realtime_flags(fifo, locked, dma);
                 daemon.set_health(health);
-                if let Some(n) = stall_after {
-                    tracing::warn!("test fault switch: the loop stalls after cycle {n}");
-                    daemon.stall_after(n);
-                }
                 tracing::info!(
                     instance = daemon.instance().name(),
                     "hubod running: {}, {} joints, {:?} backend, {:.0} Hz, {:?} clock, SCHED_FIFO {}",

@@ -477,6 +477,13 @@ fn estop_holds_and_refuses_until_release() {
     );
     let out = hubo(&inst, &["pose", "REB=-0.2", "--wait"]);
     assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+    let out = hubo(&inst, &["demo", "--hold", "0.2"]);
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("e-stop"),
+        "{}",
+        text(&out.stderr)
+    );
     assert!(
         text(&out.stderr).contains("e-stop"),
         "{}",

@@ -75,7 +75,11 @@ fn bar(value: f64, lower: f64, upper: f64) -> String {
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     let client = Client::connect(instance, "demo")?;
     let mut sender = client.endpoint.ref_sender()?;
-    let mut seq = client.current(Duration::from_secs(1))?.header.seq;
+    let state = client.current(Duration::from_secs(1))?;
+    if state.daemon_flags & hubo_ipc::wire::daemon_flags::ESTOP != 0 {
+        hubo_tools::refuse!("hubod is in e-stop and refuses references: `hubo cmd release` first");
+    }
+    let mut seq = state.header.seq;
     let mut out = std::io::stdout();
     println!(
         "hubo demo: moving the arms of the robot on instance '{}' (Ctrl-C to stop)\n",
