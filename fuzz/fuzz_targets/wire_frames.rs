@@ -123,7 +123,8 @@ fuzz_target!(|ops: Vec<Op>| {
                 };
                 r.header.seq = 1;
                 let before = *ctl.command();
-                let _ = hubod::commands::handle_command(&mut ctl, &log, &mut backend, &measured, &r);
+                let _ =
+                    hubod::commands::handle_command(&mut ctl, &log, &mut backend, &measured, &r);
                 for (slot, lim) in ctl.limits().iter().enumerate() {
                     if let Some(l) = lim {
                         assert!(
