@@ -226,7 +226,8 @@ impl Cycle {
     }
 
     /// Called once per read cycle: the closed buses whose wait is over, which the shell should
-    /// try to open now (a failed attempt is another `bus_failed`, without counting).
+    /// try to open now (a failed attempt needs no report: the bus stays closed and is tried again
+    /// `reopen_every_cycles` later).
     pub fn reopen_due(&mut self) -> [bool; 2] {
         let mut due = [false; 2];
         for b in 0..2 {
@@ -676,25 +677,13 @@ impl Cycle {
                         });
                     }
                 }
-                for b in 0..self.table.boards.len() {
-                    if !self
-                        .table
-                        .joints
-                        .iter()
-                        .any(|j| j.board == b && picks(slot, j))
-                    {
-                        continue;
+                self.send_per_board(slot, |board| {
+                    if on {
+                        PcFrame::CtrlOn { board }
+                    } else {
+                        PcFrame::CtrlOff { board }
                     }
-                    let (number, bus) = (self.table.boards[b].number, self.table.boards[b].bus);
-                    self.send(
-                        bus,
-                        if on {
-                            PcFrame::CtrlOn { board: number }
-                        } else {
-                            PcFrame::CtrlOff { board: number }
-                        },
-                    );
-                }
+                });
                 for j in self.table.joints.iter().filter(|j| picks(slot, j)) {
                     hold[j.slot] = Hold::Measured;
                 }
@@ -778,25 +767,28 @@ impl Cycle {
             }
             BoardCommand::InitBoard { slot } | BoardCommand::Fet { slot, .. } => {
                 let slot = selected(slot)?;
-                for b in 0..self.table.boards.len() {
-                    if !self
-                        .table
-                        .joints
-                        .iter()
-                        .any(|j| j.board == b && picks(slot, j))
-                    {
-                        continue;
-                    }
-                    let (number, bus) = (self.table.boards[b].number, self.table.boards[b].bus);
-                    let frame = match cmd {
-                        BoardCommand::Fet { on, .. } => PcFrame::Fet { board: number, on },
-                        _ => PcFrame::InitBoard { board: number },
-                    };
-                    self.send(bus, frame);
-                }
+                self.send_per_board(slot, |board| match cmd {
+                    BoardCommand::Fet { on, .. } => PcFrame::Fet { board, on },
+                    _ => PcFrame::InitBoard { board },
+                });
             }
         }
         Ok(hold)
+    }
+
+    /// Queues one frame per board with a selected active joint (`slot` `None`: every one).
+    fn send_per_board(&mut self, slot: Option<usize>, frame: impl Fn(u8) -> PcFrame) {
+        for b in 0..self.table.boards.len() {
+            let selected = self
+                .table
+                .joints
+                .iter()
+                .any(|j| j.board == b && j.active && slot.is_none_or(|s| s == j.slot));
+            if selected {
+                let (number, bus) = (self.table.boards[b].number, self.table.boards[b].bus);
+                self.send(bus, frame(number));
+            }
+        }
     }
 
     /// Homed as the board reports it: home flag 6, or 2 for wrists; boards of 3 or more
