@@ -2,15 +2,16 @@
 //! iceoryx2 command server (request-response allocates per request in iceoryx2 0.10, which the
 //! loop must not do) and passes each request to the loop through a bounded lock-free queue; the
 //! loop answers through another. A client therefore waits at most about one cycle for its reply.
-//! [`handle_command`] is how the loop answers one: validated, then applied, the reply text built
-//! on the stack.
+//! The loop answers in two stages: [`decide`], in the update stage, validates a request and
+//! answers e-stop and release at once; a valid board command is sent by [`send_board`] in the
+//! write stage, after the cycle's references. Reply texts are built on the stack.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
 use crossbeam::queue::ArrayQueue;
-use hubo_drivers::Backend;
+use hubo_drivers::{Backend, BoardCommand, Hold};
 use hubo_ipc::Endpoint;
 use hubo_ipc::channels::Instance;
 use hubo_ipc::wire::{
@@ -30,17 +31,17 @@ pub struct CommandInbox {
 }
 
 impl CommandInbox {
-    /// Answers at most `limit` waiting requests with `handle`. Real-time safe.
-    pub fn serve(&self, limit: usize, mut handle: impl FnMut(&CommandRequest) -> CommandReply) {
-        for _ in 0..limit {
-            let Some(req) = self.requests.pop() else {
-                return;
-            };
-            let mut reply = handle(&req);
-            // The relay matches replies by its own token, carried in header.seq.
-            reply.header.seq = req.header.seq;
-            let _ = self.replies.push(reply);
-        }
+    /// The oldest waiting request. Real-time safe.
+    pub fn take(&self) -> Option<CommandRequest> {
+        self.requests.pop()
+    }
+
+    /// Hands the relay the reply to the request that carried `token` (its `header.seq`).
+    /// Real-time safe.
+    pub fn answer(&self, token: u64, mut reply: CommandReply) {
+        // The relay matches replies by its own token, carried in header.seq.
+        reply.header.seq = token;
+        let _ = self.replies.push(reply);
     }
 }
 
@@ -148,120 +149,54 @@ fn reply_with(id: u64, status: CommandStatus, args: core::fmt::Arguments<'_>) ->
     )
 }
 
-fn board_command<S: Copy + Eq>(
-    ctl: &mut Controller<S>,
-    backend: &mut dyn Backend,
-    measured: &[f64; NUM_SLOTS],
-    req: &CommandRequest,
+/// A validated board command, waiting for the write stage.
+#[derive(Debug, Clone, Copy)]
+pub struct BoardRequest {
+    /// The client's request id.
+    pub id: u64,
+    /// The relay's token for the reply ([`CommandInbox::answer`]).
+    pub token: u64,
     code: CommandCode,
-) -> CommandReply {
-    use hubo_drivers::{BoardCommand, Hold};
-    let all = req.joint == hubo_ipc::wire::ALL_JOINTS;
-    let slot = if all {
-        None
-    } else {
-        usize::try_from(req.joint).ok().filter(|s| *s < NUM_SLOTS)
-    };
-    let (what, needs_joint) = match code {
-        CommandCode::NullFt => ("FT sensor", false),
-        CommandCode::NullImu => ("", false),
-        _ => ("joint", true),
-    };
-    if !all && slot.is_none() && code != CommandCode::NullImu {
-        ctl.count(Rejection::BadCommand);
-        return reply_with(
-            req.id,
-            CommandStatus::Invalid,
-            format_args!(
-                "{what} index {} is not valid (0-{} or all)",
-                req.joint,
-                if needs_joint { NUM_SLOTS - 1 } else { 3 }
-            ),
-        );
-    }
-    let cmd = match code {
-        CommandCode::Home => BoardCommand::Home { slot },
-        CommandCode::CtrlOn => BoardCommand::Ctrl { slot, on: true },
-        CommandCode::CtrlOff => BoardCommand::Ctrl { slot, on: false },
-        CommandCode::ZeroEncoder => match slot {
-            Some(s) => BoardCommand::ZeroEncoder { slot: s },
-            None => {
-                return reply_with(
-                    req.id,
-                    CommandStatus::Invalid,
-                    format_args!("zero takes one joint, not all"),
-                );
-            }
-        },
-        CommandCode::NullFt => match slot {
-            Some(s) if s >= 4 => {
-                return reply_with(
-                    req.id,
-                    CommandStatus::Invalid,
-                    format_args!(
-                        "FT sensor index {s} is not valid (0-3: RHFT LHFT RFFT LFFT, or all)"
-                    ),
-                );
-            }
-            s => BoardCommand::NullFt { sensor: s },
-        },
-        CommandCode::NullImu => BoardCommand::NullImu,
-        CommandCode::InitBoard => BoardCommand::InitBoard { slot },
-        CommandCode::Fet => BoardCommand::Fet {
-            slot,
-            on: req.args[0] != 0.0,
-        },
-        CommandCode::EStop | CommandCode::Release => unreachable!("not a board command"),
-    };
-    let name = |s: Option<usize>| s.map_or("all", |s| hubo_ipc::JOINT_NAMES[s]);
-    match backend.board_command(cmd) {
-        Ok(hold) => {
-            for (s, h) in hold.iter().enumerate() {
-                match h {
-                    Hold::Keep => {}
-                    Hold::Measured => ctl.hold_at(s, measured[s]),
-                    Hold::At(v) => ctl.hold_at(s, *v),
-                }
-            }
-            reply_with(
-                req.id,
-                CommandStatus::Ok,
-                format_args!(
-                    "{code:?} {}: sent",
-                    if code == CommandCode::NullImu {
-                        "IMU"
-                    } else {
-                        name(slot)
-                    }
-                ),
-            )
-        }
-        Err(r) => reply_with(
-            req.id,
-            CommandStatus::Refused,
-            format_args!(
-                "{code:?} refused{}{}: {}",
-                if r.slot.is_some() { " for " } else { "" },
-                r.slot.map_or("", |s| hubo_ipc::JOINT_NAMES[s]),
-                r.reason
-            ),
-        ),
-    }
+    /// The joint (or FT sensor) named; `None` = all.
+    slot: Option<usize>,
+    cmd: BoardCommand,
 }
 
-/// One command from a client, validated (version, code, joint index, e-stop rules) before it
-/// reaches the backend; the reply says what was done or why not. Called by the loop.
-pub fn handle_command<S: Copy + Eq>(
+/// What the update stage makes of one request.
+#[derive(Debug)]
+// A reply lives on the stack (the loop does not allocate); copying 300 bytes per command is free.
+#[allow(clippy::large_enum_variant)]
+pub enum Decision {
+    /// Answered now: e-stop, release, or refused.
+    Reply(CommandReply),
+    /// Valid: to send to the boards in the write stage.
+    Board(BoardRequest),
+}
+
+/// Board commands taken during an e-stop: those that cannot move a joint.
+fn allowed_in_estop(code: CommandCode) -> bool {
+    !matches!(
+        code,
+        CommandCode::Home | CommandCode::CtrlOn | CommandCode::ZeroEncoder | CommandCode::Fet
+    )
+}
+
+const IN_ESTOP: &str =
+    "in e-stop: `hubo cmd release` first (only ctrl off, null and init are taken during e-stop)";
+
+/// One request from a client, validated (version, code, joint index, e-stop rules): e-stop and
+/// release take effect at once, a refusal is answered at once, a valid board command is handed
+/// back to be sent by [`send_board`] in the write stage. Called by the loop's update stage.
+pub fn decide<S: Copy + Eq>(
     ctl: &mut Controller<S>,
     log: &LogQueue,
-    backend: &mut dyn Backend,
     measured: &[f64; NUM_SLOTS],
     req: &CommandRequest,
-) -> CommandReply {
+) -> Decision {
+    let reply = |status, msg: &str| Decision::Reply(CommandReply::new(req.id, status, msg));
     if req.header.check().is_err() {
         ctl.count(Rejection::WrongVersion);
-        return CommandReply::new(
-            req.id,
+        return reply(
             CommandStatus::Invalid,
             "wrong wire version: rebuild the client from hubod's source",
         );
@@ -273,8 +208,7 @@ pub fn handle_command<S: Copy + Eq>(
             if !already {
                 log.push(LogRecord::EStop { engaged: true });
             }
-            CommandReply::new(
-                req.id,
+            reply(
                 CommandStatus::Ok,
                 "e-stop engaged: holding position; references are refused until release",
             )
@@ -282,40 +216,280 @@ pub fn handle_command<S: Copy + Eq>(
         Some(CommandCode::Release) => {
             if ctl.release() {
                 log.push(LogRecord::EStop { engaged: false });
-                CommandReply::new(
-                    req.id,
+                reply(
                     CommandStatus::Ok,
                     "e-stop released: joints hold until a new reference arrives",
                 )
             } else {
-                CommandReply::new(
-                    req.id,
+                reply(
                     CommandStatus::Ok,
                     "e-stop was not engaged; nothing to release",
                 )
             }
         }
         Some(code) => {
-            if ctl.estopped()
-                && matches!(
-                    code,
-                    CommandCode::Home
-                        | CommandCode::CtrlOn
-                        | CommandCode::ZeroEncoder
-                        | CommandCode::Fet
-                )
-            {
-                return CommandReply::new(
-                    req.id,
-                    CommandStatus::Refused,
-                    "in e-stop: `hubo cmd release` first (only ctrl off, null and init are taken during e-stop)",
-                );
+            if ctl.estopped() && !allowed_in_estop(code) {
+                return reply(CommandStatus::Refused, IN_ESTOP);
             }
-            board_command(ctl, backend, measured, req, code)
+            match board_request(req, code) {
+                Ok(b) => Decision::Board(b),
+                Err(r) => {
+                    ctl.count(Rejection::BadCommand);
+                    Decision::Reply(r)
+                }
+            }
         }
         None => {
             ctl.count(Rejection::BadCommand);
-            CommandReply::new(req.id, CommandStatus::Invalid, "unknown command code")
+            reply(CommandStatus::Invalid, "unknown command code")
+        }
+    }
+}
+
+/// The board command `req` asks for, or why its joint index does not fit it.
+#[allow(clippy::result_large_err)] // as for `Decision`: no box in the loop
+fn board_request(req: &CommandRequest, code: CommandCode) -> Result<BoardRequest, CommandReply> {
+    let invalid = |args| Err(reply_with(req.id, CommandStatus::Invalid, args));
+    let all = req.joint == hubo_ipc::wire::ALL_JOINTS;
+    let slot = if all {
+        None
+    } else {
+        usize::try_from(req.joint).ok().filter(|s| *s < NUM_SLOTS)
+    };
+    if !all && slot.is_none() && code != CommandCode::NullImu {
+        return match code {
+            CommandCode::NullFt => invalid(format_args!(
+                "FT sensor index {} is not valid (0-3 or all)",
+                req.joint
+            )),
+            _ => invalid(format_args!(
+                "joint index {} is not valid (0-{} or all)",
+                req.joint,
+                NUM_SLOTS - 1
+            )),
+        };
+    }
+    let cmd = match code {
+        CommandCode::Home => BoardCommand::Home { slot },
+        CommandCode::CtrlOn => BoardCommand::Ctrl { slot, on: true },
+        CommandCode::CtrlOff => BoardCommand::Ctrl { slot, on: false },
+        CommandCode::ZeroEncoder => match slot {
+            Some(s) => BoardCommand::ZeroEncoder { slot: s },
+            None => return invalid(format_args!("zero takes one joint, not all")),
+        },
+        CommandCode::NullFt => match slot {
+            Some(s) if s >= 4 => {
+                return invalid(format_args!(
+                    "FT sensor index {s} is not valid (0-3: RHFT LHFT RFFT LFFT, or all)"
+                ));
+            }
+            s => BoardCommand::NullFt { sensor: s },
+        },
+        CommandCode::NullImu => BoardCommand::NullImu,
+        CommandCode::InitBoard => BoardCommand::InitBoard { slot },
+        CommandCode::Fet => BoardCommand::Fet {
+            slot,
+            on: req.args[0] != 0.0,
+        },
+        CommandCode::EStop | CommandCode::Release => unreachable!("not a board command"),
+    };
+    Ok(BoardRequest {
+        id: req.id,
+        token: req.header.seq,
+        code,
+        slot,
+        cmd,
+    })
+}
+
+/// Sends a board command [`decide`] accepted, in the write stage; the holds the backend asks for
+/// shape the next cycle's command. An e-stop engaged after [`decide`] (later in the same cycle)
+/// still refuses what it refuses. Returns the reply.
+pub fn send_board<S: Copy + Eq>(
+    ctl: &mut Controller<S>,
+    backend: &mut dyn Backend,
+    measured: &[f64; NUM_SLOTS],
+    b: &BoardRequest,
+) -> CommandReply {
+    if ctl.estopped() && !allowed_in_estop(b.code) {
+        return CommandReply::new(b.id, CommandStatus::Refused, IN_ESTOP);
+    }
+    let code = b.code;
+    let name = |s: Option<usize>| s.map_or("all", |s| hubo_ipc::JOINT_NAMES[s]);
+    match backend.board_command(b.cmd) {
+        Ok(hold) => {
+            for (s, h) in hold.iter().enumerate() {
+                match h {
+                    Hold::Keep => {}
+                    Hold::Measured => ctl.hold_at(s, measured[s]),
+                    Hold::At(v) => ctl.hold_at(s, *v),
+                }
+            }
+            let what = if code == CommandCode::NullImu {
+                "IMU"
+            } else {
+                name(b.slot)
+            };
+            reply_with(
+                b.id,
+                CommandStatus::Ok,
+                format_args!("{code:?} {what}: sent"),
+            )
+        }
+        Err(r) => reply_with(
+            b.id,
+            CommandStatus::Refused,
+            format_args!(
+                "{code:?} refused{}{}: {}",
+                if r.slot.is_some() { " for " } else { "" },
+                r.slot.map_or("", |s| hubo_ipc::JOINT_NAMES[s]),
+                r.reason
+            ),
+        ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::ControlSettings;
+    use hubo_drivers::{BackendError, Command, HoldAt, KinematicBackend, Measured, Refusal};
+    use hubo_ipc::wire::{ALL_JOINTS, CommandCode};
+    use hubo_model::JointTable;
+
+    /// A kinematic robot with boards that takes every board command and counts them.
+    struct WithBoards(KinematicBackend, usize);
+
+    impl Backend for WithBoards {
+        fn kind(&self) -> u32 {
+            self.0.kind()
+        }
+        fn start(&mut self, out: &mut Measured) -> Result<(), BackendError> {
+            self.0.start(out)
+        }
+        fn read(&mut self, dt: f64, out: &mut Measured) -> Result<(), BackendError> {
+            self.0.read(dt, out)
+        }
+        fn write(&mut self, cmd: &Command) -> Result<(), BackendError> {
+            self.0.write(cmd)
+        }
+        fn stop(&mut self) -> Result<(), BackendError> {
+            self.0.stop()
+        }
+        fn board_command(&mut self, _: BoardCommand) -> Result<HoldAt, Refusal> {
+            self.1 += 1;
+            Ok([Hold::Keep; NUM_SLOTS])
+        }
+    }
+
+    fn setup() -> (Controller<u32>, LogQueue, WithBoards) {
+        let table = JointTable::drchubo();
+        let s = ControlSettings {
+            filter_tau_s: 0.2,
+            ref_timeout_ns: 500_000_000,
+        };
+        let ctl = Controller::new(&table, s, &[0.0; NUM_SLOTS]);
+        (
+            ctl,
+            LogQueue::new(64),
+            WithBoards(KinematicBackend::new(&table), 0),
+        )
+    }
+
+    fn request(code: CommandCode, joint: i32) -> CommandRequest {
+        let mut r = CommandRequest::new(7, code, joint);
+        r.header.seq = 42;
+        r
+    }
+
+    #[test]
+    fn a_valid_board_command_waits_for_the_write_stage_and_is_then_sent() {
+        let (mut ctl, log, mut backend) = setup();
+        let Decision::Board(b) = decide(
+            &mut ctl,
+            &log,
+            &[0.0; NUM_SLOTS],
+            &request(CommandCode::CtrlOn, 3),
+        ) else {
+            panic!("not a board command");
+        };
+        assert_eq!((b.id, b.token, backend.1), (7, 42, 0));
+        let reply = send_board(&mut ctl, &mut backend, &[0.0; NUM_SLOTS], &b);
+        assert_eq!(
+            reply.status(),
+            Some(CommandStatus::Ok),
+            "{}",
+            reply.message()
+        );
+        assert_eq!(backend.1, 1);
+    }
+
+    #[test]
+    fn an_estop_later_in_the_same_cycle_still_refuses_a_waiting_board_command() {
+        let (mut ctl, log, mut backend) = setup();
+        let measured = [0.0; NUM_SLOTS];
+        let Decision::Board(home) = decide(
+            &mut ctl,
+            &log,
+            &measured,
+            &request(CommandCode::Home, ALL_JOINTS),
+        ) else {
+            panic!("not a board command");
+        };
+        let Decision::Board(off) =
+            decide(&mut ctl, &log, &measured, &request(CommandCode::CtrlOff, 3))
+        else {
+            panic!("not a board command");
+        };
+        assert!(matches!(
+            decide(
+                &mut ctl,
+                &log,
+                &measured,
+                &request(CommandCode::EStop, ALL_JOINTS)
+            ),
+            Decision::Reply(_)
+        ));
+        let reply = send_board(&mut ctl, &mut backend, &measured, &home);
+        assert_eq!(reply.status(), Some(CommandStatus::Refused));
+        assert!(
+            reply.message().starts_with("in e-stop"),
+            "{}",
+            reply.message()
+        );
+        assert_eq!(backend.1, 0, "homing reached the boards during an e-stop");
+        // Control off cannot move a joint: it is taken.
+        let reply = send_board(&mut ctl, &mut backend, &measured, &off);
+        assert_eq!(
+            reply.status(),
+            Some(CommandStatus::Ok),
+            "{}",
+            reply.message()
+        );
+        assert_eq!(backend.1, 1);
+    }
+
+    #[test]
+    fn bad_joint_indices_are_answered_at_once_and_counted() {
+        let (mut ctl, log, _) = setup();
+        for (code, joint, says) in [
+            (CommandCode::Home, 99, "joint index 99 is not valid (0-"),
+            (
+                CommandCode::NullFt,
+                7,
+                "FT sensor index 7 is not valid (0-3",
+            ),
+            (CommandCode::ZeroEncoder, ALL_JOINTS, "zero takes one joint"),
+        ] {
+            let before = ctl.rejections()[Rejection::BadCommand as usize];
+            let Decision::Reply(r) =
+                decide(&mut ctl, &log, &[0.0; NUM_SLOTS], &request(code, joint))
+            else {
+                panic!("{code:?} {joint} was accepted");
+            };
+            assert_eq!(r.status(), Some(CommandStatus::Invalid));
+            assert!(r.message().starts_with(says), "{}", r.message());
+            assert_eq!(ctl.rejections()[Rejection::BadCommand as usize], before + 1);
         }
     }
 }

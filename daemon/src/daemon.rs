@@ -1,5 +1,6 @@
-//! The loop: wait for the deadline → backend.read → take the newest refs and commands → update →
-//! backend.write → publish state. Everything it needs is allocated in [`Daemon::new`]; the cycle
+//! The loop: wait for the deadline → read (the backend) → update (the control core: references,
+//! commands, trajectories, safety, filter) → write (the command, then board commands) → publish
+//! state. Everything it needs is allocated in [`Daemon::new`]; the cycle
 //! allocates nothing (a test counts it), blocks on nothing but the deadline, and shares no lock
 //! with a client.
 
@@ -7,40 +8,31 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result};
 use hubo_drivers::{Backend, Command, Measured};
-use hubo_ipc::channels::{Endpoint, Instance, RefReceiver, SourceId};
-use hubo_ipc::wire::{
-    Header, LoopTiming, NUM_SLOTS, Rejection, StateFrame, daemon_flags, joint_flags,
-};
+use hubo_ipc::channels::{Endpoint, Instance};
+use hubo_ipc::wire::{Header, LoopTiming, NUM_SLOTS, StateFrame, daemon_flags, joint_flags};
 use hubo_model::JointTable;
 
-use crate::commands::{self, CommandInbox, handle_command};
+use crate::commands;
 use crate::config::{ClockMode, Config};
 use crate::control::{ControlSettings, Controller};
 use crate::logq::{LogQueue, LogRecord};
 use crate::publish::{self, StateOutbox};
 use crate::timing::{Schedule, monotonic_ns, sleep_until};
+use crate::update::{ControlCore, Inputs};
 use crate::worker::Worker;
-
-/// Most reference frames taken per cycle (bounded work: 16 publishers × 4 buffered).
-const MAX_REFS_PER_CYCLE: usize = 64;
-/// Most commands answered per cycle.
-const MAX_COMMANDS_PER_CYCLE: usize = 8;
 
 /// hubod: the loop and everything it owns.
 pub struct Daemon {
     // Ports first: they must drop before the node in `endpoint`.
-    refs: RefReceiver,
-    commands: CommandInbox,
-    trajs: crate::traj::TrajInbox,
+    inputs: Inputs,
     endpoint: Endpoint,
     state: StateOutbox,
     _relay: Worker,
     _traj_worker: Worker,
-    runner: crate::traj::Runner,
     // Dropped last: publishes what is still queued (the STOPPING frame) before it exits.
     _publisher: Worker,
     backend: Box<dyn Backend>,
-    ctl: Controller<SourceId>,
+    core: ControlCore,
     measured: Measured,
     command: Command,
     frame: StateFrame,
@@ -125,16 +117,17 @@ impl Daemon {
         };
         Ok(Self {
             state,
-            refs,
-            commands,
-            trajs,
+            inputs: Inputs {
+                refs,
+                commands,
+                trajs,
+            },
             endpoint,
             _relay: relay,
             _traj_worker: traj_worker,
-            runner: crate::traj::Runner::default(),
             _publisher: publisher,
             backend,
-            ctl,
+            core: ControlCore::new(ctl),
             measured,
             command,
             frame,
@@ -244,7 +237,8 @@ impl Daemon {
         self.state.send(&self.frame);
     }
 
-    /// One cycle's work, after waking `latency_ns` after the deadline.
+    /// One cycle's work, after waking `latency_ns` after the deadline: read → update → write,
+    /// each timed, then the state frame.
     fn cycle(&mut self, latency_ns: i64, cycle_period_ns: u64, dt_ns: u64, schedule: &Schedule) {
         self.seq += 1;
         let dt = dt_ns as f64 * 1e-9;
@@ -257,37 +251,26 @@ impl Daemon {
         }
         let t1 = monotonic_ns();
 
-        let before = *self.ctl.rejections();
-        let ctl = &mut self.ctl;
-        self.refs.drain(MAX_REFS_PER_CYCLE, |id, frame| {
-            ctl.accept(id, t1, frame);
-        });
-        let measured = &self.measured.position;
-        let log = &self.log;
-        let backend = &mut self.backend;
-        self.commands.serve(MAX_COMMANDS_PER_CYCLE, |req| {
-            handle_command(ctl, log, backend.as_mut(), measured, req)
-        });
-        self.runner.cycle(
-            &self.trajs,
-            &mut self.ctl,
-            &self.measured.position,
+        self.core.update(
+            &self.inputs,
+            &self.measured,
+            t1,
             self.robot_time_ns,
+            dt,
+            &self.log,
         );
-        self.ctl.update(t1, dt);
-        self.command.position = *self.ctl.command();
-        for why in Rejection::ALL {
-            let (was, now) = (before[why as usize], self.ctl.rejections()[why as usize]);
-            if first_crossing(was, now) {
-                self.log.push(LogRecord::Rejected { why, total: now });
-            }
-        }
         let t2 = monotonic_ns();
 
+        self.command.position = *self.core.ctl.command();
         if let Err(error) = self.backend.write(&self.command) {
             self.backend_error = true;
             self.log.push(LogRecord::Backend { op: "write", error });
         }
+        self.core.send_board_commands(
+            self.backend.as_mut(),
+            &self.measured.position,
+            &self.inputs.commands,
+        );
         let t3 = monotonic_ns();
 
         self.fill_frame(LoopTiming {
@@ -310,17 +293,17 @@ impl Daemon {
         f.header = Header::new(self.seq, monotonic_ns());
         f.robot_time_ns = self.robot_time_ns;
         f.timing = timing;
-        f.rejections = *self.ctl.rejections();
+        f.rejections = *self.core.ctl.rejections();
         f.daemon_flags = daemon_flags::RUNNING | self.static_flags;
-        if self.ctl.estopped() {
+        if self.core.ctl.estopped() {
             f.daemon_flags |= daemon_flags::ESTOP;
         }
         if self.backend_error {
             f.daemon_flags |= daemon_flags::BACKEND_ERROR;
         }
-        let goal = self.ctl.goal();
-        let cmd = self.ctl.command();
-        let flags = self.ctl.flags();
+        let goal = self.core.ctl.goal();
+        let cmd = self.core.ctl.command();
+        let flags = self.core.ctl.flags();
         for slot in 0..NUM_SLOTS {
             let j = &mut f.joints[slot];
             j.goal = goal[slot];
@@ -343,7 +326,7 @@ impl Daemon {
         f.contacts = self.measured.contacts;
         f.bus = self.measured.bus;
         f.power = self.measured.power;
-        f.traj = self.runner.state;
+        f.traj = self.core.runner.state;
     }
 
     /// Stops the backend. The channels are released when the daemon is dropped.
@@ -358,9 +341,4 @@ impl Daemon {
 
 fn is_power_of_two(n: u64) -> bool {
     n != 0 && n & (n - 1) == 0
-}
-
-/// Whether a counter going from `was` to `now` passed a power of two (log at 1, 2, 4, 8, ...).
-fn first_crossing(was: u64, now: u64) -> bool {
-    now > was && (64 - now.leading_zeros()) > (64 - was.leading_zeros())
 }

@@ -1,7 +1,8 @@
 //! hubod, the hubo-rs daemon: one 100 Hz loop between a backend (kinematic, simulator or CAN)
 //! and the iceoryx2 channels that clients use.
 //!
-//! - [`control`]: pure control core (reference merge, safety, filter)
+//! - [`control`]: pure control core (reference merge, safety, filter); [`update`]: the cycle's
+//!   update stage around it
 //! - [`daemon`]: the loop and its channels; [`commands`]: the command channel and its answers
 //! - [`config`]: the TOML configuration
 //! - [`traj`]: trajectories, validated off the loop and run inside it
@@ -20,6 +21,7 @@ pub mod rt;
 pub mod stall;
 pub mod timing;
 pub mod traj;
+pub mod update;
 pub mod worker;
 
 pub use config::Config;

@@ -7,7 +7,7 @@
 //! and gives finished trajectories back to the worker to free.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 use anyhow::Result;
@@ -48,6 +48,8 @@ pub struct TrajInbox {
     to_loop: Arc<ArrayQueue<ToLoop>>,
     retired: Arc<ArrayQueue<Box<Active>>>,
     positions: Arc<[AtomicU64; NUM_SLOTS]>,
+    /// Whether the loop is in e-stop (the worker refuses to run trajectories then).
+    estopped: Arc<AtomicBool>,
 }
 
 /// A request as a trajectory, or why it is malformed.
@@ -147,10 +149,12 @@ pub fn start(
     let retired = Arc::new(ArrayQueue::new(2 * MAX_TRAJS));
     let positions: Arc<[AtomicU64; NUM_SLOTS]> =
         Arc::new(std::array::from_fn(|_| AtomicU64::new(0)));
+    let estopped = Arc::new(AtomicBool::new(false));
     let inbox = TrajInbox {
         to_loop: to_loop.clone(),
         retired: retired.clone(),
         positions: positions.clone(),
+        estopped: estopped.clone(),
     };
     let setup = {
         let instance = instance.clone();
@@ -201,6 +205,14 @@ pub fn start(
                     );
                     if req.op == traj_op::CHECK {
                         return reply(CommandStatus::Ok, &format!("valid: {summary}"));
+                    }
+                    // Refused up front rather than accepted and aborted on its first cycle. (An
+                    // e-stop engaged after this check aborts it in the loop.)
+                    if estopped.load(Ordering::Relaxed) {
+                        return reply(
+                            CommandStatus::Refused,
+                            "in e-stop: `hubo cmd release` first",
+                        );
                     }
                     let n = traj.joints.len();
                     let active = Box::new(Active {
@@ -256,6 +268,7 @@ impl Runner {
         for (p, a) in measured.iter().zip(inbox.positions.iter()) {
             a.store(p.to_bits(), Ordering::Relaxed);
         }
+        inbox.estopped.store(ctl.estopped(), Ordering::Relaxed);
         while let Some(msg) = inbox.to_loop.pop() {
             match msg {
                 ToLoop::Run(mut next) => {

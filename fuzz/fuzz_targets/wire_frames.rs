@@ -123,8 +123,10 @@ fuzz_target!(|ops: Vec<Op>| {
                 };
                 r.header.seq = 1;
                 let before = *ctl.command();
-                let _ =
-                    hubod::commands::handle_command(&mut ctl, &log, &mut backend, &measured, &r);
+                use hubod::commands::{Decision, decide, send_board};
+                if let Decision::Board(b) = decide(&mut ctl, &log, &measured, &r) {
+                    let _ = send_board(&mut ctl, &mut backend, &measured, &b);
+                }
                 for (slot, lim) in ctl.limits().iter().enumerate() {
                     if let Some(l) = lim {
                         assert!(

@@ -1,6 +1,6 @@
 //! The loop allocates nothing: a counting global allocator over 1000+ cycles of the real loop,
 //! with the real iceoryx2 channels, while a client streams references (good and bad) and sends
-//! e-stop / release commands through the command relay.
+//! e-stop / release and board commands through the command relay.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -69,6 +69,15 @@ fn loop_allocates_nothing_over_1000_cycles() {
                     };
                     cmd.call(
                         CommandRequest::new(0, code, ALL_JOINTS),
+                        Duration::from_secs(2),
+                    )
+                    .unwrap();
+                }
+                if i % 100 == 75 {
+                    // A board command: decided in the update stage, answered in the write stage
+                    // (the kinematic robot has no boards, so it refuses).
+                    cmd.call(
+                        CommandRequest::new(0, CommandCode::CtrlOff, ALL_JOINTS),
                         Duration::from_secs(2),
                     )
                     .unwrap();

@@ -162,6 +162,10 @@ fn estop_during_a_trajectory_aborts_it_naming_the_joint_and_invalid_files_move_n
         ["RSP", "LSP", "REB"].contains(&joint) && v["error_rad"].as_f64().unwrap() > 0.2,
         "{v}"
     );
+    // While the e-stop holds, a new trajectory is refused up front (not accepted, then aborted).
+    let (code, out, err) = run(&inst, &file, &["--wait"]);
+    assert_eq!(code, Some(1), "{out}\n{err}");
+    assert!(err.contains("in e-stop"), "{err}");
     assert!(
         hubo_tests::hubo(&inst, &["cmd", "release"])
             .status

@@ -1,0 +1,122 @@
+//! The cycle's update stage as one call: [`ControlCore::update`] takes what clients sent
+//! (references, commands, trajectories) and the measured state, runs the safety layer and the
+//! filter, and leaves the command to write; board commands it accepted wait for the write stage
+//! ([`ControlCore::send_board_commands`]). It touches no backend. Allocation-free.
+
+use hubo_drivers::{Backend, Measured};
+use hubo_ipc::channels::{RefReceiver, SourceId};
+use hubo_ipc::wire::{NUM_SLOTS, Rejection};
+
+use crate::commands::{self, BoardRequest, CommandInbox, Decision};
+use crate::control::Controller;
+use crate::logq::{LogQueue, LogRecord};
+use crate::traj::{Runner, TrajInbox};
+
+/// Most reference frames taken per cycle (bounded work: 16 publishers × 4 buffered).
+pub const MAX_REFS_PER_CYCLE: usize = 64;
+/// Most commands taken per cycle.
+pub const MAX_COMMANDS_PER_CYCLE: usize = 8;
+
+/// Where clients' requests wait for the loop: the reference channel, the command relay and the
+/// trajectory worker's queue.
+pub struct Inputs {
+    /// Reference frames from every publisher.
+    pub refs: RefReceiver,
+    /// Commands, through the relay thread.
+    pub commands: CommandInbox,
+    /// Validated trajectories, from their worker.
+    pub trajs: TrajInbox,
+}
+
+/// The control core: the safety layer and filter, the running trajectories, and the board
+/// commands accepted this cycle.
+pub struct ControlCore {
+    /// References, safety, filter.
+    pub ctl: Controller<SourceId>,
+    /// Trajectories running inside the loop.
+    pub runner: Runner,
+    board: [Option<BoardRequest>; MAX_COMMANDS_PER_CYCLE],
+}
+
+impl ControlCore {
+    /// A core around `ctl`, running no trajectory.
+    pub fn new(ctl: Controller<SourceId>) -> Self {
+        Self {
+            ctl,
+            runner: Runner::default(),
+            board: [None; MAX_COMMANDS_PER_CYCLE],
+        }
+    }
+
+    /// The update stage: at most [`MAX_REFS_PER_CYCLE`] references and
+    /// [`MAX_COMMANDS_PER_CYCLE`] commands taken, trajectories sampled at `robot_time_ns`, then
+    /// the safety layer and filter; refusals logged at 1, 2, 4, 8, ... of each kind.
+    pub fn update(
+        &mut self,
+        inputs: &Inputs,
+        measured: &Measured,
+        now_ns: u64,
+        robot_time_ns: u64,
+        dt: f64,
+        log: &LogQueue,
+    ) {
+        let before = *self.ctl.rejections();
+        let ctl = &mut self.ctl;
+        inputs.refs.drain(MAX_REFS_PER_CYCLE, |id, frame| {
+            ctl.accept(id, now_ns, frame);
+        });
+        // The board queue is empty here: the write stage empties it every cycle.
+        for waiting in &mut self.board {
+            let Some(req) = inputs.commands.take() else {
+                break;
+            };
+            match commands::decide(ctl, log, &measured.position, &req) {
+                Decision::Reply(reply) => inputs.commands.answer(req.header.seq, reply),
+                Decision::Board(b) => *waiting = Some(b),
+            }
+        }
+        self.runner
+            .cycle(&inputs.trajs, ctl, &measured.position, robot_time_ns);
+        ctl.update(now_ns, dt);
+        for why in Rejection::ALL {
+            let (was, now) = (before[why as usize], ctl.rejections()[why as usize]);
+            if first_crossing(was, now) {
+                log.push(LogRecord::Rejected { why, total: now });
+            }
+        }
+    }
+
+    /// The write stage's second half, after the cycle's command was written: sends the board
+    /// commands accepted by [`Self::update`], in order, and answers them. Holds the backend asks
+    /// for take effect in the next cycle's command.
+    pub fn send_board_commands(
+        &mut self,
+        backend: &mut dyn Backend,
+        measured: &[f64; NUM_SLOTS],
+        commands: &CommandInbox,
+    ) {
+        for waiting in &mut self.board {
+            let Some(b) = waiting.take() else {
+                continue;
+            };
+            let reply = commands::send_board(&mut self.ctl, backend, measured, &b);
+            commands.answer(b.token, reply);
+        }
+    }
+}
+
+/// Whether a counter going from `was` to `now` passed a power of two (log at 1, 2, 4, 8, ...).
+fn first_crossing(was: u64, now: u64) -> bool {
+    now > was && (64 - now.leading_zeros()) > (64 - was.leading_zeros())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::first_crossing;
+
+    #[test]
+    fn refusals_are_logged_at_powers_of_two() {
+        let logged: Vec<u64> = (0..40u64).filter(|n| first_crossing(*n, n + 1)).collect();
+        assert_eq!(logged, [0, 1, 3, 7, 15, 31]);
+    }
+}
