@@ -18,7 +18,7 @@ use crate::control::{ControlSettings, Controller};
 use crate::logq::{LogQueue, LogRecord};
 use crate::publish::{self, StateOutbox};
 use crate::timing::{Schedule, monotonic_ns, sleep_until};
-use crate::update::{ControlCore, Inputs};
+use crate::update::{ControlCore, Inputs, Tick};
 use crate::worker::Worker;
 
 /// hubod: the loop and everything it owns.
@@ -29,6 +29,7 @@ pub struct Daemon {
     state: StateOutbox,
     _relay: Worker,
     _traj_worker: Worker,
+    _estop: crate::estop::Listener,
     // Dropped last: publishes what is still queued (the STOPPING frame) before it exits.
     _publisher: Worker,
     backend: Box<dyn Backend>,
@@ -73,6 +74,8 @@ impl Daemon {
             std::time::Duration::from_secs_f64(cfg.command_timeout_s),
         )?;
         let (traj_worker, trajs) = crate::traj::start(&instance, *table.slots())?;
+        // After the state channel: it proved that no other hubod serves this instance.
+        let (estop_listener, estop) = crate::estop::start(&instance)?;
 
         let mut measured = Measured::default();
         backend
@@ -121,7 +124,9 @@ impl Daemon {
                 refs,
                 commands,
                 trajs,
+                estop,
             },
+            _estop: estop_listener,
             endpoint,
             _relay: relay,
             _traj_worker: traj_worker,
@@ -251,14 +256,14 @@ impl Daemon {
         }
         let t1 = monotonic_ns();
 
-        self.core.update(
-            &self.inputs,
-            &self.measured,
-            t1,
-            self.robot_time_ns,
+        let tick = Tick {
+            seq: self.seq,
+            now_ns: t1,
+            robot_time_ns: self.robot_time_ns,
             dt,
-            &self.log,
-        );
+        };
+        self.core
+            .update(&self.inputs, &self.measured, tick, &self.log);
         let t2 = monotonic_ns();
 
         self.command.position = *self.core.ctl.command();

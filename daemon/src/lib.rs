@@ -14,6 +14,7 @@ pub mod commands;
 pub mod config;
 pub mod control;
 pub mod daemon;
+pub mod estop;
 pub mod logq;
 pub mod notify;
 pub mod publish;

@@ -39,6 +39,11 @@ pub enum LogRecord {
         /// true = engaged.
         engaged: bool,
     },
+    /// E-stop engaged by SIGUSR1 or the e-stop socket.
+    EStopOutOfBand {
+        /// Which.
+        via: crate::estop::Via,
+    },
 }
 
 /// The loop's end of the log queue.
@@ -91,6 +96,13 @@ impl LogQueue {
                     tracing::warn!("e-stop engaged: holding position, references refused")
                 }
                 LogRecord::EStop { engaged: false } => tracing::info!("e-stop released"),
+                LogRecord::EStopOutOfBand { via } => tracing::warn!(
+                    "e-stop engaged (by {}): holding position, references refused",
+                    match via {
+                        crate::estop::Via::Signal => "SIGUSR1",
+                        crate::estop::Via::Socket => "the e-stop socket",
+                    }
+                ),
             }
         }
     }

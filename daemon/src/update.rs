@@ -26,6 +26,21 @@ pub struct Inputs {
     pub commands: CommandInbox,
     /// Validated trajectories, from their worker.
     pub trajs: TrajInbox,
+    /// E-stop requests by signal or socket (no iceoryx2).
+    pub estop: crate::estop::Requests,
+}
+
+/// When the update stage runs.
+#[derive(Debug, Clone, Copy)]
+pub struct Tick {
+    /// The cycle's number (the state frame's `seq`).
+    pub seq: u64,
+    /// Monotonic time after the read stage, ns.
+    pub now_ns: u64,
+    /// Robot time, ns (the trajectories' clock).
+    pub robot_time_ns: u64,
+    /// The period the backend was advanced by, s.
+    pub dt: f64,
 }
 
 /// The control core: the safety layer and filter, the running trajectories, and the board
@@ -48,20 +63,22 @@ impl ControlCore {
         }
     }
 
-    /// The update stage: at most [`MAX_REFS_PER_CYCLE`] references and
-    /// [`MAX_COMMANDS_PER_CYCLE`] commands taken, trajectories sampled at `robot_time_ns`, then
-    /// the safety layer and filter; refusals logged at 1, 2, 4, 8, ... of each kind.
-    pub fn update(
-        &mut self,
-        inputs: &Inputs,
-        measured: &Measured,
-        now_ns: u64,
-        robot_time_ns: u64,
-        dt: f64,
-        log: &LogQueue,
-    ) {
+    /// The update stage: an out-of-band e-stop first, then at most [`MAX_REFS_PER_CYCLE`]
+    /// references and [`MAX_COMMANDS_PER_CYCLE`] commands taken, trajectories sampled at robot
+    /// time, then the safety layer and filter; refusals logged at 1, 2, 4, 8, ... of each kind.
+    pub fn update(&mut self, inputs: &Inputs, measured: &Measured, tick: Tick, log: &LogQueue) {
+        let Tick {
+            seq,
+            now_ns,
+            robot_time_ns,
+            dt,
+        } = tick;
         let before = *self.ctl.rejections();
         let ctl = &mut self.ctl;
+        if let Some(via) = inputs.estop.take(seq) {
+            ctl.estop(&measured.position);
+            log.push(LogRecord::EStopOutOfBand { via });
+        }
         inputs.refs.drain(MAX_REFS_PER_CYCLE, |id, frame| {
             ctl.accept(id, now_ns, frame);
         });

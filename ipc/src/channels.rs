@@ -18,7 +18,8 @@
 
 use core::time::Duration;
 
-use iceoryx2::node::NodeState;
+use iceoryx2::identifiers::UniqueNodeId as NodeId;
+use iceoryx2::node::{NodeState, NodeView};
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::service::attribute::AttributeVerifier;
@@ -130,6 +131,71 @@ pub enum IpcError {
     /// No reply within the timeout.
     #[error("no reply from hubod within {0:?}")]
     Timeout(Duration),
+    /// Every slot of a channel is taken by other ports.
+    #[error(
+        "channel '{service}' is full: {in_use} of {max} {ports} are taken (its limit); held by \
+         {holders}. Close some of them (or stop those processes)"
+    )]
+    ChannelFull {
+        /// The service.
+        service: String,
+        /// What is counted: "clients", "publishers", "subscribers".
+        ports: &'static str,
+        /// How many ports the service has.
+        in_use: usize,
+        /// Its limit.
+        max: usize,
+        /// Who holds them: "pid 123 (hubo, node cmd-123) ×2, ...".
+        holders: String,
+    },
+}
+
+/// "pid 123 (hubo, node cmd-123) ×2, pid 456 ×14": the processes behind `nodes`, most ports first.
+fn holders(config: &iceoryx2::config::Config, nodes: &[NodeId]) -> String {
+    let mut counts: Vec<(u128, usize)> = Vec::new();
+    for n in nodes {
+        match counts.iter_mut().find(|(id, _)| *id == n.value()) {
+            Some((_, c)) => *c += 1,
+            None => counts.push((n.value(), 1)),
+        }
+    }
+    counts.sort_by_key(|c| std::cmp::Reverse(c.1));
+    let mut names: Vec<(u128, String)> = Vec::new();
+    let _ = Node::<Transport>::list(config, |state| {
+        if let NodeState::Alive(v) = &state
+            && let Some(d) = v.details()
+        {
+            names.push((
+                v.id().value(),
+                format!(
+                    "pid {} ({}, node {})",
+                    d.process_id(),
+                    d.executable(),
+                    d.name()
+                ),
+            ));
+        }
+        CallbackProgression::Continue
+    });
+    let parts: Vec<String> = counts
+        .iter()
+        .map(|(id, c)| {
+            let who = names
+                .iter()
+                .find(|(n, _)| n == id)
+                .map_or("a process this one cannot see", |(_, s)| s.as_str());
+            if *c > 1 {
+                format!("{who} ×{c}")
+            } else {
+                who.to_owned()
+            }
+        })
+        .collect();
+    if parts.is_empty() {
+        "nobody it can see".into()
+    } else {
+        parts.join(", ")
+    }
 }
 
 fn transport(what: &'static str) -> impl FnOnce(&dyn core::fmt::Debug) -> IpcError {
@@ -288,6 +354,16 @@ impl Endpoint {
             .try_into()
             .map_err(|e| transport("service name")(&e))?;
         Ok((full, name))
+    }
+
+    fn full(&self, service: String, ports: &'static str, max: usize, nodes: &[NodeId]) -> IpcError {
+        IpcError::ChannelFull {
+            service,
+            ports,
+            in_use: nodes.len(),
+            max,
+            holders: holders(&self.config, nodes),
+        }
     }
 
     fn open_error(&self, service: String, e: &dyn core::fmt::Debug) -> IpcError {
@@ -460,12 +536,22 @@ impl Endpoint {
             .service_builder(&name)
             .publish_subscribe::<T>()
             .open_with_attributes(&Self::version_req())
-            .map_err(|e| self.open_error(full, &e))?;
+            .map_err(|e| self.open_error(full.clone(), &e))?;
         let subscriber = ps
             .subscriber_builder()
             .buffer_size(1)
             .create()
-            .map_err(|e| transport("subscriber")(&e))?;
+            .map_err(|e| match e {
+                iceoryx2::port::subscriber::SubscriberCreateError::ExceedsMaxSupportedSubscribers => {
+                    let mut nodes = Vec::new();
+                    ps.dynamic_config().list_subscribers(|p| {
+                        nodes.push(p.node_id);
+                        CallbackProgression::Continue
+                    });
+                    self.full(full.clone(), "subscribers", ps.static_config().max_subscribers(), &nodes)
+                }
+                e => transport("subscriber")(&e),
+            })?;
         let (full_ev, ev_name) = self.service_name(&format!("{suffix}/event"))?;
         let ev = self
             .node
@@ -500,11 +586,23 @@ impl Endpoint {
             .service_builder(&name)
             .publish_subscribe::<RefFrame>()
             .open_with_attributes(&Self::version_req())
-            .map_err(|e| self.open_error(full, &e))?;
-        let publisher = ps
-            .publisher_builder()
-            .create()
-            .map_err(|e| transport("ref publisher (too many clients?)")(&e))?;
+            .map_err(|e| self.open_error(full.clone(), &e))?;
+        let publisher = ps.publisher_builder().create().map_err(|e| match e {
+            iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                let mut nodes = Vec::new();
+                ps.dynamic_config().list_publishers(|p| {
+                    nodes.push(p.node_id);
+                    CallbackProgression::Continue
+                });
+                self.full(
+                    full.clone(),
+                    "publishers",
+                    ps.static_config().max_publishers(),
+                    &nodes,
+                )
+            }
+            e => transport("ref publisher")(&e),
+        })?;
         Ok(RefSender {
             publisher,
             seq: 0,
@@ -529,11 +627,18 @@ impl Endpoint {
             .service_builder(&name)
             .request_response::<Q, CommandReply>()
             .open_with_attributes(&Self::version_req())
-            .map_err(|e| self.open_error(full, &e))?;
-        let client = rr
-            .client_builder()
-            .create()
-            .map_err(|e| transport("request client")(&e))?;
+            .map_err(|e| self.open_error(full.clone(), &e))?;
+        let client = rr.client_builder().create().map_err(|e| match e {
+            iceoryx2::service::port_factory::client::ClientCreateError::ExceedsMaxSupportedClients => {
+                let mut nodes = Vec::new();
+                rr.dynamic_config().list_clients(|c| {
+                    nodes.push(c.node_id);
+                    CallbackProgression::Continue
+                });
+                self.full(full.clone(), "clients", rr.static_config().max_clients(), &nodes)
+            }
+            e => transport("request client")(&e),
+        })?;
         // Ids unique across clients too (a trajectory's id shows in every state frame).
         Ok(RequestClient {
             client,

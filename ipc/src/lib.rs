@@ -19,6 +19,7 @@
 
 pub mod access;
 pub mod channels;
+pub mod estop;
 pub mod slots;
 pub mod wire;
 

@@ -1,6 +1,7 @@
 //! Exit codes of `hubo`, as the README gives them: 0 ok, 1 the request failed or was refused,
 //! 2 usage or connection error. A command returns [`Refused`] (through `anyhow`) for the middle
-//! case; every other error is usage or connection.
+//! case, and a channel whose slots are all taken is one too (hubod is there, but cannot take one
+//! more client); every other error is usage or connection.
 
 use std::process::ExitCode;
 
@@ -33,7 +34,12 @@ pub fn report(result: anyhow::Result<ExitCode>) -> ExitCode {
         return ExitCode::SUCCESS;
     }
     eprintln!("hubo: {e:#}");
-    if e.chain().any(|c| c.is::<Refused>()) {
+    let refused = |c: &(dyn std::error::Error + 'static)| {
+        c.is::<Refused>()
+            || c.downcast_ref::<hubo_ipc::IpcError>()
+                .is_some_and(|e| matches!(e, hubo_ipc::IpcError::ChannelFull { .. }))
+    };
+    if e.chain().any(refused) {
         ExitCode::from(1)
     } else {
         ExitCode::from(2)

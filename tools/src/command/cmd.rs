@@ -78,14 +78,57 @@ fn sensor_arg(name: &str) -> Result<i32> {
 }
 
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
+    let timeout = Duration::from_secs_f64(args.timeout);
+    if matches!(args.what, What::Estop) {
+        return estop(instance, timeout);
+    }
     let mut session = Session::new(instance)?;
-    let (ok, text) = session.execute(&args.what, Duration::from_secs_f64(args.timeout))?;
+    let (ok, text) = session.execute(&args.what, timeout)?;
     println!("{text}");
     Ok(if ok {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)
     })
+}
+
+/// E-stop through the command channel; if that fails in any way (every client slot taken, the
+/// shared memory unusable, no reply in time), through the out-of-band socket, which needs no
+/// iceoryx2 at all.
+fn estop(instance: &Instance, timeout: Duration) -> Result<ExitCode> {
+    use hubo_ipc::estop::EStopError;
+    let by_channel = Session::new(instance).and_then(|mut s| s.execute(&What::Estop, timeout));
+    let channel_error = match &by_channel {
+        Ok((true, text)) => {
+            println!("{text}");
+            return Ok(ExitCode::SUCCESS);
+        }
+        Ok((false, text)) => text.clone(),
+        Err(e) => format!("{e:#}"),
+    };
+    match hubo_ipc::estop::send(instance, timeout) {
+        Ok(e) => {
+            println!(
+                "e-stop engaged in cycle {} (requested after cycle {}), through the out-of-band \
+                 socket: the command channel failed: {channel_error}. Holding position; \
+                 references are refused until `hubo cmd release`",
+                e.cycle, e.requested_at
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        // hubod is there and has the request, but its loop does not run: not engaged yet.
+        Err(e @ (EStopError::Stalled { .. } | EStopError::Unconfirmed { .. })) => {
+            if let Ok((false, text)) = &by_channel {
+                println!("{text}");
+            }
+            eprintln!("hubo: e-stop requested, not engaged: {e}");
+            Ok(ExitCode::from(1))
+        }
+        Err(socket_error) => Err(anyhow::anyhow!(
+            "e-stop did not get through. Command channel: {channel_error}. Out-of-band: \
+             {socket_error}. As root: `systemctl kill -s SIGUSR1 hubod` (or `kill -USR1` its pid)"
+        )),
+    }
 }
 
 /// A connection for console commands: one command client, kept (the console sends many).
