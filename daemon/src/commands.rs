@@ -402,24 +402,32 @@ mod tests {
         r
     }
 
+    /// The board request `decide` makes of `code` for `joint` (panics if it answers at once).
+    fn board(
+        ctl: &mut Controller<u32>,
+        log: &LogQueue,
+        code: CommandCode,
+        joint: i32,
+    ) -> BoardRequest {
+        match decide(ctl, log, &[0.0; NUM_SLOTS], &request(code, joint)) {
+            Decision::Board(b) => b,
+            Decision::Reply(r) => panic!("{code:?} answered at once: {}", r.message()),
+        }
+    }
+
+    fn status(reply: &CommandReply) -> (Option<CommandStatus>, &str) {
+        (reply.status(), reply.message())
+    }
+
     #[test]
     fn a_valid_board_command_waits_for_the_write_stage_and_is_then_sent() {
         let (mut ctl, log, mut backend) = setup();
-        let Decision::Board(b) = decide(
-            &mut ctl,
-            &log,
-            &[0.0; NUM_SLOTS],
-            &request(CommandCode::CtrlOn, 3),
-        ) else {
-            panic!("not a board command");
-        };
+        let b = board(&mut ctl, &log, CommandCode::CtrlOn, 3);
         assert_eq!((b.id, b.token, backend.1), (7, 42, 0));
         let reply = send_board(&mut ctl, &mut backend, &[0.0; NUM_SLOTS], &b);
         assert_eq!(
-            reply.status(),
-            Some(CommandStatus::Ok),
-            "{}",
-            reply.message()
+            status(&reply),
+            (Some(CommandStatus::Ok), "CtrlOn NK2: sent")
         );
         assert_eq!(backend.1, 1);
     }
@@ -428,40 +436,20 @@ mod tests {
     fn an_estop_later_in_the_same_cycle_still_refuses_a_waiting_board_command() {
         let (mut ctl, log, mut backend) = setup();
         let measured = [0.0; NUM_SLOTS];
-        let Decision::Board(home) = decide(
-            &mut ctl,
-            &log,
-            &measured,
-            &request(CommandCode::Home, ALL_JOINTS),
-        ) else {
-            panic!("not a board command");
-        };
-        let Decision::Board(off) =
-            decide(&mut ctl, &log, &measured, &request(CommandCode::CtrlOff, 3))
-        else {
-            panic!("not a board command");
-        };
+        let home = board(&mut ctl, &log, CommandCode::Home, ALL_JOINTS);
+        let off = board(&mut ctl, &log, CommandCode::CtrlOff, 3);
+        let estop = request(CommandCode::EStop, ALL_JOINTS);
         assert!(matches!(
-            decide(
-                &mut ctl,
-                &log,
-                &measured,
-                &request(CommandCode::EStop, ALL_JOINTS)
-            ),
+            decide(&mut ctl, &log, &measured, &estop),
             Decision::Reply(_)
         ));
         let reply = send_board(&mut ctl, &mut backend, &measured, &home);
-        assert_eq!(reply.status(), Some(CommandStatus::Refused));
-        assert!(
-            reply.message().starts_with("in e-stop"),
-            "{}",
-            reply.message()
-        );
+        assert_eq!(status(&reply), (Some(CommandStatus::Refused), IN_ESTOP));
         assert_eq!(backend.1, 0, "homing reached the boards during an e-stop");
         // Control off cannot move a joint: it is taken.
         let reply = send_board(&mut ctl, &mut backend, &measured, &off);
         assert_eq!(
-            reply.status(),
+            status(&reply).0,
             Some(CommandStatus::Ok),
             "{}",
             reply.message()
