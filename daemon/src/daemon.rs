@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result};
 use hubo_drivers::{Backend, Command, Measured};
-use hubo_ipc::channels::{Endpoint, Instance};
+use hubo_ipc::channels::{Endpoint, Instance, Leftovers};
 use hubo_ipc::wire::{Header, LoopTiming, NUM_SLOTS, StateFrame, daemon_flags, joint_flags};
 use hubo_model::JointTable;
 
@@ -20,6 +20,45 @@ use crate::publish::{self, StateOutbox};
 use crate::timing::{Schedule, monotonic_ns, sleep_until};
 use crate::update::{ControlCore, Inputs, Tick};
 use crate::worker::Worker;
+
+/// The node and every channel hubod serves, with their threads.
+struct Channels {
+    endpoint: Endpoint,
+    publisher: Worker,
+    state: StateOutbox,
+    refs: hubo_ipc::RefReceiver,
+    relay: Worker,
+    commands: commands::CommandInbox,
+    traj_worker: Worker,
+    trajs: crate::traj::TrajInbox,
+}
+
+impl Channels {
+    fn open(instance: &Instance, cfg: &Config, table: &JointTable) -> Result<Self> {
+        let endpoint = Endpoint::new(instance, "hubod")?;
+        let cleaned = endpoint.clean_dead_nodes();
+        if cleaned > 0 {
+            tracing::info!("removed shared-memory resources of {cleaned} dead process(es)");
+        }
+        let (publisher, state) = publish::start(instance)?;
+        let refs = endpoint.ref_receiver()?;
+        let (relay, commands) = commands::start(
+            instance,
+            std::time::Duration::from_secs_f64(cfg.command_timeout_s),
+        )?;
+        let (traj_worker, trajs) = crate::traj::start(instance, *table.slots())?;
+        Ok(Self {
+            endpoint,
+            publisher,
+            state,
+            refs,
+            relay,
+            commands,
+            traj_worker,
+            trajs,
+        })
+    }
+}
 
 /// hubod: the loop and everything it owns.
 pub struct Daemon {
@@ -62,18 +101,40 @@ impl Daemon {
         let instance = Instance::new(&cfg.instance)?;
         // The group-only directory of all shared memory: made, or checked closed to others.
         hubo_ipc::access::prepare_dir(&hubo_ipc::access::ipc_dir())?;
-        let endpoint = Endpoint::new(&instance, "hubod")?;
-        let cleaned = endpoint.clean_dead_nodes();
-        if cleaned > 0 {
-            tracing::info!("removed shared-memory resources of {cleaned} dead process(es)");
-        }
-        let (publisher, state) = publish::start(&instance)?;
-        let refs = endpoint.ref_receiver()?;
-        let (relay, commands) = commands::start(
-            &instance,
-            std::time::Duration::from_secs_f64(cfg.command_timeout_s),
-        )?;
-        let (traj_worker, trajs) = crate::traj::start(&instance, *table.slots())?;
+        // What dead processes left of this instance goes, however damaged: a crash never bricks.
+        let in_use = match hubo_ipc::channels::clear_leftovers(&instance)? {
+            Leftovers::Removed(0) => None,
+            Leftovers::Removed(n) => {
+                tracing::info!(
+                    "removed {n} shared-memory file(s) that dead processes left on instance '{}'",
+                    instance.name()
+                );
+                None
+            }
+            Leftovers::InUse(holders) => Some(holders),
+        };
+        hubo_ipc::access::prepare_instance_dir(&instance)?;
+        let channels = Channels::open(&instance, cfg, &table);
+        let Channels {
+            endpoint,
+            publisher,
+            state,
+            refs,
+            relay,
+            commands,
+            traj_worker,
+            trajs,
+        } = match (channels, in_use) {
+            (Ok(c), _) => c,
+            (Err(e), None) => return Err(e),
+            (Err(e), Some(holders)) => {
+                return Err(e.context(format!(
+                    "instance '{}' is in use by {holders}, so hubod keeps its shared memory",
+                    instance.name()
+                )));
+            }
+        };
+
         // After the state channel: it proved that no other hubod serves this instance.
         let (estop_listener, estop) = crate::estop::start(&instance)?;
 

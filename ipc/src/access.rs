@@ -4,7 +4,8 @@
 //!
 //! iceoryx2 0.10 knows two permission schemes: owner-only, which shuts out the group, and
 //! `dev_permissions`, which opens every file to everyone. hubo-rs takes the second for the files
-//! and closes them with the directory: [`Service`] is iceoryx2's inter-process service with every
+//! and closes them with the directory (each instance has its own directory inside it,
+//! [`instance_dir`]): [`Service`] is iceoryx2's inter-process service with every
 //! shared-memory segment file-backed inside that directory (on tmpfs, as `/dev/shm` itself is)
 //! instead of in the flat, world-writable `/dev/shm`.
 
@@ -78,6 +79,33 @@ pub fn ipc_dir() -> PathBuf {
         Some(d) if !d.is_empty() => PathBuf::from(d),
         _ => PathBuf::from(DEFAULT_IPC_DIR),
     }
+}
+
+/// The directory of `instance`'s iceoryx2 files, inside [`ipc_dir`]: one per instance, so that
+/// hubod can remove what dead processes left of its own instance and touch no other.
+pub fn instance_dir(instance: &crate::channels::Instance) -> PathBuf {
+    ipc_dir().join(instance.name())
+}
+
+/// For hubod, after [`prepare_dir`]: makes `instance`'s directory inside it (mode 2770, the
+/// group of the directory around it, so every file made inside belongs to that group too).
+pub fn prepare_instance_dir(instance: &crate::channels::Instance) -> Result<PathBuf, IpcError> {
+    let dir = instance_dir(instance);
+    let io = |e: std::io::Error| IpcError::IpcDir {
+        dir: dir.display().to_string(),
+        reason: e.to_string(),
+    };
+    match std::fs::create_dir(&dir) {
+        Ok(()) => {
+            let parent_gid = std::fs::metadata(ipc_dir()).map_err(io)?.gid();
+            // Fails only if this process is not in that group: then its own group stays.
+            let _ = std::os::unix::fs::chown(&dir, None, Some(parent_gid));
+            std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o2770)).map_err(io)?;
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => return Err(io(e)),
+    }
+    Ok(dir)
 }
 
 fn group_name(gid: u32) -> String {

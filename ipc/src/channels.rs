@@ -258,6 +258,76 @@ impl Instance {
     }
 }
 
+/// What [`clear_leftovers`] found.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Leftovers {
+    /// No live process was in the instance's directory: this many files were removed.
+    Removed(usize),
+    /// Live processes are in it (named: "pid 12 (hubo, node hubo/read-12), ..."): kept.
+    InUse(String),
+}
+
+/// For hubod, before it joins an instance: if no live process has a node in the instance's
+/// directory, removes everything in it — what dead processes left, however damaged (a version
+/// mismatch, a scribbled segment) — so the channels are made new. Otherwise keeps it and names
+/// who is in it. A node directory iceoryx2 cannot even list counts as nobody's.
+pub fn clear_leftovers(instance: &Instance) -> Result<Leftovers, IpcError> {
+    let dir = crate::access::instance_dir(instance);
+    if !dir.exists() {
+        return Ok(Leftovers::Removed(0));
+    }
+    let io = |e: std::io::Error| IpcError::IpcDir {
+        dir: dir.display().to_string(),
+        reason: e.to_string(),
+    };
+    let config = node_config(&dir)?;
+    let mut live = Vec::new();
+    let _ = Node::<Transport>::list(&config, |state| {
+        match &state {
+            NodeState::Alive(v) => live.push(match v.details() {
+                Some(d) => format!(
+                    "pid {} ({}, node {})",
+                    d.process_id(),
+                    d.executable(),
+                    d.name()
+                ),
+                None => match v.id().pid::<Transport>() {
+                    Ok(pid) => format!("pid {pid}"),
+                    Err(_) => format!("node {}", v.id()),
+                },
+            }),
+            NodeState::Dead(_) => {}
+            // Not readable as alive or dead: alive if its process is.
+            NodeState::Inaccessible(id) | NodeState::Undefined(id) => {
+                if let Ok(pid) = id.pid::<Transport>()
+                    && std::path::Path::new(&format!("/proc/{pid}")).exists()
+                {
+                    live.push(format!("pid {pid}"));
+                }
+            }
+        }
+        CallbackProgression::Continue
+    });
+    if !live.is_empty() {
+        return Ok(Leftovers::InUse(live.join(", ")));
+    }
+    let files = count_files(&dir);
+    std::fs::remove_dir_all(&dir).map_err(io)?;
+    Ok(Leftovers::Removed(files))
+}
+
+fn count_files(dir: &std::path::Path) -> usize {
+    std::fs::read_dir(dir).map_or(0, |entries| {
+        entries
+            .flatten()
+            .map(|e| match e.file_type() {
+                Ok(t) if t.is_dir() => count_files(&e.path()),
+                _ => 1,
+            })
+            .sum()
+    })
+}
+
 /// One process's connection to iceoryx2, for one instance.
 pub struct Endpoint {
     node: Node<Transport>,
@@ -294,14 +364,15 @@ impl Endpoint {
         });
         let name = instance.service(role);
         let dir = crate::access::ipc_dir();
-        if !crate::access::check_dir(&dir)? {
+        let mine = crate::access::instance_dir(instance);
+        if !crate::access::check_dir(&dir)? || !mine.is_dir() {
             // hubod makes the directory: none means no hubod has run since boot.
             return Err(IpcError::NoDaemon {
                 instance: instance.name().to_owned(),
                 service: format!("{} (no {})", instance.service("state"), dir.display()),
             });
         }
-        let config = node_config(&dir)?;
+        let config = node_config(&mine)?;
         let node = NodeBuilder::new()
             .config(&config)
             .name(

@@ -554,8 +554,9 @@ fn client_of_another_wire_version_is_refused_clearly() {
     use iceoryx2::service::attribute::AttributeVerifier;
     let inst = unique_instance("ver");
     // A "daemon" of another wire version: same service, version attribute 999.
-    let dir = hubo_ipc::access::ipc_dir();
-    hubo_ipc::access::prepare_dir(&dir).unwrap();
+    hubo_ipc::access::prepare_dir(&hubo_ipc::access::ipc_dir()).unwrap();
+    let instance = hubo_ipc::Instance::new(&inst).unwrap();
+    let dir = hubo_ipc::access::prepare_instance_dir(&instance).unwrap();
     let config = hubo_ipc::channels::node_config(&dir).unwrap();
     let node = NodeBuilder::new()
         .config(&config)
@@ -642,4 +643,78 @@ fn a_command_the_stalled_loop_cannot_answer_is_refused_after_command_timeout_s()
         "{}",
         text(&out.stderr)
     );
+}
+
+/// Overwrites every file under `dir` with 0xA5 bytes (its whole length); returns how many.
+fn scribble(dir: &std::path::Path) -> usize {
+    let mut n = 0;
+    for e in std::fs::read_dir(dir)
+        .expect("the instance directory")
+        .flatten()
+    {
+        let path = e.path();
+        if e.file_type().is_ok_and(|t| t.is_dir()) {
+            n += scribble(&path);
+        } else if let Ok(len) = std::fs::metadata(&path).map(|m| m.len())
+            && std::fs::write(&path, vec![0xA5u8; len.max(1) as usize]).is_ok()
+        {
+            n += 1;
+        }
+    }
+    n
+}
+
+#[test]
+fn hubod_starts_again_on_a_scribbled_instance_once_no_live_process_is_in_it() {
+    let inst = unique_instance("brick");
+    let mut d = Daemon::start(&inst, &[]);
+    // An idle client that holds its slots, sending nothing.
+    let holder = Peer::start(&["--instance", &inst, "hold", "--duration", "60"]);
+    let dir = hubo_ipc::access::instance_dir(&hubo_ipc::Instance::new(&inst).unwrap());
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !text(&hubo(&inst, &["read", "--json"]).stdout).contains("\"seq\"") {
+        assert!(Instant::now() < deadline, "hubod did not serve");
+    }
+    std::thread::sleep(Duration::from_millis(300)); // the holder's node is made
+    d.kill9();
+    let files = scribble(&dir);
+    assert!(
+        files > 10,
+        "only {files} files to scribble in {}",
+        dir.display()
+    );
+
+    // A live process is still in the instance: hubod keeps its files, says who, and exits.
+    let mut second = Command::new(bin("hubod"))
+        .args(["--instance", &inst])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while second.try_wait().unwrap().is_none() {
+        if Instant::now() > deadline {
+            let _ = second.kill();
+            panic!("hubod ran on scribbled channels");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let out = second.wait_with_output().unwrap();
+    let err = text(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains(&format!("is in use by pid {}", holder.0.id())),
+        "{err}"
+    );
+
+    // The holder dies (SIGKILL: it cleans nothing up). Now hubod removes what is left and runs.
+    drop(holder);
+    let d = Daemon::start(&inst, &[]);
+    let log = d.log();
+    assert!(
+        log.contains("shared-memory file(s) that dead processes left"),
+        "{log}"
+    );
+    let out = hubo(&inst, &["read", "--json"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
 }

@@ -1,5 +1,6 @@
 //! `hubo-test-peer`: the other process in end-to-end tests — a reference stream that can be
-//! killed mid-stream, and a rogue publisher that sends every kind of bad frame.
+//! killed mid-stream, a rogue publisher that sends every kind of bad frame, and an idle client
+//! that only holds its slots.
 
 use std::time::{Duration, Instant};
 
@@ -38,6 +39,11 @@ enum Mode {
         #[arg(long, default_value_t = 2.0)]
         duration: f64,
     },
+    /// Holds its node and a reference sender, sending nothing and touching no shared memory.
+    Hold {
+        #[arg(long, default_value_t = 60.0)]
+        duration: f64,
+    },
 }
 
 fn main() -> Result<()> {
@@ -69,6 +75,7 @@ fn main() -> Result<()> {
                 std::thread::sleep(period);
             }
         }
+        Mode::Hold { duration } => std::thread::sleep(Duration::from_secs_f64(duration)),
         Mode::Rogue { duration } => {
             let reb = slot_of("REB").expect("REB");
             let mut i = 0u64;
