@@ -48,7 +48,11 @@ impl CommandInbox {
 /// Starts the relay thread with its own iceoryx2 node serving `<instance>/cmd`; returns once the
 /// service exists. A request the loop has not answered within `timeout` is refused as unanswered.
 /// The relay stops when the worker is dropped.
-pub fn start(instance: &Instance, timeout: Duration) -> Result<(Worker, CommandInbox)> {
+pub fn start(
+    instance: &Instance,
+    timeout: Duration,
+    max_clients: usize,
+) -> Result<(Worker, CommandInbox)> {
     let requests = Arc::new(ArrayQueue::new(QUEUE));
     let replies = Arc::new(ArrayQueue::new(QUEUE));
     let inbox = CommandInbox {
@@ -59,7 +63,7 @@ pub fn start(instance: &Instance, timeout: Duration) -> Result<(Worker, CommandI
         let instance = instance.clone();
         move || {
             let ep = Endpoint::new(&instance, "hubod-cmd").map_err(|e| e.to_string())?;
-            let server = ep.command_server().map_err(|e| e.to_string())?;
+            let server = ep.command_server(max_clients).map_err(|e| e.to_string())?;
             Ok((ep, server, 0u64))
         }
     };

@@ -61,8 +61,35 @@ pub struct Config {
     pub filter: FilterConfig,
     /// Safety layer.
     pub safety: SafetyConfig,
+    /// How many clients each channel admits.
+    pub channels: ChannelLimits,
     /// Real-time set-up.
     pub realtime: RealtimeConfig,
+}
+
+/// `[channels]`: ports per channel (iceoryx2 fixes them when hubod makes the services).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ChannelLimits {
+    /// Reference senders at once (at most [`hubo_ipc::channels::MAX_REF_PUBLISHERS`]).
+    pub max_ref_senders: usize,
+    /// Command clients at once.
+    pub max_command_clients: usize,
+    /// Trajectory clients at once.
+    pub max_traj_clients: usize,
+    /// State readers at once.
+    pub max_state_readers: usize,
+}
+
+impl Default for ChannelLimits {
+    fn default() -> Self {
+        Self {
+            max_ref_senders: 16,
+            max_command_clients: 16,
+            max_traj_clients: 16,
+            max_state_readers: 32,
+        }
+    }
 }
 
 /// `[filter]`
@@ -113,6 +140,7 @@ impl Default for Config {
             can: hubo_drivers::can::CanSettings::default(),
             filter: FilterConfig::default(),
             safety: SafetyConfig::default(),
+            channels: ChannelLimits::default(),
             realtime: RealtimeConfig::default(),
         }
     }
@@ -249,6 +277,37 @@ impl Config {
                 limit: "must be at most half of period_s (replies are awaited inside the cycle)",
             }));
         }
+        let c = &self.channels;
+        for (key, v, hi, limit) in [
+            (
+                "channels.max_ref_senders",
+                c.max_ref_senders,
+                hubo_ipc::channels::MAX_REF_PUBLISHERS,
+                "must be 1-64",
+            ),
+            (
+                "channels.max_command_clients",
+                c.max_command_clients,
+                256,
+                "must be 1-256",
+            ),
+            (
+                "channels.max_traj_clients",
+                c.max_traj_clients,
+                256,
+                "must be 1-256",
+            ),
+            (
+                "channels.max_state_readers",
+                c.max_state_readers,
+                256,
+                "must be 1-256",
+            ),
+        ] {
+            if !(1..=hi).contains(&v) {
+                return Err(SettingError::new(key, v, limit).into());
+            }
+        }
         if !(1..=99).contains(&self.realtime.priority) {
             return Err(ConfigError::Range(SettingError {
                 key: "realtime.priority",
@@ -306,6 +365,21 @@ mod tests {
         assert_eq!(
             Config::parse(text, "hubod.example.toml").unwrap(),
             Config::default()
+        );
+    }
+
+    #[test]
+    fn channel_limits_are_checked_by_key() {
+        let e = Config::parse("[channels]\nmax_ref_senders = 65\n", "c.toml").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "channels.max_ref_senders = 65: must be 1-64",
+            "{e:?}"
+        );
+        let e = Config::parse("[channels]\nmax_state_readers = 0\n", "c.toml").unwrap_err();
+        assert!(
+            e.to_string().starts_with("channels.max_state_readers = 0"),
+            "{e}"
         );
     }
 

@@ -40,13 +40,16 @@ impl Channels {
         if cleaned > 0 {
             tracing::info!("removed shared-memory resources of {cleaned} dead process(es)");
         }
-        let (publisher, state) = publish::start(instance)?;
-        let refs = endpoint.ref_receiver()?;
+        let limits = &cfg.channels;
+        let (publisher, state) = publish::start(instance, limits.max_state_readers)?;
+        let refs = endpoint.ref_receiver(limits.max_ref_senders)?;
         let (relay, commands) = commands::start(
             instance,
             std::time::Duration::from_secs_f64(cfg.command_timeout_s),
+            limits.max_command_clients,
         )?;
-        let (traj_worker, trajs) = crate::traj::start(instance, *table.slots())?;
+        let (traj_worker, trajs) =
+            crate::traj::start(instance, *table.slots(), limits.max_traj_clients)?;
         Ok(Self {
             endpoint,
             publisher,

@@ -43,13 +43,13 @@ impl StateOutbox {
 /// Starts the publisher thread with its own iceoryx2 node; returns once `<instance>/state`
 /// exists. Fails if another hubod already publishes on this instance. Dropping the worker
 /// publishes what is still queued (the STOPPING frame), then stops it.
-pub fn start(instance: &Instance) -> Result<(Worker, StateOutbox)> {
+pub fn start(instance: &Instance, max_readers: usize) -> Result<(Worker, StateOutbox)> {
     let queue = Arc::new(ArrayQueue::new(QUEUE));
     let setup = {
         let instance = instance.clone();
         move || {
             Endpoint::new(&instance, "hubod-state")
-                .and_then(|ep| ep.state_publisher().map(|p| (ep, p)))
+                .and_then(|ep| ep.state_publisher(max_readers).map(|p| (ep, p)))
                 .map_err(|e| e.to_string())
         }
     };

@@ -140,10 +140,12 @@ pub fn from_request(r: &TrajRequest) -> Result<(Trajectory, f64), String> {
     Ok((traj, r.goal_time_tolerance))
 }
 
-/// Starts the worker serving `<instance>/traj`, validating against `limits`.
+/// Starts the worker serving `<instance>/traj` to at most `max_clients` clients, validating
+/// against `limits`.
 pub fn start(
     instance: &Instance,
     limits: [Option<JointLimits>; NUM_SLOTS],
+    max_clients: usize,
 ) -> Result<(Worker, TrajInbox)> {
     let to_loop = Arc::new(ArrayQueue::new(2));
     let retired = Arc::new(ArrayQueue::new(2 * MAX_TRAJS));
@@ -160,7 +162,7 @@ pub fn start(
         let instance = instance.clone();
         move || {
             let ep = Endpoint::new(&instance, "hubod-traj").map_err(|e| e.to_string())?;
-            let server = ep.traj_server().map_err(|e| e.to_string())?;
+            let server = ep.traj_server(max_clients).map_err(|e| e.to_string())?;
             Ok((ep, server))
         }
     };

@@ -37,14 +37,13 @@ pub type Transport = crate::access::Service;
 pub const INSTANCE_ENV: &str = "HUBO_INSTANCE";
 /// Default instance name.
 pub const DEFAULT_INSTANCE: &str = "hubo";
-/// Most reference publishers hubod accepts at once.
-pub const MAX_REF_PUBLISHERS: usize = 16;
+/// The most reference publishers hubod can be set to admit (its control core tracks this many
+/// sources); hubod's `channels.max_ref_senders` picks how many it does.
+pub const MAX_REF_PUBLISHERS: usize = 64;
 /// Frames hubod's reference subscriber keeps per publisher between two cycles (newest win).
 pub const REF_BUFFER_PER_PUBLISHER: usize = 4;
-/// Most state subscribers at once.
-pub const MAX_STATE_SUBSCRIBERS: usize = 32;
-/// Most command clients at once.
-pub const MAX_COMMAND_CLIENTS: usize = 16;
+/// Readers of the stability channel at once.
+pub const MAX_STABILITY_READERS: usize = 32;
 
 const WIRE_VERSION_KEY: &str = "hubo.wire_version";
 
@@ -475,8 +474,8 @@ impl Endpoint {
     // ----- daemon side ---------------------------------------------------------------------
 
     /// hubod's end of `<instance>/state`: publishes a frame and wakes waiting readers.
-    pub fn state_publisher(&self) -> Result<StatePublisher, IpcError> {
-        self.latest_publisher("state", || {
+    pub fn state_publisher(&self, max_readers: usize) -> Result<StatePublisher, IpcError> {
+        self.latest_publisher("state", max_readers, || {
             IpcError::AlreadyRunning(self.instance.name().to_owned())
         })
     }
@@ -486,6 +485,7 @@ impl Endpoint {
     fn latest_publisher<T: Framed>(
         &self,
         suffix: &str,
+        max_readers: usize,
         taken: impl FnOnce() -> IpcError,
     ) -> Result<LatestPublisher<T>, IpcError> {
         let (full, name) = self.service_name(suffix)?;
@@ -497,7 +497,7 @@ impl Endpoint {
             .history_size(1)
             .enable_safe_overflow(true)
             .max_publishers(1)
-            .max_subscribers(MAX_STATE_SUBSCRIBERS)
+            .max_subscribers(max_readers)
             .open_or_create_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full.clone(), &e))?;
         let publisher = ps.publisher_builder().create().map_err(|e| match e {
@@ -511,7 +511,7 @@ impl Endpoint {
             .node
             .service_builder(&ev_name)
             .event()
-            .max_listeners(MAX_STATE_SUBSCRIBERS)
+            .max_listeners(max_readers)
             .open_or_create_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full_ev, &e))?;
         let notifier = ev
@@ -527,7 +527,7 @@ impl Endpoint {
     }
 
     /// hubod's end of `<instance>/ref`: receives masked frames from every client.
-    pub fn ref_receiver(&self) -> Result<RefReceiver, IpcError> {
+    pub fn ref_receiver(&self, max_senders: usize) -> Result<RefReceiver, IpcError> {
         let (full, name) = self.service_name("ref")?;
         let ps = self
             .node
@@ -536,7 +536,7 @@ impl Endpoint {
             .subscriber_max_buffer_size(REF_BUFFER_PER_PUBLISHER)
             .history_size(0)
             .enable_safe_overflow(true)
-            .max_publishers(MAX_REF_PUBLISHERS)
+            .max_publishers(max_senders.min(MAX_REF_PUBLISHERS))
             .max_subscribers(2)
             .open_or_create_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full, &e))?;
@@ -552,23 +552,27 @@ impl Endpoint {
     }
 
     /// hubod's end of `<instance>/cmd`.
-    pub fn command_server(&self) -> Result<CommandServer, IpcError> {
-        self.request_server("cmd")
+    pub fn command_server(&self, max_clients: usize) -> Result<CommandServer, IpcError> {
+        self.request_server("cmd", max_clients)
     }
 
     /// hubod's end of `<instance>/traj`.
-    pub fn traj_server(&self) -> Result<TrajServer, IpcError> {
-        self.request_server("traj")
+    pub fn traj_server(&self, max_clients: usize) -> Result<TrajServer, IpcError> {
+        self.request_server("traj", max_clients)
     }
 
-    fn request_server<Q: Request>(&self, suffix: &str) -> Result<RequestServer<Q>, IpcError> {
+    fn request_server<Q: Request>(
+        &self,
+        suffix: &str,
+        max_clients: usize,
+    ) -> Result<RequestServer<Q>, IpcError> {
         let (full, name) = self.service_name(suffix)?;
         let rr = self
             .node
             .service_builder(&name)
             .request_response::<Q, CommandReply>()
             .max_servers(1)
-            .max_clients(MAX_COMMAND_CLIENTS)
+            .max_clients(max_clients)
             .max_active_requests_per_client(2)
             .open_or_create_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full, &e))?;
@@ -583,7 +587,7 @@ impl Endpoint {
 
     /// hubo-stability's end of `<instance>/stability`.
     pub fn stability_publisher(&self) -> Result<StabilityPublisher, IpcError> {
-        self.latest_publisher("stability", || IpcError::Transport {
+        self.latest_publisher("stability", MAX_STABILITY_READERS, || IpcError::Transport {
             what: "stability publisher",
             detail: format!(
                 "another hubo-stability already publishes on instance '{}'",

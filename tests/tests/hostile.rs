@@ -45,7 +45,14 @@ fn estop_gets_through_every_full_channel_and_full_channels_name_their_holders() 
     // SAFETY: the only test of this binary: no other thread reads the environment meanwhile.
     unsafe { std::env::set_var(hubo_ipc::access::IPC_DIR_ENV, &dir) };
     let inst = unique_instance("hostile");
-    let (mut d, reader) = Daemon::start_with_reader(&inst, &[]);
+    // Limits set in the config (`[channels]`), two of them below their defaults.
+    let config = dir.with_extension("toml");
+    std::fs::write(
+        &config,
+        "[channels]\nmax_command_clients = 3\nmax_ref_senders = 5\n",
+    )
+    .unwrap();
+    let (mut d, reader) = Daemon::start_with_reader(&inst, &["--config", config.to_str().unwrap()]);
 
     // Another process (this one) takes every slot of every channel.
     let ep = Endpoint::new(&Instance::new(&inst).unwrap(), "hog").unwrap();
@@ -54,18 +61,22 @@ fn estop_gets_through_every_full_channel_and_full_channels_name_their_holders() 
     let (trajs, _) = fill(|| ep.traj_client());
     let (refs, _) = fill(|| ep.ref_sender());
     let (states, _) = fill(|| ep.state_reader());
-    assert_eq!(cmds.len(), hubo_ipc::channels::MAX_COMMAND_CLIENTS);
-    assert_eq!(refs.len(), hubo_ipc::channels::MAX_REF_PUBLISHERS);
+    // As configured; the trajectory and state channels at their defaults (this process's own
+    // reader takes one state slot).
+    assert_eq!(
+        (cmds.len(), refs.len(), trajs.len(), states.len()),
+        (3, 5, 16, 31)
+    );
     let IpcError::ChannelFull {
         ports, in_use, max, ..
     } = &full
     else {
         panic!("{full}");
     };
-    assert_eq!((*ports, *in_use, *max), ("clients", 16, 16));
+    assert_eq!((*ports, *in_use, *max), ("clients", 3, 3));
     let shown = full.to_string();
     assert!(
-        shown.contains(&me) && shown.contains("/hog)") && shown.contains("×16"),
+        shown.contains(&me) && shown.contains("/hog)") && shown.contains("×3"),
         "{shown}"
     );
 
@@ -130,4 +141,5 @@ fn estop_gets_through_every_full_channel_and_full_channels_name_their_holders() 
     assert!(d.log().contains("by SIGUSR1"), "{}", d.log());
     drop(d);
     let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_file(&config);
 }

@@ -166,9 +166,12 @@ fn run_config(
     let _ = std::fs::remove_file(&sock_path);
     // The sending side is set up before the peer starts, so the peer can connect at once.
     let instance = Instance::new(target)?;
+    // Its own instance, with no hubod: make its directory as hubod would.
+    hubo_ipc::access::prepare_dir(&hubo_ipc::access::ipc_dir())?;
+    hubo_ipc::access::prepare_instance_dir(&instance)?;
     let endpoint = Endpoint::new(&instance, "bench-pub")?;
     let publisher = if transport == "iceoryx2" {
-        Some(endpoint.state_publisher()?)
+        Some(endpoint.state_publisher(4)?)
     } else {
         None
     };
