@@ -37,6 +37,13 @@ pub const IPC_DIR_MODE: u32 = 0o770;
 pub struct Service {}
 
 type FileStorage<T> = dynamic_storage::file::Storage<T>;
+/// A data segment: iceoryx2's file-backed shared memory, writable by its creator only.
+type Segment = shared_memory::common::details::Memory<
+    PoolAllocator,
+    crate::owner_writable::OwnerWritable<
+        shared_memory::common::details::AllocatorDetails<PoolAllocator>,
+    >,
+>;
 
 impl iceoryx2::service::Service for Service {
     type StaticStorage = static_storage::file::Storage;
@@ -49,11 +56,9 @@ impl iceoryx2::service::Service for Service {
         T: core::fmt::Debug + Send + Sync + iceoryx2::prelude::ZeroCopySend + 'static,
     > = FileStorage<T>;
     type ServiceNameHasher = hash::recommended::Recommended;
-    type SharedMemory = shared_memory::file::Memory<PoolAllocator>;
-    type ResizableSharedMemory = resizable_shared_memory::dynamic::DynamicMemory<
-        PoolAllocator,
-        shared_memory::file::Memory<PoolAllocator>,
-    >;
+    type SharedMemory = Segment;
+    type ResizableSharedMemory =
+        resizable_shared_memory::dynamic::DynamicMemory<PoolAllocator, Segment>;
     type Connection = zero_copy_connection::file::Connection;
     type Event = GenericUnixDatagramSocketTrigger<
         RelocatableCountingBitSet,

@@ -20,6 +20,7 @@
 pub mod access;
 pub mod channels;
 pub mod estop;
+pub mod owner_writable;
 pub mod slots;
 pub mod wire;
 

@@ -5,7 +5,7 @@
 
 #![allow(clippy::unwrap_used)] // helpers of a test crate: a panic is the failed test
 
-use std::os::unix::fs::PermissionsExt;
+use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::process::Command;
 
 use hubo_ipc::slot_of;
@@ -96,8 +96,55 @@ fn only_the_group_reaches_hubod_others_are_told_to_join_it_and_an_open_directory
     assert_eq!(goal(), 0.3);
     let out = hubo_as_other(&inst, true, &["read", "--json"]);
     assert!(out.status.success(), "{}", text(&out.stderr));
+
+    // hubod's data segments (state, replies): the group member reads them, cannot write them.
+    let segments: Vec<_> = std::fs::read_dir(dir.join(&inst))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "data"))
+        .collect();
+    assert!(segments.len() >= 3, "{segments:?}");
+    for seg in &segments {
+        let mode = std::fs::metadata(seg).unwrap().mode() & 0o7777;
+        assert_eq!(
+            mode,
+            hubo_ipc::owner_writable::SEGMENT_MODE,
+            "{}",
+            seg.display()
+        );
+        assert!(
+            opens_as_other(seg, false),
+            "{} is not readable",
+            seg.display()
+        );
+        assert!(!opens_as_other(seg, true), "{} is writable", seg.display());
+    }
     drop(_d);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Whether OTHER_USER, in GROUP, can open `path` for reading (or reading and writing).
+fn opens_as_other(path: &std::path::Path, write: bool) -> bool {
+    let redirect = if write {
+        "exec 3<>\"$1\""
+    } else {
+        "exec 3<\"$1\""
+    };
+    Command::new("setpriv")
+        .args([
+            "--reuid",
+            &OTHER_USER.to_string(),
+            "--regid",
+            &OTHER_USER.to_string(),
+        ])
+        .args(["--groups", &GROUP.to_string()])
+        .args(["sh", "-c", redirect, "sh"])
+        .arg(path)
+        .stderr(std::process::Stdio::null())
+        .status()
+        .expect("setpriv (util-linux)")
+        .success()
 }
 
 /// hubod refuses a shared-memory directory anyone could enter.
