@@ -92,23 +92,36 @@ pub fn instance_dir(instance: &crate::channels::Instance) -> PathBuf {
     ipc_dir().join(instance.name())
 }
 
-/// For hubod, after [`prepare_dir`]: makes `instance`'s directory inside it (mode 2770, the
-/// group of the directory around it, so every file made inside belongs to that group too).
+/// The mode of an instance's directory and of iceoryx2's `nodes` and `services` inside it:
+/// the group may enter and make files; setgid, so every file belongs to the group. (Not sticky:
+/// hubod must remove what a dead client of another user left.)
+pub const INSTANCE_DIR_MODE: u32 = 0o2770;
+
+/// For hubod, after [`prepare_dir`]: makes `instance`'s directory inside it, and iceoryx2's
+/// `nodes` and `services` in it ([`INSTANCE_DIR_MODE`], the group of the directory around it).
 pub fn prepare_instance_dir(instance: &crate::channels::Instance) -> Result<PathBuf, IpcError> {
     let dir = instance_dir(instance);
-    let io = |e: std::io::Error| IpcError::IpcDir {
-        dir: dir.display().to_string(),
-        reason: e.to_string(),
-    };
-    match std::fs::create_dir(&dir) {
-        Ok(()) => {
-            let parent_gid = std::fs::metadata(ipc_dir()).map_err(io)?.gid();
-            // Fails only if this process is not in that group: then its own group stays.
-            let _ = std::os::unix::fs::chown(&dir, None, Some(parent_gid));
-            std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o2770)).map_err(io)?;
+    let parent_gid = std::fs::metadata(ipc_dir())
+        .map_err(|e| IpcError::IpcDir {
+            dir: ipc_dir().display().to_string(),
+            reason: e.to_string(),
+        })?
+        .gid();
+    for d in [dir.clone(), dir.join("nodes"), dir.join("services")] {
+        let io = |e: std::io::Error| IpcError::IpcDir {
+            dir: d.display().to_string(),
+            reason: e.to_string(),
+        };
+        match std::fs::create_dir(&d) {
+            Ok(()) => {
+                // Fails only if this process is not in that group: then its own group stays.
+                let _ = std::os::unix::fs::chown(&d, None, Some(parent_gid));
+                std::fs::set_permissions(&d, std::fs::Permissions::from_mode(INSTANCE_DIR_MODE))
+                    .map_err(io)?;
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+            Err(e) => return Err(io(e)),
         }
-        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
-        Err(e) => return Err(io(e)),
     }
     Ok(dir)
 }
