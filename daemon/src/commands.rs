@@ -22,7 +22,8 @@ use crate::control::Controller;
 use crate::logq::{LogQueue, LogRecord};
 use crate::worker::Worker;
 
-const QUEUE: usize = 16;
+/// Requests handed to the loop at once (it answers up to 8 per cycle).
+const QUEUE: usize = 32;
 
 /// The loop's end of the relay.
 pub struct CommandInbox {
@@ -68,53 +69,70 @@ pub fn start(
         }
     };
     let step = move |(_ep, server, token): &mut (Endpoint, hubo_ipc::CommandServer, u64)| {
-        server.serve(1, |req| {
-            *token += 1;
-            let mut forwarded = *req;
-            forwarded.header.seq = *token;
-            relay_one(&requests, &replies, forwarded, *token, req.id, timeout)
-        });
+        // Everything that waits, at once (each client has at most two requests in flight), so a
+        // client that always has one waiting cannot starve the others; e-stops go first.
+        let mut waiting = server.take(2 * max_clients);
+        waiting.sort_by_key(|p| p.request().code != CommandCode::EStop as u32);
+        while !waiting.is_empty() {
+            let rest = waiting.split_off(waiting.len().min(QUEUE));
+            relay_batch(&requests, &replies, waiting, token, timeout);
+            waiting = rest;
+        }
     };
     // Requests are polled every millisecond: replies come at the loop rate anyway.
     let (worker, _) = Worker::spawn("hubod-cmd", Duration::from_millis(1), setup, step)?;
     Ok((worker, inbox))
 }
 
-fn relay_one(
+/// Hands `batch` to the loop and answers each request with the loop's reply, or as unanswered
+/// after `timeout`.
+fn relay_batch(
     requests: &ArrayQueue<CommandRequest>,
     replies: &ArrayQueue<CommandReply>,
-    req: CommandRequest,
-    token: u64,
-    client_id: u64,
+    batch: Vec<hubo_ipc::channels::Pending<CommandRequest>>,
+    token: &mut u64,
     timeout: Duration,
-) -> CommandReply {
-    if requests.push(req).is_err() {
-        return CommandReply::new(
-            client_id,
-            CommandStatus::Refused,
-            "hubod is busy: too many commands waiting; try again",
-        );
+) {
+    let mut open = Vec::with_capacity(batch.len());
+    for p in batch {
+        *token += 1;
+        let mut forwarded = *p.request();
+        forwarded.header.seq = *token;
+        if requests.push(forwarded).is_err() {
+            let id = p.request().id;
+            p.answer(CommandReply::new(
+                id,
+                CommandStatus::Refused,
+                "hubod is busy: too many commands waiting; try again",
+            ));
+        } else {
+            open.push((*token, p));
+        }
     }
     let deadline = Instant::now() + timeout;
-    while Instant::now() < deadline {
+    while !open.is_empty() && Instant::now() < deadline {
         while let Some(mut r) = replies.pop() {
-            if r.header.seq == token {
-                r.id = client_id;
-                return r;
+            // A reply to a request that timed out earlier has nobody waiting for it any more.
+            if let Some(i) = open.iter().position(|(t, _)| *t == r.header.seq) {
+                let (_, p) = open.swap_remove(i);
+                r.id = p.request().id;
+                p.answer(r);
             }
-            // A reply to a request that timed out earlier: nobody waits for it any more.
         }
         std::thread::sleep(Duration::from_micros(200));
     }
-    // Not the loop: formatting may allocate here.
-    CommandReply::new(
-        client_id,
-        CommandStatus::Refused,
-        &format!(
-            "hubod's loop did not answer within {} s (command_timeout_s)",
-            timeout.as_secs_f64()
-        ),
-    )
+    for (_, p) in open {
+        let id = p.request().id;
+        // Not the loop: formatting may allocate here.
+        p.answer(CommandReply::new(
+            id,
+            CommandStatus::Refused,
+            &format!(
+                "hubod's loop did not answer within {} s (command_timeout_s)",
+                timeout.as_secs_f64()
+            ),
+        ));
+    }
 }
 
 // ----- answering a command, in the loop ---------------------------------------------------

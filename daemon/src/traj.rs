@@ -170,7 +170,9 @@ pub fn start(
         while let Some(done) = retired.pop() {
             drop(done); // freed here, not in the loop
         }
-        server.serve(1, |req| {
+        // Everything that waits, each poll: iceoryx2 hands requests out client by client in a fixed
+        // order, so serving one at a time would let a busy client starve the others.
+        server.serve(2 * max_clients, |req| {
             let reply = |status, msg: &str| CommandReply::new(req.id, status, msg);
             if req.header.check().is_err() {
                 return reply(CommandStatus::Invalid, "wrong wire version");

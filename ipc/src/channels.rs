@@ -833,7 +833,40 @@ pub type CommandServer = RequestServer<CommandRequest>;
 /// hubod's end of the trajectory channel.
 pub type TrajServer = RequestServer<TrajRequest>;
 
+/// A request taken by [`RequestServer::take`], to be answered with [`Pending::answer`].
+pub struct Pending<Q: Request> {
+    active: iceoryx2::active_request::ActiveRequest<Transport, Q, (), CommandReply, ()>,
+}
+
+impl<Q: Request> Pending<Q> {
+    /// The request.
+    pub fn request(&self) -> &Q {
+        self.active.payload()
+    }
+
+    /// Sends the reply (a client that has gone away gets nothing).
+    pub fn answer(self, reply: CommandReply) {
+        if let Ok(r) = self.active.loan_uninit() {
+            let _ = r.write_payload(reply).send();
+        }
+    }
+}
+
 impl<Q: Request> RequestServer<Q> {
+    /// Takes every waiting request, at most `limit`, to answer later. iceoryx2 hands requests
+    /// out client by client in a fixed order, so a server that takes one at a time lets a busy
+    /// client starve the others; taking all that wait and answering them in turn does not.
+    pub fn take(&self, limit: usize) -> Vec<Pending<Q>> {
+        let mut out = Vec::new();
+        while out.len() < limit {
+            match self.server.receive() {
+                Ok(Some(active)) => out.push(Pending { active }),
+                _ => break,
+            }
+        }
+        out
+    }
+
     /// Answers at most `limit` waiting requests with `handle`. Returns how many were answered.
     pub fn serve(&self, limit: usize, mut handle: impl FnMut(&Q) -> CommandReply) -> usize {
         let mut n = 0;

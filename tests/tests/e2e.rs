@@ -285,15 +285,10 @@ fn killed_client_leaves_daemon_running_and_joints_holding() {
     assert!(j.lower <= held[0] && held[0] <= j.upper);
 }
 
-#[test]
-fn rogue_publisher_never_moves_a_joint_unsafely_and_every_refusal_is_counted() {
-    let inst = unique_instance("rogue");
-    let _d = Daemon::start(&inst, &[]);
-    let reader = Reader::connect(&inst).unwrap();
-    let mut rogue = Peer::start(&["--instance", &inst, "rogue", "--duration", "3"]);
-    let frames = reader.collect(Duration::from_millis(3300));
-    assert!(rogue.wait(), "rogue peer failed");
-    assert!(frames.len() > 150, "{} frames", frames.len());
+/// Every active joint's command and goal in `frames` is finite and inside its limits, and between
+/// consecutive frames no command moved faster than the joint's velocity limit. Returns how many
+/// joint steps it checked.
+fn check_commands_safe(frames: &[StateFrame]) -> usize {
     let mut checked = 0;
     for w in frames.windows(2) {
         for (slot, (j0, j1)) in w[0].joints.iter().zip(w[1].joints.iter()).enumerate() {
@@ -324,6 +319,19 @@ fn rogue_publisher_never_moves_a_joint_unsafely_and_every_refusal_is_counted() {
             }
         }
     }
+    checked
+}
+
+#[test]
+fn rogue_publisher_never_moves_a_joint_unsafely_and_every_refusal_is_counted() {
+    let inst = unique_instance("rogue");
+    let _d = Daemon::start(&inst, &[]);
+    let reader = Reader::connect(&inst).unwrap();
+    let mut rogue = Peer::start(&["--instance", &inst, "rogue", "--duration", "3"]);
+    let frames = reader.collect(Duration::from_millis(3300));
+    assert!(rogue.wait(), "rogue peer failed");
+    assert!(frames.len() > 150, "{} frames", frames.len());
+    let checked = check_commands_safe(&frames);
     assert!(
         checked > 1000,
         "too few consecutive frames checked: {checked}"
@@ -717,4 +725,73 @@ fn hubod_starts_again_on_a_scribbled_instance_once_no_live_process_is_in_it() {
     );
     let out = hubo(&inst, &["read", "--json"]);
     assert!(out.status.success(), "{}", text(&out.stderr));
+}
+
+#[test]
+fn floods_of_random_frames_and_garbage_commands_move_nothing_unsafely_and_estop_still_answers() {
+    let inst = unique_instance("flood");
+    let (d, reader) = Daemon::start_with_reader(&inst, &[]);
+    // Four processes send random reference frames as fast as they can, four send random
+    // commands as fast as hubod answers them.
+    let mut peers: Vec<Peer> = (1..=4)
+        .flat_map(|seed| {
+            let seed = seed.to_string();
+            [
+                Peer::start(&[
+                    "--instance",
+                    &inst,
+                    "random",
+                    "--duration",
+                    "4",
+                    "--seed",
+                    &seed,
+                ]),
+                Peer::start(&[
+                    "--instance",
+                    &inst,
+                    "garbage",
+                    "--duration",
+                    "4",
+                    "--seed",
+                    &seed,
+                ]),
+            ]
+        })
+        .collect();
+    let first = reader.collect(Duration::from_millis(1500));
+    // E-stop through the flood: hubod answers it through the channel, and it holds.
+    let out = hubo(&inst, &["cmd", "estop"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stdout).starts_with("e-stop engaged"),
+        "{}",
+        text(&out.stdout)
+    );
+    let rest = reader.collect(Duration::from_millis(2000));
+    for p in &mut peers {
+        assert!(p.wait(), "a flooding peer failed");
+    }
+    let frames: Vec<StateFrame> = first.into_iter().chain(rest).collect();
+    let checked = check_commands_safe(&frames);
+    assert!(
+        checked > 1000,
+        "too few consecutive frames checked: {checked}"
+    );
+    let last = frames.last().unwrap();
+    assert!(
+        last.daemon_flags & hubo_ipc::wire::daemon_flags::ESTOP != 0,
+        "e-stop did not hold"
+    );
+    for why in [
+        Rejection::NotANumber,
+        Rejection::Infinite,
+        Rejection::BadSlot,
+        Rejection::BadMode,
+        Rejection::BadKind,
+        Rejection::WrongVersion,
+        Rejection::BadCommand,
+    ] {
+        assert!(last.rejections[why as usize] > 0, "{why:?} never counted");
+    }
+    drop(d);
 }

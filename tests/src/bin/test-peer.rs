@@ -39,6 +39,22 @@ enum Mode {
         #[arg(long, default_value_t = 2.0)]
         duration: f64,
     },
+    /// Sends random reference frames as fast as it can: random mask, modes, kind, values (NaN,
+    /// ±Inf, huge, subnormal, in range) and, one in eight, a wrong version.
+    Random {
+        #[arg(long, default_value_t = 2.0)]
+        duration: f64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Sends random command requests as fast as the channel answers them (random code, joint,
+    /// arguments and, one in eight, version), counting the replies.
+    Garbage {
+        #[arg(long, default_value_t = 2.0)]
+        duration: f64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Holds its node and a reference sender, sending nothing and touching no shared memory.
     Hold {
         #[arg(long, default_value_t = 60.0)]
@@ -76,6 +92,63 @@ fn main() -> Result<()> {
             }
         }
         Mode::Hold { duration } => std::thread::sleep(Duration::from_secs_f64(duration)),
+        Mode::Random { duration, seed } => {
+            let mut rng = XorShift(seed.max(1));
+            let mut i = 0u64;
+            while start.elapsed().as_secs_f64() < duration {
+                let mut f = RefFrame::empty(RefKind::Stream);
+                // Mostly real slots (so the values are checked), one in eight any bits.
+                f.mask = if rng.next().is_multiple_of(8) {
+                    rng.next()
+                } else {
+                    rng.next() & ((1 << hubo_ipc::NUM_SLOTS) - 1)
+                };
+                f.kind = (rng.next() % 4) as u32;
+                for s in 0..hubo_ipc::NUM_SLOTS {
+                    f.mode[s] = (rng.next() % 3) as u8;
+                    f.value[s] = rng.value();
+                }
+                if rng.next().is_multiple_of(8) {
+                    f.header = hubo_ipc::wire::Header::new(i, 0);
+                    f.header.version = (rng.next() % 4) as u32;
+                    tx.send_raw(&f)?;
+                } else {
+                    tx.send(&f)?;
+                }
+                i += 1;
+                if i.is_multiple_of(64) {
+                    std::thread::yield_now();
+                }
+            }
+            println!("{i} frames");
+        }
+        Mode::Garbage { duration, seed } => {
+            let mut rng = XorShift(seed.max(1));
+            let mut client = endpoint.command_client()?;
+            let mut replies = 0u64;
+            while start.elapsed().as_secs_f64() < duration {
+                let code = (rng.next() % 16) as u32;
+                // Never e-stop or release: the test engages e-stop itself.
+                if code == hubo_ipc::wire::CommandCode::EStop as u32
+                    || code == hubo_ipc::wire::CommandCode::Release as u32
+                {
+                    continue;
+                }
+                let mut r = hubo_ipc::wire::CommandRequest::new(
+                    0,
+                    hubo_ipc::wire::CommandCode::NullImu,
+                    (rng.next() % 64) as i32 - 8,
+                );
+                r.code = code;
+                r.args = [rng.value(), rng.value(), rng.value(), rng.value()];
+                if rng.next().is_multiple_of(8) {
+                    r.header.version = (rng.next() % 4) as u32;
+                }
+                client.call(r, Duration::from_secs(2))?;
+                replies += 1;
+            }
+            println!("{replies} replies");
+        }
         Mode::Rogue { duration } => {
             let reb = slot_of("REB").expect("REB");
             let mut i = 0u64;
@@ -120,4 +193,28 @@ fn main() -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// A small deterministic generator (the peers' inputs are reproducible from their seed).
+struct XorShift(u64);
+
+impl XorShift {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+
+    /// NaN, ±Inf, huge, subnormal or an angle within ±4 rad.
+    fn value(&mut self) -> f64 {
+        match self.next() % 8 {
+            0 => f64::NAN,
+            1 => f64::INFINITY,
+            2 => f64::NEG_INFINITY,
+            3 => 1e300,
+            4 => f64::from_bits(self.next() % 0x000f_ffff_ffff_ffff), // subnormal
+            _ => (self.next() % 8000) as f64 / 1000.0 - 4.0,
+        }
+    }
 }
