@@ -118,16 +118,7 @@ impl Daemon {
         };
         hubo_ipc::access::prepare_instance_dir(&instance)?;
         let channels = Channels::open(&instance, cfg, &table);
-        let Channels {
-            endpoint,
-            publisher,
-            state,
-            refs,
-            relay,
-            commands,
-            traj_worker,
-            trajs,
-        } = match (channels, in_use) {
+        let ch = match (channels, in_use) {
             (Ok(c), _) => c,
             (Err(e), None) => return Err(e),
             (Err(e), Some(holders)) => {
@@ -183,18 +174,18 @@ impl Daemon {
             0
         };
         Ok(Self {
-            state,
+            state: ch.state,
             inputs: Inputs {
-                refs,
-                commands,
-                trajs,
+                refs: ch.refs,
+                commands: ch.commands,
+                trajs: ch.trajs,
                 estop,
             },
             _estop: estop_listener,
-            endpoint,
-            _relay: relay,
-            _traj_worker: traj_worker,
-            _publisher: publisher,
+            endpoint: ch.endpoint,
+            _relay: ch.relay,
+            _traj_worker: ch.traj_worker,
+            _publisher: ch.publisher,
             backend,
             core: ControlCore::new(ctl),
             measured,

@@ -20,6 +20,7 @@ use core::time::Duration;
 
 use iceoryx2::identifiers::UniqueNodeId as NodeId;
 use iceoryx2::node::{NodeState, NodeView};
+use iceoryx2::port::subscriber::SubscriberCreateError;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::service::attribute::AttributeVerifier;
@@ -147,6 +148,19 @@ pub enum IpcError {
         /// Who holds them: "pid 123 (hubo, node cmd-123) ×2, ...".
         holders: String,
     },
+}
+
+/// The node of every port `list` visits (iceoryx2 lists ports through a callback).
+fn nodes_of<D>(
+    list: impl FnOnce(&mut dyn FnMut(&D) -> CallbackProgression),
+    node: impl Fn(&D) -> NodeId,
+) -> Vec<NodeId> {
+    let mut nodes = Vec::new();
+    list(&mut |d| {
+        nodes.push(node(d));
+        CallbackProgression::Continue
+    });
+    nodes
 }
 
 /// "pid 123 (hubo, node cmd-123) ×2, pid 456 ×14": the processes behind `nodes`, most ports first.
@@ -617,13 +631,11 @@ impl Endpoint {
             .buffer_size(1)
             .create()
             .map_err(|e| match e {
-                iceoryx2::port::subscriber::SubscriberCreateError::ExceedsMaxSupportedSubscribers => {
-                    let mut nodes = Vec::new();
-                    ps.dynamic_config().list_subscribers(|p| {
-                        nodes.push(p.node_id);
-                        CallbackProgression::Continue
-                    });
-                    self.full(full.clone(), "subscribers", ps.static_config().max_subscribers(), &nodes)
+                SubscriberCreateError::ExceedsMaxSupportedSubscribers => {
+                    let nodes =
+                        nodes_of(|f| ps.dynamic_config().list_subscribers(f), |p| p.node_id);
+                    let max = ps.static_config().max_subscribers();
+                    self.full(full.clone(), "subscribers", max, &nodes)
                 }
                 e => transport("subscriber")(&e),
             })?;
@@ -664,11 +676,7 @@ impl Endpoint {
             .map_err(|e| self.open_error(full.clone(), &e))?;
         let publisher = ps.publisher_builder().create().map_err(|e| match e {
             iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => {
-                let mut nodes = Vec::new();
-                ps.dynamic_config().list_publishers(|p| {
-                    nodes.push(p.node_id);
-                    CallbackProgression::Continue
-                });
+                let nodes = nodes_of(|f| ps.dynamic_config().list_publishers(f), |p| p.node_id);
                 self.full(
                     full.clone(),
                     "publishers",
@@ -705,11 +713,7 @@ impl Endpoint {
             .map_err(|e| self.open_error(full.clone(), &e))?;
         let client = rr.client_builder().create().map_err(|e| match e {
             iceoryx2::service::port_factory::client::ClientCreateError::ExceedsMaxSupportedClients => {
-                let mut nodes = Vec::new();
-                rr.dynamic_config().list_clients(|c| {
-                    nodes.push(c.node_id);
-                    CallbackProgression::Continue
-                });
+                let nodes = nodes_of(|f| rr.dynamic_config().list_clients(f), |p| p.node_id);
                 self.full(full.clone(), "clients", rr.static_config().max_clients(), &nodes)
             }
             e => transport("request client")(&e),
