@@ -24,6 +24,7 @@ use iceoryx2::port::subscriber::SubscriberCreateError;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::service::attribute::AttributeVerifier;
+use iceoryx2::service::port_factory::client::ClientCreateError;
 
 use crate::wire::{
     CommandReply, CommandRequest, Header, RefFrame, StabilityFrame, StateFrame, TrajRequest,
@@ -712,9 +713,14 @@ impl Endpoint {
             .open_with_attributes(&Self::version_req())
             .map_err(|e| self.open_error(full.clone(), &e))?;
         let client = rr.client_builder().create().map_err(|e| match e {
-            iceoryx2::service::port_factory::client::ClientCreateError::ExceedsMaxSupportedClients => {
+            ClientCreateError::ExceedsMaxSupportedClients => {
                 let nodes = nodes_of(|f| rr.dynamic_config().list_clients(f), |p| p.node_id);
-                self.full(full.clone(), "clients", rr.static_config().max_clients(), &nodes)
+                self.full(
+                    full.clone(),
+                    "clients",
+                    rr.static_config().max_clients(),
+                    &nodes,
+                )
             }
             e => transport("request client")(&e),
         })?;
