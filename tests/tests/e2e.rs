@@ -646,10 +646,10 @@ fn a_command_the_stalled_loop_cannot_answer_is_refused_after_command_timeout_s()
     );
     // The out-of-band path was tried too: hubod has the request, its loop has not taken it.
     assert!(
-        text(&out.stderr).contains("e-stop requested, not engaged")
-            && text(&out.stderr).contains("loop has not run since cycle"),
+        text(&out.stdout).contains("e-stop requested, not engaged")
+            && text(&out.stdout).contains("loop has not run since cycle"),
         "{}",
-        text(&out.stderr)
+        text(&out.stdout)
     );
 }
 

@@ -110,6 +110,18 @@ fn estop_gets_through_every_full_channel_and_full_channels_name_their_holders() 
         shows_estop(&reader, true),
         "the state does not show the e-stop"
     );
+    // The console takes the same path.
+    let mut console = std::process::Command::new(hubo_tests::bin("hubo"))
+        .args(["--instance", &inst, "console"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    use std::io::Write;
+    console.stdin.take().unwrap().write_all(b"estop\n").unwrap();
+    let out = console.wait_with_output().unwrap();
+    let said = text(&out.stdout);
+    assert!(said.contains("through the out-of-band socket"), "{said}");
 
     // Slots given back: the command channel works again, release goes through it.
     drop((cmds, trajs, refs, states));

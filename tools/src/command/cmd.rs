@@ -78,12 +78,8 @@ fn sensor_arg(name: &str) -> Result<i32> {
 }
 
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
-    let timeout = Duration::from_secs_f64(args.timeout);
-    if matches!(args.what, What::Estop) {
-        return estop(instance, timeout);
-    }
-    let mut session = Session::new(instance)?;
-    let (ok, text) = session.execute(&args.what, timeout)?;
+    let mut session = Session::new(instance);
+    let (ok, text) = session.execute(&args.what, Duration::from_secs_f64(args.timeout))?;
     println!("{text}");
     Ok(if ok {
         ExitCode::SUCCESS
@@ -92,60 +88,73 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     })
 }
 
-/// E-stop through the command channel; if that fails in any way (every client slot taken, the
-/// shared memory unusable, no reply in time), through the out-of-band socket, which needs no
-/// iceoryx2 at all.
-fn estop(instance: &Instance, timeout: Duration) -> Result<ExitCode> {
-    use hubo_ipc::estop::EStopError;
-    let by_channel = Session::new(instance).and_then(|mut s| s.execute(&What::Estop, timeout));
-    let channel_error = match &by_channel {
-        Ok((true, text)) => {
-            println!("{text}");
-            return Ok(ExitCode::SUCCESS);
-        }
-        Ok((false, text)) => text.clone(),
-        Err(e) => format!("{e:#}"),
-    };
-    match hubo_ipc::estop::send(instance, timeout) {
-        Ok(e) => {
-            println!(
-                "e-stop engaged in cycle {} (requested after cycle {}), through the out-of-band \
-                 socket: the command channel failed: {channel_error}. Holding position; \
-                 references are refused until `hubo cmd release`",
-                e.cycle, e.requested_at
-            );
-            Ok(ExitCode::SUCCESS)
-        }
-        // hubod is there and has the request, but its loop does not run: not engaged yet.
-        Err(e @ (EStopError::Stalled { .. } | EStopError::Unconfirmed { .. })) => {
-            if let Ok((false, text)) = &by_channel {
-                println!("{text}");
-            }
-            eprintln!("hubo: e-stop requested, not engaged: {e}");
-            Ok(ExitCode::from(1))
-        }
-        Err(socket_error) => Err(anyhow::anyhow!(
-            "e-stop did not get through. Command channel: {channel_error}. Out-of-band: \
-             {socket_error}. As root: `systemctl kill -s SIGUSR1 hubod` (or `kill -USR1` its pid)"
-        )),
-    }
-}
-
 /// A connection for console commands: one command client, kept (the console sends many).
 pub struct Session<'a> {
     instance: &'a Instance,
-    endpoint: Endpoint,
+    endpoint: Option<Endpoint>,
     client: Option<hubo_ipc::CommandClient>,
 }
 
 impl<'a> Session<'a> {
-    /// Connects lazily: the first command opens the channel.
-    pub fn new(instance: &'a Instance) -> Result<Self> {
-        Ok(Self {
+    /// Connects lazily: the first command opens the channel (so that an e-stop can still take
+    /// the out-of-band path when the shared memory cannot be used at all).
+    pub fn new(instance: &'a Instance) -> Self {
+        Self {
             instance,
-            endpoint: Endpoint::new(instance, &format!("cmd-{}", std::process::id()))?,
+            endpoint: None,
             client: None,
-        })
+        }
+    }
+
+    /// Sends `req` through the command channel, opening it on first use.
+    fn call(&mut self, req: CommandRequest, timeout: Duration) -> Result<(bool, String)> {
+        if self.client.is_none() {
+            let endpoint = match self.endpoint.take() {
+                Some(e) => e,
+                None => Endpoint::new(self.instance, &format!("cmd-{}", std::process::id()))?,
+            };
+            self.client = Some(endpoint.command_client()?);
+            self.endpoint = Some(endpoint);
+        }
+        let reply = self.client.as_mut().expect("opened").call(req, timeout)?;
+        Ok((
+            reply.status() == Some(CommandStatus::Ok),
+            reply.message().to_owned(),
+        ))
+    }
+
+    /// E-stop through the command channel; if that fails in any way (every client slot taken,
+    /// the shared memory unusable, no reply in time), through the out-of-band socket, which
+    /// needs no iceoryx2 at all.
+    fn estop(&mut self, timeout: Duration) -> Result<(bool, String)> {
+        use hubo_ipc::estop::EStopError;
+        let req = CommandRequest::new(0, CommandCode::EStop, ALL_JOINTS);
+        let channel_error = match self.call(req, timeout) {
+            Ok((true, text)) => return Ok((true, text)),
+            Ok((false, text)) => text,
+            Err(e) => format!("{e:#}"),
+        };
+        match hubo_ipc::estop::send(self.instance, timeout) {
+            Ok(e) => Ok((
+                true,
+                format!(
+                    "e-stop engaged in cycle {} (requested after cycle {}), through the \
+                     out-of-band socket: the command channel failed: {channel_error}. Holding \
+                     position; references are refused until `hubo cmd release`",
+                    e.cycle, e.requested_at
+                ),
+            )),
+            // hubod is there and has the request, but its loop does not run: not engaged yet.
+            Err(e @ (EStopError::Stalled { .. } | EStopError::Unconfirmed { .. })) => Ok((
+                false,
+                format!("{channel_error}; e-stop requested, not engaged: {e}"),
+            )),
+            Err(socket_error) => Err(anyhow::anyhow!(
+                "e-stop did not get through. Command channel: {channel_error}. Out-of-band: \
+                 {socket_error}. As root: `systemctl kill -s SIGUSR1 hubod` (or `kill -USR1` \
+                 its pid)"
+            )),
+        }
     }
 
     /// Runs one console command; returns whether hubod took it and the text to show (its reply,
@@ -153,7 +162,7 @@ impl<'a> Session<'a> {
     pub fn execute(&mut self, what: &What, timeout: Duration) -> Result<(bool, String)> {
         let mut req = match what {
             What::Status { joint } => return status(self.instance, joint),
-            What::Estop => CommandRequest::new(0, CommandCode::EStop, ALL_JOINTS),
+            What::Estop => return self.estop(timeout),
             What::Release => CommandRequest::new(0, CommandCode::Release, ALL_JOINTS),
             What::Home { joint } => CommandRequest::new(0, CommandCode::Home, joint_arg(joint)?),
             What::Ctrl { joint, state } => CommandRequest::new(
@@ -183,14 +192,7 @@ impl<'a> Session<'a> {
         {
             req.args[0] = 1.0;
         }
-        if self.client.is_none() {
-            self.client = Some(self.endpoint.command_client()?);
-        }
-        let reply = self.client.as_mut().expect("opened").call(req, timeout)?;
-        Ok((
-            reply.status() == Some(CommandStatus::Ok),
-            reply.message().to_owned(),
-        ))
+        self.call(req, timeout)
     }
 }
 

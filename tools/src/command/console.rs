@@ -93,7 +93,7 @@ impl Helper for Names {}
 
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     let timeout = Duration::from_secs_f64(args.timeout);
-    let mut session = Session::new(instance)?;
+    let mut session = Session::new(instance);
     let mut refused = 0;
     if !std::io::stdin().is_terminal() {
         for line in std::io::stdin().lock().lines() {
