@@ -174,23 +174,7 @@ fn holders(config: &iceoryx2::config::Config, nodes: &[NodeId]) -> String {
         }
     }
     counts.sort_by_key(|c| std::cmp::Reverse(c.1));
-    let mut names: Vec<(u128, String)> = Vec::new();
-    let _ = Node::<Transport>::list(config, |state| {
-        if let NodeState::Alive(v) = &state
-            && let Some(d) = v.details()
-        {
-            names.push((
-                v.id().value(),
-                format!(
-                    "pid {} ({}, node {})",
-                    d.process_id(),
-                    d.executable(),
-                    d.name()
-                ),
-            ));
-        }
-        CallbackProgression::Continue
-    });
+    let names = live_nodes(config);
     let parts: Vec<String> = counts
         .iter()
         .map(|(id, c)| {
@@ -210,6 +194,42 @@ fn holders(config: &iceoryx2::config::Config, nodes: &[NodeId]) -> String {
     } else {
         parts.join(", ")
     }
+}
+
+/// Every node in `config`'s directory whose process lives, by id, with who it is: "pid 12
+/// (hubo, node hubo/read-12)". A node iceoryx2 cannot read as alive or dead counts if its
+/// process is alive.
+fn live_nodes(config: &iceoryx2::config::Config) -> Vec<(u128, String)> {
+    let mut live = Vec::new();
+    let _ = Node::<Transport>::list(config, |state| {
+        match &state {
+            NodeState::Alive(v) => live.push((
+                v.id().value(),
+                match (v.details(), v.id().pid::<Transport>()) {
+                    (Some(d), _) => {
+                        format!(
+                            "pid {} ({}, node {})",
+                            d.process_id(),
+                            d.executable(),
+                            d.name()
+                        )
+                    }
+                    (None, Ok(pid)) => format!("pid {pid}"),
+                    (None, Err(_)) => format!("node {}", v.id()),
+                },
+            )),
+            NodeState::Dead(_) => {}
+            NodeState::Inaccessible(id) | NodeState::Undefined(id) => {
+                if let Ok(pid) = id.pid::<Transport>()
+                    && std::path::Path::new(&format!("/proc/{pid}")).exists()
+                {
+                    live.push((id.value(), format!("pid {pid}")));
+                }
+            }
+        }
+        CallbackProgression::Continue
+    });
+    live
 }
 
 fn transport(what: &'static str) -> impl FnOnce(&dyn core::fmt::Debug) -> IpcError {
@@ -295,33 +315,10 @@ pub fn clear_leftovers(instance: &Instance) -> Result<Leftovers, IpcError> {
         reason: e.to_string(),
     };
     let config = node_config(&dir)?;
-    let mut live = Vec::new();
-    let _ = Node::<Transport>::list(&config, |state| {
-        match &state {
-            NodeState::Alive(v) => live.push(match v.details() {
-                Some(d) => format!(
-                    "pid {} ({}, node {})",
-                    d.process_id(),
-                    d.executable(),
-                    d.name()
-                ),
-                None => match v.id().pid::<Transport>() {
-                    Ok(pid) => format!("pid {pid}"),
-                    Err(_) => format!("node {}", v.id()),
-                },
-            }),
-            NodeState::Dead(_) => {}
-            // Not readable as alive or dead: alive if its process is.
-            NodeState::Inaccessible(id) | NodeState::Undefined(id) => {
-                if let Ok(pid) = id.pid::<Transport>()
-                    && std::path::Path::new(&format!("/proc/{pid}")).exists()
-                {
-                    live.push(format!("pid {pid}"));
-                }
-            }
-        }
-        CallbackProgression::Continue
-    });
+    let live: Vec<String> = live_nodes(&config)
+        .into_iter()
+        .map(|(_, who)| who)
+        .collect();
     if !live.is_empty() {
         return Ok(Leftovers::InUse(live.join(", ")));
     }
