@@ -91,8 +91,9 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
 /// A connection for console commands: one command client, kept (the console sends many).
 pub struct Session<'a> {
     instance: &'a Instance,
-    endpoint: Option<Endpoint>,
+    // The port first: it must drop before its node.
     client: Option<hubo_ipc::CommandClient>,
+    endpoint: Option<Endpoint>,
 }
 
 impl<'a> Session<'a> {
@@ -101,20 +102,20 @@ impl<'a> Session<'a> {
     pub fn new(instance: &'a Instance) -> Self {
         Self {
             instance,
-            endpoint: None,
             client: None,
+            endpoint: None,
         }
     }
 
     /// Sends `req` through the command channel, opening it on first use.
     fn call(&mut self, req: CommandRequest, timeout: Duration) -> Result<(bool, String)> {
         if self.client.is_none() {
-            let endpoint = match self.endpoint.take() {
+            let name = format!("cmd-{}", std::process::id());
+            let endpoint = match &self.endpoint {
                 Some(e) => e,
-                None => Endpoint::new(self.instance, &format!("cmd-{}", std::process::id()))?,
+                None => self.endpoint.insert(Endpoint::new(self.instance, &name)?),
             };
             self.client = Some(endpoint.command_client()?);
-            self.endpoint = Some(endpoint);
         }
         let reply = self.client.as_mut().expect("opened").call(req, timeout)?;
         Ok((
