@@ -1,10 +1,11 @@
 //! The command channel. Commands reach the loop through a relay: a normal thread owns the
 //! iceoryx2 command server (request-response allocates per request in iceoryx2 0.10, which the
 //! loop must not do) and passes each request to the loop through a bounded lock-free queue; the
-//! loop answers through another. A client therefore waits at most about one cycle for its reply.
+//! loop answers through another. The relay takes every waiting request at once, e-stops first, so
+//! a client waits about one cycle for its reply however busy the others are.
 //! The loop answers in two stages: [`decide`], in the update stage, validates a request and
 //! answers e-stop and release at once; a valid board command is sent by [`send_board`] in the
-//! write stage, after the cycle's references. Reply texts are built on the stack.
+//! write stage, after the cycle's command. Reply texts are built on the stack.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -22,8 +23,8 @@ use crate::control::Controller;
 use crate::logq::{LogQueue, LogRecord};
 use crate::worker::Worker;
 
-/// Requests handed to the loop at once (it answers up to 8 per cycle).
-const QUEUE: usize = 32;
+/// Requests handed to the loop at once: four cycles' worth.
+const QUEUE: usize = 4 * crate::update::MAX_COMMANDS_PER_CYCLE;
 
 /// The loop's end of the relay.
 pub struct CommandInbox {
