@@ -1,138 +1,45 @@
-//! The command channel. Commands reach the loop through a relay: a normal thread owns the
-//! iceoryx2 command server (request-response allocates per request in iceoryx2 0.10, which the
-//! loop must not do) and passes each request to the loop through a bounded lock-free queue; the
-//! loop answers through another. The relay takes every waiting request at once, e-stops first, so
-//! a client waits about one cycle for its reply however busy the others are.
+//! The command channel. The channel process ([`crate::host`]) owns the iceoryx2 command server and
+//! hands each request to the loop through the link (request-response allocates per request in
+//! iceoryx2 0.10, which the loop must not do); the loop answers through the link. The channel
+//! process takes every waiting request at once, e-stops first, so a client waits about one cycle
+//! for its reply however busy the others are.
 //! The loop answers in two stages: [`decide`], in the update stage, validates a request and
 //! answers e-stop and release at once; a valid board command is sent by [`send_board`] in the
 //! write stage, after the cycle's command. Reply texts are built on the stack.
 
 use std::sync::Arc;
-use std::time::{Duration, Instant};
 
-use anyhow::Result;
-use crossbeam::queue::ArrayQueue;
 use hubo_drivers::{Backend, BoardCommand, Hold};
-use hubo_ipc::Endpoint;
-use hubo_ipc::channels::Instance;
 use hubo_ipc::wire::{
     CommandCode, CommandReply, CommandRequest, CommandStatus, NUM_SLOTS, Rejection,
 };
 
 use crate::control::Controller;
+use crate::link::Link;
 use crate::logq::{LogQueue, LogRecord};
-use crate::worker::Worker;
 
-/// Requests handed to the loop at once: four cycles' worth.
-const QUEUE: usize = 4 * crate::update::MAX_COMMANDS_PER_CYCLE;
-
-/// The loop's end of the relay.
+/// The loop's end of the command channel.
 pub struct CommandInbox {
-    requests: Arc<ArrayQueue<CommandRequest>>,
-    replies: Arc<ArrayQueue<CommandReply>>,
+    link: Arc<Link>,
 }
 
 impl CommandInbox {
+    /// The inbox of `link`.
+    pub fn new(link: Arc<Link>) -> Self {
+        Self { link }
+    }
+
     /// The oldest waiting request. Real-time safe.
     pub fn take(&self) -> Option<CommandRequest> {
-        self.requests.pop()
+        self.link.shared().commands.pop(&self.link.corrupt)
     }
 
-    /// Hands the relay the reply to the request that carried `token` (its `header.seq`).
-    /// Real-time safe.
+    /// Hands the channel process the reply to the request that carried `token` (its
+    /// `header.seq`). Real-time safe.
     pub fn answer(&self, token: u64, mut reply: CommandReply) {
-        // The relay matches replies by its own token, carried in header.seq.
+        // The channel process matches replies by its own token, carried in header.seq.
         reply.header.seq = token;
-        let _ = self.replies.push(reply);
-    }
-}
-
-/// Starts the relay thread with its own iceoryx2 node serving `<instance>/cmd`; returns once the
-/// service exists. A request the loop has not answered within `timeout` is refused as unanswered.
-/// The relay stops when the worker is dropped.
-pub fn start(
-    instance: &Instance,
-    timeout: Duration,
-    max_clients: usize,
-) -> Result<(Worker, CommandInbox)> {
-    let requests = Arc::new(ArrayQueue::new(QUEUE));
-    let replies = Arc::new(ArrayQueue::new(QUEUE));
-    let inbox = CommandInbox {
-        requests: requests.clone(),
-        replies: replies.clone(),
-    };
-    let setup = {
-        let instance = instance.clone();
-        move || {
-            let ep = Endpoint::new(&instance, "hubod-cmd").map_err(|e| e.to_string())?;
-            let server = ep.command_server(max_clients).map_err(|e| e.to_string())?;
-            Ok((ep, server, 0u64))
-        }
-    };
-    let step = move |(_ep, server, token): &mut (Endpoint, hubo_ipc::CommandServer, u64)| {
-        // Everything that waits, at once (each client has at most two requests in flight), so a
-        // client that always has one waiting cannot starve the others; e-stops go first.
-        let mut waiting = server.take(2 * max_clients);
-        waiting.sort_by_key(|p| p.request().code != CommandCode::EStop as u32);
-        while !waiting.is_empty() {
-            let rest = waiting.split_off(waiting.len().min(QUEUE));
-            relay_batch(&requests, &replies, waiting, token, timeout);
-            waiting = rest;
-        }
-    };
-    // Requests are polled every millisecond: replies come at the loop rate anyway.
-    let (worker, _) = Worker::spawn("hubod-cmd", Duration::from_millis(1), setup, step)?;
-    Ok((worker, inbox))
-}
-
-/// Hands `batch` to the loop and answers each request with the loop's reply, or as unanswered
-/// after `timeout`.
-fn relay_batch(
-    requests: &ArrayQueue<CommandRequest>,
-    replies: &ArrayQueue<CommandReply>,
-    batch: Vec<hubo_ipc::channels::Pending<CommandRequest>>,
-    token: &mut u64,
-    timeout: Duration,
-) {
-    let mut open = Vec::with_capacity(batch.len());
-    for p in batch {
-        *token += 1;
-        let mut forwarded = *p.request();
-        forwarded.header.seq = *token;
-        if requests.push(forwarded).is_err() {
-            let id = p.request().id;
-            p.answer(CommandReply::new(
-                id,
-                CommandStatus::Refused,
-                "hubod is busy: too many commands waiting; try again",
-            ));
-        } else {
-            open.push((*token, p));
-        }
-    }
-    let deadline = Instant::now() + timeout;
-    while !open.is_empty() && Instant::now() < deadline {
-        while let Some(mut r) = replies.pop() {
-            // A reply to a request that timed out earlier has nobody waiting for it any more.
-            if let Some(i) = open.iter().position(|(t, _)| *t == r.header.seq) {
-                let (_, p) = open.swap_remove(i);
-                r.id = p.request().id;
-                p.answer(r);
-            }
-        }
-        std::thread::sleep(Duration::from_micros(200));
-    }
-    for (_, p) in open {
-        let id = p.request().id;
-        // Not the loop: formatting may allocate here.
-        p.answer(CommandReply::new(
-            id,
-            CommandStatus::Refused,
-            &format!(
-                "hubod's loop did not answer within {} s (command_timeout_s)",
-                timeout.as_secs_f64()
-            ),
-        ));
+        let _ = self.link.shared().replies.push(&reply);
     }
 }
 

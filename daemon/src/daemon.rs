@@ -6,74 +6,36 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use std::path::Path;
+
 use anyhow::{Context, Result};
+use bytemuck::Zeroable;
 use hubo_drivers::{Backend, Command, Measured};
-use hubo_ipc::channels::{Endpoint, Instance, Leftovers};
+use hubo_ipc::channels::Instance;
 use hubo_ipc::wire::{Header, LoopTiming, NUM_SLOTS, StateFrame, daemon_flags, joint_flags};
 use hubo_model::JointTable;
 
-use crate::commands;
+use crate::commands::CommandInbox;
 use crate::config::{ClockMode, Config};
 use crate::control::{ControlSettings, Controller};
+use crate::link::{MAX_INSTANCE_LEN, Params};
 use crate::logq::{LogQueue, LogRecord};
-use crate::publish::{self, StateOutbox};
+use crate::publish::StateOutbox;
+use crate::supervisor::Supervisor;
 use crate::timing::{Schedule, monotonic_ns, sleep_until};
-use crate::update::{ControlCore, Inputs, Tick};
+use crate::update::{ControlCore, Inputs, RefInbox, Tick};
 use crate::worker::Worker;
-
-/// The node and every channel hubod serves, with their threads.
-struct Channels {
-    endpoint: Endpoint,
-    publisher: Worker,
-    state: StateOutbox,
-    refs: hubo_ipc::RefReceiver,
-    relay: Worker,
-    commands: commands::CommandInbox,
-    traj_worker: Worker,
-    trajs: crate::traj::TrajInbox,
-}
-
-impl Channels {
-    fn open(instance: &Instance, cfg: &Config, table: &JointTable) -> Result<Self> {
-        let endpoint = Endpoint::new(instance, "hubod")?;
-        let cleaned = endpoint.clean_dead_nodes();
-        if cleaned > 0 {
-            tracing::info!("removed shared-memory resources of {cleaned} dead process(es)");
-        }
-        let limits = &cfg.channels;
-        let (publisher, state) = publish::start(instance, limits.max_state_readers)?;
-        let refs = endpoint.ref_receiver(limits.max_ref_senders)?;
-        let (relay, commands) = commands::start(
-            instance,
-            std::time::Duration::from_secs_f64(cfg.command_timeout_s),
-            limits.max_command_clients,
-        )?;
-        let (traj_worker, trajs) =
-            crate::traj::start(instance, *table.slots(), limits.max_traj_clients)?;
-        Ok(Self {
-            endpoint,
-            publisher,
-            state,
-            refs,
-            relay,
-            commands,
-            traj_worker,
-            trajs,
-        })
-    }
-}
 
 /// hubod: the loop and everything it owns.
 pub struct Daemon {
-    // Ports first: they must drop before the node in `endpoint`.
     inputs: Inputs,
-    endpoint: Endpoint,
+    instance: Instance,
     state: StateOutbox,
-    _relay: Worker,
     _traj_worker: Worker,
     _estop: crate::estop::Listener,
-    // Dropped last: publishes what is still queued (the STOPPING frame) before it exits.
-    _publisher: Worker,
+    // Dropped last: the channel process publishes what is still queued (the STOPPING frame)
+    // before it exits.
+    channels: Supervisor,
     backend: Box<dyn Backend>,
     core: ControlCore,
     measured: Measured,
@@ -93,41 +55,39 @@ pub struct Daemon {
 }
 
 impl Daemon {
-    /// Sets everything up: cleans what a crashed daemon left, opens the channels, starts the
-    /// backend, and takes command = measured position.
+    /// Sets everything up: starts the channel process `channel_process --channel-process` (it
+    /// cleans what a crashed daemon left and opens the channels), starts the backend, and takes
+    /// command = measured position.
     pub fn new(
         cfg: &Config,
         table: JointTable,
         mut backend: Box<dyn Backend>,
         log: LogQueue,
+        channel_process: &Path,
     ) -> Result<Self> {
         let instance = Instance::new(&cfg.instance)?;
         // The group-only directory of all shared memory: made, or checked closed to others.
         hubo_ipc::access::prepare_dir(&hubo_ipc::access::ipc_dir())?;
-        // What dead processes left of this instance goes, however damaged: a crash never bricks.
-        let in_use = match hubo_ipc::channels::clear_leftovers(&instance)? {
-            Leftovers::Removed(0) => None,
-            Leftovers::Removed(n) => {
-                tracing::info!(
-                    "removed {n} shared-memory file(s) that dead processes left on instance '{}'",
-                    instance.name()
-                );
-                None
-            }
-            Leftovers::InUse(holders) => Some(holders),
-        };
-        hubo_ipc::access::prepare_instance_dir(&instance)?;
-        let channels = Channels::open(&instance, cfg, &table);
-        let ch = match (channels, in_use) {
-            (Ok(c), _) => c,
-            (Err(e), None) => return Err(e),
-            (Err(e), Some(holders)) => {
-                return Err(e.context(format!(
-                    "instance '{}' is in use by {holders}, so hubod keeps its shared memory",
-                    instance.name()
-                )));
-            }
-        };
+        let limits = &cfg.channels;
+        let mut params = Params::zeroed();
+        let name = instance.name().as_bytes();
+        if name.len() > MAX_INSTANCE_LEN {
+            anyhow::bail!(
+                "instance '{}': {} bytes, at most {MAX_INSTANCE_LEN}",
+                instance.name(),
+                name.len()
+            );
+        }
+        params.instance[..name.len()].copy_from_slice(name);
+        params.instance_len = name.len() as u32;
+        params.max_state_readers = limits.max_state_readers as u32;
+        params.max_ref_senders = limits.max_ref_senders as u32;
+        params.max_command_clients = limits.max_command_clients as u32;
+        params.max_traj_clients = limits.max_traj_clients as u32;
+        params.request_timeout_ns = (cfg.command_timeout_s * 1e9) as u64;
+        let channels = Supervisor::start(channel_process, params)?;
+        let link = channels.link().clone();
+        let (traj_worker, trajs) = crate::traj::start(link.clone(), *table.slots())?;
 
         // After the state channel: it proved that no other hubod serves this instance.
         let (estop_listener, estop) = crate::estop::start(&instance)?;
@@ -174,18 +134,17 @@ impl Daemon {
             0
         };
         Ok(Self {
-            state: ch.state,
+            state: StateOutbox::new(link.clone()),
             inputs: Inputs {
-                refs: ch.refs,
-                commands: ch.commands,
-                trajs: ch.trajs,
+                refs: RefInbox::new(link.clone()),
+                commands: CommandInbox::new(link),
+                trajs,
                 estop,
             },
             _estop: estop_listener,
-            endpoint: ch.endpoint,
-            _relay: ch.relay,
-            _traj_worker: ch.traj_worker,
-            _publisher: ch.publisher,
+            instance,
+            _traj_worker: traj_worker,
+            channels,
             backend,
             core: ControlCore::new(ctl),
             measured,
@@ -235,7 +194,7 @@ impl Daemon {
 
     /// The instance served.
     pub fn instance(&self) -> &Instance {
-        self.endpoint.instance()
+        &self.instance
     }
 
     /// Runs cycles until `stop` is set, `max_cycles` ran or robot time reached `max_robot_time_ns`,
@@ -344,6 +303,7 @@ impl Daemon {
             missed_deadlines: schedule.missed,
             log_dropped: self.log.dropped(),
             state_dropped: self.state.dropped(),
+            channel_restarts: self.channels.restarts(),
         });
         self.state.send(&self.frame);
     }
@@ -389,13 +349,10 @@ impl Daemon {
         f.traj = self.core.runner.state;
     }
 
-    /// Stops the backend. The channels are released when the daemon is dropped.
+    /// Stops the backend. The channels are released when the daemon is dropped (the channel
+    /// process publishes the STOPPING frame first).
     pub fn shutdown(mut self) -> Result<()> {
-        self.backend.stop().context("stopping the backend")?;
-        // iceoryx2 drops samples a reader has not taken yet when their publisher goes away: give
-        // readers a moment to take the STOPPING frame.
-        std::thread::sleep(std::time::Duration::from_millis(200));
-        Ok(())
+        self.backend.stop().context("stopping the backend")
     }
 }
 

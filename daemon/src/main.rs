@@ -36,7 +36,7 @@ CONFIGURATION
     [safety]   ref_timeout_s     a silent stream is held after this, s (default 0.5)
     [realtime] sched_fifo, priority (49), lock_memory, cpu_dma_latency, required (false)
 
-CHANNELS (iceoryx2)
+CHANNELS (iceoryx2, served by a second hubod process that hubod starts and restarts)
   <instance>/state  (+ /state/event)  latest state, one frame per cycle
   <instance>/ref                      masked joint references from clients
   <instance>/cmd                      commands (estop, release), one reply each
@@ -285,7 +285,9 @@ fn run(args: Args) -> Result<()> {
                 if cfg.realtime.required && !warnings.is_empty() {
                     anyhow::bail!("real-time set-up incomplete and realtime.required = true");
                 }
-                let mut daemon = Daemon::new(&cfg, table.clone(), backend, log)?;
+                // Its channel process is this very binary, even if the file was replaced since.
+                let me = std::path::Path::new("/proc/self/exe");
+                let mut daemon = Daemon::new(&cfg, table.clone(), backend, log, me)?;
                 rt::prefault_stack(1 << 20);
                 daemon.set_realtime_flags(fifo, locked, dma);
                 daemon.set_health(health);
@@ -338,6 +340,20 @@ fn main() -> ExitCode {
         )
         .with_writer(std::io::stderr)
         .init();
+    // hubod's own channel process (daemon/src/host.rs), started by hubod with the link at
+    // descriptors 3 and 4; not for people, so not in --help.
+    if std::env::args_os()
+        .nth(1)
+        .is_some_and(|a| a == "--channel-process")
+    {
+        return match hubod::host::main() {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("hubod channel process: {e:#}");
+                ExitCode::from(2)
+            }
+        };
+    }
     match run(Args::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

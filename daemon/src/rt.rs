@@ -82,6 +82,15 @@ pub fn setup_loop_thread(cfg: &RealtimeConfig) -> Result<(), String> {
     }
 }
 
+/// Puts the calling thread back under the normal scheduler: threads inherit SCHED_FIFO from the
+/// thread that starts them (the loop thread builds the daemon), and only the loop may have it.
+pub fn normal_scheduling() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: pthread_self() is the calling thread; param is a valid pointer. Going down needs no
+    // permission, so the result is not checked.
+    let _ = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_OTHER, &param) };
+}
+
 /// Touches `bytes` of stack so the loop never faults on a new stack page.
 #[inline(never)]
 pub fn prefault_stack(bytes: usize) {

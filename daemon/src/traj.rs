@@ -1,8 +1,9 @@
 //! Trajectories, executed inside the loop (so their timing does not depend on a client).
 //!
-//! A worker thread serves `<instance>/traj`. It validates each request against the joint limits
-//! and the current position — work that grows with the trajectory, so not in the loop — and hands
-//! the loop a ready [`Active`] through a lock-free queue. The loop samples it every cycle without
+//! A worker thread of the loop process takes the requests the channel process relays from
+//! `<instance>/traj` over the link. It validates each against the joint limits and the current
+//! position — work that grows with the trajectory, so not in the loop — and hands the loop a ready
+//! [`Active`] through a lock-free queue. The loop samples it every cycle without
 //! allocating, drives the joints through the safety layer, checks the path and goal tolerances,
 //! and gives finished trajectories back to the worker to free.
 
@@ -11,16 +12,18 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 use anyhow::Result;
+use bytemuck::Zeroable;
 use crossbeam::queue::ArrayQueue;
+use hubo_ipc::JOINT_NAMES;
 use hubo_ipc::wire::{
     CommandReply, CommandStatus, MAX_TRAJ_POINTS, MAX_TRAJS, NUM_SLOTS, TrajRequest, TrajState,
     traj_op, traj_status,
 };
-use hubo_ipc::{Endpoint, Instance, JOINT_NAMES};
 use hubo_model::trajectory::{DEFAULT_GOAL_TOLERANCE, DEFAULT_PATH_TOLERANCE};
 use hubo_model::{Interpolation, JointLimits, Trajectory};
 
 use crate::control::Controller;
+use crate::link::Link;
 use crate::worker::Worker;
 
 /// A validated trajectory with its sampling buffers.
@@ -140,12 +143,11 @@ pub fn from_request(r: &TrajRequest) -> Result<(Trajectory, f64), String> {
     Ok((traj, r.goal_time_tolerance))
 }
 
-/// Starts the worker serving `<instance>/traj` to at most `max_clients` clients, validating
+/// Starts the worker answering the trajectory requests that arrive over `link`, validating
 /// against `limits`.
 pub fn start(
-    instance: &Instance,
+    link: Arc<Link>,
     limits: [Option<JointLimits>; NUM_SLOTS],
-    max_clients: usize,
 ) -> Result<(Worker, TrajInbox)> {
     let to_loop = Arc::new(ArrayQueue::new(2));
     let retired = Arc::new(ArrayQueue::new(2 * MAX_TRAJS));
@@ -158,97 +160,104 @@ pub fn start(
         positions: positions.clone(),
         estopped: estopped.clone(),
     };
-    let setup = {
-        let instance = instance.clone();
-        move || {
-            let ep = Endpoint::new(&instance, "hubod-traj").map_err(|e| e.to_string())?;
-            let server = ep.traj_server(max_clients).map_err(|e| e.to_string())?;
-            Ok((ep, server))
-        }
-    };
-    let step = move |(_ep, server): &mut (Endpoint, hubo_ipc::TrajServer)| {
+    // A request is about 350 KB: it is copied into this buffer, not onto the stack.
+    let setup = || Ok::<_, String>(Box::new(TrajRequest::zeroed()));
+    let step = move |req: &mut Box<TrajRequest>| {
         while let Some(done) = retired.pop() {
             drop(done); // freed here, not in the loop
         }
-        // Everything that waits, each poll: iceoryx2 hands requests out client by client in a fixed
-        // order, so serving one at a time would let a busy client starve the others.
-        server.serve(2 * max_clients, |req| {
-            let reply = |status, msg: &str| CommandReply::new(req.id, status, msg);
-            if req.header.check().is_err() {
-                return reply(CommandStatus::Invalid, "wrong wire version");
-            }
-            match req.op {
-                traj_op::CANCEL => {
-                    if to_loop.push(ToLoop::Cancel).is_err() {
-                        return reply(CommandStatus::Refused, "busy: try again");
-                    }
-                    reply(
-                        CommandStatus::Ok,
-                        "cancelled: the joints hold where they are",
-                    )
-                }
-                traj_op::RUN | traj_op::CHECK => {
-                    let (traj, goal_time_tolerance) = match from_request(req) {
-                        Ok(t) => t,
-                        Err(e) => return reply(CommandStatus::Invalid, &e),
-                    };
-                    let start: [f64; NUM_SLOTS] = std::array::from_fn(|s| {
-                        f64::from_bits(positions[s].load(Ordering::Relaxed))
-                    });
-                    if let Err(e) = traj.validate(&limits, &start, "point") {
-                        return reply(
-                            CommandStatus::Refused,
-                            &format!("point {}: {}", e.line, e.reason),
-                        );
-                    }
-                    let summary = format!(
-                        "{} points, {} joints, {:.2} s",
-                        traj.times.len(),
-                        traj.joints.len(),
-                        traj.duration()
-                    );
-                    if req.op == traj_op::CHECK {
-                        return reply(CommandStatus::Ok, &format!("valid: {summary}"));
-                    }
-                    // Refused up front rather than accepted and aborted on its first cycle. (An
-                    // e-stop engaged after this check aborts it in the loop.)
-                    if estopped.load(Ordering::Relaxed) {
-                        return reply(
-                            CommandStatus::Refused,
-                            "in e-stop: `hubo cmd release` first",
-                        );
-                    }
-                    let n = traj.joints.len();
-                    let active = Box::new(Active {
-                        id: req.id,
-                        traj,
-                        goal_time_tolerance,
-                        start: vec![0.0; n],
-                        q: vec![0.0; n],
-                        qd: vec![0.0; n],
-                        cursor: 0,
-                        started_ns: None,
-                    });
-                    if to_loop.push(ToLoop::Run(active)).is_err() {
-                        return reply(
-                            CommandStatus::Refused,
-                            "busy: a trajectory is being handed over; try again",
-                        );
-                    }
-                    reply(
-                        CommandStatus::Ok,
-                        &format!("running trajectory {}: {summary}", req.id),
-                    )
-                }
-                op => reply(
-                    CommandStatus::Invalid,
-                    &format!("op = {op}: must be 1 (run), 2 (cancel) or 3 (check)"),
-                ),
-            }
-        });
+        let sh = link.shared();
+        while sh.trajs.pop_into(req, &link.corrupt) {
+            let token = req.header.seq;
+            let mut reply = answer(req, &to_loop, &positions, &estopped, &limits);
+            reply.header.seq = token;
+            // A full ring means the channel process is gone; its client then times out.
+            let _ = sh.traj_replies.push(&reply);
+        }
     };
     let (worker, _) = Worker::spawn("hubod-traj", Duration::from_millis(1), setup, step)?;
     Ok((worker, inbox))
+}
+
+/// The reply to one request; a valid run goes to the loop through `to_loop`.
+fn answer(
+    req: &TrajRequest,
+    to_loop: &ArrayQueue<ToLoop>,
+    positions: &[AtomicU64; NUM_SLOTS],
+    estopped: &AtomicBool,
+    limits: &[Option<JointLimits>; NUM_SLOTS],
+) -> CommandReply {
+    let reply = |status, msg: &str| CommandReply::new(req.id, status, msg);
+    if req.header.check().is_err() {
+        return reply(CommandStatus::Invalid, "wrong wire version");
+    }
+    match req.op {
+        traj_op::CANCEL => {
+            if to_loop.push(ToLoop::Cancel).is_err() {
+                return reply(CommandStatus::Refused, "busy: try again");
+            }
+            reply(
+                CommandStatus::Ok,
+                "cancelled: the joints hold where they are",
+            )
+        }
+        traj_op::RUN | traj_op::CHECK => {
+            let (traj, goal_time_tolerance) = match from_request(req) {
+                Ok(t) => t,
+                Err(e) => return reply(CommandStatus::Invalid, &e),
+            };
+            let start: [f64; NUM_SLOTS] =
+                std::array::from_fn(|s| f64::from_bits(positions[s].load(Ordering::Relaxed)));
+            if let Err(e) = traj.validate(limits, &start, "point") {
+                return reply(
+                    CommandStatus::Refused,
+                    &format!("point {}: {}", e.line, e.reason),
+                );
+            }
+            let summary = format!(
+                "{} points, {} joints, {:.2} s",
+                traj.times.len(),
+                traj.joints.len(),
+                traj.duration()
+            );
+            if req.op == traj_op::CHECK {
+                return reply(CommandStatus::Ok, &format!("valid: {summary}"));
+            }
+            // Refused up front rather than accepted and aborted on its first cycle. (An
+            // e-stop engaged after this check aborts it in the loop.)
+            if estopped.load(Ordering::Relaxed) {
+                return reply(
+                    CommandStatus::Refused,
+                    "in e-stop: `hubo cmd release` first",
+                );
+            }
+            let n = traj.joints.len();
+            let active = Box::new(Active {
+                id: req.id,
+                traj,
+                goal_time_tolerance,
+                start: vec![0.0; n],
+                q: vec![0.0; n],
+                qd: vec![0.0; n],
+                cursor: 0,
+                started_ns: None,
+            });
+            if to_loop.push(ToLoop::Run(active)).is_err() {
+                return reply(
+                    CommandStatus::Refused,
+                    "busy: a trajectory is being handed over; try again",
+                );
+            }
+            reply(
+                CommandStatus::Ok,
+                &format!("running trajectory {}: {summary}", req.id),
+            )
+        }
+        op => reply(
+            CommandStatus::Invalid,
+            &format!("op = {op}: must be 1 (run), 2 (cancel) or 3 (check)"),
+        ),
+    }
 }
 
 /// The running trajectories (up to [`MAX_TRAJS`], on disjoint joints), inside the loop.

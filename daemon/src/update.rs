@@ -4,11 +4,13 @@
 //! ([`ControlCore::send_board_commands`]). It touches no backend. Allocation-free.
 
 use hubo_drivers::{Backend, Measured};
-use hubo_ipc::channels::{RefReceiver, SourceId};
+use std::sync::Arc;
+
 use hubo_ipc::wire::{NUM_SLOTS, Rejection};
 
 use crate::commands::{self, BoardRequest, CommandInbox, Decision};
 use crate::control::Controller;
+use crate::link::{Link, SourcedRef};
 use crate::logq::{LogQueue, LogRecord};
 use crate::traj::{Runner, TrajInbox};
 
@@ -17,12 +19,43 @@ pub const MAX_REFS_PER_CYCLE: usize = 64;
 /// Most commands taken per cycle.
 pub const MAX_COMMANDS_PER_CYCLE: usize = 8;
 
-/// Where clients' requests wait for the loop: the reference channel, the command relay and the
-/// trajectory worker's queue.
+/// A reference sender, as the loop tells them apart: iceoryx2's unique publisher id.
+pub type SourceId = u128;
+
+/// Reference frames from every sender, relayed by the channel process.
+pub struct RefInbox {
+    link: Arc<Link>,
+}
+
+impl RefInbox {
+    /// The inbox of `link`.
+    pub fn new(link: Arc<Link>) -> Self {
+        Self { link }
+    }
+
+    /// Hands at most `limit` waiting frames, oldest first, to `f` with their sender. Real-time
+    /// safe.
+    pub fn drain(&self, limit: usize, mut f: impl FnMut(SourceId, &hubo_ipc::wire::RefFrame)) {
+        let ring = &self.link.shared().refs;
+        let mut r = <SourcedRef as bytemuck::Zeroable>::zeroed();
+        for _ in 0..limit {
+            if !ring.pop_into(&mut r, &self.link.corrupt) {
+                break;
+            }
+            f(
+                u128::from(r.source[0]) | (u128::from(r.source[1]) << 64),
+                &r.frame,
+            );
+        }
+    }
+}
+
+/// Where clients' requests wait for the loop: references and commands from the channel process,
+/// trajectories from their worker, and e-stops by signal or socket.
 pub struct Inputs {
     /// Reference frames from every publisher.
-    pub refs: RefReceiver,
-    /// Commands, through the relay thread.
+    pub refs: RefInbox,
+    /// Commands, through the channel process.
     pub commands: CommandInbox,
     /// Validated trajectories, from their worker.
     pub trajs: TrajInbox,

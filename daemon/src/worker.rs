@@ -30,6 +30,7 @@ impl Worker {
         let thread = std::thread::Builder::new().name(name.into()).spawn({
             let stop = stop.clone();
             move || {
+                crate::rt::normal_scheduling();
                 let mut state = match setup() {
                     Ok(s) => {
                         let _ = ready_tx.send(Ok(()));

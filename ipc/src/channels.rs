@@ -752,6 +752,8 @@ pub trait Request: Copy + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend + '
     fn stamp(&mut self, id: u64);
     /// Its id.
     fn id(&self) -> u64;
+    /// Its header (a relay carries its own token in `seq`).
+    fn header_mut(&mut self) -> &mut Header;
 }
 
 /// Both requests carry `id` and `header` under those names.
@@ -764,6 +766,9 @@ macro_rules! impl_request {
             }
             fn id(&self) -> u64 {
                 self.id
+            }
+            fn header_mut(&mut self) -> &mut Header {
+                &mut self.header
             }
         }
     )*};
@@ -872,24 +877,6 @@ impl<Q: Request> RequestServer<Q> {
             }
         }
         out
-    }
-
-    /// Answers at most `limit` waiting requests with `handle`. Returns how many were answered.
-    pub fn serve(&self, limit: usize, mut handle: impl FnMut(&Q) -> CommandReply) -> usize {
-        let mut n = 0;
-        while n < limit {
-            match self.server.receive() {
-                Ok(Some(active)) => {
-                    let reply = handle(active.payload());
-                    if let Ok(r) = active.loan_uninit() {
-                        let _ = r.write_payload(reply).send();
-                    }
-                    n += 1;
-                }
-                _ => break,
-            }
-        }
-        n
     }
 }
 

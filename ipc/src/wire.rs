@@ -3,8 +3,11 @@
 //! Contract for every type here: `#[repr(C)]`, plain old data (no pointers, no heap), fixed size,
 //! the same layout in every process built from the same source. Each frame starts with a
 //! [`Header`] whose `magic` and `version` a receiver checks before trusting anything else; bump
-//! [`WIRE_VERSION`] on any change to a type in this file.
+//! [`WIRE_VERSION`] on any change to a type in this file. Every type is `Pod`: any bit pattern is
+//! a value (the compiler checks there is no padding), so a receiver may copy one out of memory a
+//! peer can scribble on and then validate it.
 
+use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 
 pub use crate::slots::NUM_SLOTS;
@@ -12,11 +15,11 @@ pub use crate::slots::NUM_SLOTS;
 /// `"HUBO"` in ASCII; a frame without it was not written by a hubo-rs peer.
 pub const WIRE_MAGIC: u32 = 0x4855_424F;
 /// Version of the types in this file. Peers with another version are refused.
-pub const WIRE_VERSION: u32 = 6;
+pub const WIRE_VERSION: u32 = 7;
 
 /// Start of every frame.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, Pod, Zeroable)]
 pub struct Header {
     /// Always [`WIRE_MAGIC`].
     pub magic: u32,
@@ -114,7 +117,7 @@ pub enum RefKind {
 /// A joint reference from one client. Only the slots whose bit is set in `mask` are read; the
 /// others belong to other clients and are left as they are.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, ZeroCopySend, Pod, Zeroable)]
 pub struct RefFrame {
     /// Version check and sequence.
     pub header: Header,
@@ -191,7 +194,7 @@ pub mod joint_flags {
 
 /// One joint in a state frame.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 pub struct JointState {
     /// The goal: the last accepted (and clamped) reference, rad.
     pub goal: f64,
@@ -306,7 +309,7 @@ pub mod daemon_flags {
 
 /// What the loop measured about itself in one cycle.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Pod, Zeroable)]
 pub struct LoopTiming {
     /// Configured period, ns.
     pub period_ns: u64,
@@ -326,13 +329,16 @@ pub struct LoopTiming {
     pub missed_deadlines: u64,
     /// Log records dropped because the log queue was full, since start.
     pub log_dropped: u64,
-    /// State frames replaced before hubod's publisher thread published them, since start.
+    /// State frames replaced before hubod's channel process published them, since start.
     pub state_dropped: u64,
+    /// Times hubod's channel process (every iceoryx2 port of hubod) was restarted after it
+    /// crashed or hung, since start.
+    pub channel_restarts: u64,
 }
 
 /// A force/torque sensor reading (6 axes, sensor frame). Hubo's boards give Mx, My, Fz only.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 pub struct FtState {
     /// 1 if the backend measures this sensor; 0 means the values are meaningless (zero).
     pub available: u32,
@@ -346,7 +352,7 @@ pub struct FtState {
 
 /// An IMU or tilt-sensor reading (sensor frame).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 pub struct ImuState {
     /// 1 if the backend measures this sensor; 0 means the values are meaningless (zero).
     pub available: u32,
@@ -360,7 +366,7 @@ pub struct ImuState {
 
 /// The floating base (pelvis) in the world: known in simulation, not on hardware.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 pub struct BaseState {
     /// 1 if the backend knows the base pose (the simulator); 0 on hardware.
     pub available: u32,
@@ -378,7 +384,7 @@ pub struct BaseState {
 
 /// The CAN buses' health, where the backend has buses (the `can` backend); counts since start.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Pod, Zeroable)]
 pub struct BusState {
     /// 1 if the backend drives CAN buses; 0 otherwise.
     pub available: u32,
@@ -402,7 +408,7 @@ pub struct BusState {
 
 /// The power board: the robot's supply (the `can` backend; Hubo-ACH's `hubo_state.power`).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 pub struct PowerState {
     /// 1 if measured; 0 otherwise.
     pub available: u32,
@@ -421,7 +427,7 @@ pub const MAX_PAD_CONTACTS: usize = 16;
 
 /// One point of contact on a pad, like one cell of a touch-sensor array (thesis §6.7.3).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 pub struct ContactPoint {
     /// Where, in the pad's frame (its centre; x forward, z out of the sole for feet), m.
     pub position: [f64; 3],
@@ -447,7 +453,7 @@ pub const FINGER_PARTS: [&str; 6] = [
 
 /// The active contact points of one pad.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 pub struct PadContacts {
     /// 1 if the backend senses contacts on this pad (the simulator); 0 on hardware.
     pub available: u32,
@@ -487,7 +493,7 @@ pub mod backend_kind {
 
 /// Progress of the trajectory hubod runs (or ran last), in every state frame.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 pub struct TrajState {
     /// The trajectory's id (its request's id); 0 = none yet.
     pub id: u64,
@@ -550,7 +556,7 @@ pub mod traj_op {
 
 /// A trajectory for hubod to run (`<instance>/traj`; the reply is a [`CommandReply`]).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, ZeroCopySend, Pod, Zeroable)]
 pub struct TrajRequest {
     /// Version check.
     pub header: Header,
@@ -582,7 +588,7 @@ pub struct TrajRequest {
 
 /// The whole robot and loop, once per cycle.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, ZeroCopySend, Pod, Zeroable)]
 pub struct StateFrame {
     /// Version check, cycle number (`seq`), CLOCK_MONOTONIC at publish (`stamp_ns`).
     pub header: Header,
@@ -671,7 +677,7 @@ pub mod stability_method {
 
 /// One method's verdict on one state.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 pub struct MethodResult {
     /// 1 if this method ran on this state.
     pub ran: u32,
@@ -688,7 +694,7 @@ pub struct MethodResult {
 
 /// The stability of the robot in one state frame.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, ZeroCopySend, Pod, Zeroable)]
 pub struct StabilityFrame {
     /// Version check; `seq` counts results, `stamp_ns` is when this one was published.
     pub header: Header,
@@ -790,7 +796,7 @@ pub const ALL_JOINTS: i32 = -1;
 
 /// A command to hubod.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, ZeroCopySend, Pod, Zeroable)]
 pub struct CommandRequest {
     /// Version check.
     pub header: Header,
@@ -834,7 +840,7 @@ pub const REPLY_MESSAGE_LEN: usize = 256;
 
 /// hubod's answer to one [`CommandRequest`].
 #[repr(C)]
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, ZeroCopySend, Pod, Zeroable)]
 pub struct CommandReply {
     /// Version check.
     pub header: Header,

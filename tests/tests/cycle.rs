@@ -81,7 +81,14 @@ fn a_board_command_is_sent_after_the_cycles_write_and_its_hold_is_the_next_comma
         calls: calls.clone(),
     };
     let log = LogQueue::new(1024);
-    let mut daemon = Daemon::new(&cfg, table, Box::new(backend), log.clone()).unwrap();
+    let mut daemon = Daemon::new(
+        &cfg,
+        table,
+        Box::new(backend),
+        log.clone(),
+        &hubo_tests::bin("hubod"),
+    )
+    .unwrap();
 
     let client = std::thread::spawn(move || {
         let ep = Endpoint::new(&Instance::new(&instance).unwrap(), "client").unwrap();

@@ -33,6 +33,7 @@ fn loop_allocates_nothing_over_1000_cycles() {
         table.clone(),
         Box::new(KinematicBackend::new(&table)),
         log.clone(),
+        &hubo_tests::bin("hubod"),
     )
     .unwrap();
 

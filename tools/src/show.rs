@@ -98,7 +98,7 @@ pub fn json(f: &StateFrame, instance: &str, all: bool) -> Value {
         "timing": {"period_ns": t.period_ns, "wake_latency_ns": t.wake_latency_ns, "read_ns": t.read_ns,
             "update_ns": t.update_ns, "write_ns": t.write_ns, "cycle_period_ns": t.cycle_period_ns,
             "overruns": t.overruns, "missed_deadlines": t.missed_deadlines, "log_dropped": t.log_dropped,
-            "state_dropped": t.state_dropped},
+            "state_dropped": t.state_dropped, "channel_restarts": t.channel_restarts},
         "rejections": rejections,
         "joints": joints,
         "ft": ft,
@@ -137,6 +137,13 @@ pub fn table(f: &StateFrame, instance: &str, all: bool) -> String {
         t.overruns,
         t.missed_deadlines
     );
+    if t.channel_restarts > 0 {
+        let _ = writeln!(
+            s,
+            "channels  restarted {} time(s) after the channel process crashed or hung (see hubod's log)",
+            t.channel_restarts
+        );
+    }
     let refused: Vec<String> = Rejection::ALL
         .iter()
         .filter(|r| f.rejected(**r) > 0)
