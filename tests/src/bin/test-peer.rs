@@ -1,6 +1,7 @@
 //! `hubo-test-peer`: the other process in end-to-end tests — a reference stream that can be
-//! killed mid-stream, a rogue publisher that sends every kind of bad frame, and an idle client
-//! that only holds its slots.
+//! killed mid-stream, a rogue publisher that sends every kind of bad frame, an idle client that
+//! only holds its slots, and a scribbler that writes random bytes into every file of an instance
+//! it can open for writing.
 
 use std::time::{Duration, Instant};
 
@@ -60,11 +61,79 @@ enum Mode {
         #[arg(long, default_value_t = 60.0)]
         duration: f64,
     },
+    /// Writes random bytes at random places into every file under the instance's directory that
+    /// it may open for writing, over and over (uses no iceoryx2 itself).
+    Scribble {
+        #[arg(long, default_value_t = 10.0)]
+        duration: f64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+}
+
+/// Every regular file under `dir`.
+fn files_under(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        match e.file_type() {
+            Ok(t) if t.is_dir() => files_under(&e.path(), out),
+            Ok(t) if t.is_file() => out.push(e.path()),
+            _ => {}
+        }
+    }
+}
+
+/// See [`Mode::Scribble`]. Prints what it wrote into and what it could not open.
+fn scribble(instance: &Instance, duration: f64, seed: u64) {
+    use std::collections::BTreeSet;
+    use std::os::unix::fs::FileExt;
+    let dir = hubo_ipc::access::instance_dir(instance);
+    let mut rng = XorShift(seed.max(1));
+    let (mut written, mut refused) = (BTreeSet::new(), BTreeSet::new());
+    let mut writes = 0u64;
+    let start = Instant::now();
+    while start.elapsed().as_secs_f64() < duration {
+        let mut files = Vec::new();
+        files_under(&dir, &mut files);
+        for path in files {
+            let name = path
+                .strip_prefix(&dir)
+                .map_or_else(|_| path.display().to_string(), |p| p.display().to_string());
+            let Ok(f) = std::fs::OpenOptions::new().write(true).open(&path) else {
+                refused.insert(name);
+                continue;
+            };
+            let len = f.metadata().map_or(0, |m| m.len());
+            for _ in 0..4 {
+                if len == 0 {
+                    break;
+                }
+                let at = rng.next() % len;
+                let bytes = rng.next().to_ne_bytes();
+                let n = (1 + rng.next() % 8).min(len - at) as usize;
+                if f.write_at(&bytes[..n], at).is_ok() {
+                    writes += 1;
+                }
+            }
+            written.insert(name);
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    println!("{writes} writes into {} files", written.len());
+    for f in &written {
+        println!("written: {f}");
+    }
+    for f in refused.difference(&written) {
+        println!("refused: {f}");
+    }
 }
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
     let instance = Instance::new(&cli.instance)?;
+    if let Mode::Scribble { duration, seed } = cli.mode {
+        scribble(&instance, duration, seed);
+        return Ok(());
+    }
     let endpoint = Endpoint::new(&instance, &format!("peer-{}", std::process::id()))?;
     let mut tx = endpoint.ref_sender()?;
     let start = Instant::now();
@@ -92,6 +161,7 @@ fn main() -> Result<()> {
             }
         }
         Mode::Hold { duration } => std::thread::sleep(Duration::from_secs_f64(duration)),
+        Mode::Scribble { .. } => unreachable!("handled above, without iceoryx2"),
         Mode::Random { duration, seed } => {
             let mut rng = XorShift(seed.max(1));
             let mut i = 0u64;
