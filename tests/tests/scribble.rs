@@ -78,7 +78,10 @@ impl Backend for Checking {
                 self.seen.unsafe_commands.fetch_add(1, Ordering::Relaxed);
                 let mut first = self.seen.first_unsafe.lock().unwrap();
                 first.get_or_insert_with(|| {
-                    format!("slot {slot}: {q} (limits {l:?}, jump {jump} in {} s)", self.dt)
+                    format!(
+                        "slot {slot}: {q} (limits {l:?}, jump {jump} in {} s)",
+                        self.dt
+                    )
                 });
             }
         }
@@ -130,9 +133,9 @@ fn scribble(inst: &str, seconds: f64) -> std::process::Child {
 #[test]
 fn scribbling_on_every_group_writable_file_never_stops_the_loop_or_a_restart() {
     // SAFETY: geteuid has no preconditions.
+    let euid = unsafe { libc::geteuid() };
     assert_eq!(
-        unsafe { libc::geteuid() },
-        0,
+        euid, 0,
         "this test switches users with setpriv: run it as root (CI does)"
     );
     // This test binary's own directory, of the test group (as install.sh makes /dev/shm/hubo).
@@ -232,7 +235,10 @@ fn scribbling_on_every_group_writable_file_never_stops_the_loop_or_a_restart() {
         engaged.requested_at,
         engaged.cycle
     );
-    assert!(report.contains("written: "), "nothing was writable: {report}");
+    assert!(
+        report.contains("written: "),
+        "nothing was writable: {report}"
+    );
     // The data segments are their owner's: those that existed when the scribble began were never
     // opened for writing by the group. (A segment made during the scribble is 0666 for the
     // microseconds between iceoryx2's chmod and ours; the README's access section says so.)
@@ -242,11 +248,15 @@ fn scribbling_on_every_group_writable_file_never_stops_the_loop_or_a_restart() {
         .filter(|f| f.ends_with(".data"))
         .collect();
     assert!(
-        !written.iter().any(|f| segments_before.iter().any(|b| b == f)),
+        !written
+            .iter()
+            .any(|f| segments_before.iter().any(|b| b == f)),
         "a data segment was writable: {written:?}"
     );
     assert!(
-        report.lines().any(|l| l.starts_with("refused: ") && l.ends_with(".data")),
+        report
+            .lines()
+            .any(|l| l.starts_with("refused: ") && l.ends_with(".data")),
         "{report}"
     );
     eprintln!(
@@ -285,7 +295,11 @@ fn scribbling_on_every_group_writable_file_never_stops_the_loop_or_a_restart() {
         let _ = p.0.kill();
         p.0.wait().map(|s| s.to_string()).unwrap_or_default()
     };
-    eprintln!("stream client: {}; flood client: {}", outcome(stream), outcome(flood));
+    eprintln!(
+        "stream client: {}; flood client: {}",
+        outcome(stream),
+        outcome(flood)
+    );
     // (It may be between two attempts: the supervisor backs off while new ones fail.)
     let child = (0..300)
         .find_map(|_| {

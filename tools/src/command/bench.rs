@@ -352,11 +352,13 @@ fn loop_bench(instance: &Instance, duration: f64, as_json: bool) -> Result<ExitC
     let base_s = Summary::of(&mut base).context("no baseline samples")?;
     let lat_s = c.latency.summary_us().context("no frames")?;
     let per_s = c.period.summary_us().context("no frames")?;
+    let del_s = c.delivery.summary_us().context("no frames")?;
     let (overruns, missed) = (c.overruns, c.missed_deadlines);
     let flags = hubo_tools::show::daemon_flag_names(last.daemon_flags);
     let v = json!({"instance": instance.name(), "duration_s": duration, "period_ns": last.timing.period_ns,
         "cycles": frames, "frames_missed_by_reader": gaps, "overruns": overruns, "missed_deadlines": missed,
         "daemon_flags": flags, "wake_latency_us": lat_s.json(), "cycle_period_us": per_s.json(),
+        "delivery_us": del_s.json(),
         "baseline": {"what": "bare clock_nanosleep loop in this process, same period, same run", "sched_fifo": base_fifo,
             "wake_latency_us": base_s.json()}});
     if as_json {
@@ -380,6 +382,7 @@ fn loop_bench(instance: &Instance, duration: f64, as_json: bool) -> Result<ExitC
         for (name, s) in [
             ("hubod wake-up latency", lat_s),
             ("hubod cycle period", per_s),
+            ("delivery: frame stamped → this reader", del_s),
             (base_name, base_s),
         ] {
             println!(

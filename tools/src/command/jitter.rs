@@ -58,6 +58,9 @@ pub struct Collected {
     pub latency_bins: Option<Histogram>,
     /// Cycle period (wake to wake).
     pub period: Stream,
+    /// Delivery: from the loop stamping a frame to this reader holding it (through hubod's
+    /// channel process and iceoryx2).
+    pub delivery: Stream,
     /// Phase times: backend read, update, backend write.
     pub phases: [Stream; 3],
     /// Frames this reader did not see (the state channel keeps only the latest).
@@ -88,6 +91,7 @@ pub fn collect(
         latency: Stream::new(),
         latency_bins: bins,
         period: Stream::new(),
+        delivery: Stream::new(),
         phases: [Stream::new(), Stream::new(), Stream::new()],
         gaps: 0,
         overruns: 0,
@@ -123,6 +127,8 @@ pub fn collect(
             }
             Followed::Waiting => continue,
         };
+        c.delivery
+            .add_ns(hubo_ipc::channels::monotonic_ns().saturating_sub(f.header.stamp_ns));
         let t = &f.timing;
         c.latency.add_ns(t.wake_latency_ns.max(0) as u64); // never negative: the loop sleeps to absolute deadlines
         if let Some(h) = &mut c.latency_bins {
