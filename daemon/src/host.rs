@@ -210,8 +210,11 @@ impl<Q: Request + Pod> Relay<Q> {
                 ),
             ));
         };
-        while self.waiting.front().is_some_and(|(t, _)| late(t)) {
-            if let Some((_, p)) = self.waiting.pop_front() {
+        if self.waiting.iter().any(|(t, _)| late(t)) {
+            let (expired, kept): (VecDeque<_>, VecDeque<_>) =
+                self.waiting.drain(..).partition(|(t, _)| late(t));
+            self.waiting = kept;
+            for (_, p) in expired {
                 refuse(p);
             }
         }
