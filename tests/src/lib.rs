@@ -184,6 +184,32 @@ impl Peer {
         )
     }
 
+    /// A reference stream to `joint`: center + amplitude·sin(2π·freq·t), direct mode, plus any
+    /// `extra` flags (`--rate`, `--duration`).
+    pub fn stream(
+        instance: &str,
+        joint: &str,
+        (center, amplitude, freq): (f64, f64, f64),
+        extra: &[&str],
+    ) -> Self {
+        let (c, a, f) = (center.to_string(), amplitude.to_string(), freq.to_string());
+        let mut args = vec![
+            "--instance",
+            instance,
+            "stream",
+            "--joint",
+            joint,
+            "--center",
+            &c,
+            "--amplitude",
+            &a,
+            "--freq",
+            &f,
+        ];
+        args.extend_from_slice(extra);
+        Self::start(&args)
+    }
+
     /// Waits for the peer to end; returns whether it succeeded.
     pub fn wait(&mut self) -> bool {
         self.0.wait().map(|s| s.success()).unwrap_or(false)

@@ -168,36 +168,18 @@ fn two_clients_with_disjoint_masks_do_not_overwrite_each_other() {
     let inst = unique_instance("masks");
     let _d = Daemon::start(&inst, &[]);
     let reader = Reader::connect(&inst).unwrap();
-    let mut a = Peer::start(&[
-        "--instance",
+    let mut a = Peer::stream(
         &inst,
-        "stream",
-        "--joint",
         "REB",
-        "--center",
-        "-1.0",
-        "--amplitude",
-        "0.3",
-        "--freq",
-        "1",
-        "--rate",
-        "200",
-        "--duration",
-        "4",
-    ]);
-    let mut b = Peer::start(&[
-        "--instance",
+        (-1.0, 0.3, 1.0),
+        &["--rate", "200", "--duration", "4"],
+    );
+    let mut b = Peer::stream(
         &inst,
-        "stream",
-        "--joint",
         "LEB",
-        "--center",
-        "-0.5",
-        "--rate",
-        "200",
-        "--duration",
-        "4",
-    ]);
+        (-0.5, 0.0, 0.5),
+        &["--rate", "200", "--duration", "4"],
+    );
     std::thread::sleep(Duration::from_millis(700));
     let frames = reader.collect(Duration::from_secs(2));
     assert!(frames.len() > 100, "only {} frames", frames.len());
@@ -231,21 +213,7 @@ fn killed_client_leaves_daemon_running_and_joints_holding() {
     let mut d = Daemon::start(&inst, &["--ref-timeout", "0.3"]);
     let reader = Reader::connect(&inst).unwrap();
     let reb = slot_of("REB").unwrap();
-    let mut peer = Peer::start(&[
-        "--instance",
-        &inst,
-        "stream",
-        "--joint",
-        "REB",
-        "--center",
-        "-1.0",
-        "--amplitude",
-        "0.5",
-        "--freq",
-        "1",
-        "--rate",
-        "100",
-    ]);
+    let mut peer = Peer::stream(&inst, "REB", (-1.0, 0.5, 1.0), &["--rate", "100"]);
     let before = reader.collect(Duration::from_millis(1500));
     assert!(
         before.iter().any(|f| f.joints[reb].goal != 0.0),

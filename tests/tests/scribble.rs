@@ -184,19 +184,7 @@ fn scribbling_on_every_group_writable_file_never_stops_the_loop_or_a_restart() {
     ready_rx.recv().expect("the daemon did not start");
 
     // Clients: a valid stream that moves REB through its range, and a random flood.
-    let stream = Peer::start(&[
-        "--instance",
-        &inst,
-        "stream",
-        "--joint",
-        "REB",
-        "--center",
-        "-1.0",
-        "--amplitude",
-        "0.8",
-        "--freq",
-        "0.3",
-    ]);
+    let stream = Peer::stream(&inst, "REB", (-1.0, 0.8, 0.3), &[]);
     let flood = Peer::start(&["--instance", &inst, "random", "--duration", "12"]);
     std::thread::sleep(Duration::from_millis(500));
 
