@@ -102,6 +102,11 @@ impl Ports {
 
     fn serve(self, link: &Link) {
         let sh = link.shared();
+        // What a channel process before this one left in the rings it reads: replies to requests
+        // it alone knew, and state frames older than the next one.
+        while sh.replies.pop(&link.corrupt).is_some() {}
+        while sh.traj_replies.pop(&link.corrupt).is_some() {}
+        while sh.state.pop(&link.corrupt).is_some() {}
         let timeout = Duration::from_nanos(self.limits.request_timeout_ns);
         let mut commands = Relay::new(timeout, 2 * self.limits.max_command_clients as usize);
         let mut trajs = Relay::new(timeout, 2 * self.limits.max_traj_clients as usize);
@@ -156,7 +161,9 @@ impl<Q: Request + Pod> Relay<Q> {
         Self {
             waiting: VecDeque::new(),
             open: Vec::new(),
-            token: 0,
+            // Never a token of an earlier channel process, whose requests may still be in the
+            // loop's hands.
+            token: hubo_ipc::channels::monotonic_ns(),
             timeout,
             max,
         }

@@ -300,12 +300,22 @@ impl Robot {
         base: &Isometry3<f64>,
     ) -> Vec<Isometry3<f64>> {
         let mut poses = vec![Isometry3::identity(); self.links.len()];
+        self.forward_kinematics_into(q, base, &mut poses);
+        poses
+    }
+
+    /// [`Robot::forward_kinematics`] into `poses` (one per link), without allocating.
+    pub fn forward_kinematics_into(
+        &self,
+        q: &[f64; NUM_SLOTS],
+        base: &Isometry3<f64>,
+        poses: &mut [Isometry3<f64>],
+    ) {
         poses[self.root] = *base;
         for j in &self.joints {
             let rot = UnitQuaternion::from_axis_angle(&j.axis, self.joint_angle(j, q));
             poses[j.child] = poses[j.parent] * j.origin * rot;
         }
-        poses
     }
 
     /// Total mass, kg.

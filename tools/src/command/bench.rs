@@ -12,7 +12,7 @@ use hubo_tools::connect::Client;
 use hubo_tools::stats::Summary;
 use serde_json::json;
 
-/// `hubo bench ipc|loop`
+/// `hubo bench ipc|loop|ik`
 #[derive(clap::Args, Debug)]
 pub struct Args {
     #[command(subcommand)]
@@ -46,6 +46,19 @@ enum What {
         #[arg(long)]
         json: bool,
     },
+    /// The whole-body IK beside the finite-difference IK on one four-point ladder pose (the same
+    /// goals, the same run), and how often it finds random reachable goal sets from standing.
+    Ik {
+        /// Timed solves of each IK.
+        #[arg(long, default_value_t = 200)]
+        samples: usize,
+        /// Random goal sets.
+        #[arg(long, default_value_t = 200)]
+        sets: usize,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// (internal) the receiving process of `bench ipc`.
     #[command(hide = true)]
     IpcPeer {
@@ -69,6 +82,11 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
             json,
         } => ipc(samples, rate, dma_latency, json),
         What::Loop { duration, json } => loop_bench(instance, duration, json),
+        What::Ik {
+            samples,
+            sets,
+            json,
+        } => super::bench_ik::run(samples, sets, json),
         What::IpcPeer {
             transport,
             reader,

@@ -1,6 +1,7 @@
 //! One module per subcommand.
 
 pub mod bench;
+pub mod bench_ik;
 pub mod cmd;
 pub mod console;
 pub mod demo;
