@@ -4,79 +4,33 @@
 //!
 //!     cargo run -p hubo-model --example ladder_pose 4 > sim-backend/scenes/ladder-on-rung.toml
 
-use hubo_ipc::wire::NUM_SLOTS;
 use hubo_ipc::{JOINT_NAMES, slot_of};
+use hubo_model::Robot;
 use hubo_model::ik::{Goal, solve};
-use hubo_model::scene::{Ladder, ScenePart};
-use hubo_model::{Robot, Scene};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use hubo_model::ladder_pose::FourPoint;
+use hubo_model::scene::Ladder;
 
 fn main() {
     let robot = Robot::drchubo();
-    let scene = Scene {
-        ladder: Some(Ladder::default()),
-        ..Scene::default()
-    };
-    let rung = |n: u32| {
-        scene
-            .shapes()
-            .into_iter()
-            .find(|s| s.part == ScenePart::Rung(n))
-            .expect("rung")
-            .pose
-            .translation
-            .vector
-    };
-    let radius = Ladder::default().rung_diameter / 2.0;
     let hand_rung: u32 = std::env::args()
         .nth(1)
         .map_or(5, |a| a.parse().expect("rung number"));
-    let (feet, hands) = (rung(0), rung(hand_rung));
-    let base = Isometry3::translation(feet.x - 0.02, 0.0, feet.z + radius + 0.005 + 0.135 + 0.74);
-    let mut goals = Vec::new();
-    for (side, y) in [("r", -1.0), ("l", 1.0)] {
-        // Soles flat on the rung, the rung 4 cm ahead of the sole's centre.
-        let sole = Vector3::new(feet.x - 0.04, 0.0885 * y, feet.z + radius + 0.005);
-        goals.push(Goal {
-            link: robot
-                .link(&format!("{side}_foot_pad"))
-                .expect("the URDF has foot pads"),
-            pose: Isometry3::from_parts(Translation3::from(sole), UnitQuaternion::identity()),
-        });
-        // Palms against the rung's near side, hands pointing up, so the fingers reach over it;
-        // 1 mm into the rung, so that the arms press the palms on lightly.
-        let palm = Vector3::new(hands.x - radius - 0.0025 + 0.001, 0.22 * y, hands.z - 0.02);
-        let turn = UnitQuaternion::from_rotation_matrix(
-            &nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[
-                Vector3::z(),
-                Vector3::new(-y, 0.0, 0.0),
-                Vector3::new(0.0, -y, 0.0),
-            ])),
-        );
-        goals.push(Goal {
-            link: robot
-                .link(&format!("{side}_palm_pad"))
-                .expect("the URDF has palm pads"),
-            pose: Isometry3::from_parts(Translation3::from(palm), turn),
-        });
-    }
+    let fp = FourPoint::on(&robot, &Ladder::default(), 0, hand_rung).unwrap_or_else(|e| panic!("{e}"));
+    // The shipped scene keeps the fixed-base IK's pose, pelvis upright at `fp.pelvis`.
+    let (base, seed) = (fp.pelvis, fp.seed);
+    let goals: Vec<Goal> = [fp.feet[0], fp.palms[0], fp.feet[1], fp.palms[1]]
+        .iter()
+        .map(|g| Goal {
+            link: g.link,
+            pose: g.pose,
+        })
+        .collect();
     let slots: Vec<usize> = [
         "HY", "HR", "HP", "KN", "AP", "AR", "SP", "SR", "SY", "EB", "WY", "WR", "WP",
     ]
     .iter()
     .flat_map(|j| ["R", "L"].map(|s| slot_of(&format!("{s}{j}")).expect("a leg joint")))
     .collect();
-    let mut seed = [0.0; NUM_SLOTS];
-    for (name, v) in [
-        ("RSP", -1.0),
-        ("LSP", -1.0),
-        ("REB", -1.2),
-        ("LEB", -1.2),
-        ("RKN", 0.3),
-        ("LKN", 0.3),
-    ] {
-        seed[slot_of(name).expect("a joint name")] = v;
-    }
     let q = solve(&robot, &base, &seed, &slots, &goals).unwrap_or_else(|e| panic!("{e}"));
     let t = base.translation.vector;
     println!(
