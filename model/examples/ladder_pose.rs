@@ -15,7 +15,8 @@ fn main() {
     let hand_rung: u32 = std::env::args()
         .nth(1)
         .map_or(5, |a| a.parse().expect("rung number"));
-    let fp = FourPoint::on(&robot, &Ladder::default(), 0, hand_rung).unwrap_or_else(|e| panic!("{e}"));
+    let fp =
+        FourPoint::on(&robot, &Ladder::default(), 0, hand_rung).unwrap_or_else(|e| panic!("{e}"));
     // The shipped scene keeps the fixed-base IK's pose, pelvis upright at `fp.pelvis`.
     let (base, seed) = (fp.pelvis, fp.seed);
     let goals: Vec<Goal> = [fp.feet[0], fp.palms[0], fp.feet[1], fp.palms[1]]

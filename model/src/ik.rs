@@ -1,6 +1,7 @@
-//! Numerical inverse kinematics: place links (feet, palms) at given poses by moving chosen joints,
-//! the base held fixed. Damped least squares on a finite-difference Jacobian — the model is small
-//! (34 joints), so a few hundred forward-kinematics passes cost well under a millisecond each.
+//! Fixed-base inverse kinematics: place links (feet, palms) at given poses by moving chosen joints,
+//! the base held fixed. Damped least squares on a finite-difference Jacobian. The whole-body IK
+//! ([`crate::wbik`]) supersedes it; it stays as the baseline `hubo bench ik` measures beside it
+//! and for the pose of the shipped `ladder-on-rung` scene (`examples/ladder_pose.rs`).
 
 use hubo_ipc::wire::NUM_SLOTS;
 use nalgebra::{DMatrix, DVector, Isometry3};

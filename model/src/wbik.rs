@@ -456,7 +456,8 @@ impl<'r> Solver<'r> {
     /// [`Self::solve`], and if it does not converge, up to `restarts` more solves from random
     /// joint angles (deterministic: the same call gives the same answer). A local method from one
     /// start finds most poses; a pose that needs a joint to go the other way round needs another
-    /// start. Allocation-free.
+    /// start. Short attempts and many restarts find more for the time than one long attempt
+    /// (BENCHMARKS.md §9: 60 restarts of 40 iterations). Allocation-free.
     pub fn solve_with_restarts(
         &mut self,
         goals: &Goals,
@@ -1143,6 +1144,39 @@ mod tests {
             iterations[iterations.len() / 2],
             iterations.last().unwrap()
         );
+        assert!(
+            converged * 100 >= cases * 99,
+            "{converged} of {cases} converged"
+        );
+    }
+
+    /// The same kind of goal sets, from the standing pose (all joints 0, pelvis at home), with
+    /// restarts (60 of 40 iterations): at least 99 % of 1000 converge. `hubo bench ik` solves the
+    /// same sets and times them.
+    #[test]
+    fn at_least_99_percent_of_1000_random_goal_sets_converge_from_the_standing_pose() {
+        let robot = Robot::drchubo();
+        let mut solver = Solver::new(&robot);
+        let links = ["r_foot_pad", "l_foot_pad", "r_palm_pad", "l_palm_pad"]
+            .map(|l| robot.link(l).unwrap());
+        let home = Isometry3::translation(0.0, 0.0, crate::drchubo_urdf::HOME_PELVIS_HEIGHT);
+        let tol = Tolerances {
+            max_iterations: 40,
+            ..Tolerances::default()
+        };
+        let mut rng = Rng(11);
+        let cases = 1000;
+        let mut converged = 0;
+        for _ in 0..cases {
+            let (goals, ..) = random_goals(&mut solver, &links, &mut rng);
+            if solver
+                .solve_with_restarts(&goals, &[0.0; NUM_SLOTS], &home, tol, 60)
+                .is_ok()
+            {
+                converged += 1;
+            }
+        }
+        eprintln!("{converged} of {cases} converged from the standing pose");
         assert!(
             converged * 100 >= cases * 99,
             "{converged} of {cases} converged"

@@ -92,7 +92,8 @@ pub fn run(samples: usize, sets: usize, as_json: bool) -> Result<ExitCode> {
         .map(|l| robot.link(l).context("the URDF's pads"));
     let links: Vec<usize> = links.into_iter().collect::<Result<_>>()?;
     let mut rng = XorShift(11);
-    let restarts = [0usize, 10];
+    // One long attempt; then short attempts and many restarts, which find more for the time.
+    let restarts = [(0usize, 200usize), (60, 40)];
     let mut converged = [0usize; 2];
     let mut random_time = [Vec::new(), Vec::new()];
     for k in 0..sets {
@@ -124,9 +125,13 @@ pub fn run(samples: usize, sets: usize, as_json: bool) -> Result<ExitCode> {
             reach: vec![goal(links[2]), goal(links[3])],
             posture: None,
         };
-        for (i, r) in restarts.iter().enumerate() {
+        for (i, (r, iterations)) in restarts.iter().enumerate() {
+            let tol = Tolerances {
+                max_iterations: *iterations,
+                ..Tolerances::default()
+            };
             let t = Instant::now();
-            let out = solver.solve_with_restarts(&set, &standing, &home, Tolerances::default(), *r);
+            let out = solver.solve_with_restarts(&set, &standing, &home, tol, *r);
             random_time[i].push(t.elapsed().as_secs_f64() * 1e6);
             match out {
                 Ok(_) => converged[i] += 1,
@@ -142,8 +147,8 @@ pub fn run(samples: usize, sets: usize, as_json: bool) -> Result<ExitCode> {
         .iter()
         .zip(converged)
         .zip(random_time.iter_mut())
-        .map(|((r, c), t)| {
-            json!({"restarts": r, "converged": c, "of": sets,
+        .map(|(((r, it), c), t)| {
+            json!({"restarts": r, "iterations_per_attempt": it, "converged": c, "of": sets,
                 "time_us": Summary::of(t).map(|s| s.json())})
         })
         .collect();
@@ -182,10 +187,13 @@ pub fn run(samples: usize, sets: usize, as_json: bool) -> Result<ExitCode> {
         wb.iterations, wb.position_m, wb.angle_rad
     );
     println!("random reachable goal sets (feet, COM x/y, palms) from the standing pose:");
-    for (r, c) in restarts.iter().zip(converged) {
+    for ((r, it), (c, t)) in restarts.iter().zip(converged.iter().zip(&mut random_time)) {
+        let s = Summary::of(t).context("no sets")?;
         println!(
-            "  {r:>2} restarts: {c}/{sets} converged ({:.1} %)",
-            100.0 * c as f64 / sets as f64
+            "  {r:>2} restarts of {it:>3} iterations: {c}/{sets} converged ({:.1} %), time per set p50 {:.1} ms, max {:.0} ms",
+            100.0 * *c as f64 / sets as f64,
+            s.p50 * 1e-3,
+            s.max * 1e-3
         );
     }
     Ok(ExitCode::SUCCESS)
