@@ -942,62 +942,74 @@ fn jacobi_eigen(a: &mut [[f64; ROWS]; ROWS], r: usize, v: &mut [[f64; ROWS]; ROW
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
+/// Reachable goal sets, made by forward kinematics from random joint vectors inside the limits
+/// and random pelvis poses (±0.5 m, ±0.5 rad tilt, ±1 rad yaw): both feet as supports, the COM
+/// (x, y), both palms reaching, all with orientation. Deterministic: one seed, one sequence (the
+/// accuracy tests and `hubo bench ik` solve the same sets).
+pub struct RandomGoals(u64);
 
-    /// A small deterministic generator (the tests must not depend on a seed file).
-    struct Rng(u64);
-    impl Rng {
-        fn unit(&mut self) -> f64 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
-        }
+impl RandomGoals {
+    /// A sequence from `seed` (not 0).
+    pub fn new(seed: u64) -> Self {
+        Self(seed.max(1))
     }
 
-    /// Goals made by forward kinematics from a random joint vector inside the limits and a
-    /// random pelvis pose: both feet as supports, the COM (x, y), both palms reaching.
-    fn random_goals(
-        solver: &mut Solver<'_>,
-        links: &[usize; 4],
-        rng: &mut Rng,
-    ) -> (Goals, [f64; NUM_SLOTS], Isometry3<f64>) {
+    /// Uniform in [0, 1) (xorshift64: reproducible everywhere, which is all a test needs).
+    pub fn unit(&mut self) -> f64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// The next set, with the joint vector and pelvis pose that made it. The robot must have
+    /// `r_foot_pad`, `l_foot_pad`, `r_palm_pad` and `l_palm_pad` links.
+    pub fn next(&mut self, solver: &mut Solver<'_>) -> (Goals, [f64; NUM_SLOTS], Isometry3<f64>) {
         let mut q = [0.0; NUM_SLOTS];
         for (s, v) in q.iter_mut().enumerate() {
             let (lo, hi) = solver.limits(s);
-            *v = lo + (hi - lo) * rng.unit();
+            *v = lo + (hi - lo) * self.unit();
         }
         let base = Isometry3::from_parts(
-            nalgebra::Translation3::new(rng.unit() - 0.5, rng.unit() - 0.5, 0.5 + rng.unit()),
+            nalgebra::Translation3::new(self.unit() - 0.5, self.unit() - 0.5, 0.5 + self.unit()),
             UnitQuaternion::from_euler_angles(
-                rng.unit() - 0.5,
-                rng.unit() - 0.5,
-                2.0 * rng.unit() - 1.0,
+                self.unit() - 0.5,
+                self.unit() - 0.5,
+                2.0 * self.unit() - 1.0,
             ),
         );
         solver.update(&q, &base);
-        let goal = |l: usize| LinkGoal {
-            link: l,
-            pose: solver.poses[l],
-            orientation: true,
+        let robot = solver.robot;
+        let goal = |name: &str| {
+            let link = robot
+                .link(name)
+                .unwrap_or_else(|| panic!("RandomGoals needs a link {name}"));
+            LinkGoal {
+                link,
+                pose: solver.poses[link],
+                orientation: true,
+            }
         };
         let goals = Goals {
-            supports: vec![goal(links[0]), goal(links[1])],
+            supports: vec![goal("r_foot_pad"), goal("l_foot_pad")],
             com: Some(ComGoal {
                 position: Point3::from(solver.com()),
                 height: false,
             }),
-            reach: vec![goal(links[2]), goal(links[3])],
+            reach: vec![goal("r_palm_pad"), goal("l_palm_pad")],
             posture: None,
         };
         (goals, q, base)
     }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
 
     #[test]
     fn jacobi_rebuilds_a_symmetric_matrix_from_its_eigenvectors() {
-        let mut rng = Rng(7);
+        let mut rng = RandomGoals::new(7);
         for r in [1, 3, 12, ROWS] {
             let mut a = [[0.0; ROWS]; ROWS];
             for p in 0..r {
@@ -1029,7 +1041,7 @@ mod tests {
     fn analytic_jacobians_match_finite_differences() {
         let robot = Robot::drchubo();
         let mut solver = Solver::new(&robot);
-        let mut rng = Rng(3);
+        let mut rng = RandomGoals::new(3);
         let mut q = [0.0; NUM_SLOTS];
         for (s, v) in q.iter_mut().enumerate() {
             let (lo, hi) = solver.limits(s);
@@ -1100,20 +1112,18 @@ mod tests {
     fn at_least_99_percent_of_1000_random_reachable_goal_sets_converge() {
         let robot = Robot::drchubo();
         let mut solver = Solver::new(&robot);
-        let links = ["r_foot_pad", "l_foot_pad", "r_palm_pad", "l_palm_pad"]
-            .map(|l| robot.link(l).unwrap());
-        let mut rng = Rng(11);
+        let mut rng = RandomGoals::new(11);
         let (mut converged, mut worst) = (0, 0.0f64);
         let mut iterations = Vec::new();
         let cases = 1000;
         for _ in 0..cases {
-            let (goals, q, base) = random_goals(&mut solver, &links, &mut rng);
+            let (goals, q, base) = rng.next(&mut solver);
             let mut start = q;
             for (s, v) in start.iter_mut().enumerate() {
                 let (lo, hi) = solver.limits(s);
                 *v = (*v + 0.5 * (2.0 * rng.unit() - 1.0)).clamp(lo, hi);
             }
-            let off = |rng: &mut Rng, k: f64| k * (2.0 * rng.unit() - 1.0);
+            let off = |rng: &mut RandomGoals, k: f64| k * (2.0 * rng.unit() - 1.0);
             let start_base = Isometry3::from_parts(
                 nalgebra::Translation3::from(
                     base.translation.vector
@@ -1157,18 +1167,16 @@ mod tests {
     fn at_least_99_percent_of_1000_random_goal_sets_converge_from_the_standing_pose() {
         let robot = Robot::drchubo();
         let mut solver = Solver::new(&robot);
-        let links = ["r_foot_pad", "l_foot_pad", "r_palm_pad", "l_palm_pad"]
-            .map(|l| robot.link(l).unwrap());
         let home = Isometry3::translation(0.0, 0.0, crate::drchubo_urdf::HOME_PELVIS_HEIGHT);
         let tol = Tolerances {
             max_iterations: 40,
             ..Tolerances::default()
         };
-        let mut rng = Rng(11);
+        let mut rng = RandomGoals::new(11);
         let cases = 1000;
         let mut converged = 0;
         for _ in 0..cases {
-            let (goals, ..) = random_goals(&mut solver, &links, &mut rng);
+            let (goals, ..) = rng.next(&mut solver);
             if solver
                 .solve_with_restarts(&goals, &[0.0; NUM_SLOTS], &home, tol, 60)
                 .is_ok()

@@ -11,10 +11,10 @@ use hubo_ipc::wire::NUM_SLOTS;
 use hubo_model::drchubo_urdf::HOME_PELVIS_HEIGHT;
 use hubo_model::ladder_pose::FourPoint;
 use hubo_model::scene::Ladder;
-use hubo_model::wbik::{ComGoal, Goals, LinkGoal, Solver, Tolerances, WbikError};
+use hubo_model::wbik::{RandomGoals, Solver, Tolerances, WbikError};
 use hubo_model::{Robot, ik};
 use hubo_tools::stats::Summary;
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
+use nalgebra::Isometry3;
 use serde_json::json;
 
 /// Times `solve` `samples` times; returns the time summary (µs) and its last result.
@@ -31,17 +31,6 @@ fn timed<T>(samples: usize, mut solve: impl FnMut() -> T) -> (Summary, T) {
         Summary::of(&mut us).expect("at least one sample"),
         last.expect("at least one sample"),
     )
-}
-
-/// A small deterministic generator: the same command gives the same goal sets.
-struct XorShift(u64);
-impl XorShift {
-    fn unit(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
 }
 
 /// Runs the benchmark: `samples` timed solves of each IK, `sets` random goal sets.
@@ -88,43 +77,13 @@ pub fn run(samples: usize, sets: usize, as_json: bool) -> Result<ExitCode> {
 
     // 2. Random reachable goal sets from the standing pose: both feet, the COM (x, y), both
     // palms, made by forward kinematics of random joint vectors and pelvis poses.
-    let links = ["r_foot_pad", "l_foot_pad", "r_palm_pad", "l_palm_pad"]
-        .map(|l| robot.link(l).context("the URDF's pads"));
-    let links: Vec<usize> = links.into_iter().collect::<Result<_>>()?;
-    let mut rng = XorShift(11);
+    let mut sampler = RandomGoals::new(11);
     // One long attempt; then short attempts and many restarts, which find more for the time.
     let restarts = [(0usize, 200usize), (60, 40)];
     let mut converged = [0usize; 2];
     let mut random_time = [Vec::new(), Vec::new()];
     for k in 0..sets {
-        let mut q = [0.0; NUM_SLOTS];
-        for (s, v) in q.iter_mut().enumerate() {
-            let (lo, hi) = solver.limits(s);
-            *v = lo + (hi - lo) * rng.unit();
-        }
-        let base = Isometry3::from_parts(
-            Translation3::new(rng.unit() - 0.5, rng.unit() - 0.5, 0.5 + rng.unit()),
-            UnitQuaternion::from_euler_angles(
-                rng.unit() - 0.5,
-                rng.unit() - 0.5,
-                2.0 * rng.unit() - 1.0,
-            ),
-        );
-        let poses = robot.forward_kinematics(&q, &base);
-        let goal = |l: usize| LinkGoal {
-            link: l,
-            pose: poses[l],
-            orientation: true,
-        };
-        let set = Goals {
-            supports: vec![goal(links[0]), goal(links[1])],
-            com: Some(ComGoal {
-                position: Point3::from(robot.center_of_mass(&poses)),
-                height: false,
-            }),
-            reach: vec![goal(links[2]), goal(links[3])],
-            posture: None,
-        };
+        let (set, ..) = sampler.next(&mut solver);
         for (i, (r, iterations)) in restarts.iter().enumerate() {
             let tol = Tolerances {
                 max_iterations: *iterations,
