@@ -40,6 +40,8 @@ const SIGMA_MIN: f64 = 1e-9;
 /// The largest error one iteration aims to remove, m and rad (Buss & Kim's target clamping).
 const MAX_POSITION_STEP: f64 = 1.0;
 const MAX_ANGLE_STEP: f64 = 3.0;
+/// A posture step smaller than this on every joint, rad: the posture has settled.
+const POSTURE_SETTLED: f64 = 1e-6;
 /// Iterations without progress after which the damped least-squares step takes over.
 const STALL_ITERATIONS: usize = 5;
 /// λ of the damped least-squares fallback.
@@ -346,19 +348,34 @@ impl<'r> Solver<'r> {
         // iterates that meet the levels above equally well.
         let mut best: Option<(Levels, [f64; NUM_SLOTS], Isometry3<f64>)> = None;
         let mut stalled = 0;
+        // With a posture, the tasks met are not the end: it is followed until it stops moving
+        // the joints, and the last pose that meets the tasks is the answer.
+        let mut met: Option<Solution> = None;
         for iteration in 0..tol.max_iterations {
             self.update(&q, &base);
             let here = self.levels(goals);
             if here.met(&tol) {
                 let (position_m, angle_rad) = here.worst();
-                return Ok(Solution {
+                let now = Solution {
                     q,
                     base,
                     iterations: iteration,
                     damped_iterations,
                     position_m,
                     angle_rad,
+                };
+                let settled = met.is_some_and(|m| {
+                    m.q.iter()
+                        .zip(&q)
+                        .all(|(a, b)| (a - b).abs() < POSTURE_SETTLED)
                 });
+                if goals.posture.is_none() || settled {
+                    return Ok(now);
+                }
+                met = Some(now);
+            } else if let Some(m) = met.filter(|_| goals.posture.is_some()) {
+                // The posture's step broke a task: the pose before it is the answer.
+                return Ok(m);
             }
             // SDLS while it makes progress; damped least squares once it has not for a while.
             if best
@@ -387,6 +404,9 @@ impl<'r> Solver<'r> {
                 self.step(goals, &q, false, true);
                 self.apply(&mut q, &mut base);
             }
+        }
+        if let Some(m) = met {
+            return Ok(m);
         }
         self.update(&q, &base);
         let last = self.levels(goals);
@@ -1232,6 +1252,41 @@ mod tests {
         }
         // It leaned as far as it could.
         assert!(solver.com().x > 0.05, "COM x {}", solver.com().x);
+    }
+
+    /// The posture is drawn toward in what the supports leave free: the arms (free of every task)
+    /// reach the posture, the feet stay where they are.
+    #[test]
+    fn the_posture_moves_only_what_the_tasks_leave_free() {
+        let robot = Robot::drchubo();
+        let mut solver = Solver::new(&robot);
+        let home = Isometry3::translation(0.0, 0.0, crate::drchubo_urdf::HOME_PELVIS_HEIGHT);
+        solver.update(&[0.0; NUM_SLOTS], &home);
+        let feet = ["r_foot_pad", "l_foot_pad"].map(|l| robot.link(l).unwrap());
+        let mut posture = [0.0; NUM_SLOTS];
+        let reb = hubo_ipc::slot_of("REB").unwrap();
+        posture[reb] = -1.0;
+        let goals = Goals {
+            supports: feet
+                .iter()
+                .map(|&l| LinkGoal {
+                    link: l,
+                    pose: solver.poses[l],
+                    orientation: true,
+                })
+                .collect(),
+            posture: Some((posture, 0.5)),
+            ..Goals::default()
+        };
+        let s = solver
+            .solve(&goals, &[0.0; NUM_SLOTS], &home, Tolerances::default())
+            .unwrap();
+        assert!((s.q[reb] + 1.0).abs() < 1e-3, "REB {}", s.q[reb]);
+        solver.update(&s.q, &s.base);
+        for (&l, g) in feet.iter().zip(&goals.supports) {
+            let d = (solver.poses[l].translation.vector - g.pose.translation.vector).norm();
+            assert!(d < 1e-4, "a foot moved {d} m");
+        }
     }
 
     #[test]
