@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use hubo_ipc::wire::{StateFrame, daemon_flags};
 use hubo_model::Robot;
+use hubo_model::static_bounds::{Bound, Pose, static_bound};
 use hubo_tests::{Daemon, unique_instance};
 
 /// Runs hubod's sim backend in lock-step for `seconds` of simulated time; returns every frame
@@ -264,36 +265,6 @@ fn shipped_scene_files_load() {
     }
 }
 
-/// The model's static bound (Table 3.6): the ankle pitch, both ankles together from home, at
-/// which the centre of mass passes over the sole's edge — the feet flat, everything else rigid.
-/// Model only, no physics: bisection on the COM's x in the sole frame.
-fn static_tilt_bound(robot: &Robot, sign: f64) -> f64 {
-    let pad = robot.link("r_foot_pad").unwrap();
-    let (rap, lap) = (
-        hubo_ipc::slot_of("RAP").unwrap(),
-        hubo_ipc::slot_of("LAP").unwrap(),
-    );
-    let com_x = |theta: f64| {
-        let mut q = [0.0; hubo_ipc::wire::NUM_SLOTS];
-        q[rap] = theta;
-        q[lap] = theta;
-        let poses = robot.forward_kinematics(&q, &nalgebra::Isometry3::identity());
-        (poses[pad].inverse() * robot.center_of_mass(&poses)).x
-    };
-    let edge = 0.11 * com_x(sign * 0.5).signum();
-    let (mut lo, mut hi) = (0.0, sign * 0.5);
-    assert!(com_x(hi).abs() > 0.11, "no tip-over within 0.5 rad");
-    for _ in 0..50 {
-        let mid = 0.5 * (lo + hi);
-        if (com_x(mid) - edge) * edge.signum() < 0.0 {
-            lo = mid
-        } else {
-            hi = mid
-        }
-    }
-    0.5 * (lo + hi)
-}
-
 /// Tilts both ankles toward `goal` at 0.02 rad/s in the simulator until the feet start to rotate
 /// over their sole edge; returns the ankles' measured angle at that moment.
 fn ankle_angle_at_tip_over(goal: f64) -> f64 {
@@ -400,7 +371,9 @@ fn ankle_tilt_tips_the_robot_over_where_the_model_says() {
     // Table 3.6: tilt both ankles slowly forward, then back, until the robot falls.
     let robot = Robot::drchubo();
     for sign in [1.0, -1.0] {
-        let bound = static_tilt_bound(&robot, sign);
+        let Some(Bound::TipsAt(bound)) = static_bound(&robot, Pose::AnkleTilt, sign) else {
+            panic!("the model's ankle tilt does not tip {sign:+}");
+        };
         let measured = ankle_angle_at_tip_over(sign * 0.6);
         eprintln!("ankle pitch {sign:+}: model bound {bound:.4} rad, simulator {measured:.4} rad");
         assert!(
