@@ -1027,6 +1027,19 @@ impl RandomGoals {
 mod tests {
     use super::*;
 
+    /// Both feet as supports, where they are when the robot stands at home.
+    fn standing_feet(solver: &mut Solver<'_>, feet: &[usize; 2]) -> Vec<LinkGoal> {
+        let home = Isometry3::translation(0.0, 0.0, crate::drchubo_urdf::HOME_PELVIS_HEIGHT);
+        solver.update(&[0.0; NUM_SLOTS], &home);
+        feet.iter()
+            .map(|&l| LinkGoal {
+                link: l,
+                pose: solver.poses[l],
+                orientation: true,
+            })
+            .collect()
+    }
+
     #[test]
     fn jacobi_rebuilds_a_symmetric_matrix_from_its_eigenvectors() {
         let mut rng = RandomGoals::new(7);
@@ -1220,14 +1233,7 @@ mod tests {
         solver.update(&[0.0; NUM_SLOTS], &home);
         let feet = ["r_foot_pad", "l_foot_pad"].map(|l| robot.link(l).unwrap());
         let goals = Goals {
-            supports: feet
-                .iter()
-                .map(|&l| LinkGoal {
-                    link: l,
-                    pose: solver.poses[l],
-                    orientation: true,
-                })
-                .collect(),
+            supports: standing_feet(&mut solver, &feet),
             com: Some(ComGoal {
                 position: Point3::new(1.5, 0.0, 0.0),
                 height: false,
@@ -1267,14 +1273,7 @@ mod tests {
         let reb = hubo_ipc::slot_of("REB").unwrap();
         posture[reb] = -1.0;
         let goals = Goals {
-            supports: feet
-                .iter()
-                .map(|&l| LinkGoal {
-                    link: l,
-                    pose: solver.poses[l],
-                    orientation: true,
-                })
-                .collect(),
+            supports: standing_feet(&mut solver, &feet),
             posture: Some((posture, 0.5)),
             ..Goals::default()
         };
