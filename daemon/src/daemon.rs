@@ -9,7 +9,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use bytemuck::Zeroable;
 use hubo_drivers::{Backend, Command, Measured};
 use hubo_ipc::channels::Instance;
 use hubo_ipc::wire::{Header, LoopTiming, NUM_SLOTS, StateFrame, daemon_flags, joint_flags};
@@ -18,7 +17,7 @@ use hubo_model::JointTable;
 use crate::commands::CommandInbox;
 use crate::config::{ClockMode, Config};
 use crate::control::{ControlSettings, Controller};
-use crate::link::{MAX_INSTANCE_LEN, Params};
+use crate::link::Params;
 use crate::logq::{LogQueue, LogRecord};
 use crate::publish::StateOutbox;
 use crate::supervisor::Supervisor;
@@ -68,23 +67,7 @@ impl Daemon {
         let instance = Instance::new(&cfg.instance)?;
         // The group-only directory of all shared memory: made, or checked closed to others.
         hubo_ipc::access::prepare_dir(&hubo_ipc::access::ipc_dir())?;
-        let limits = &cfg.channels;
-        let mut params = Params::zeroed();
-        let name = instance.name().as_bytes();
-        if name.len() > MAX_INSTANCE_LEN {
-            anyhow::bail!(
-                "instance '{}': {} bytes, at most {MAX_INSTANCE_LEN}",
-                instance.name(),
-                name.len()
-            );
-        }
-        params.instance[..name.len()].copy_from_slice(name);
-        params.instance_len = name.len() as u32;
-        params.max_state_readers = limits.max_state_readers as u32;
-        params.max_ref_senders = limits.max_ref_senders as u32;
-        params.max_command_clients = limits.max_command_clients as u32;
-        params.max_traj_clients = limits.max_traj_clients as u32;
-        params.request_timeout_ns = (cfg.command_timeout_s * 1e9) as u64;
+        let params = Params::new(&instance, &cfg.channels, cfg.command_timeout_s);
         let channels = Supervisor::start(channel_process, params)?;
         let link = channels.link().clone();
         let (traj_worker, trajs) = crate::traj::start(link.clone(), *table.slots())?;

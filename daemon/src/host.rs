@@ -58,10 +58,8 @@ struct Ports {
 impl Ports {
     fn open(link: &Link) -> Result<Self> {
         let p = link.params();
-        let name =
-            String::from_utf8_lossy(&p.instance[..(p.instance_len as usize).min(p.instance.len())])
-                .into_owned();
-        let instance = Instance::new(&name)?;
+        let instance = p.instance()?;
+        let name = instance.name();
         // What dead processes left of this instance goes, however damaged: a crash never bricks.
         let in_use = match hubo_ipc::channels::clear_leftovers(&instance)? {
             Leftovers::Removed(0) => None,
@@ -127,11 +125,7 @@ impl Ports {
                 return;
             }
             self.refs.drain(sh.refs.space(), |source, frame| {
-                let id = source.value();
-                let _ = sh.refs.push(&SourcedRef {
-                    source: [id as u64, (id >> 64) as u64],
-                    frame: *frame,
-                });
+                let _ = sh.refs.push(&SourcedRef::new(source.value(), *frame));
             });
             commands.poll(&self.commands, &sh.commands, &sh.replies, link, |r| {
                 r.code == CommandCode::EStop as u32

@@ -17,6 +17,7 @@ use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 
 use anyhow::{Context, Result, bail};
 use bytemuck::{Pod, Zeroable};
+use hubo_ipc::Instance;
 use hubo_ipc::wire::{CommandReply, CommandRequest, RefFrame, StateFrame, TrajRequest};
 
 /// One ring: the producer owns `head`, the consumer owns `tail`; slot `i % N` holds item `i`.
@@ -96,14 +97,30 @@ impl<T: Pod, const N: usize> Ring<T, N> {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 pub struct SourcedRef {
-    /// The sender's id, low and high halves of the u128.
-    pub source: [u64; 2],
+    /// The sender's id, low and high halves of the u128 (a `u128` field would align the struct
+    /// to 16 bytes and pad it, which `Pod` refuses).
+    source: [u64; 2],
     /// The frame as the sender wrote it.
     pub frame: RefFrame,
 }
 
-/// Longest instance name (iceoryx2 service names are short anyway).
-pub const MAX_INSTANCE_LEN: usize = 64;
+impl SourcedRef {
+    /// `frame` from sender `source`.
+    pub fn new(source: u128, frame: RefFrame) -> Self {
+        Self {
+            source: [source as u64, (source >> 64) as u64],
+            frame,
+        }
+    }
+
+    /// The sender's id.
+    pub fn source(&self) -> u128 {
+        u128::from(self.source[0]) | (u128::from(self.source[1]) << 64)
+    }
+}
+
+/// Room for the instance name (`Instance` allows 32 bytes).
+const MAX_INSTANCE_LEN: usize = 64;
 
 /// What the channel process serves, written by the loop process before it starts one.
 #[repr(C)]
@@ -125,6 +142,35 @@ pub struct Params {
     pub reserved: u32,
     /// How long a command or trajectory request waits for the loop process, ns.
     pub request_timeout_ns: u64,
+}
+
+impl Params {
+    /// What to serve: `instance` with `limits`, requests answered within `request_timeout_s`.
+    pub fn new(
+        instance: &Instance,
+        limits: &crate::config::ChannelLimits,
+        request_timeout_s: f64,
+    ) -> Self {
+        let mut p = Self::zeroed();
+        let name = instance.name().as_bytes();
+        let n = name.len().min(MAX_INSTANCE_LEN);
+        p.instance[..n].copy_from_slice(&name[..n]);
+        p.instance_len = n as u32;
+        p.max_state_readers = limits.max_state_readers as u32;
+        p.max_ref_senders = limits.max_ref_senders as u32;
+        p.max_command_clients = limits.max_command_clients as u32;
+        p.max_traj_clients = limits.max_traj_clients as u32;
+        p.request_timeout_ns = (request_timeout_s * 1e9) as u64;
+        p
+    }
+
+    /// The instance to serve (validated again: the bytes came through shared memory).
+    pub fn instance(&self) -> Result<Instance> {
+        let n = (self.instance_len as usize).min(MAX_INSTANCE_LEN);
+        Ok(Instance::new(&String::from_utf8_lossy(
+            &self.instance[..n],
+        ))?)
+    }
 }
 
 /// A line of text from the channel process (why it could not start).

@@ -22,7 +22,8 @@ const FIRST_START_WITHIN: Duration = Duration::from_secs(60);
 const WATCH_EVERY: Duration = Duration::from_millis(20);
 
 /// The channel process and its supervisor thread; dropping it stops both (after the channel
-/// process has published what is queued).
+/// process has published what is queued). Not a [`crate::worker::Worker`]: it must see a stop
+/// request while a new channel process is still opening its ports (that may take a minute).
 pub struct Supervisor {
     link: Arc<Link>,
     stop: Arc<AtomicBool>,
@@ -145,6 +146,7 @@ fn start_child(exe: &Path, link: &Link, stop: &AtomicBool, within: Duration) -> 
 /// Watches `child` until `stop`; replaces it whenever it ends or hangs.
 fn supervise(mut child: Child, exe: &Path, link: &Link, stop: &AtomicBool, restarts: &AtomicU64) {
     let sh = link.shared();
+    let mut corrupt_seen = 0;
     loop {
         let mut beat = (sh.heartbeat.load(Ordering::Relaxed), Instant::now());
         let why = loop {
@@ -172,6 +174,14 @@ fn supervise(mut child: Child, exe: &Path, link: &Link, stop: &AtomicBool, resta
                 break format!(
                     "hung (no heartbeat for {} s) and was killed",
                     HANG_AFTER.as_secs()
+                );
+            }
+            // The loop process's pops count impossible ring indices; say so once per change.
+            let corrupt = link.corrupt.load(Ordering::Relaxed);
+            if corrupt != corrupt_seen {
+                corrupt_seen = corrupt;
+                tracing::error!(
+                    "a ring of the link had impossible indices ({corrupt} time(s) since start); it was emptied"
                 );
             }
             std::thread::park_timeout(WATCH_EVERY);

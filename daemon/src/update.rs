@@ -42,10 +42,7 @@ impl RefInbox {
             if !ring.pop_into(&mut r, &self.link.corrupt) {
                 break;
             }
-            f(
-                u128::from(r.source[0]) | (u128::from(r.source[1]) << 64),
-                &r.frame,
-            );
+            f(r.source(), &r.frame);
         }
     }
 }

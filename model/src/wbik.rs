@@ -314,14 +314,6 @@ impl<'r> Solver<'r> {
         }
     }
 
-    /// Keeps `slot` where it is (or lets it move again).
-    pub fn lock(&mut self, slot: usize, locked: bool) {
-        if slot < NUM_SLOTS && self.limits[slot] != (0.0, 0.0) {
-            self.movable[6 + slot] = !locked;
-            self.index_active();
-        }
-    }
-
     /// The joint range the solver keeps `slot` in.
     pub fn limits(&self, slot: usize) -> (f64, f64) {
         self.limits[slot]

@@ -45,7 +45,7 @@ pub fn run(samples: usize, sets: usize, as_json: bool) -> Result<ExitCode> {
     let fp = FourPoint::on(&robot, &Ladder::default(), 0, 4).map_err(anyhow::Error::msg)?;
     let goals = fp.goals();
 
-    // 1. One four-point ladder pose from the standing pose, both solvers, alternating runs.
+    // 1. One four-point ladder pose from the standing pose, both solvers, one after the other.
     let (wb_time, wb) = timed(samples, || {
         solver.solve(&goals, &standing, &home, Tolerances::default())
     });
