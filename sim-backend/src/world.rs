@@ -870,6 +870,20 @@ impl SimBackend {
             .map(|h| f64s(self.world.bodies[*h].translation()))
     }
 
+    /// The simulated robot's centre of mass in the world and its mass, from the physics bodies'
+    /// own mass properties (the scene's loose bars excluded): the truth the model's COM is
+    /// compared with.
+    pub fn center_of_mass(&self) -> ([f64; 3], f64) {
+        let (mut sum, mut mass) = (Vec3::ZERO, 0.0f32);
+        for (h, b) in self.world.bodies.iter() {
+            if b.is_dynamic() && !self.bars.contains(&h) {
+                sum += b.center_of_mass() * b.mass();
+                mass += b.mass();
+            }
+        }
+        (f64s(sum / mass.max(f32::MIN_POSITIVE)), f64::from(mass))
+    }
+
     /// The pelvis pose in the world (for tests and pictures).
     pub fn pelvis_pose(&self) -> Isometry3<f64> {
         let p = self.world.bodies[self.pelvis].position();

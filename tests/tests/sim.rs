@@ -6,7 +6,6 @@ use std::time::Duration;
 
 use hubo_ipc::wire::{StateFrame, daemon_flags};
 use hubo_model::Robot;
-use hubo_model::static_bounds::{Bound, Pose, static_bound};
 use hubo_tests::{Daemon, unique_instance};
 
 /// Runs hubod's sim backend in lock-step for `seconds` of simulated time; returns every frame
@@ -262,124 +261,6 @@ fn shipped_scene_files_load() {
         let scene =
             hubo_model::Scene::load(std::path::Path::new(&path)).unwrap_or_else(|e| panic!("{e}"));
         assert!(scene.shapes().len() > 5, "{name}");
-    }
-}
-
-/// Tilts both ankles toward `goal` at 0.02 rad/s in the simulator until the feet start to rotate
-/// over their sole edge; returns the ankles' measured angle at that moment.
-fn ankle_angle_at_tip_over(goal: f64) -> f64 {
-    let robot = Robot::drchubo();
-    let limits = std::fs::read_to_string(format!(
-        "{}/../model/data/drchubo.toml",
-        env!("CARGO_MANIFEST_DIR")
-    ))
-    .unwrap();
-    let mut slow = String::new();
-    let mut in_ankle = false;
-    for line in limits.lines() {
-        if line.starts_with("name = ") {
-            in_ankle = line.contains("\"RAP\"") || line.contains("\"LAP\"");
-        }
-        if in_ankle && line.starts_with("velocity = ") {
-            slow.push_str("velocity = 0.02\n");
-        } else {
-            slow.push_str(line);
-            slow.push('\n');
-        }
-    }
-    let inst = unique_instance("tilt");
-    let file = std::env::temp_dir().join(format!("{inst}.toml"));
-    std::fs::write(&file, slow).unwrap();
-    let (mut d, reader) = Daemon::start_with_reader(
-        &inst,
-        &[
-            "--backend",
-            "sim",
-            "--clock",
-            "lockstep",
-            "--duration",
-            "20",
-            "--limits",
-            file.to_str().unwrap(),
-        ],
-    );
-    let goal_arg = goal.to_string();
-    let out = hubo_tests::hubo(
-        &inst,
-        &[
-            "pose",
-            "--mode",
-            "direct",
-            &format!("RAP={goal_arg}"),
-            &format!("LAP={goal_arg}"),
-        ],
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let _ = std::fs::remove_file(&file);
-    let (rap, lap) = (
-        hubo_ipc::slot_of("RAP").unwrap(),
-        hubo_ipc::slot_of("LAP").unwrap(),
-    );
-    let pad = robot.link("r_foot_pad").unwrap();
-    let mut max_flat_tilt: f64 = 0.0;
-    loop {
-        let Some(f) = reader.next(Duration::from_secs(30)) else {
-            panic!("no state for 30 s; hubod log:\n{}", d.log())
-        };
-        assert!(
-            f.daemon_flags & daemon_flags::STOPPING == 0,
-            "the robot did not tip over by {} s (ankles at {}); hubod log:\n{}",
-            t(&f),
-            f.joints[rap].position,
-            d.log()
-        );
-        let [x, y, z, w] = f.base.orientation;
-        let base = nalgebra::Isometry3::from_parts(
-            nalgebra::Translation3::new(f.base.position[0], f.base.position[1], f.base.position[2]),
-            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)),
-        );
-        let mut q = [0.0; hubo_ipc::wire::NUM_SLOTS];
-        for (s, j) in f.joints.iter().enumerate() {
-            q[s] = j.position;
-        }
-        let sole = robot.forward_kinematics(&q, &base)[pad];
-        let tilt = (sole.rotation * nalgebra::Vector3::z())
-            .z
-            .clamp(-1.0, 1.0)
-            .acos();
-        // Tipping over: the sole turns off the floor by more than 0.5° (flat, it stays < 0.2°).
-        if tilt > 0.5f64.to_radians() {
-            let angle = 0.5 * (f.joints[rap].position + f.joints[lap].position);
-            eprintln!(
-                "tipped at {:.2} s, ankles {angle:.4} rad; sole tilt while flat ≤ {:.3}°",
-                t(&f),
-                max_flat_tilt.to_degrees()
-            );
-            d.terminate();
-            return angle;
-        }
-        max_flat_tilt = max_flat_tilt.max(tilt);
-    }
-}
-
-#[test]
-fn ankle_tilt_tips_the_robot_over_where_the_model_says() {
-    // Table 3.6: tilt both ankles slowly forward, then back, until the robot falls.
-    let robot = Robot::drchubo();
-    for sign in [1.0, -1.0] {
-        let Some(Bound::TipsAt(bound)) = static_bound(&robot, Pose::AnkleTilt, sign) else {
-            panic!("the model's ankle tilt does not tip {sign:+}");
-        };
-        let measured = ankle_angle_at_tip_over(sign * 0.6);
-        eprintln!("ankle pitch {sign:+}: model bound {bound:.4} rad, simulator {measured:.4} rad");
-        assert!(
-            (measured - bound).abs() < 0.1 * bound.abs(),
-            "tipped at {measured} rad, the model's static bound is {bound} rad"
-        );
     }
 }
 

@@ -47,6 +47,8 @@ enum Command {
     Jitter(command::jitter::Args),
     /// Stability (thesis ch. 6): the live result of hubo-stability, or `check FILE` for a stance.
     Stability(command::stability::Args),
+    /// Rerun one of the thesis's experiments in the simulator: tables, CSV, SVG, JSON.
+    Experiment(command::experiment::Args),
 }
 
 fn main() -> ExitCode {
@@ -66,6 +68,8 @@ fn main() -> ExitCode {
             Command::Traj(a) => command::traj::run(&instance, a),
             Command::Top(a) => command::top::run(&instance, a),
             Command::Record(a) => command::record::run(&instance, a),
+            // In-process simulators: no hubod involved.
+            Command::Experiment(a) => command::experiment::run(a),
         });
     hubo_tools::exit::report(result)
 }

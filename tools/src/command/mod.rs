@@ -5,6 +5,7 @@ pub mod bench_ik;
 pub mod cmd;
 pub mod console;
 pub mod demo;
+pub mod experiment;
 pub mod jitter;
 pub mod pose;
 pub mod read;

@@ -1,0 +1,273 @@
+//! The experiments' pictures, as SVG through `plotters`.
+
+use plotters::prelude::*;
+
+use crate::Confusion;
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Style {
+    /// Markers only.
+    Points,
+    /// Markers joined by a line.
+    Line,
+}
+
+/// One named set of (x, y) points.
+#[derive(Debug, Clone)]
+pub struct Series {
+    /// In the legend.
+    pub name: String,
+    /// The points.
+    pub points: Vec<(f64, f64)>,
+    /// How to draw them.
+    pub style: Style,
+}
+
+impl Series {
+    /// Markers only.
+    pub fn points(name: &str, points: Vec<(f64, f64)>) -> Self {
+        Self {
+            name: name.into(),
+            points,
+            style: Style::Points,
+        }
+    }
+
+    /// Markers joined by a line.
+    pub fn line(name: &str, points: Vec<(f64, f64)>) -> Self {
+        Self {
+            name: name.into(),
+            points,
+            style: Style::Line,
+        }
+    }
+}
+
+/// A scatter or line chart.
+#[derive(Debug, Clone)]
+pub struct Plot<'a> {
+    /// Above the chart.
+    pub title: &'a str,
+    /// Under the x axis.
+    pub x_label: &'a str,
+    /// Beside the y axis.
+    pub y_label: &'a str,
+    /// Names for x = 0, 1, 2, ... instead of numbers (one point per category).
+    pub categories: Option<Vec<String>>,
+    /// What is drawn.
+    pub series: Vec<Series>,
+}
+
+const COLOURS: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+];
+
+/// The range of `values` with a margin, never empty.
+fn span(values: impl Iterator<Item = f64>, floor_at_zero: bool) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let lo = if floor_at_zero { lo.min(0.0) } else { lo };
+    // One value only: a span around it, not a hair's width.
+    let pad = if hi - lo > 1e-9 {
+        (hi - lo) * 0.08
+    } else {
+        (hi.abs() * 0.1).max(1.0)
+    };
+    (lo - pad, hi + pad)
+}
+
+impl Plot<'_> {
+    /// The chart as an SVG document.
+    pub fn svg(&self) -> String {
+        let mut out = String::new();
+        let categorical = self.categories.is_some();
+        {
+            let height = if categorical { 560 } else { 480 };
+            let root = SVGBackend::with_string(&mut out, (860, height)).into_drawing_area();
+            // Drawing into a String cannot fail; a failure would only lose the picture.
+            let _ = self.draw(&root, categorical);
+            let _ = root.present();
+        }
+        out
+    }
+
+    fn draw(
+        &self,
+        root: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+        categorical: bool,
+    ) -> Result<(), Box<dyn std::error::Error + '_>> {
+        root.fill(&WHITE)?;
+        let all = || self.series.iter().flat_map(|s| s.points.iter());
+        let (x0, x1) = match &self.categories {
+            Some(c) => (-0.5, c.len() as f64 - 0.5),
+            None => span(all().map(|p| p.0), false),
+        };
+        let (y0, y1) = span(all().map(|p| p.1), true);
+        let mut chart = ChartBuilder::on(root)
+            .caption(self.title, ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(if categorical { 140 } else { 44 })
+            .y_label_area_size(64)
+            .build_cartesian_2d(x0..x1, y0..y1)?;
+        let names = self.categories.clone().unwrap_or_default();
+        let mut mesh = chart.configure_mesh();
+        mesh.x_desc(self.x_label).y_desc(self.y_label);
+        let label = |x: &f64| {
+            let i = x.round();
+            if (x - i).abs() < 1e-6 && i >= 0.0 {
+                names.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        };
+        if categorical {
+            mesh.x_labels(names.len() * 2 + 1)
+                .x_label_formatter(&label)
+                .x_label_style(
+                    ("sans-serif", 12)
+                        .into_font()
+                        .transform(FontTransform::Rotate90),
+                )
+                .disable_x_mesh();
+        }
+        mesh.draw()?;
+        for (k, s) in self.series.iter().enumerate() {
+            let colour = COLOURS[k % COLOURS.len()];
+            // Side by side within a category, so equal values stay visible.
+            let dx = if categorical {
+                (k as f64 - (self.series.len() as f64 - 1.0) / 2.0) * 0.12
+            } else {
+                0.0
+            };
+            let pts: Vec<(f64, f64)> = s.points.iter().map(|p| (p.0 + dx, p.1)).collect();
+            // Earlier lines are drawn wider, so lines with equal values still all show.
+            let size = if s.style == Style::Line { 3 } else { 5 };
+            if s.style == Style::Line {
+                let width = 2 + 2 * (self.series.len() - 1 - k) as u32;
+                chart.draw_series(LineSeries::new(pts.clone(), colour.stroke_width(width)))?;
+            }
+            chart
+                .draw_series(pts.iter().map(|p| Circle::new(*p, size, colour.filled())))?
+                .label(s.name.as_str())
+                .legend(move |(x, y)| Circle::new((x + 10, y), 5, colour.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .position(if categorical {
+                SeriesLabelPosition::UpperLeft
+            } else {
+                SeriesLabelPosition::UpperRight
+            })
+            .draw()?;
+        Ok(())
+    }
+}
+
+/// Per method, its cases as a stacked bar: true positives, false positives, true negatives,
+/// false negatives.
+pub fn confusion_svg(counts: &[(&'static str, Confusion)]) -> String {
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (860, 120 + 60 * counts.len() as u32))
+            .into_drawing_area();
+        let _ = draw_confusion(&root, counts);
+        let _ = root.present();
+    }
+    out
+}
+
+fn draw_confusion(
+    root: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    counts: &[(&'static str, Confusion)],
+) -> Result<(), Box<dyn std::error::Error + 'static>> {
+    root.fill(&WHITE)?;
+    let total = counts
+        .iter()
+        .map(|(_, c)| c.true_stable + c.false_stable + c.true_falls + c.false_falls)
+        .max()
+        .unwrap_or(1)
+        .max(1) as f64;
+    let names: Vec<&str> = counts.iter().map(|(m, _)| *m).collect();
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            "Each method against physics (every simulated case)",
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(170)
+        // Room on the right for the legend.
+        .build_cartesian_2d(0.0..total * 1.5, -0.5..counts.len() as f64 - 0.5)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("cases")
+        .y_labels(counts.len() * 2 + 1)
+        .y_label_formatter(&|y: &f64| {
+            let i = y.round();
+            if (y - i).abs() < 1e-6 && i >= 0.0 {
+                names
+                    .get(i as usize)
+                    .map(|s| s.to_string())
+                    .unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .disable_y_mesh()
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let parts: [(&str, RGBColor); 4] = [
+        ("true positive (stable, stood)", RGBColor(44, 160, 44)),
+        ("false positive (stable, fell)", RGBColor(214, 39, 40)),
+        ("true negative (falls, fell)", RGBColor(31, 119, 180)),
+        ("false negative (falls, stood)", RGBColor(255, 127, 14)),
+    ];
+    for (p, (name, colour)) in parts.iter().enumerate() {
+        let bars: Vec<Rectangle<(f64, f64)>> = counts
+            .iter()
+            .enumerate()
+            .map(|(i, (_, c))| {
+                let v = [c.true_stable, c.false_stable, c.true_falls, c.false_falls];
+                let start: usize = v[..p].iter().sum();
+                let y = i as f64;
+                Rectangle::new(
+                    [(start as f64, y - 0.3), ((start + v[p]) as f64, y + 0.3)],
+                    colour.filled(),
+                )
+            })
+            .collect();
+        let colour = *colour;
+        chart
+            .draw_series(bars)
+            .map_err(|e| e.to_string())?
+            .label(*name)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 10, y + 5)], colour.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::MiddleRight)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    Ok(())
+}
