@@ -7,6 +7,9 @@
 //! beside ours, CSV, an SVG picture, JSON, and its simulated [`Case`]s, from which `all` builds
 //! one confusion table per stability method.
 
+pub mod ladder;
+pub mod ladder_distance;
+pub mod ladder_four_point;
 pub mod lockstep;
 pub mod plot;
 pub mod static_bounds;
@@ -15,7 +18,12 @@ pub mod zmp_lean;
 use std::fmt::Write as _;
 
 /// The experiments, by the name `hubo experiment` takes.
-pub const NAMES: [&str; 2] = ["static-bounds", "zmp-lean"];
+pub const NAMES: [&str; 4] = [
+    "static-bounds",
+    "zmp-lean",
+    "ladder-four-point",
+    "ladder-distance",
+];
 
 /// How to run.
 #[derive(Debug, Clone, Copy)]
@@ -140,7 +148,9 @@ pub fn run(
     for n in names {
         let result = match n {
             "static-bounds" => static_bounds::run(opts, progress),
-            _ => zmp_lean::run(opts, progress),
+            "zmp-lean" => zmp_lean::run(opts, progress),
+            "ladder-four-point" => ladder_four_point::run(opts, progress),
+            _ => ladder_distance::run(opts, progress),
         };
         out.push(result.map_err(|reason| ExperimentError::Failed {
             experiment: n,

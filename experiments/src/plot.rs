@@ -159,7 +159,7 @@ impl Plot<'_> {
             // Earlier lines are drawn wider, so lines with equal values still all show.
             let size = if s.style == Style::Line { 3 } else { 5 };
             if s.style == Style::Line {
-                let width = 2 + 2 * (self.series.len() - 1 - k) as u32;
+                let width = 2 + 2 * (self.series.len() - 1 - k).min(2) as u32;
                 chart.draw_series(LineSeries::new(pts.clone(), colour.stroke_width(width)))?;
             }
             chart

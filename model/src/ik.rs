@@ -1,7 +1,7 @@
 //! Fixed-base inverse kinematics: place links (feet, palms) at given poses by moving chosen joints,
 //! the base held fixed. Damped least squares on a finite-difference Jacobian. The whole-body IK
-//! ([`crate::wbik`]) supersedes it; it stays as the baseline `hubo bench ik` measures beside it
-//! and for the pose of the shipped `ladder-on-rung` scene (`examples/ladder_pose.rs`).
+//! ([`crate::wbik`]) has replaced it everywhere; it stays only as the baseline `hubo bench ik`
+//! measures beside it.
 
 use hubo_ipc::wire::NUM_SLOTS;
 use nalgebra::{DMatrix, DVector, Isometry3};

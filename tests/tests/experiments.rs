@@ -1,5 +1,7 @@
 //! The quick forms of `hubo experiment` (the real command, its simulators in-process), checked
-//! against physics and the model rather than against the numbers they printed last time.
+//! against physics and the model rather than against the numbers they printed last time. One
+//! thread each (`--jobs 1`, and the `simulation` test group of `.config/nextest.toml`), so they
+//! do not take the cores the timing tests measure on.
 #![allow(clippy::unwrap_used)]
 
 use std::path::PathBuf;
@@ -78,7 +80,7 @@ fn static_bounds_tips_within_ten_percent_of_the_model_and_repeats_exactly() {
 
 #[test]
 fn zmp_lean_falls_where_the_online_exact_method_says_and_the_flat_methods_agree() {
-    let v = quick("zmp-lean", "2");
+    let v = quick("zmp-lean", "1");
     let lean = &v["leans"][0];
     assert_eq!(lean["lean_deg"], 9.1, "the quick form is Table 6.2's lean");
     let (stood, fell) = (
@@ -116,12 +118,83 @@ fn unknown_experiments_and_bad_jobs_are_refused_by_name() {
     let out = experiment(&["ladder-foo", "--quick"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(
-        err.contains("ladder-foo") && err.contains("static-bounds") && err.contains("zmp-lean"),
-        "{err}"
-    );
+    for name in [
+        "ladder-foo",
+        "static-bounds",
+        "zmp-lean",
+        "ladder-four-point",
+        "ladder-distance",
+    ] {
+        assert!(err.contains(name), "{err}");
+    }
     let out = experiment(&["static-bounds", "--jobs", "0"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("--jobs") && err.contains('0'), "{err}");
+}
+
+#[test]
+fn ladder_four_point_brackets_the_grip_and_the_exact_method_calls_no_fall_stable() {
+    let v = quick("ladder-four-point", "1");
+    let d = &v["distances"][0];
+    assert!(d["failed"].is_null(), "{d}");
+    let (held, failed) = (
+        d["held_nm"].as_f64().unwrap(),
+        d["failed_nm"].as_f64().unwrap(),
+    );
+    assert!(failed < held, "{d}");
+    // The exact method against every simulated run (its stance: the simulator's own contacts,
+    // the finger limit of eq. 6.7): a grip that let go is never called stable; the strongest
+    // grip, which held, is.
+    let runs = d["runs"].as_array().unwrap();
+    for run in runs {
+        if !run["held"].as_bool().unwrap() {
+            assert_eq!(run["verdicts"]["exact"], "Falls", "a false positive: {run}");
+        }
+    }
+    assert!(runs[0]["held"].as_bool().unwrap(), "{}", runs[0]);
+    assert_eq!(runs[0]["verdicts"]["exact"], "Stable", "{}", runs[0]);
+    // Table 6.4's finding: the linear combination cannot call the barely held stance stable
+    // with the limits as they are; it needs the hands' forces scaled up.
+    let linear = &d["table_6_4"]["linear hull"];
+    assert!(linear[0].is_null(), "{linear}");
+}
+
+#[test]
+fn ladder_distance_the_exact_methods_least_grip_lies_between_a_grip_that_failed_and_one_that_held()
+{
+    let v = quick("ladder-distance", "1");
+    let runs = v["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 4, "the quick form: two distances, two grips");
+    for r in runs {
+        assert!(r["no_pose"].is_null(), "{r}");
+        let (held, drop) = (r["held"].as_bool().unwrap(), r["drop_m"].as_f64().unwrap());
+        // The thesis's criterion, as the run applied it.
+        assert_eq!(held, drop < 0.01, "{r}");
+        if !held {
+            assert_eq!(r["verdicts"]["exact"], "Falls", "a false positive: {r}");
+        }
+    }
+    // Where the weaker grip fell and the thesis's held, the exact method's least grip (from the
+    // stance at the thesis's grip) lies between them.
+    let mut bracketed = 0;
+    for f in v["fig_6_9"].as_array().unwrap() {
+        let at = |torque: f64| {
+            runs.iter()
+                .find(|r| {
+                    r["torso_m"] == f["torso_m"]
+                        && (r["finger_torque_nm"].as_f64().unwrap() - torque).abs() < 1e-9
+                })
+                .map(|r| r["held"].as_bool().unwrap())
+        };
+        if at(0.75) == Some(false) && at(1.5) == Some(true) {
+            let grip = f["exact_least_grip_nm"].as_f64().unwrap();
+            assert!(grip > 0.75 && grip <= 1.5, "{f}");
+            bracketed += 1;
+        }
+    }
+    assert!(
+        bracketed > 0,
+        "no distance where 0.75 N·m fell and 1.5 N·m held: {runs:?}"
+    );
 }

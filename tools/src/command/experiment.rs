@@ -22,6 +22,10 @@ fn names() -> Vec<&'static str> {
     after_help = "Experiments (EXPERIMENTS.md has their results and the reasons ours differ from the thesis's):
   static-bounds  Table 3.6: each joint pair turned slowly until the simulated robot tips, beside the model's bound
   zmp-lean       Fig. 6.5 / Table 6.2: forward lean, arms swung until it falls; each method's predicted limit
+  ladder-four-point  Tables 6.3-6.4: four-point poses on a vertical ladder, the grip bisected to barely hold;
+                 the force scales each method needs
+  ladder-distance  Figs. 6.9-6.10: torso distance x finger torque, each held 20 s; where the grip fails and
+                 what each method (exact, Minkowski depth 1-4) predicted
   all            every experiment, then one confusion table per stability method over every simulated case
 
 Every run is its own simulator in lock-step: the same command gives the same numbers."
