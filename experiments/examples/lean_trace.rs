@@ -6,7 +6,7 @@
 //! `cargo run --release -p hubo-experiments --example lean_trace -- [LEAN_DEG] [ARMS_RAD]`
 //! (defaults 9.1 and 0.40).
 
-use hubo_experiments::lockstep::{Sim, standing_base};
+use hubo_experiments::lockstep::{Sim, standing_base, start_at};
 use hubo_ipc::slot_of;
 use hubo_model::sim::SimConfig;
 use hubo_model::{JointTable, Robot, Scene};
@@ -26,14 +26,7 @@ fn main() {
     for (j, v) in [("RHP", lean), ("LHP", lean), ("RAP", -lean), ("LAP", -lean)] {
         q[slot(j)] = v;
     }
-    let mut scene = Scene::default();
-    scene.start.base = Some(standing_base(&robot, &q));
-    for (s, v) in q.iter().enumerate().filter(|(_, v)| **v != 0.0) {
-        scene
-            .start
-            .joints
-            .insert(hubo_ipc::JOINT_NAMES[s].into(), *v);
-    }
+    let scene = start_at(Scene::default(), &table, &q, standing_base(&robot, &q));
     let mut sim = Sim::new(&robot, &table, &scene, SimConfig::default()).expect("the scene");
     let pad = robot.link("r_foot_pad").expect("soles");
     let shoulders = [slot("RSP"), slot("LSP")];

@@ -18,7 +18,7 @@ use hubo_stability::hull::{Hull, linear_points, minkowski_points};
 use hubo_stability::robot::{RobotStance, StanceSettings};
 use hubo_stability::{Group, Stance, Wrench};
 
-use crate::lockstep::Sim;
+use crate::lockstep::{Sim, start_at};
 
 /// The largest force scale tried (the thesis's 10).
 pub(crate) const MAX_SCALE: f64 = 10.0;
@@ -221,19 +221,15 @@ pub fn start(
     base: [f64; 6],
     finger_torque: f64,
 ) -> Result<Sim, String> {
-    let mut scene = Scene {
-        ladder: Some(ladder.clone()),
-        ..Scene::default()
-    };
-    scene.start.base = Some(base);
-    for (s, v) in q.iter().enumerate() {
-        if table.limits(s).is_some() && *v != 0.0 {
-            scene
-                .start
-                .joints
-                .insert(hubo_ipc::JOINT_NAMES[s].into(), *v);
-        }
-    }
+    let scene = start_at(
+        Scene {
+            ladder: Some(ladder.clone()),
+            ..Scene::default()
+        },
+        table,
+        q,
+        base,
+    );
     let cfg = SimConfig {
         finger_torque_limit: Some(finger_torque),
         ..SimConfig::default()

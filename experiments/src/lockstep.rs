@@ -162,6 +162,26 @@ impl Sim {
     }
 }
 
+/// `scene` starting at joint angles `q` (the table's joints that are not 0) with the pelvis at
+/// `base` (a scene's `start.base`).
+pub fn start_at(
+    mut scene: Scene,
+    table: &JointTable,
+    q: &[f64; NUM_SLOTS],
+    base: [f64; 6],
+) -> Scene {
+    scene.start.base = Some(base);
+    for (s, v) in q.iter().enumerate() {
+        if table.limits(s).is_some() && *v != 0.0 {
+            scene
+                .start
+                .joints
+                .insert(hubo_ipc::JOINT_NAMES[s].into(), *v);
+        }
+    }
+    scene
+}
+
 /// The pelvis pose that puts both soles of `robot` flat on the floor (z = 0 under the pads) for
 /// the joint angles `q`, as a scene's `start.base` (x, y, z, roll, pitch, yaw): the pelvis above
 /// the origin, turned so the right sole is level, the soles 1 mm above the floor (as the

@@ -23,7 +23,7 @@ use hubo_stability::{Caps, Exact};
 use nalgebra::UnitQuaternion;
 use serde_json::json;
 
-use crate::lockstep::{Sim, standing_base};
+use crate::lockstep::{Sim, standing_base, start_at};
 use crate::plot::{Plot, Series};
 use crate::{Case, Options, Outcome, Progress, Verdict, parallel};
 
@@ -226,16 +226,7 @@ fn simulate(
     theta: f64,
 ) -> Result<(Run, [Option<f64>; 2]), String> {
     let q = pose(a, 0.0);
-    let mut scene = Scene::default();
-    scene.start.base = Some(standing_base(robot, &q));
-    for (s, v) in q.iter().enumerate() {
-        if *v != 0.0 {
-            scene
-                .start
-                .joints
-                .insert(hubo_ipc::JOINT_NAMES[s].into(), *v);
-        }
-    }
+    let scene = start_at(Scene::default(), table, &q, standing_base(robot, &q));
     let mut sim =
         Sim::new(robot, table, &scene, SimConfig::default()).map_err(|e| e.to_string())?;
     let mut online = Online::new(robot)?;
