@@ -14,16 +14,23 @@ use hubo_model::wbik::{ComGoal, Solution, Solver, Tolerances};
 use hubo_model::{JointTable, Robot, Scene};
 use nalgebra::{Isometry3, Point3};
 
-use hubo_stability::hull::{Hull, linear_points, minkowski_points};
 use hubo_stability::robot::{RobotStance, StanceSettings};
-use hubo_stability::{Group, Stance, Wrench};
+use hubo_stability::{Caps, Exact, Group, Stance, Wrench};
 
+use crate::Verdict;
 use crate::lockstep::{Sim, start_at};
 
 /// The largest force scale tried (the thesis's 10).
 pub(crate) const MAX_SCALE: f64 = 10.0;
-/// Minkowski points at most (a subset beyond: conservative).
-pub(crate) const MINKOWSKI_BUDGET: usize = 20_000;
+/// The methods the ladder experiments judge a stance by: the exact LP (the full Minkowski sum),
+/// then the thesis's partial Minkowski sums of depth 1 (its linear combination) to 4 (Fig. 6.9).
+pub(crate) const METHODS: [&str; 5] = [
+    "exact",
+    "linear hull",
+    "minkowski depth 2",
+    "minkowski depth 3",
+    "minkowski depth 4",
+];
 
 /// The rung the soles stand on and the one the palms hold (1.2 m above).
 pub const FOOT_RUNG: u32 = 0;
@@ -332,14 +339,25 @@ pub(crate) fn scaled(stance: &Stance, feet: f64, hands: f64) -> Stance {
     s
 }
 
-/// Whether hull method `depth` (1 = the linear combination) contains the required wrench.
-pub(crate) fn hull_stable(stance: &Stance, required: &Wrench, depth: usize) -> Option<bool> {
-    let points = if depth == 1 {
-        linear_points(stance).ok()?
+/// Whether method `m` (an index into [`METHODS`]) calls the stance stable. The partial sums are
+/// decided by their LP ([`Exact::within_partial_sum`]): the same sets qhull would build from the
+/// enumerated points (the stability crate's tests compare the two), but at depths 3–4 on these
+/// stances (8–10 bodies, 4-edge pyramids) enumeration means 10⁵–10⁶ points per hull, and Fig.
+/// 6.9 bisects over hundreds of hulls. `None`: the method does not apply (an infinite limit).
+pub(crate) fn method_stable(stance: &Stance, required: &Wrench, m: usize) -> Option<bool> {
+    let mut lp = Exact::new();
+    if m == 0 {
+        Some(lp.feasible_at(stance, required, Caps::PerBody, 1.0))
     } else {
-        minkowski_points(stance, depth, MINKOWSKI_BUDGET).ok()?.0
-    };
-    Hull::new(&points).ok().map(|h| h.contains(required))
+        lp.within_partial_sum(stance, required, m)
+    }
+}
+
+/// Every method's verdict on a stance, in [`METHODS`] order.
+pub(crate) fn verdicts(stance: &Stance, required: &Wrench) -> [Verdict; 5] {
+    std::array::from_fn(|m| {
+        method_stable(stance, required, m).map_or(Verdict::NotApplicable, Verdict::from)
+    })
 }
 
 /// The smallest foot scale (≤ [`MAX_SCALE`], to 0.01) at which `stable` holds with the hands at

@@ -4,14 +4,16 @@
 //! **failure** is the thesis's: after the 20 s the pelvis is ≥ 0.01 m below the planned pose.
 //! Where does the grip fail, and what did each method predict from the stance as the grip
 //! closed: the exact method, and the partial Minkowski sums of depth 1 (the linear combination)
-//! and 2 — with, at the thesis's grip, the foot force scale each needs to call the stance stable
+//! to 4 — with, at the thesis's grip, the foot force scale each needs to call the stance stable
 //! (Fig. 6.9).
 
 use hubo_model::{JointTable, Robot};
 use hubo_stability::{Caps, Exact, Group};
 use serde_json::json;
 
-use crate::ladder::{MAX_SCALE, Run, fmt, foot_scale, hull_stable, scaled, simulate};
+use crate::ladder::{
+    MAX_SCALE, METHODS, Run, fmt, foot_scale, method_stable, scaled, simulate, verdicts,
+};
 use crate::plot::{Plot, Series};
 use crate::{Case, Options, Outcome, Progress, Verdict, ladder, parallel};
 
@@ -23,15 +25,6 @@ const SCALES: [f64; 4] = [0.5, 0.75, 1.0, 1.5];
 const THESIS_FAILS_AT: f64 = 0.46;
 /// Hold time, s (the thesis's 20 s).
 const HOLD_S: f64 = 20.0;
-/// The methods, by name: the exact LP (the full Minkowski sum, decided without enumerating it),
-/// then the partial Minkowski sums of depth 1 (the linear combination) and 2. Depths 3 and 4 are
-/// not run: on these stances (8–10 bodies, 4-edge pyramids) they exceed the 20000-point budget,
-/// so qhull gets a truncated subset — seconds per hull for an answer that says only "not
-/// contained" — and Fig. 6.9's bisection would need hundreds of them.
-const METHODS: [&str; 3] = ["exact", "linear hull", "minkowski depth 2"];
-/// The deepest partial sum run.
-const DEPTH: usize = 2;
-
 fn distances(quick: bool) -> Vec<f64> {
     if quick {
         vec![0.36, 0.54]
@@ -46,7 +39,7 @@ struct Cell {
     scale: f64,
     /// `None`: no pose at this distance (the reason).
     run: Result<Run, String>,
-    verdicts: [Verdict; 3],
+    verdicts: [Verdict; 5],
 }
 
 fn cell(torso: f64, scale: f64, hold: f64) -> Result<Cell, String> {
@@ -62,18 +55,10 @@ fn cell(torso: f64, scale: f64, hold: f64) -> Result<Cell, String> {
         )?),
         Err(e) => Err(e),
     };
-    let mut verdicts = [Verdict::NotApplicable; 3];
-    if let Ok(r) = &run {
-        verdicts[0] = Verdict::from(
-            Exact::new()
-                .check(&r.stance, &r.required, Caps::PerBody)
-                .stable,
-        );
-        for depth in 1..=DEPTH {
-            verdicts[depth] = hull_stable(&r.stance, &r.required, depth)
-                .map_or(Verdict::NotApplicable, Verdict::from);
-        }
-    }
+    let verdicts = match &run {
+        Ok(r) => verdicts(&r.stance, &r.required),
+        Err(_) => [Verdict::NotApplicable; 5],
+    };
     Ok(Cell {
         torso,
         scale,
@@ -92,21 +77,12 @@ fn least_grip(r: &Run) -> Option<f64> {
 }
 
 /// At the thesis's grip: the foot-force scale each method needs (hands as they are).
-fn foot_scales(r: &Run) -> [Option<f64>; 3] {
-    let mut out = [None; 3];
-    out[0] = match Exact::new()
-        .group_scale(&r.stance, &r.required, Caps::PerBody, Group::Feet)
-        .scale
-    {
-        Some(s) if s <= MAX_SCALE => Some(s),
-        _ => None,
-    };
-    for depth in 1..=DEPTH {
-        out[depth] = foot_scale(1.0, &mut |feet, hands| {
-            hull_stable(&scaled(&r.stance, feet, hands), &r.required, depth).unwrap_or(false)
-        });
-    }
-    out
+fn foot_scales(r: &Run) -> [Option<f64>; 5] {
+    std::array::from_fn(|m| {
+        foot_scale(1.0, &mut |feet, hands| {
+            method_stable(&scaled(&r.stance, feet, hands), &r.required, m).unwrap_or(false)
+        })
+    })
 }
 
 /// Runs the experiment. `quick`: two distances at half and all of the thesis's grip, 5 s each.
@@ -147,7 +123,7 @@ pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> {
         "---|".repeat(scales.len())
     );
     let mut csv = String::from(
-        "torso_m,finger_scale,finger_torque_nm,held,drop_m,exact,minkowski1,minkowski2\n",
+        "torso_m,finger_scale,finger_torque_nm,held,drop_m,exact,minkowski1,minkowski2,minkowski3,minkowski4\n",
     );
     let mut cases = Vec::new();
     let mut runs_json = Vec::new();
@@ -220,7 +196,7 @@ pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> {
         fig.push(json!({"torso_m": c.torso, "held": held, "exact_least_grip_nm": grip,
             "foot_scale": METHODS.iter().zip(n).map(|(m, v)| (m.to_string(), json!(v))).collect::<serde_json::Map<_, _>>()}));
     }
-    md.push_str("\n(Thesis Fig. 6.9: its depth-4 partial sums needed a finger scale of about 1.25; depths 3–4 are not run here, see the module's notes.)\n");
+    md.push_str("\n(Thesis Fig. 6.9: its depth-4 partial sums needed a finger scale of about 1.25, its bisection on the foot scale.)\n");
 
     // Fig. 6.10 as a map (every run: held or fell, by distance and grip), with the exact
     // method's least grip from each distance's 1.5 N·m stance.

@@ -3,8 +3,8 @@
 //! bisected on separate runs until the weakest grip that holds and the strongest that does not
 //! are within 10 % (the thesis's "less than 10 % excess"); then, from the stance the simulator's
 //! own contacts give with that grip, each method's force scale: the exact method's s*, and per
-//! finger-force scale 1–9 the foot-force scale the linear hull, the partial Minkowski sum of
-//! depth 2 and the exact method each need to call it stable (Table 6.4).
+//! finger-force scale 1–9 the foot-force scale the linear hull, the partial Minkowski sums of
+//! depths 2–4 and the exact method each need to call it stable (Table 6.4).
 //!
 //! A run: the pose with the fingers closed onto the rung (planned), 1 s for the fingers to press
 //! at their torque limit, then 20 s held. **Failure** (the thesis's, §6.6): at the end the pelvis
@@ -16,7 +16,9 @@ use hubo_model::{JointTable, Robot};
 use hubo_stability::{Caps, Exact, Stance, Wrench};
 use serde_json::json;
 
-use crate::ladder::{MAX_SCALE, Run, fmt, foot_scale, hull_stable, scaled, simulate};
+use crate::ladder::{
+    MAX_SCALE, METHODS, Run, fmt, foot_scale, method_stable, scaled, simulate, verdicts,
+};
 use crate::plot::{Plot, Series};
 use crate::{Case, Options, Outcome, Progress, Verdict, ladder, parallel};
 
@@ -47,8 +49,8 @@ const THESIS_TABLE_6_4: [(Option<f64>, f64, bool); 9] = [
     (Some(3.0), 9.0, true),
 ];
 
-/// Per method (exact, linear, minkowski 2), per finger scale, the foot scale it needs.
-type Table64 = [[Option<f64>; 9]; 3];
+/// Per method ([`METHODS`]), per finger scale, the foot scale it needs.
+type Table64 = [[Option<f64>; 9]; 5];
 
 /// The rows of Table 6.4 computed (indices into [`FINGER_SCALES`]): every one, or in the quick
 /// form finger scales 1 and 7 (where the thesis's linear combination turned stable).
@@ -57,16 +59,11 @@ fn table_rows(quick: bool) -> Vec<usize> {
 }
 
 fn table_6_4(stance: &Stance, required: &Wrench, rows: &[usize]) -> Table64 {
-    let mut exact = Exact::new();
-    let mut out = [[None; 9]; 3];
+    let mut out = [[None; 9]; 5];
     for &i in rows {
-        let f = FINGER_SCALES[i];
-        out[0][i] = foot_scale(f, &mut |feet, hands| {
-            exact.feasible_at(&scaled(stance, feet, hands), required, Caps::PerBody, 1.0)
-        });
-        for (m, depth) in [(1, 1), (2, 2)] {
-            out[m][i] = foot_scale(f, &mut |feet, hands| {
-                hull_stable(&scaled(stance, feet, hands), required, depth).unwrap_or(false)
+        for (m, row) in out.iter_mut().enumerate() {
+            row[i] = foot_scale(FINGER_SCALES[i], &mut |feet, hands| {
+                method_stable(&scaled(stance, feet, hands), required, m).unwrap_or(false)
             });
         }
     }
@@ -84,8 +81,8 @@ struct Distance {
     /// The exact method's s* on the held stance.
     s_star: Option<f64>,
     table: Option<Table64>,
-    /// Per run: exact, linear, minkowski 2 verdicts.
-    verdicts: Vec<[Verdict; 3]>,
+    /// Per run, every method's verdict ([`METHODS`]).
+    verdicts: Vec<[Verdict; 5]>,
 }
 
 fn distance(torso: f64, quick: bool, progress: &dyn Progress) -> Result<Distance, String> {
@@ -136,14 +133,11 @@ fn distance(torso: f64, quick: bool, progress: &dyn Progress) -> Result<Distance
         }
     }
     (out.runs.len()..runs_planned).for_each(|_| progress.done());
-    for r in &out.runs {
-        let mut exact = Exact::new();
-        out.verdicts.push([
-            Verdict::from(exact.check(&r.stance, &r.required, Caps::PerBody).stable),
-            hull_stable(&r.stance, &r.required, 1).map_or(Verdict::NotApplicable, Verdict::from),
-            hull_stable(&r.stance, &r.required, 2).map_or(Verdict::NotApplicable, Verdict::from),
-        ]);
-    }
+    out.verdicts = out
+        .runs
+        .iter()
+        .map(|r| verdicts(&r.stance, &r.required))
+        .collect();
     if out.failed.is_none()
         && let Some(i) = held_at
     {
@@ -157,8 +151,6 @@ fn distance(torso: f64, quick: bool, progress: &dyn Progress) -> Result<Distance
     }
     Ok(out)
 }
-
-const METHODS: [&str; 3] = ["exact", "linear hull", "minkowski depth 2"];
 
 /// Runs the experiment. `quick`: one distance, 4 runs of 5 s.
 pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> {
@@ -200,19 +192,18 @@ pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> {
         ));
         if let Some(t) = &d.table {
             table64.push_str(&format!(
-                "\nTorso {} m (grip {} N·m): the foot-force scale each method needs per finger-force scale (– = more than {MAX_SCALE}).\n\n| finger scale | {} | thesis (linear) foot scale | thesis prediction |\n|---|---|---|---|---|---|\n",
+                "\nTorso {} m (grip {} N·m): the foot-force scale each method needs per finger-force scale (– = more than {MAX_SCALE}).\n\n| finger scale | {} | thesis (linear) foot scale | thesis prediction |\n|---|{}---|---|\n",
                 d.torso,
                 fmt(d.bracket.map(|b| b.0)),
-                METHODS.join(" | ")
+                METHODS.join(" | "),
+                "---|".repeat(METHODS.len())
             ));
             for i in table_rows(opts.quick) {
                 let f = FINGER_SCALES[i];
                 let (tf, _, tp) = THESIS_TABLE_6_4[i];
                 table64.push_str(&format!(
-                    "| {f} | {} | {} | {} | {} | {} |\n",
-                    fmt(t[0][i]),
-                    fmt(t[1][i]),
-                    fmt(t[2][i]),
+                    "| {f} | {} | {} | {} |\n",
+                    t.map(|row| fmt(row[i])).join(" | "),
                     tf.map_or("–".into(), |v| v.to_string()),
                     tp
                 ));

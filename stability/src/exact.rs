@@ -11,6 +11,15 @@
 //! `s*` is the smallest limit scale that keeps the pose stable (stable ⇔ `s* ≤ 1`), which
 //! replaces Algorithm 6.1's bisection; scaling only one group's caps gives Table 6.4's per-group
 //! scale; a variant maximises a disturbance along a direction.
+//!
+//! The thesis's partial Minkowski sums of depth k (§6.5.1) are the same LP with one more row,
+//! `Σ_b (Σ_{ij ∈ b} c_ij) / F_b ≤ k` ([`Exact::within_partial_sum`]). Why that is exactly the
+//! hull of the enumerated sums: the rows on `c` (one per body, plus that one over all bodies) are
+//! a laminar family, so the constraint matrix is totally unimodular and every vertex of
+//! `{c ≥ 0, Σ_b c ≤ F_b, Σ_b c / F_b ≤ k}` (in units of `F_b`) is integral — at most one edge of
+//! each body at its full limit, at most k bodies: precisely the points `hull::minkowski_points`
+//! enumerates (with the origin). A linear map takes a polytope to the hull of its vertices'
+//! images, so membership is one LP at any depth, with no enumeration and no point budget.
 
 use nalgebra::Vector3;
 
@@ -68,7 +77,7 @@ impl Exact {
 
     /// `s*` for all force limits, and whether the pose is stable.
     pub fn check(&mut self, stance: &Stance, required: &Wrench, caps: Caps) -> Solution {
-        self.solve(stance, required, caps, Scaled::All, None)
+        self.solve(stance, required, caps, Scaled::All, None, None)
     }
 
     /// `s*` when only the limits of `group` are scaled (the others as given); `scale` is 0 when
@@ -80,12 +89,12 @@ impl Exact {
         caps: Caps,
         group: Group,
     ) -> Solution {
-        self.solve(stance, required, caps, Scaled::Group(group), None)
+        self.solve(stance, required, caps, Scaled::Group(group), None, None)
     }
 
     /// Whether the pose is stable with every limit multiplied by `k` (Algorithm 6.1's check).
     pub fn feasible_at(&mut self, stance: &Stance, required: &Wrench, caps: Caps, k: f64) -> bool {
-        self.solve(stance, required, caps, Scaled::Fixed(k), None)
+        self.solve(stance, required, caps, Scaled::Fixed(k), None, None)
             .scale
             .is_some()
     }
@@ -104,8 +113,15 @@ impl Exact {
         if !self.feasible_at(stance, required, caps, 1.0) {
             return None;
         }
-        self.solve(stance, required, caps, Scaled::Fixed(1.0), Some(direction))
-            .scale
+        self.solve(
+            stance,
+            required,
+            caps,
+            Scaled::Fixed(1.0),
+            Some(direction),
+            None,
+        )
+        .scale
     }
 
     /// [`Exact::check`], and for a stable pose also [`Exact::max_disturbance`] (two LPs, not three).
@@ -118,12 +134,44 @@ impl Exact {
     ) -> (Solution, Option<f64>) {
         let s = self.check(stance, required, caps);
         let margin = if s.stable {
-            self.solve(stance, required, caps, Scaled::Fixed(1.0), Some(direction))
-                .scale
+            self.solve(
+                stance,
+                required,
+                caps,
+                Scaled::Fixed(1.0),
+                Some(direction),
+                None,
+            )
+            .scale
         } else {
             None
         };
         (s, margin)
+    }
+
+    /// Whether `required` is inside the thesis's partial Minkowski sum of depth `depth` (≥ 1):
+    /// the hull of every sum of one limit-scaled edge wrench from each of at most `depth`
+    /// distinct bodies, and the origin (depth 1 is the linear combination; depth ≥ the number of
+    /// bodies is [`Exact::check`] with per-body caps). `None` when a body's limit is infinite
+    /// (its set has no vertices, as for the hull methods) or `depth` is 0.
+    pub fn within_partial_sum(
+        &mut self,
+        stance: &Stance,
+        required: &Wrench,
+        depth: usize,
+    ) -> Option<bool> {
+        if depth == 0 || stance.bodies.iter().any(|b| !b.force_limit.is_finite()) {
+            return None;
+        }
+        let s = self.solve(
+            stance,
+            required,
+            Caps::PerBody,
+            Scaled::Fixed(1.0),
+            None,
+            Some(depth as f64),
+        );
+        Some(s.stable)
     }
 
     /// Pivots of the last LP (for benchmarks).
@@ -138,6 +186,7 @@ impl Exact {
         caps: Caps,
         scaled: Scaled,
         direction: Option<&Wrench>,
+        depth: Option<f64>,
     ) -> Solution {
         let e = stance.edges;
         let nc = stance.contacts.len() * e;
@@ -217,6 +266,16 @@ impl Exact {
                 };
                 self.b_le.push(k * limit);
             }
+        }
+        if let Some(k) = depth {
+            // The partial sum's row: each body's load as a fraction of its limit, summed ≤ k.
+            let start = self.a_le.len();
+            self.a_le.resize(start + n, 0.0);
+            for (i, c) in stance.contacts.iter().enumerate() {
+                let fraction = unit / stance.bodies[c.body].force_limit;
+                self.a_le[start + i * e..start + (i + 1) * e].fill(fraction);
+            }
+            self.b_le.push(k);
         }
         let result = self
             .lp

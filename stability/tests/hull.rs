@@ -143,3 +143,67 @@ fn a_point_budget_stops_the_sum_early_with_a_subset() {
     assert!(!complete && some.len() == 100);
     assert!(some.iter().all(|p| all.contains(p)));
 }
+
+#[test]
+fn the_partial_sum_lp_decides_what_the_enumerated_hull_does_at_every_depth() {
+    let mut r = rng(8);
+    let mut exact = Exact::new();
+    // [depth-1][inside, outside] agreements, and cases too near a facet to compare.
+    let mut agreed = [[0usize; 2]; 4];
+    let mut near = 0;
+    for case in 0..30 {
+        // Four bodies of one contact each: the full sum has 5⁴ points (qhull is quick on them).
+        let stance = random_stance(&mut r, 4, 1);
+        let Ok(hulls) = (1..=4)
+            .map(|k| Hull::new(&minkowski_points(&stance, k, usize::MAX).unwrap().0))
+            .collect::<Result<Vec<_>, _>>()
+        else {
+            continue;
+        };
+        for _ in 0..25 {
+            let req = random_required(&mut r, &stance);
+            for (k, hull) in hulls.iter().enumerate() {
+                let margin = hull.margin(&req);
+                if margin.abs() < 1e-6 * req.norm() {
+                    near += 1;
+                    continue;
+                }
+                let lp = exact.within_partial_sum(&stance, &req, k + 1);
+                assert_eq!(
+                    lp,
+                    Some(margin > 0.0),
+                    "case {case}, depth {}: hull margin {margin}",
+                    k + 1
+                );
+                agreed[k][usize::from(margin < 0.0)] += 1;
+            }
+            // At full depth it is the exact per-body check.
+            let full = exact.within_partial_sum(&stance, &req, 4);
+            let s = exact.check(&stance, &req, Caps::PerBody).scale;
+            if s.is_none_or(|s| (s - 1.0).abs() > 1e-6) {
+                assert_eq!(
+                    full,
+                    Some(s.is_some_and(|s| s < 1.0)),
+                    "case {case}: s* {s:?}"
+                );
+            }
+        }
+    }
+    eprintln!("agreed by depth [inside, outside]: {agreed:?}; {near} too near a facet");
+    // Both answers occur at every depth, so the comparison can fail either way.
+    assert!(
+        agreed.iter().all(|a| a[0] >= 20 && a[1] >= 20),
+        "{agreed:?}"
+    );
+}
+
+#[test]
+fn a_partial_sum_needs_finite_limits_and_a_depth() {
+    let mut r = rng(9);
+    let mut stance = random_stance(&mut r, 2, 2);
+    let req = random_required(&mut r, &stance);
+    let mut exact = Exact::new();
+    assert_eq!(exact.within_partial_sum(&stance, &req, 0), None);
+    stance.bodies[1].force_limit = f64::INFINITY;
+    assert_eq!(exact.within_partial_sum(&stance, &req, 2), None);
+}

@@ -158,6 +158,29 @@ fn ladder_four_point_brackets_the_grip_and_the_exact_method_calls_no_fall_stable
     // with the limits as they are; it needs the hands' forces scaled up.
     let linear = &d["table_6_4"]["linear hull"];
     assert!(linear[0].is_null(), "{linear}");
+    // Deeper partial sums are larger sets, the full sum (exact) the largest: on every computed
+    // row each needs at most the foot scale of the shallower one (– = more than 10).
+    let t = &d["table_6_4"];
+    let need = |m: &str, i: usize| t[m][i].as_f64().unwrap_or(f64::INFINITY);
+    let order = [
+        "linear hull",
+        "minkowski depth 2",
+        "minkowski depth 3",
+        "minkowski depth 4",
+        "exact",
+    ];
+    for i in 0..9 {
+        if t["exact"][i].is_null() && t["linear hull"][i].is_null() {
+            continue; // a row the quick form does not compute, or none calls stable
+        }
+        for w in order.windows(2) {
+            // The bisection's resolution is 0.01.
+            assert!(
+                need(w[1], i) <= need(w[0], i) + 0.011,
+                "row {i}: {w:?} in {t}"
+            );
+        }
+    }
 }
 
 #[test]
