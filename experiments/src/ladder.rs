@@ -252,21 +252,41 @@ pub fn close_grip(sim: &mut Sim) {
     sim.step();
 }
 
-/// What one run gave: whether it held, the pelvis drop, and the stance after the grip second.
+/// What one run gave: whether it held, the pelvis drop, the stance after the grip second, and
+/// when the exact method watching the simulated state first called it unstable.
 pub(crate) struct Run {
     /// The finger torque limit, N·m.
     pub torque: f64,
-    /// The pelvis ended within 0.01 m of the planned pose.
+    /// The pelvis ended within [`FAIL_DROP`] of the planned pose.
     pub held: bool,
     /// The pelvis's drop at the end, m.
     pub drop_m: f64,
     /// Its largest drop during the run, m.
     pub most_drop_m: f64,
+    /// When the pelvis first dropped [`FAIL_DROP`], s from the start.
+    pub dropped_s: Option<f64>,
+    /// When the exact method on the simulated state (its own contact points, every period from
+    /// [`STANCE_AT`] until the drop) first called it unstable, s.
+    pub warned_s: Option<f64>,
     /// The simulated stance at [`STANCE_AT`].
     pub stance: Stance,
     /// What gravity asks of it.
     pub required: Wrench,
 }
+
+impl Run {
+    /// The online exact method's verdict: unstable at some state before the drop, or not.
+    pub fn online(&self) -> Verdict {
+        Verdict::from(self.warned_s.is_none())
+    }
+}
+
+/// The online method's name: the one zmp-lean runs on the simulator's contact points, so the
+/// confusion table pools the two.
+pub(crate) const ONLINE: &str = "exact, online (sim contact points)";
+
+/// The thesis's failure (§6.6): the pelvis this far below the planned pose, m.
+pub(crate) const FAIL_DROP: f64 = 0.01;
 
 /// The stability process's settings with gravity from the base pose and the finger limit of
 /// eq. 6.7 at `torque`.
@@ -285,8 +305,9 @@ const GRIP_PERIODS: usize = 100;
 const STANCE_AT: usize = 10;
 
 /// One run: the pose started with the grip at `torque` N·m, the grip closed for 1 s, then held
-/// `hold_s` seconds. Failed (the thesis's criterion, §6.6): at the end, the pelvis is ≥ 0.01 m
-/// below the planned pose.
+/// `hold_s` seconds. Failed (the thesis's criterion, §6.6): at the end, the pelvis is ≥
+/// [`FAIL_DROP`] below the planned pose. From [`STANCE_AT`] until the pelvis first drops that
+/// far, the exact method also judges every simulated state, as the stability process would.
 pub(crate) fn simulate(
     robot: &Robot,
     table: &JointTable,
@@ -295,35 +316,82 @@ pub(crate) fn simulate(
     hold_s: f64,
 ) -> Result<Run, String> {
     let mut sim = start(robot, table, &ladder(), &pose.0, pose.1, torque)?;
+    let judge = RobotStance::new(robot.clone())?;
+    let cfg = settings(torque);
+    let mut lp = Exact::new();
     // The drop counts from the planned pose: a grip that lets go while closing fails too.
     let z0 = pose.1[2];
     let mut most: f64 = 0.0;
     let mut stance = None;
+    let (mut dropped_s, mut warned_s) = (None, None);
     for k in 0..GRIP_PERIODS + (hold_s * 100.0).round() as usize {
         if k < GRIP_PERIODS {
             close_grip(&mut sim);
         } else {
             sim.step();
         }
-        if k + 1 == STANCE_AT {
-            stance =
-                Some(RobotStance::new(robot.clone())?.evaluate(&sim.state(), &settings(torque)));
+        let drop = z0 - sim.base().translation.z;
+        most = most.max(drop);
+        if dropped_s.is_none() && drop >= FAIL_DROP {
+            dropped_s = Some(sim.time());
         }
-        most = most.max(z0 - sim.base().translation.z);
+        if k + 1 >= STANCE_AT && dropped_s.is_none() {
+            let e = judge.evaluate(&sim.state(), &cfg);
+            if warned_s.is_none() && !lp.feasible_at(&e.stance, &e.required, Caps::PerBody, 1.0) {
+                warned_s = Some(sim.time());
+            }
+            if k + 1 == STANCE_AT {
+                stance = Some(e);
+            }
+        }
     }
     let drop = z0 - sim.base().translation.z;
     let e = match stance {
         Some(e) => e,
-        None => RobotStance::new(robot.clone())?.evaluate(&sim.state(), &settings(torque)),
+        None => judge.evaluate(&sim.state(), &cfg),
     };
     Ok(Run {
         torque,
-        held: drop < 0.01,
+        held: drop < FAIL_DROP,
         drop_m: drop,
         most_drop_m: most,
+        dropped_s,
+        warned_s,
         stance: e.stance,
         required: e.required,
     })
+}
+
+/// The online exact method against the runs (labelled): a Markdown table of when it first
+/// called each run unstable and when the pelvis dropped, and a line of counts.
+pub(crate) fn online_table(runs: &[(String, &Run)]) -> String {
+    let secs = |v: Option<f64>| v.map_or("–".into(), |t| format!("{t:.2}"));
+    let mut md = format!(
+        "The exact method watching the simulated state ({ONLINE}: every period from 0.1 s until the pelvis drops {FAIL_DROP} m): when it first called the stance unstable, against when the pelvis dropped.\n\n| run | outcome | first called unstable (s) | pelvis {FAIL_DROP} m down (s) | warning ahead of the drop (s) |\n|---|---|---|---|---|\n"
+    );
+    let (mut caught, mut missed, mut alarms, mut quiet) = (0, 0, 0, 0);
+    for (label, r) in runs {
+        match (r.held, r.warned_s.is_some()) {
+            (false, true) => caught += 1,
+            (false, false) => missed += 1,
+            (true, true) => alarms += 1,
+            (true, false) => quiet += 1,
+        }
+        let ahead = match (r.warned_s, r.dropped_s) {
+            (Some(w), Some(d)) => format!("{:.2}", d - w),
+            _ => "–".into(),
+        };
+        md.push_str(&format!(
+            "| {label} | {} | {} | {} | {ahead} |\n",
+            if r.held { "held" } else { "**fell**" },
+            secs(r.warned_s),
+            secs(r.dropped_s)
+        ));
+    }
+    md.push_str(&format!(
+        "\nFalls it called unstable before the drop: {caught}; falls it missed (false positives): {missed}; holds it called unstable at some state (false negatives): {alarms}; holds it called stable throughout: {quiet}.\n"
+    ));
+    md
 }
 
 /// `stance` with the limits of feet and hands (palms and fingers) scaled.

@@ -12,7 +12,8 @@ use hubo_stability::{Caps, Exact, Group};
 use serde_json::json;
 
 use crate::ladder::{
-    MAX_SCALE, METHODS, Run, fmt, foot_scale, method_stable, scaled, simulate, verdicts,
+    MAX_SCALE, METHODS, ONLINE, Run, fmt, foot_scale, method_stable, online_table, scaled,
+    simulate, verdicts,
 };
 use crate::plot::{Plot, Series};
 use crate::{Case, Options, Outcome, Progress, Verdict, ladder, parallel};
@@ -123,7 +124,7 @@ pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> {
         "---|".repeat(scales.len())
     );
     let mut csv = String::from(
-        "torso_m,finger_scale,finger_torque_nm,held,drop_m,exact,minkowski1,minkowski2,minkowski3,minkowski4\n",
+        "torso_m,finger_scale,finger_torque_nm,held,drop_m,exact,minkowski1,minkowski2,minkowski3,minkowski4,exact_online,online_unstable_s,dropped_s\n",
     );
     let mut cases = Vec::new();
     let mut runs_json = Vec::new();
@@ -142,14 +143,18 @@ pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> {
     for c in &cells {
         let v: Vec<String> = c.verdicts.iter().map(|v| format!("{v:?}")).collect();
         if let Ok(r) = &c.run {
+            let secs = |v: Option<f64>| v.map_or(String::new(), |t| t.to_string());
             csv.push_str(&format!(
-                "{:.2},{},{},{},{},{}\n",
+                "{:.2},{},{},{},{},{},{:?},{},{}\n",
                 c.torso,
                 c.scale,
                 THESIS_TORQUE * c.scale,
                 r.held,
                 r.drop_m,
-                v.join(",")
+                v.join(","),
+                r.online(),
+                secs(r.warned_s),
+                secs(r.dropped_s)
             ));
             cases.push(Case {
                 experiment: "ladder-distance",
@@ -159,12 +164,19 @@ pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> {
                     THESIS_TORQUE * c.scale
                 ),
                 fell: !r.held,
-                verdicts: METHODS.iter().copied().zip(c.verdicts).collect(),
+                verdicts: METHODS
+                    .iter()
+                    .copied()
+                    .zip(c.verdicts)
+                    .chain([(ONLINE, r.online())])
+                    .collect(),
             });
         }
         runs_json.push(json!({"torso_m": c.torso, "finger_scale": c.scale, "finger_torque_nm": THESIS_TORQUE * c.scale,
             "no_pose": c.run.as_ref().err(), "held": c.run.as_ref().ok().map(|r| r.held), "drop_m": c.run.as_ref().ok().map(|r| r.drop_m), "most_drop_m": c.run.as_ref().ok().map(|r| r.most_drop_m),
-            "verdicts": METHODS.iter().zip(&c.verdicts).map(|(m, v)| (m.to_string(), json!(format!("{v:?}")))).collect::<serde_json::Map<_, _>>()}));
+            "dropped_s": c.run.as_ref().ok().and_then(|r| r.dropped_s), "online_unstable_s": c.run.as_ref().ok().and_then(|r| r.warned_s),
+            "verdicts": METHODS.iter().zip(&c.verdicts).map(|(m, v)| (m.to_string(), json!(format!("{v:?}"))))
+                .chain(c.run.as_ref().ok().map(|r| (ONLINE.to_string(), json!(format!("{:?}", r.online()))))).collect::<serde_json::Map<_, _>>()}));
     }
     let fails_at = |scale: f64| {
         cells
@@ -196,7 +208,20 @@ pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> {
         fig.push(json!({"torso_m": c.torso, "held": held, "exact_least_grip_nm": grip,
             "foot_scale": METHODS.iter().zip(n).map(|(m, v)| (m.to_string(), json!(v))).collect::<serde_json::Map<_, _>>()}));
     }
-    md.push_str("\n(Thesis Fig. 6.9: its depth-4 partial sums needed a finger scale of about 1.25, its bisection on the foot scale.)\n");
+    md.push_str("\n(Thesis Fig. 6.9: its depth-4 partial sums needed a finger scale of about 1.25, its bisection on the foot scale.)\n\n");
+    md.push_str(&online_table(
+        &cells
+            .iter()
+            .filter_map(|c| {
+                c.run.as_ref().ok().map(|r| {
+                    (
+                        format!("torso {:.2} m, fingers {:.3} N·m", c.torso, r.torque),
+                        r,
+                    )
+                })
+            })
+            .collect::<Vec<_>>(),
+    ));
 
     // Fig. 6.10 as a map (every run: held or fell, by distance and grip), with the exact
     // method's least grip from each distance's 1.5 N·m stance.

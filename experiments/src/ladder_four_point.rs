@@ -17,7 +17,8 @@ use hubo_stability::{Caps, Exact, Stance, Wrench};
 use serde_json::json;
 
 use crate::ladder::{
-    MAX_SCALE, METHODS, Run, fmt, foot_scale, method_stable, scaled, simulate, verdicts,
+    MAX_SCALE, METHODS, ONLINE, Run, fmt, foot_scale, method_stable, online_table, scaled,
+    simulate, verdicts,
 };
 use crate::plot::{Plot, Series};
 use crate::{Case, Options, Outcome, Progress, Verdict, ladder, parallel};
@@ -223,19 +224,39 @@ pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> {
             "held_nm": d.bracket.map(|b| b.0), "failed_nm": d.bracket.and_then(|b| b.1), "s_star": d.s_star,
             "table_6_4": d.table.map(|t| METHODS.iter().enumerate().map(|(m, n)| (n.to_string(), json!(t[m]))).collect::<serde_json::Map<_, _>>()),
             "runs": d.runs.iter().zip(&d.verdicts).map(|(r, v)| json!({"finger_torque_nm": r.torque, "held": r.held, "drop_m": r.drop_m, "most_drop_m": r.most_drop_m,
-                "contacts": r.stance.contacts.len(), "bodies": r.stance.bodies.len(),
-                "verdicts": METHODS.iter().zip(v).map(|(m, v)| (m.to_string(), json!(format!("{v:?}")))).collect::<serde_json::Map<_, _>>()})).collect::<Vec<_>>()}));
+                "contacts": r.stance.contacts.len(), "bodies": r.stance.bodies.len(), "dropped_s": r.dropped_s, "online_unstable_s": r.warned_s,
+                "verdicts": METHODS.iter().zip(v).map(|(m, v)| (m.to_string(), json!(format!("{v:?}")))).chain([(ONLINE.to_string(), json!(format!("{:?}", r.online())))]).collect::<serde_json::Map<_, _>>()})).collect::<Vec<_>>()}));
         for (r, v) in d.runs.iter().zip(&d.verdicts) {
             cases.push(Case {
                 experiment: "ladder-four-point",
                 label: format!("torso {} m, fingers {:.3} N·m", d.torso, r.torque),
                 fell: !r.held,
-                verdicts: METHODS.iter().copied().zip(v.iter().copied()).collect(),
+                verdicts: METHODS
+                    .iter()
+                    .copied()
+                    .zip(v.iter().copied())
+                    .chain([(ONLINE, r.online())])
+                    .collect(),
             });
         }
     }
     md.push_str(&table64);
+
     md.push_str("\nThesis Table 6.4 (its linear combination; finger torque under 10 % excess): foot scale – / – / – / – / – / 8 / 6 / 4 / 3 at finger scale 1–9, stable only from 7.\n");
+    md.push('\n');
+    md.push_str(&online_table(
+        &results
+            .iter()
+            .flat_map(|d| {
+                d.runs.iter().map(move |r| {
+                    (
+                        format!("torso {} m, fingers {:.3} N·m", d.torso, r.torque),
+                        r,
+                    )
+                })
+            })
+            .collect::<Vec<_>>(),
+    ));
     // The thesis's method only (Table 6.4 is about it): one line per distance.
     let mut series = Vec::new();
     for d in &results {

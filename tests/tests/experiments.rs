@@ -133,6 +133,20 @@ fn unknown_experiments_and_bad_jobs_are_refused_by_name() {
     assert!(err.contains("--jobs") && err.contains('0'), "{err}");
 }
 
+/// The exact method watching the simulated state called a run that fell unstable before the
+/// pelvis dropped 1 cm.
+fn online_called_it_before_the_drop(run: &Value) {
+    assert_eq!(
+        run["verdicts"]["exact, online (sim contact points)"], "Falls",
+        "an online false positive: {run}"
+    );
+    let (warned, dropped) = (
+        run["online_unstable_s"].as_f64().unwrap(),
+        run["dropped_s"].as_f64().unwrap(),
+    );
+    assert!(warned < dropped, "{run}");
+}
+
 #[test]
 fn ladder_four_point_brackets_the_grip_and_the_exact_method_calls_no_fall_stable() {
     let v = quick("ladder-four-point", "1");
@@ -150,6 +164,7 @@ fn ladder_four_point_brackets_the_grip_and_the_exact_method_calls_no_fall_stable
     for run in runs {
         if !run["held"].as_bool().unwrap() {
             assert_eq!(run["verdicts"]["exact"], "Falls", "a false positive: {run}");
+            online_called_it_before_the_drop(run);
         }
     }
     assert!(runs[0]["held"].as_bool().unwrap(), "{}", runs[0]);
@@ -196,6 +211,7 @@ fn ladder_distance_the_exact_methods_least_grip_lies_between_a_grip_that_failed_
         assert_eq!(held, drop < 0.01, "{r}");
         if !held {
             assert_eq!(r["verdicts"]["exact"], "Falls", "a false positive: {r}");
+            online_called_it_before_the_drop(r);
         }
     }
     // Where the weaker grip fell and the thesis's held, the exact method's least grip (from the
