@@ -290,7 +290,7 @@ pub(crate) const FAIL_DROP: f64 = 0.01;
 
 /// The stability process's settings with gravity from the base pose and the finger limit of
 /// eq. 6.7 at `torque`.
-pub(crate) fn settings(torque: f64) -> StanceSettings {
+pub fn settings(torque: f64) -> StanceSettings {
     StanceSettings {
         gravity: "base".into(),
         finger_torque_nm: torque,
