@@ -222,7 +222,14 @@ pub fn confusion_counts(cases: &[Case]) -> Vec<(&'static str, Confusion)> {
 /// positive is a fall the method called stable.
 fn confusion(outcomes: &[Outcome]) -> Outcome {
     let cases: Vec<Case> = outcomes.iter().flat_map(|o| o.cases.clone()).collect();
-    let counts = confusion_counts(&cases);
+    let mut counts = confusion_counts(&cases);
+    // The planned hull methods together (the ladder adds depths 3-4), then the ZMP, then the
+    // online estimates.
+    counts.sort_by_key(|(m, _)| match *m {
+        "zmp" => 1,
+        m if m.contains("online") => 2,
+        _ => 0,
+    });
     let mut md = format!(
         "Over {} simulated cases ({}). Positive = predicted stable.\n\n| method | true positive (stable, stood) | false positive (stable, fell) | true negative (falls, fell) | false negative (falls, stood) | not applicable |\n|---|---|---|---|---|---|\n",
         cases.len(),

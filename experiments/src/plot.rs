@@ -118,7 +118,11 @@ impl Plot<'_> {
             Some(c) => (-0.5, c.len() as f64 - 0.5),
             None => span(all().map(|p| p.0), false),
         };
-        let (y0, y1) = span(all().map(|p| p.1), true);
+        let (y0, mut y1) = span(all().map(|p| p.1), true);
+        if !categorical {
+            // Headroom for the legend in the upper right, a line per series, so it covers no data.
+            y1 += (y1 - y0) * 0.07 * self.series.len() as f64;
+        }
         let mut chart = ChartBuilder::on(root)
             .caption(self.title, ("sans-serif", 18))
             .margin(12)

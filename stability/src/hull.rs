@@ -21,6 +21,11 @@ pub enum HullError {
     /// so no wrench is strictly inside.
     #[error("the contact wrenches do not span 6-D: {0}")]
     Degenerate(String),
+    /// qhull gave up on a set that does span 6-D: its floating point could not resolve it (seen
+    /// on ladder stances, whose soles' limits are 50× the phalanges': a "wide facet", #8). The
+    /// LP form (`Exact::within_partial_sum`) decides the same set without it.
+    #[error("qhull could not build the hull: {0}")]
+    Qhull(String),
 }
 
 /// A 6-D convex hull as its facet planes `n·x + offset ≤ 0` (outward unit normals).
@@ -44,7 +49,16 @@ impl Hull {
                     .map(|p| p.iter().copied().collect::<Vec<f64>>()),
             )
             .map_err(|e| {
-                HullError::Degenerate(e.to_string().lines().next().unwrap_or("").to_owned())
+                let what = e.to_string().lines().next().unwrap_or("").to_owned();
+                match e.kind.error_code() {
+                    // qh_ERRinput (no initial simplex: a flat set), qh_ERRsingular.
+                    1 | 2 => HullError::Degenerate(what),
+                    3 => HullError::Qhull(format!("a precision error ({what})")),
+                    8 => HullError::Qhull(format!(
+                        "a wide facet, from nearly adjacent points ({what})"
+                    )),
+                    _ => HullError::Qhull(what),
+                }
             })?;
         let planes = qh
             .facets()

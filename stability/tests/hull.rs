@@ -207,3 +207,17 @@ fn a_partial_sum_needs_finite_limits_and_a_depth() {
     stance.bodies[1].force_limit = f64::INFINITY;
     assert_eq!(exact.within_partial_sum(&stance, &req, 2), None);
 }
+
+#[test]
+fn a_frictionless_flat_stance_is_named_degenerate_not_a_qhull_failure() {
+    let mut r = rng(10);
+    let (mut stance, _) = two_feet(&mut r, 500.0);
+    for c in &mut stance.contacts {
+        c.mu = 0.0; // every wrench is a vertical force: a 3-D set in 6-D
+    }
+    let err = Hull::new(&linear_points(&stance).unwrap()).unwrap_err();
+    assert!(
+        matches!(err, hubo_stability::hull::HullError::Degenerate(_)),
+        "{err}"
+    );
+}
