@@ -1186,10 +1186,11 @@ mod tests {
     }
 
     /// The same kind of goal sets, from the standing pose (all joints 0, pelvis at home), with
-    /// restarts (60 of 40 iterations): at least 99 % of 1000 converge. `hubo bench ik` solves the
-    /// same sets and times them.
+    /// restarts (60 of 40 iterations): at least 99 % of the first 300 converge (all 300 do, in
+    /// 40 s; the few of 1000 that do not cost most of the time, 4 min for 1000). `hubo bench ik`
+    /// solves all 1000 and times them.
     #[test]
-    fn at_least_99_percent_of_1000_random_goal_sets_converge_from_the_standing_pose() {
+    fn at_least_99_percent_of_300_random_goal_sets_converge_from_the_standing_pose() {
         let robot = Robot::drchubo();
         let mut solver = Solver::new(&robot);
         let home = Isometry3::translation(0.0, 0.0, crate::drchubo_urdf::HOME_PELVIS_HEIGHT);
@@ -1198,7 +1199,7 @@ mod tests {
             ..Tolerances::default()
         };
         let mut rng = RandomGoals::new(11);
-        let cases = 1000;
+        let cases = 300;
         let mut converged = 0;
         for _ in 0..cases {
             let (goals, ..) = rng.next(&mut solver);
