@@ -8,11 +8,11 @@
 //! `cargo run --release -p hubo-experiments --example hull_vs_lp -- [TORSO_M]...` (default 0.35;
 //! Table 6.4's are 0.25 0.35 0.45 0.55; a few minutes each: qhull builds 378 hulls).
 
-use hubo_experiments::ladder::{self, close_grip, settings};
+use hubo_experiments::ladder::{self, close_grip, scaled, settings};
 use hubo_model::{JointTable, Robot};
+use hubo_stability::Exact;
 use hubo_stability::hull::{Hull, linear_points, minkowski_points};
 use hubo_stability::robot::RobotStance;
-use hubo_stability::{Exact, Group, Stance};
 
 fn main() -> Result<(), String> {
     let robot = Robot::drchubo();
@@ -98,17 +98,4 @@ fn main() -> Result<(), String> {
         );
     }
     Ok(())
-}
-
-/// `stance` with the feet's limits and the hands' (palms and fingers) scaled.
-fn scaled(stance: &Stance, feet: f64, hands: f64) -> Stance {
-    let mut s = stance.clone();
-    for b in &mut s.bodies {
-        b.force_limit *= match b.group {
-            Group::Feet => feet,
-            Group::Palms | Group::Fingers => hands,
-            Group::Other => 1.0,
-        };
-    }
-    s
 }

@@ -395,7 +395,7 @@ pub(crate) fn online_table(runs: &[(String, &Run)]) -> String {
 }
 
 /// `stance` with the limits of feet and hands (palms and fingers) scaled.
-pub(crate) fn scaled(stance: &Stance, feet: f64, hands: f64) -> Stance {
+pub fn scaled(stance: &Stance, feet: f64, hands: f64) -> Stance {
     let mut s = stance.clone();
     for b in &mut s.bodies {
         b.force_limit *= match b.group {

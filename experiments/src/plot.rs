@@ -160,10 +160,15 @@ impl Plot<'_> {
                 0.0
             };
             let pts: Vec<(f64, f64)> = s.points.iter().map(|p| (p.0 + dx, p.1)).collect();
-            // Earlier lines are drawn wider, so lines with equal values still all show.
+            // A line that later lines cover exactly is drawn wider by 3 px per covering line, so
+            // methods that agree all show.
             let size = if s.style == Style::Line { 3 } else { 5 };
             if s.style == Style::Line {
-                let width = 2 + 2 * (self.series.len() - 1 - k).min(2) as u32;
+                let covering = self.series[k + 1..]
+                    .iter()
+                    .filter(|t| t.style == Style::Line && t.points == s.points)
+                    .count();
+                let width = 3 + 3 * covering as u32;
                 chart.draw_series(LineSeries::new(pts.clone(), colour.stroke_width(width)))?;
             }
             chart

@@ -113,15 +113,7 @@ impl Exact {
         if !self.feasible_at(stance, required, caps, 1.0) {
             return None;
         }
-        self.solve(
-            stance,
-            required,
-            caps,
-            Scaled::Fixed(1.0),
-            Some(direction),
-            None,
-        )
-        .scale
+        self.disturbance(stance, required, caps, direction)
     }
 
     /// [`Exact::check`], and for a stable pose also [`Exact::max_disturbance`] (two LPs, not three).
@@ -134,19 +126,30 @@ impl Exact {
     ) -> (Solution, Option<f64>) {
         let s = self.check(stance, required, caps);
         let margin = if s.stable {
-            self.solve(
-                stance,
-                required,
-                caps,
-                Scaled::Fixed(1.0),
-                Some(direction),
-                None,
-            )
-            .scale
+            self.disturbance(stance, required, caps, direction)
         } else {
             None
         };
         (s, margin)
+    }
+
+    /// The largest `α` along `direction` with the limits as given (the LP alone, no check first).
+    fn disturbance(
+        &mut self,
+        stance: &Stance,
+        required: &Wrench,
+        caps: Caps,
+        direction: &Wrench,
+    ) -> Option<f64> {
+        self.solve(
+            stance,
+            required,
+            caps,
+            Scaled::Fixed(1.0),
+            Some(direction),
+            None,
+        )
+        .scale
     }
 
     /// Whether `required` is inside the thesis's partial Minkowski sum of depth `depth` (≥ 1):
