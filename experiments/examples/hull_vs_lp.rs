@@ -11,7 +11,7 @@
 use hubo_experiments::ladder::{self, close_grip, scaled, settings};
 use hubo_model::{JointTable, Robot};
 use hubo_stability::Exact;
-use hubo_stability::hull::{Hull, linear_points, minkowski_points};
+use hubo_stability::hull::{Hull, linear_points, minkowski_points, minkowski_size};
 use hubo_stability::robot::RobotStance;
 
 fn main() -> Result<(), String> {
@@ -43,6 +43,12 @@ fn main() -> Result<(), String> {
             close_grip(&mut sim);
         }
         let e = judge.evaluate(&sim.state(), &settings(grip));
+        println!(
+            "torso {torso} m: partial sums of depth 2, 3, 4 have {} points",
+            [2, 3, 4]
+                .map(|k| minkowski_size(&e.stance, k).to_string())
+                .join(", ")
+        );
         let (mut compared, mut disagree, mut failed) = ([0; 2], [0; 2], [0; 2]);
         for hands in 1..=9 {
             for k in 0..=20 {

@@ -410,8 +410,8 @@ pub fn scaled(stance: &Stance, feet: f64, hands: f64) -> Stance {
 /// Whether method `m` (an index into [`METHODS`]) calls the stance stable. The partial sums are
 /// decided by their LP ([`Exact::within_partial_sum`]): the same sets qhull would build from the
 /// enumerated points (the stability crate's tests compare the two), but at depths 3–4 on these
-/// stances (8–10 bodies, 4-edge pyramids) enumeration means 10⁵–10⁶ points per hull, and Fig.
-/// 6.9 bisects over hundreds of hulls. `None`: the method does not apply (an infinite limit).
+/// stances (8–10 bodies, 4-edge pyramids) enumeration means 2–3·10⁴ and 2–3·10⁵ points per
+/// hull, qhull fails on some even at depth 2, and Fig. 6.9 bisects over hundreds of hulls. `None`: the method does not apply (an infinite limit).
 pub(crate) fn method_stable(stance: &Stance, required: &Wrench, m: usize) -> Option<bool> {
     let mut lp = Exact::new();
     if m == 0 {
