@@ -5,7 +5,7 @@
 //! and where qhull could not build the hull at all. What EXPERIMENTS.md's account of Table 6.4's
 //! once non-monotone depth-2 rows comes from.
 //!
-//! `cargo run --release -p hubo-experiments --example hull_vs_lp -- [TORSO_M]...` (default 0.35;
+//! `cargo run --example hull_vs_lp -- [TORSO_M]...` (default 0.35;
 //! Table 6.4's are 0.25 0.35 0.45 0.55; a few minutes each: qhull builds 378 hulls).
 
 use hubo_experiments::ladder::{self, close_grip, scaled, settings};

@@ -4,7 +4,7 @@
 //! of the ladder's false positives comes from: the stance judged 0.1 s in is not the one the
 //! robot keeps.
 //!
-//! `cargo run --release -p hubo-experiments --example ladder_trace -- [TORSO_M] [GRIP_NM] [SECONDS]`
+//! `cargo run --example ladder_trace -- [TORSO_M] [GRIP_NM] [SECONDS]`
 //! (defaults 0.40, 1.125 and 21).
 
 use hubo_experiments::ladder::{self, close_grip, settings};
