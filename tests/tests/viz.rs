@@ -115,6 +115,13 @@ fn web_view(inst: &str) -> (Killed, String) {
             .args(["--instance", inst, "viz", "--web", "--rate", "5"])
             .args(["--port", &grpc.to_string(), "--web-port", &web.to_string()])
             .env("HUBO_PYTHON", python())
+            // Fewer, larger messages: a viewer rendering in software takes in only so many per
+            // frame it draws; at hubo viz's 0.1 s it fell 20 s behind (BENCHMARKS.md §10). 1 s
+            // unless the environment says otherwise (how the benchmark compares).
+            .env(
+                "RERUN_FLUSH_TICK_SECS",
+                std::env::var("RERUN_FLUSH_TICK_SECS").unwrap_or_else(|_| "1".into()),
+            )
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
             .spawn()
@@ -146,21 +153,61 @@ fn robot_box(shot: &Value) -> Vec<i64> {
 /// The window the tests look through (smaller than a person's: software rendering is slow).
 const WINDOW: (i64, i64) = (1024, 640);
 
+/// The web viewer open in headless Chromium (tests/viewer/screenshot.py), looked at stage by
+/// stage with the page kept open.
+struct Eye {
+    _script: Killed,
+    stages: std::process::ChildStdin,
+    reports: std::io::BufReader<std::process::ChildStdout>,
+}
+
+impl Eye {
+    fn open(url: &str) -> Self {
+        let mut script = Killed(
+            Command::new(python())
+                .arg(root().join("tests/viewer/screenshot.py"))
+                .args([url, "--size", &format!("{}x{}", WINDOW.0, WINDOW.1)])
+                .stdin(Stdio::piped())
+                .stdout(Stdio::piped())
+                .spawn()
+                .unwrap(),
+        );
+        Self {
+            stages: script.0.stdin.take().unwrap(),
+            reports: std::io::BufReader::new(script.0.stdout.take().unwrap()),
+            _script: script,
+        }
+    }
+
+    /// Waits `until` the picture shows it (with `then` run meanwhile, for "moved"), saves it as
+    /// `name` in the pictures' folder; the script's report.
+    fn look(&mut self, until: &str, name: &str, then: &[&str]) -> Value {
+        use std::io::Write as _;
+        let stage = serde_json::json!({
+            "until": until,
+            "out": out_dir().join(name),
+            "then": then,
+        });
+        writeln!(self.stages, "{stage}").unwrap();
+        let mut line = String::new();
+        self.reports.read_line(&mut line).unwrap();
+        eprintln!("screenshot.py: {}", line.trim());
+        serde_json::from_str(line.trim())
+            .unwrap_or_else(|_| panic!("screenshot.py: no report for {stage}: {line:?}"))
+    }
+}
+
 #[test]
 fn the_web_viewer_shows_the_robot_on_its_ladder_and_moving_as_hubo_demo_moves_it() {
-    let size = format!("{}x{}", WINDOW.0, WINDOW.1);
     // On its ladder, with the stability process's verdict: the robot shows, upright and tall,
-    // in the 3-D view (the left three quarters of the window).
-    let (d, inst, _) = on_the_ladder("viz");
+    // in the 3-D view (the left three quarters of the window), and the ladder with it.
+    let (mut d, inst, _) = on_the_ladder("viz");
     let s = stability(&inst);
-    let (viz, url) = web_view(&inst);
-    let picture = out_dir().join("ladder.png");
-    let (ok, shot) = script(
-        "screenshot.py",
-        &[&url, picture.to_str().unwrap(), "--size", &size],
-    );
+    let (_viz, url) = web_view(&inst);
+    let mut eye = Eye::open(&url);
+    let shot = eye.look("shown", "ladder.png", &[]);
     let b = robot_box(&shot);
-    assert!(ok, "{shot}");
+    assert_eq!(shot["found"], true, "{shot}");
     assert!(
         b[2] < WINDOW.0 * 3 / 4 && b[1] > 30,
         "the robot is outside the 3-D view: {shot}"
@@ -169,34 +216,37 @@ fn the_web_viewer_shows_the_robot_on_its_ladder_and_moving_as_hubo_demo_moves_it
         b[3] - b[1] > WINDOW.1 / 5,
         "the robot is not upright and large: {shot}"
     );
-    drop((viz, s, d));
-
-    // On the floor, where nothing holds its hands: `hubo demo` swings its arms (5 s a pose),
-    // and the view follows with the page still open.
-    let inst = unique_instance("vizdemo");
-    let _d = Daemon::start(&inst, &["--backend", "sim"]);
-    let (_viz, url) = web_view(&inst);
-    let picture = out_dir().join("demo.png");
-    let hubo = hubo_tests::bin("hubo");
-    let (ok, shot) = script(
-        "screenshot.py",
-        &[
-            &url,
-            picture.to_str().unwrap(),
-            "--size",
-            &size,
-            "--then",
-            hubo.to_str().unwrap(),
-            "--instance",
-            &inst,
-            "demo",
-            "--hold",
-            "5",
-        ],
+    assert!(
+        shot["scene_pixels"].as_u64().unwrap() > 3000,
+        "the ladder is not in the view: {shot}"
     );
+
+    // hubod restarts on the floor, with the page still open: the view follows, and the ladder
+    // goes.
+    drop(s);
+    d.terminate();
+    let _d = Daemon::start(&inst, &["--backend", "sim"]);
+    let shot = eye.look("cleared", "floor.png", &[]);
+    assert_eq!(
+        shot["found"], true,
+        "after hubod restarted on the floor, the view did not show the robot without the ladder: {shot}"
+    );
+
+    // Where nothing holds its hands, `hubo demo` swings its arms (5 s a pose), and the view
+    // follows.
+    let hubo = hubo_tests::bin("hubo");
+    let demo = [
+        hubo.to_str().unwrap(),
+        "--instance",
+        &inst,
+        "demo",
+        "--hold",
+        "5",
+    ];
+    let shot = eye.look("moved", "demo.png", &demo);
     robot_box(&shot);
     assert!(
-        ok && shot["changed"].as_u64().unwrap_or(0) >= 500,
+        shot["found"] == true && shot["changed"].as_u64().unwrap_or(0) >= 500,
         "the robot in the viewer did not move as hubo demo moved it: {shot}"
     );
 }
@@ -356,6 +406,35 @@ fn an_mcap_recording_plays_back_in_3d_with_its_scene() {
     let robot = Robot::drchubo();
     for f in back["frames"].as_array().unwrap() {
         check_frame(&robot, f);
+    }
+}
+
+#[test]
+fn killing_hubo_viz_leaves_no_viewer_holding_its_ports() {
+    let inst = unique_instance("vizkill");
+    let _d = Daemon::start(&inst, &[]);
+    let (mut viz, url) = web_view(&inst);
+    let port = |prefix: &str| -> u16 {
+        let rest = url.split(prefix).nth(1).unwrap();
+        rest[..rest
+            .find(|c: char| !c.is_ascii_digit())
+            .unwrap_or(rest.len())]
+            .parse()
+            .unwrap()
+    };
+    // The web viewer's port is in the address; the gRPC port in its `url=` parameter.
+    let (web, grpc) = (port("127.0.0.1:"), port("127.0.0.1%3A"));
+    let _ = viz.0.kill(); // SIGKILL: hubo viz cleans nothing up itself
+    let _ = viz.0.wait();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    for p in [web, grpc] {
+        while std::net::TcpListener::bind(("0.0.0.0", p)).is_err() {
+            assert!(
+                std::time::Instant::now() < deadline,
+                "port {p} is still held after hubo viz was killed"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
     }
 }
 

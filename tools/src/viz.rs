@@ -47,12 +47,16 @@ const NEWTON_METRES_PER_M: f64 = 100.0;
 /// Half the floor slab drawn, m (the simulator's is 20 m wide; the view frames the robot instead).
 const FLOOR_HALF_WIDTH: f64 = 1.5;
 
+/// How many cycles (2 s at 100 Hz) a stability result stays shown without a newer one.
+const STABILITY_FRESH_CYCLES: u64 = 200;
+
 /// The stability methods' names, by [`stability_method`] index (their entity paths).
 pub const METHOD_PATHS: [&str; 4] = ["exact", "linear", "minkowski", "zmp"];
 
 /// One call of the Rerun SDK: `rr.log(path, rr.<archetype>(**args), static=is_static)`, or
 /// with `rr.<archetype>.from_fields(**args)` when `partial` (some components updated, the others
-/// kept: the robot's shapes are static, their poses per frame).
+/// kept: the robot's shapes are static, their poses per frame), or `rr.<archetype>.cleared()`
+/// when `cleared` (a part of an earlier scene, gone from this one).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Log {
     /// The entity path.
@@ -66,6 +70,8 @@ pub struct Log {
     pub is_static: bool,
     /// Only the components in `args`.
     pub partial: bool,
+    /// Every component emptied (`args` is empty).
+    pub cleared: bool,
 }
 
 /// What one frame (or the static scene) turns into.
@@ -88,7 +94,16 @@ impl Batch {
             args,
             is_static,
             partial: false,
+            cleared: false,
         });
+    }
+
+    /// Empties every component of `path` (drawn before as `archetype`).
+    fn clear(&mut self, path: impl Into<String>, archetype: &'static str) {
+        self.push(path, archetype, json!({}));
+        if let Some(l) = self.logs.last_mut() {
+            l.cleared = true;
+        }
     }
 
     fn update(&mut self, path: impl Into<String>, archetype: &'static str, args: Value) {
@@ -176,6 +191,37 @@ struct Seen {
     traj: [(u64, u32); MAX_TRAJS],
 }
 
+/// Where one hubod run lies on the view's timelines. A restarted hubod counts its robot time and
+/// cycles from zero again; the view's continue after the last run's, so that the timelines only
+/// go forward and a viewer following the newest time shows the new run, not the old one's end.
+#[derive(Debug, Default)]
+struct Runs {
+    started_ns: Option<u64>,
+    time_offset_ns: u64,
+    cycle_offset: u64,
+    last: (u64, u64),
+}
+
+impl Runs {
+    /// The frame's place on the timelines (robot time ns, cycle), and whether it starts a new run
+    /// after an earlier one.
+    fn place(&mut self, f: &StateFrame) -> (u64, u64, bool) {
+        let restarted = self.started_ns.is_some_and(|s| s != f.started_ns);
+        if restarted {
+            // The new run's first frame one cycle after the old run's last.
+            let (time, cycle) = self.last;
+            self.time_offset_ns = (time + 10_000_000).saturating_sub(f.robot_time_ns);
+            self.cycle_offset = (cycle + 1).saturating_sub(f.header.seq);
+        }
+        self.started_ns = Some(f.started_ns);
+        self.last = (
+            f.robot_time_ns + self.time_offset_ns,
+            f.header.seq + self.cycle_offset,
+        );
+        (self.last.0, self.last.1, restarted)
+    }
+}
+
 /// The robot's shapes of one kind, drawn as one entity of many instances: the sizes, colours and
 /// links (class ids) are static, the poses change every frame. Fewer, larger log calls: Rerun's
 /// Python SDK costs about 0.15 ms per call, whatever its size.
@@ -200,6 +246,9 @@ pub struct Painter {
     groups: [Group; 4],
     poses: Vec<Isometry3<f64>>,
     seen: Seen,
+    /// The scene's parts last drawn (path, archetype): cleared when a new scene lacks them.
+    scene_parts: Vec<(String, &'static str)>,
+    runs: Runs,
 }
 
 impl Painter {
@@ -227,6 +276,8 @@ impl Painter {
             poses: vec![Isometry3::identity(); robot.links.len()],
             robot,
             seen: Seen::default(),
+            scene_parts: Vec::new(),
+            runs: Runs::default(),
         }
     }
 
@@ -300,8 +351,9 @@ impl Painter {
     }
 
     /// What does not change: the world's axes, the scene, the robot's shapes, its URDF and the
-    /// scene's text (`scene_file` names where it came from).
-    pub fn scene(&self, scene: &Scene, scene_file: &str) -> Batch {
+    /// scene's text (`scene_file` names where it came from). Parts of the scene drawn before (hubod
+    /// restarted into another) that this one lacks are cleared.
+    pub fn scene(&mut self, scene: &Scene, scene_file: &str) -> Batch {
         let mut b = Batch::default();
         b.push(
             "world",
@@ -348,6 +400,17 @@ impl Painter {
                 shape(&kind, &pose, FIXTURE, &format!("bar {n} (where it starts)"));
             b.push(format!("world/scene/bar_{n}"), archetype, args);
         }
+        let parts: Vec<(String, &'static str)> = b
+            .logs
+            .iter()
+            .map(|l| (l.path.clone(), l.archetype))
+            .filter(|(path, _)| path.starts_with("world/scene/"))
+            .collect();
+        for (path, archetype) in std::mem::replace(&mut self.scene_parts, parts) {
+            if !self.scene_parts.iter().any(|(p, _)| *p == path) {
+                b.clear(path, archetype);
+            }
+        }
         // Link names on hover: each shape's class id is its link.
         let names: Vec<(usize, &str)> = self
             .robot
@@ -385,13 +448,24 @@ impl Painter {
         b
     }
 
-    /// One state frame (and the newest stability result, if any) at its robot time.
+    /// One state frame (and the newest stability result, if any) at its robot time (after a
+    /// restart of hubod, continued from the earlier run's: see [`Runs`]).
     pub fn frame(&mut self, f: &StateFrame, stability: Option<&StabilityFrame>) -> Batch {
+        let (time_ns, cycle, restarted) = self.runs.place(f);
         let mut b = Batch {
-            robot_time_s: Some(f.robot_time_ns as f64 * 1e-9),
-            cycle: Some(f.header.seq),
+            robot_time_s: Some(time_ns as f64 * 1e-9),
+            cycle: Some(cycle),
             logs: Vec::new(),
         };
+        if restarted {
+            let text = format!(
+                "hubod restarted: its robot time and cycles count from here again (the view's +{:.3} s and cycle {cycle} are its {:.3} s and cycle {})",
+                time_ns as f64 * 1e-9,
+                f.robot_time_ns as f64 * 1e-9,
+                f.header.seq
+            );
+            b.push("events", "TextLog", json!({"text": text, "level": "WARN"}));
+        }
         let snap = Snapshot::from_state(&self.robot, f);
         self.robot
             .forward_kinematics_into(&snap.q, &snap.base, &mut self.poses);
@@ -412,8 +486,23 @@ impl Painter {
         support(&mut b, &snap, stability);
         self.faults(&mut b, f);
         self.trajectories(&mut b, f);
-        if let Some(s) = stability {
-            self.stability(&mut b, s);
+        // A result of this run, and of the last STABILITY_FRESH_CYCLES: no old verdict is shown
+        // after hubo-stability stopped or hubod restarted.
+        let stability = stability.filter(|s| {
+            s.state_seq <= f.header.seq && f.header.seq - s.state_seq <= STABILITY_FRESH_CYCLES
+        });
+        match stability {
+            Some(s) => self.stability(&mut b, s),
+            None if self.seen.verdict.is_some() => {
+                self.seen.verdict = None;
+                b.clear("world/verdict", "Points3D");
+                b.push(
+                    "events",
+                    "TextLog",
+                    json!({"text": "no stability result for 2 s: the verdict is no longer shown", "level": "WARN"}),
+                );
+            }
+            None => {}
         }
         let estop = f.daemon_flags & daemon_flags::ESTOP != 0;
         if estop != self.seen.estop {
@@ -708,5 +797,105 @@ mod tests {
             }
         }
         assert_eq!(k, centres.len());
+    }
+
+    #[test]
+    fn after_a_restart_of_hubod_the_timelines_go_on_forward() {
+        let mut painter = Painter::new(Robot::drchubo());
+        let mut f = StateFrame::zeroed();
+        f.started_ns = 1;
+        f.robot_time_ns = 20_000_000_000;
+        f.header.seq = 2000;
+        let old = painter.frame(&f, None);
+        assert_eq!((old.robot_time_s, old.cycle), (Some(20.0), Some(2000)));
+        // The new run starts from zero: placed one cycle after the old one's end, and said so.
+        f.started_ns = 2;
+        f.robot_time_ns = 0;
+        f.header.seq = 1;
+        let new = painter.frame(&f, None);
+        assert_eq!((new.robot_time_s, new.cycle), (Some(20.01), Some(2001)));
+        assert!(new.logs.iter().any(|l| {
+            l.path == "events"
+                && l.args["text"]
+                    .as_str()
+                    .unwrap()
+                    .starts_with("hubod restarted")
+        }));
+        f.robot_time_ns = 1_000_000_000;
+        f.header.seq = 101;
+        let later = painter.frame(&f, None);
+        assert_eq!((later.robot_time_s, later.cycle), (Some(21.01), Some(2101)));
+    }
+
+    #[test]
+    fn an_old_stability_result_is_not_shown_as_the_verdict() {
+        let mut painter = Painter::new(Robot::drchubo());
+        let mut f = StateFrame::zeroed();
+        f.header.seq = 1000;
+        let mut s = StabilityFrame::zeroed();
+        s.state_seq = 990;
+        s.methods[stability_method::EXACT].ran = 1;
+        s.methods[stability_method::EXACT].stable = 1;
+        let verdict = |b: &Batch| b.logs.iter().find(|l| l.path == "world/verdict").cloned();
+        let shown = verdict(&painter.frame(&f, Some(&s))).unwrap();
+        assert!(
+            !shown.cleared
+                && shown.args["labels"][0]
+                    .as_str()
+                    .unwrap()
+                    .starts_with("stable")
+        );
+        // No newer result for more than 2 s: cleared once, and said so.
+        f.header.seq = 990 + STABILITY_FRESH_CYCLES + 1;
+        let b = painter.frame(&f, Some(&s));
+        assert!(verdict(&b).unwrap().cleared);
+        assert!(b.logs.iter().any(|l| l.path == "events"));
+        f.header.seq += 1;
+        assert!(verdict(&painter.frame(&f, Some(&s))).is_none());
+        // A result of a later state than the frame's (an older run's) is not shown either.
+        f.header.seq = 10;
+        assert!(verdict(&painter.frame(&f, Some(&s))).is_none());
+    }
+
+    #[test]
+    fn a_new_scene_clears_the_parts_of_the_old_one_it_lacks() {
+        let ladder = Scene::parse(
+            include_str!("../../sim-backend/scenes/ladder-on-rung.toml"),
+            "ladder-on-rung.toml",
+        )
+        .unwrap();
+        let mut painter = Painter::new(Robot::drchubo());
+        let first = painter.scene(&ladder, "ladder-on-rung.toml");
+        assert!(
+            first.logs.iter().all(|l| !l.cleared),
+            "nothing drawn before"
+        );
+        let rungs: Vec<&str> = first
+            .logs
+            .iter()
+            .map(|l| l.path.as_str())
+            .filter(|p| p.starts_with("world/scene/rung_"))
+            .collect();
+        assert!(!rungs.is_empty());
+
+        let floor = painter.scene(&Scene::default(), "");
+        let cleared: Vec<&Log> = floor.logs.iter().filter(|l| l.cleared).collect();
+        for r in &rungs {
+            let l = cleared.iter().find(|l| l.path == *r).unwrap();
+            assert_eq!((l.archetype, l.is_static), ("Cylinders3D", true), "{r}");
+            assert_eq!(l.args, json!({}));
+        }
+        assert!(
+            cleared.iter().all(|l| l.path != "world/scene/floor"),
+            "the floor is in both: redrawn, not cleared"
+        );
+        // The same scene again clears nothing.
+        assert!(
+            painter
+                .scene(&Scene::default(), "")
+                .logs
+                .iter()
+                .all(|l| !l.cleared)
+        );
     }
 }

@@ -2,8 +2,10 @@
 
 Reads batches of log calls as JSON lines on stdin -- what hubo-tools' `viz::Painter` made of the
 robot's state: {"robot_time_s": t | null, "cycle": n | null, "logs": [{"path", "archetype",
-"args", "static", "partial"}]} -- and hands each call to `rr.log(path, rr.<archetype>(**args))`. It decides
-nothing about the robot; only where the data goes (a viewer it starts, a running one, a file) and the viewer's layout. First line on stdout: {"rerun": version, "url": ...}.
+"args", "static", "partial", "cleared"}]} -- and hands each call to
+`rr.log(path, rr.<archetype>(**args))` (`.from_fields` when partial, `.cleared()` when cleared).
+It decides nothing about the robot; only where the data goes (a viewer it starts, a running one,
+a file) and the viewer's layout. First line on stdout: {"rerun": version, "url": ...}.
 """
 
 import argparse
@@ -35,11 +37,14 @@ def blueprint(panels: bool) -> rrb.Blueprint:
                          collapse_panels=not panels)
 
 
-def archetype(name: str, args: dict, partial: bool):
+def archetype(name: str, log: dict):
+    args = log["args"]
     if name == "ViewCoordinates":
         return getattr(rr.ViewCoordinates, args["name"])
     cls = getattr(rr, name)
-    return cls.from_fields(**args) if partial else cls(**args)
+    if log.get("cleared"):
+        return cls.cleared()
+    return cls.from_fields(**args) if log["partial"] else cls(**args)
 
 
 def main() -> int:
@@ -79,7 +84,7 @@ def main() -> int:
             rr.set_time("cycle", sequence=cycle)
         for log in batch["logs"]:
             try:
-                arch = archetype(log["archetype"], log["args"], log["partial"])
+                arch = archetype(log["archetype"], log)
                 rr.log(log["path"], arch, static=log["static"])
             except Exception as e:  # a bug in hubo's painter: say which call, and stop
                 print(f"viz bridge: line {n}: {log['path']} ({log['archetype']}): {e}", file=sys.stderr)

@@ -29,7 +29,9 @@ support polygon, the stability verdict over the head and margins as time series 
 hubo-stability runs), trajectory progress, faulted joints in red. It follows hubod through
 restarts. Ctrl-C ends it.
 With --web the viewer runs in a browser instead: open the address it prints (also from another
-machine: the web viewer and its gRPC port listen on every interface).
+machine: the web viewer and its gRPC port listen on every interface). A viewer that falls behind
+(the top bar's \"Latency\" grows: software rendering, no GPU) keeps up with fewer, larger messages:
+RERUN_FLUSH_TICK_SECS=0.5 (default here 0.1 s), or a lower --rate.
 With FILE, plays an MCAP recording of `hubo record` back in the viewer (older recordings without
 a scene show the default floor). 3-D recordings: `hubo record --out FILE.rrd`, opened by `rerun FILE.rrd`.
 Examples:
@@ -267,8 +269,11 @@ impl Bridge {
         } else {
             "0.1"
         };
-        cmd.env("RERUN_FLUSH_TICK_SECS", tick)
-            .env("RERUN_FLUSH_NUM_BYTES", "16000000");
+        // (Rerun's own setting wins where a person made it.)
+        if std::env::var_os("RERUN_FLUSH_TICK_SECS").is_none() {
+            cmd.env("RERUN_FLUSH_TICK_SECS", tick);
+        }
+        cmd.env("RERUN_FLUSH_NUM_BYTES", "16000000");
         cmd.env("RERUN_ANALYTICS", "false")
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
@@ -312,7 +317,9 @@ impl Bridge {
         use std::io::Write as _;
         let sent = serde_json::to_writer(&mut self.input, batch)
             .map_err(anyhow::Error::from)
-            .and_then(|()| Ok(self.input.write_all(b"\n")?));
+            .and_then(|()| Ok(self.input.write_all(b"\n")?))
+            // Now, not when the buffer fills: a live view must not wait for the next frames.
+            .and_then(|()| Ok(self.input.flush()?));
         if sent.is_err() {
             // The bridge is gone: its own message (on stderr) says why.
             let status = self.child.wait()?;
@@ -333,32 +340,43 @@ impl Bridge {
     }
 }
 
-/// `rerun --serve-web`: the web viewer over HTTP and the gRPC server it reads; killed when dropped.
+/// `rerun --serve-web`: the web viewer over HTTP and the gRPC server it reads; killed when dropped,
+/// and by the kernel when hubo viz dies (even by SIGKILL): no server is left holding the ports.
 struct WebServer(Child);
 
+/// Runs the wheel's viewer binary in place of Python (`exec`: one process, the one hubo viz
+/// kills; the wheel's `rerun` script would run it as a grandchild that outlives a kill).
+const EXEC_VIEWER: &str = "import os, sys, rerun_cli; \
+exe = os.path.join(os.path.dirname(rerun_cli.__file__), 'rerun'); os.execv(exe, [exe] + sys.argv[1:])";
+
 impl WebServer {
-    /// Starts the `rerun` beside `python` (the wheel's command), waiting until both ports listen.
+    /// Starts the viewer of `python`'s Rerun wheel, waiting until both ports listen.
     fn start(python: &Path, grpc: u16, web: u16) -> Result<Self> {
-        let beside = python.with_file_name("rerun");
-        let exe = if beside.is_file() {
-            beside
-        } else {
-            PathBuf::from("rerun")
-        };
-        let child = Command::new(&exe)
-            .args([
-                "--serve-web",
-                "--port",
-                &grpc.to_string(),
-                "--web-viewer-port",
-                &web.to_string(),
-            ])
+        use std::os::unix::process::CommandExt as _;
+        let mut cmd = Command::new(python);
+        cmd.args(["-c", EXEC_VIEWER, "--serve-web", "--port"])
+            .arg(grpc.to_string())
+            .arg("--web-viewer-port")
+            .arg(web.to_string())
             .env("RERUN_ANALYTICS", "false")
             .stdin(Stdio::null())
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stderr(Stdio::null());
+        // SAFETY: only async-signal-safe calls between fork and exec (prctl, getppid).
+        unsafe {
+            cmd.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                if libc::getppid() == 1 {
+                    return Err(std::io::Error::other("hubo viz exited"));
+                }
+                Ok(())
+            });
+        }
+        let child = cmd
             .spawn()
-            .with_context(|| format!("starting the web viewer ({})", exe.display()))?;
+            .with_context(|| format!("starting the web viewer with {}", python.display()))?;
         let mut server = Self(child);
         let deadline = Instant::now() + Duration::from_secs(60);
         for port in [grpc, web] {
@@ -366,13 +384,13 @@ impl WebServer {
                 if let Some(status) = server.0.try_wait()? {
                     bail!(
                         "the web viewer ({}) exited ({status}) before it listened on port {port}",
-                        exe.display()
+                        python.display()
                     );
                 }
                 if Instant::now() > deadline {
                     bail!(
                         "the web viewer ({}) did not listen on port {port} within 60 s",
-                        exe.display()
+                        python.display()
                     );
                 }
                 std::thread::sleep(Duration::from_millis(100));
@@ -460,6 +478,7 @@ pub fn stream_live(
             Followed::Restarted(frame) => {
                 stats.restarts += 1;
                 next_ns = 0;
+                latest_stability = None;
                 frame
             }
             Followed::Waiting => continue,
