@@ -3,10 +3,12 @@
 #   1. format and lints (cargo fmt --check, cargo clippy -D warnings): a bad commit fails here;
 #      from here on the fuzz targets build in the background at idle priority;
 #   2. one build of every target (binaries, tests, examples: one feature set, nothing built twice);
-#   3. the CAN tests in the vcan guest (tests/vcan/run.sh) in the background, beside the doc
+#   3. the web viewer's test alone: Rerun's viewer in headless Chromium renders in software, and
+#      beside the CAN guest's emulated CPU it took 3-6 min instead of about 1;
+#   4. the CAN tests in the vcan guest (tests/vcan/run.sh) in the background, beside the doc
 #      tests and nextest (unit tests and the end-to-end tests that start real hubod / hubo
 #      processes over real iceoryx2 shared memory);
-#   4. every fuzz target for 20 s from its seeds, two at a time.
+#   5. every fuzz target for 20 s from its seeds, two at a time.
 # Each stage's start is printed with the time so far: the README's breakdown comes from it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -35,12 +37,17 @@ vcan_tests=$(cargo test --workspace --no-run --locked --message-format=json 2>/d
   grep '"kind":\["test"\].*"name":"vcan"' | sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -1)
 [ -x "$vcan_tests" ] || { echo "test.sh: could not find the vcan test binary" >&2; exit 1; }
 
+failed=()
+web_viewer='binary(viz) & test(the_web_viewer)'
+stage "the web viewer's test, alone"
+cargo nextest run --workspace --locked -E "$web_viewer" || failed+=("web viewer test")
+
 stage "CAN tests in the guest beside doc tests and nextest"
 bash tests/vcan/run.sh "$vcan_tests" --test-threads=1 >"$logs/vcan" 2>&1 &
 vcan=$!
-failed=()
 cargo test --doc --workspace --locked || failed+=("doc tests")
-cargo nextest run --workspace --locked --no-fail-fast -E 'not binary(vcan)' || failed+=(nextest)
+cargo nextest run --workspace --locked --no-fail-fast -E "not binary(vcan) & not ($web_viewer)" ||
+  failed+=(nextest)
 stage "waiting for the CAN tests"
 wait "$vcan" || failed+=("CAN tests")
 cat "$logs/vcan"

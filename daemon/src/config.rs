@@ -66,6 +66,8 @@ pub struct Config {
     pub channels: ChannelLimits,
     /// Real-time set-up.
     pub realtime: RealtimeConfig,
+    /// State estimation (what controllers read: filtered velocity and FT, attitude, ZMP).
+    pub estimate: hubo_control::EstimatorSettings,
 }
 
 /// `[channels]`: ports per channel (iceoryx2 fixes them when hubod makes the services).
@@ -143,6 +145,7 @@ impl Default for Config {
             safety: SafetyConfig::default(),
             channels: ChannelLimits::default(),
             realtime: RealtimeConfig::default(),
+            estimate: hubo_control::EstimatorSettings::default(),
         }
     }
 }
@@ -323,6 +326,7 @@ impl Config {
                 limit: "must be 1-32 letters, digits, '_' or '-'",
             })
         })?;
+        self.estimate.validate()?;
         Ok(())
     }
 

@@ -1,6 +1,6 @@
-//! The loop: wait for the deadline → read (the backend) → update (the control core: references,
-//! commands, trajectories, safety, filter) → write (the command, then board commands) → publish
-//! state. Everything it needs is allocated in [`Daemon::new`]; the cycle
+//! The loop: wait for the deadline → read (the backend) → estimate (filtered velocity and FT,
+//! attitude, ZMP, support phase) → update (the control core: references, commands,
+//! trajectories, safety, filter) → write (the command, then board commands) → publish state. Everything it needs is allocated in [`Daemon::new`]; the cycle
 //! allocates nothing (a test counts it), blocks on nothing but the deadline, and shares no lock
 //! with a client.
 
@@ -9,12 +9,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use hubo_control::estimate::{Estimator, ImuKind, PELVIS_IMU};
 use hubo_drivers::{Backend, Command, Measured};
 use hubo_ipc::channels::Instance;
+use hubo_ipc::wire::backend_kind;
 use hubo_ipc::wire::{
     Header, LoopTiming, NUM_SLOTS, SceneFrame, StateFrame, daemon_flags, joint_flags,
 };
-use hubo_model::{JointTable, Scene};
+use hubo_model::{JointTable, Robot, Scene};
 
 use crate::commands::CommandInbox;
 use crate::config::{ClockMode, Config};
@@ -39,6 +41,7 @@ pub struct Daemon {
     channels: Supervisor,
     backend: Box<dyn Backend>,
     core: ControlCore,
+    estimator: Estimator,
     measured: Measured,
     command: Command,
     frame: StateFrame,
@@ -107,6 +110,14 @@ impl Daemon {
             ref_timeout_ns: (cfg.safety.ref_timeout_s * 1e9) as u64,
         };
         let ctl = Controller::new(&table, settings, &measured.position);
+        // Hubo's IMU board reports angles; the simulator's IMU is an accelerometer. The model's
+        // FK places the feet (DRC-Hubo's: the only model so far; Hubo2+'s legs measure alike).
+        let imu = if backend.kind() == backend_kind::CAN {
+            ImuKind::Tilt
+        } else {
+            ImuKind::Accelerometer
+        };
+        let estimator = Estimator::new(&Robot::drchubo(), cfg.estimate, imu)?;
         let command = Command::for_table(&table, ctl.command());
 
         let mut frame = StateFrame::zeroed();
@@ -140,6 +151,7 @@ impl Daemon {
             channels,
             backend,
             core: ControlCore::new(ctl),
+            estimator,
             measured,
             command,
             frame,
@@ -262,6 +274,10 @@ impl Daemon {
             self.log.push(LogRecord::Backend { op: "read", error });
         }
         let t1 = monotonic_ns();
+        let m = &self.measured;
+        self.estimator
+            .update(&m.position, &m.ft, &m.imu[PELVIS_IMU], dt);
+        let t1e = monotonic_ns();
 
         let tick = Tick {
             seq: self.seq,
@@ -289,7 +305,8 @@ impl Daemon {
             period_ns: self.period_ns,
             wake_latency_ns: latency_ns,
             read_ns: t1 - t0,
-            update_ns: t2 - t1,
+            estimate_ns: t1e - t1,
+            update_ns: t2 - t1e,
             write_ns: t3 - t2,
             cycle_period_ns,
             overruns: schedule.overruns,
@@ -340,6 +357,7 @@ impl Daemon {
         f.bus = self.measured.bus;
         f.power = self.measured.power;
         f.traj = self.core.runner.state;
+        f.estimate = self.estimator.estimate().to_wire();
     }
 
     /// Stops the backend. The channels are released when the daemon is dropped (the channel

@@ -15,7 +15,7 @@ pub use crate::slots::NUM_SLOTS;
 /// `"HUBO"` in ASCII; a frame without it was not written by a hubo-rs peer.
 pub const WIRE_MAGIC: u32 = 0x4855_424F;
 /// Version of the types in this file. Peers with another version are refused.
-pub const WIRE_VERSION: u32 = 7;
+pub const WIRE_VERSION: u32 = 8;
 
 /// Start of every frame.
 #[repr(C)]
@@ -321,6 +321,8 @@ pub struct LoopTiming {
     pub update_ns: u64,
     /// Time in `backend.write`, ns.
     pub write_ns: u64,
+    /// Time estimating the state (filters, attitude, ZMP, support phase), ns.
+    pub estimate_ns: u64,
     /// Time from this cycle's wake-up to the previous one's, ns (0 on the first cycle).
     pub cycle_period_ns: u64,
     /// Cycles whose work ended after the next deadline, since start.
@@ -625,6 +627,56 @@ pub struct StateFrame {
     pub power: PowerState,
     /// Trajectories hubod runs (or ran last), one per slot: up to [`MAX_TRAJS`] on disjoint joints.
     pub traj: [TrajState; MAX_TRAJS],
+    /// What the loop estimated from this cycle's measurement (what its controllers read).
+    pub estimate: EstimateState,
+}
+
+/// Support phases, as [`EstimateState::support`] carries them.
+pub mod support {
+    /// Neither foot carries load (lifted, fallen, or no foot FT).
+    pub const NONE: u32 = 0;
+    /// The right foot alone.
+    pub const RIGHT: u32 = 1;
+    /// The left foot alone.
+    pub const LEFT: u32 = 2;
+    /// Both feet.
+    pub const DOUBLE: u32 = 3;
+}
+
+/// The loop's state estimate (hubo-control's `Estimator`). The *level frame*: origin at the
+/// pelvis, the world's orientation as far as the IMU can tell (z along gravity, yaw the gyro's
+/// integral).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
+pub struct EstimateState {
+    /// 1 once the IMU has reported: `attitude` means something.
+    pub attitude_known: u32,
+    /// [`support`] phase.
+    pub support: u32,
+    /// The pelvis's orientation in the level frame, quaternion x, y, z, w.
+    pub attitude: [f64; 4],
+    /// Vertical load per foot (right, left), N.
+    pub foot_load: [f64; 2],
+    /// Bit 0 right, bit 1 left: that foot's `foot_cop` is valid (it carries load).
+    pub cop_valid: u32,
+    /// 1 if `zmp` is valid (a foot carries load).
+    pub zmp_valid: u32,
+    /// Per foot (right, left), its centre of pressure in the level frame, m.
+    pub foot_cop: [[f64; 3]; 2],
+    /// The feet's ZMP (their CoPs weighted by load) in the level frame, m.
+    pub zmp: [f64; 3],
+    /// Joint velocity per slot from filtered position differences, rad/s (`JointState::velocity`
+    /// is the backend's own).
+    pub velocity: [f64; NUM_SLOTS],
+    /// Low-passed FT wrenches, in [`FT_NAMES`] order (`StateFrame::ft` is the raw one).
+    pub ft: [FtState; 4],
+}
+
+impl Default for EstimateState {
+    /// Nothing estimated yet: all zero.
+    fn default() -> Self {
+        Zeroable::zeroed()
+    }
 }
 
 impl StateFrame {
@@ -647,6 +699,7 @@ impl StateFrame {
             bus: BusState::default(),
             power: PowerState::default(),
             traj: [TrajState::default(); MAX_TRAJS],
+            estimate: EstimateState::default(),
         }
     }
 

@@ -13,13 +13,13 @@ fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
 }
 
-/// The loop never waits on a client: the median cycle's own work (read + update + write) stays
+/// The loop never waits on a client: the median cycle's own work (read, estimate, update, write) stays
 /// under a tenth of a period. (Single cycles can still be preempted on a loaded 2-core VM; a loop
 /// that blocked on a dead client would be slow every cycle.)
 fn assert_work_within_period(frames: &[StateFrame]) {
     let mut work: Vec<u64> = frames
         .iter()
-        .map(|f| f.timing.read_ns + f.timing.update_ns + f.timing.write_ns)
+        .map(|f| f.timing.read_ns + f.timing.estimate_ns + f.timing.update_ns + f.timing.write_ns)
         .collect();
     work.sort_unstable();
     let median = work[work.len() / 2];

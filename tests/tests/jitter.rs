@@ -43,6 +43,7 @@ fn jitter_reports_every_cycle_and_writes_a_cyclictest_histogram_and_a_picture() 
         "wake_up_latency",
         "cycle_period",
         "backend_read",
+        "estimate",
         "update",
         "backend_write",
     ] {

@@ -156,26 +156,37 @@ const WINDOW: (i64, i64) = (1024, 640);
 /// The web viewer open in headless Chromium (tests/viewer/screenshot.py), looked at stage by
 /// stage with the page kept open.
 struct Eye {
-    _script: Killed,
-    stages: std::process::ChildStdin,
+    script: Child,
+    stages: Option<std::process::ChildStdin>,
     reports: std::io::BufReader<std::process::ChildStdout>,
+}
+
+impl Drop for Eye {
+    /// The end of the stages lets the script close its browser; killed only if it does not.
+    fn drop(&mut self) {
+        drop(self.stages.take());
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+        while matches!(self.script.try_wait(), Ok(None)) && std::time::Instant::now() < deadline {
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+        let _ = self.script.kill();
+        let _ = self.script.wait();
+    }
 }
 
 impl Eye {
     fn open(url: &str) -> Self {
-        let mut script = Killed(
-            Command::new(python())
-                .arg(root().join("tests/viewer/screenshot.py"))
-                .args([url, "--size", &format!("{}x{}", WINDOW.0, WINDOW.1)])
-                .stdin(Stdio::piped())
-                .stdout(Stdio::piped())
-                .spawn()
-                .unwrap(),
-        );
+        let mut script = Command::new(python())
+            .arg(root().join("tests/viewer/screenshot.py"))
+            .args([url, "--size", &format!("{}x{}", WINDOW.0, WINDOW.1)])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap();
         Self {
-            stages: script.0.stdin.take().unwrap(),
-            reports: std::io::BufReader::new(script.0.stdout.take().unwrap()),
-            _script: script,
+            stages: script.stdin.take(),
+            reports: std::io::BufReader::new(script.stdout.take().unwrap()),
+            script,
         }
     }
 
@@ -188,7 +199,7 @@ impl Eye {
             "out": out_dir().join(name),
             "then": then,
         });
-        writeln!(self.stages, "{stage}").unwrap();
+        writeln!(self.stages.as_mut().unwrap(), "{stage}").unwrap();
         let mut line = String::new();
         self.reports.read_line(&mut line).unwrap();
         eprintln!("screenshot.py: {}", line.trim());

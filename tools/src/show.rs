@@ -110,7 +110,7 @@ pub fn json(f: &StateFrame, instance: &str, all: bool) -> Value {
         "daemon_flags": daemon_flag_names(f.daemon_flags),
         "filter_tau_s": f.filter_tau_s,
         "timing": {"period_ns": t.period_ns, "wake_latency_ns": t.wake_latency_ns, "read_ns": t.read_ns,
-            "update_ns": t.update_ns, "write_ns": t.write_ns, "cycle_period_ns": t.cycle_period_ns,
+            "estimate_ns": t.estimate_ns, "update_ns": t.update_ns, "write_ns": t.write_ns, "cycle_period_ns": t.cycle_period_ns,
             "overruns": t.overruns, "missed_deadlines": t.missed_deadlines, "log_dropped": t.log_dropped,
             "state_dropped": t.state_dropped, "channel_restarts": t.channel_restarts},
         "rejections": rejections,
@@ -125,8 +125,22 @@ pub fn json(f: &StateFrame, instance: &str, all: bool) -> Value {
             "error_frames": f.bus.error_frames, "bus_off": f.bus.bus_off, "missed_replies": f.bus.missed_replies, "bus_failures": f.bus.bus_failures,
             "frames_sent": f.bus.frames_sent, "frames_received": f.bus.frames_received},
         "power": {"available": f.power.available != 0, "volts": f.power.volts, "amps": f.power.amps, "watts": f.power.watts},
+        "estimate": estimate_json(&f.estimate),
     })
 }
+
+/// The loop's estimate (level frame: see `hubo_ipc::wire::EstimateState`).
+fn estimate_json(e: &hubo_ipc::wire::EstimateState) -> Value {
+    let cop = |k: usize| (e.cop_valid & (1 << k) != 0).then_some(e.foot_cop[k]);
+    json!({"attitude_known": e.attitude_known != 0, "attitude_xyzw": e.attitude,
+        "support": SUPPORT_NAMES.get(e.support as usize).copied().unwrap_or("?"),
+        "foot_load_n": e.foot_load, "right_cop": cop(0), "left_cop": cop(1),
+        "zmp": (e.zmp_valid != 0).then_some(e.zmp), "velocity": e.velocity.to_vec(),
+        "ft": e.ft.iter().zip(FT_NAMES).map(|(s, n)| json!({"name": n, "force": s.force, "torque": s.torque})).collect::<Vec<_>>()})
+}
+
+/// Support phases by `hubo_ipc::wire::support` number.
+pub const SUPPORT_NAMES: [&str; 4] = ["none", "right", "left", "double"];
 
 /// What a viewer needs of a frame [`json`] wrote (a recording's message): sequence and times,
 /// flags, joint positions and flags, FT, IMU, contacts and the base; the rest stays zero. Fields a
@@ -235,10 +249,11 @@ pub fn table(f: &StateFrame, instance: &str, all: bool) -> String {
     );
     let _ = writeln!(
         s,
-        "loop  period {:.1} ms  wake-up {:.0} µs  read {:.0} µs  update {:.0} µs  write {:.0} µs  overruns {}  missed {}",
+        "loop  period {:.1} ms  wake-up {:.0} µs  read {:.0} µs  estimate {:.0} µs  update {:.0} µs  write {:.0} µs  overruns {}  missed {}",
         t.period_ns as f64 * 1e-6,
         t.wake_latency_ns as f64 * 1e-3,
         t.read_ns as f64 * 1e-3,
+        t.estimate_ns as f64 * 1e-3,
         t.update_ns as f64 * 1e-3,
         t.write_ns as f64 * 1e-3,
         t.overruns,

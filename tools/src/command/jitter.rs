@@ -61,8 +61,8 @@ pub struct Collected {
     /// Delivery: from the loop stamping a frame to this reader holding it (through hubod's
     /// channel process and iceoryx2).
     pub delivery: Stream,
-    /// Phase times: backend read, update, backend write.
-    pub phases: [Stream; 3],
+    /// Phase times: backend read, estimate, update, backend write.
+    pub phases: [Stream; 4],
     /// Frames this reader did not see (the state channel keeps only the latest).
     pub gaps: u64,
     /// Overruns and missed deadlines in the interval (summed over daemon restarts).
@@ -92,7 +92,7 @@ pub fn collect(
         latency_bins: bins,
         period: Stream::new(),
         delivery: Stream::new(),
-        phases: [Stream::new(), Stream::new(), Stream::new()],
+        phases: [Stream::new(), Stream::new(), Stream::new(), Stream::new()],
         gaps: 0,
         overruns: 0,
         missed_deadlines: 0,
@@ -140,7 +140,7 @@ pub fn collect(
         for (s, ns) in c
             .phases
             .iter_mut()
-            .zip([t.read_ns, t.update_ns, t.write_ns])
+            .zip([t.read_ns, t.estimate_ns, t.update_ns, t.write_ns])
         {
             s.add_ns(ns);
         }
@@ -238,8 +238,9 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
         ("wake-up latency", c.latency.summary_us()),
         ("cycle period", c.period.summary_us()),
         ("backend read", c.phases[0].summary_us()),
-        ("update", c.phases[1].summary_us()),
-        ("backend write", c.phases[2].summary_us()),
+        ("estimate", c.phases[1].summary_us()),
+        ("update", c.phases[2].summary_us()),
+        ("backend write", c.phases[3].summary_us()),
     ];
     let period_sd = c.period.std_dev_us();
     let hist_stats = |h: &Histogram| json!({"n": h.n, "min": h.min, "mean": h.mean(), "p50": h.percentile(0.5), "p99": h.percentile(0.99), "p99_9": h.percentile(0.999), "max": h.max, "overflows": h.overflows});

@@ -96,13 +96,14 @@ fn render(
     let p = |q: f64| lat[((q * lat.len() as f64).ceil() as usize).clamp(1, lat.len()) - 1];
     let _ = writeln!(
         s,
-        "loop  {} cycles  wake-up p50 {:.0} µs  max {:.0} µs  overruns +{} ({} total)  read {:.0} µs  update {:.0} µs  write {:.0} µs",
+        "loop  {} cycles  wake-up p50 {:.0} µs  max {:.0} µs  overruns +{} ({} total)  read {:.0} µs  estimate {:.0} µs  update {:.0} µs  write {:.0} µs",
         lat.len(),
         p(0.5),
         p(1.0),
         t.overruns - f0.timing.overruns,
         t.overruns,
         t.read_ns as f64 * 1e-3,
+        t.estimate_ns as f64 * 1e-3,
         t.update_ns as f64 * 1e-3,
         t.write_ns as f64 * 1e-3
     );

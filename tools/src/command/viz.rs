@@ -467,6 +467,7 @@ pub fn stream_live(
     let start = Instant::now();
     let mut shown = Instant::now();
     let mut scene_started = None;
+    let mut scene_waited: Option<Instant> = None;
     while !stop.load(Ordering::Relaxed)
         && duration.is_none_or(|d| start.elapsed().as_secs_f64() < d)
     {
@@ -485,9 +486,29 @@ pub fn stream_live(
         };
         stats.seen += 1;
         if scene_started != Some(f.started_ns) {
-            let scene = follower.scene(Duration::from_secs(1))?;
-            bridge.send(&painter.scene(&scene.scene, &scene.file))?;
-            scene_started = Some(f.started_ns);
+            // A restarted hubod may publish its scene a little after its first frames (its
+            // channel process starts on a loaded machine): asked again each frame until it
+            // comes, the robot drawn meanwhile (its shapes are the same). Never a reason to stop.
+            match follower.scene(Duration::from_millis(50)) {
+                Ok(scene) if scene.started_ns == f.started_ns => {
+                    bridge.send(&painter.scene(&scene.scene, &scene.file))?;
+                    scene_started = Some(f.started_ns);
+                    scene_waited = None;
+                }
+                result => {
+                    let since = *scene_waited.get_or_insert_with(Instant::now);
+                    if since.elapsed() > Duration::from_secs(5) {
+                        let why = result
+                            .err()
+                            .map_or("an older daemon's".to_owned(), |e| format!("{e:#}"));
+                        eprintln!("hubo viz: no scene from hubod for 5 s ({why}); still asking");
+                        scene_waited = Some(Instant::now());
+                    }
+                    if scene_started.is_none() {
+                        continue; // nothing drawn yet: the robot's shapes come with the scene
+                    }
+                }
+            }
         }
         if stability.is_none() && stats.seen % 100 == 0 {
             stability = endpoint.stability_reader().ok();
