@@ -3,8 +3,9 @@
 #   1. format and lints (cargo fmt --check, cargo clippy -D warnings): a bad commit fails here;
 #      from here on the fuzz targets build in the background at idle priority;
 #   2. one build of every target (binaries, tests, examples: one feature set, nothing built twice);
-#   3. the web viewer's test alone: Rerun's viewer in headless Chromium renders in software, and
-#      beside the CAN guest's emulated CPU it took 3-6 min instead of about 1;
+#   3. the web viewer's test alone, the fuzz build paused meanwhile: Rerun's viewer in headless
+#      Chromium renders in software, and beside the CAN guest's emulated CPU or the fuzz build it
+#      fell minutes behind the stream (about 1 min alone);
 #   4. the CAN tests in the vcan guest (tests/vcan/run.sh) in the background, beside the doc
 #      tests and nextest (unit tests and the end-to-end tests that start real hubod / hubo
 #      processes over real iceoryx2 shared memory);
@@ -21,12 +22,13 @@ stage "format and lints"
 cargo fmt --all --check
 (cd fuzz && cargo fmt --check)
 logs=$(mktemp -d)
-# On any exit, nothing of ours keeps running in the background.
-trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$logs"' EXIT
 # The fuzz targets build from here on at idle priority: they take only what the main build and
-# the tests leave of the CPU (the serial tail of the build, the tests' waiting).
-nice -n 19 bash scripts/fuzz.sh --build-only >"$logs/fuzz-build" 2>&1 &
+# the tests leave of the CPU (the serial tail of the build, the tests' waiting). In a process
+# group of their own (setsid), to be paused and ended as one.
+setsid nice -n 19 bash scripts/fuzz.sh --build-only >"$logs/fuzz-build" 2>&1 &
 fuzz_build=$!
+# On any exit, nothing of ours keeps running in the background.
+trap 'kill -CONT -- -$fuzz_build 2>/dev/null; kill -- -$fuzz_build $(jobs -p) 2>/dev/null || true; rm -rf "$logs"' EXIT
 cargo clippy --workspace --all-targets --locked -- -D warnings
 
 stage "build"
@@ -40,7 +42,9 @@ vcan_tests=$(cargo test --workspace --no-run --locked --message-format=json 2>/d
 failed=()
 web_viewer='binary(viz) & test(the_web_viewer)'
 stage "the web viewer's test, alone"
+kill -STOP -- -"$fuzz_build" 2>/dev/null || true
 cargo nextest run --workspace --locked -E "$web_viewer" || failed+=("web viewer test")
+kill -CONT -- -"$fuzz_build" 2>/dev/null || true
 
 stage "CAN tests in the guest beside doc tests and nextest"
 bash tests/vcan/run.sh "$vcan_tests" --test-threads=1 >"$logs/vcan" 2>&1 &

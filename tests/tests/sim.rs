@@ -166,6 +166,45 @@ fn standing_at_home_for_20_s_holds_and_its_sensors_agree_with_physics() {
         tail.iter()
             .all(|f| f.imu[2].available == 1 && f.imu[0].available == 0)
     );
+
+    // The loop's estimate, in every frame: both feet carry the weight, the pelvis attitude from
+    // the IMU alone agrees with the simulator's true base pose, the ZMP is between the feet, the
+    // joints are still.
+    let weight = m * g;
+    for f in tail {
+        let e = &f.estimate;
+        assert_eq!(e.support, hubo_ipc::wire::support::DOUBLE);
+        assert_eq!((e.attitude_known, e.zmp_valid, e.cop_valid), (1, 1, 0b11));
+        let q = |v: [f64; 4]| {
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                v[3], v[0], v[1], v[2],
+            ))
+        };
+        let up = |r: nalgebra::UnitQuaternion<f64>| r.inverse() * nalgebra::Vector3::z();
+        let tilt = up(q(e.attitude)).angle(&up(q(f.base.orientation)));
+        assert!(tilt < 0.25_f64.to_radians(), "attitude off by {tilt} rad");
+        let load = e.foot_load[0] + e.foot_load[1];
+        assert!(
+            (load - weight).abs() < 0.05 * weight,
+            "feet carry {load} N of {weight} N"
+        );
+        assert!(
+            e.zmp[0].abs() < 0.03 && e.zmp[1].abs() < 0.03,
+            "ZMP at {:?}",
+            e.zmp
+        );
+        assert!(
+            e.foot_cop[0][1] < 0.0 && e.foot_cop[1][1] > 0.0,
+            "feet {:?}",
+            e.foot_cop
+        );
+        assert!(
+            e.velocity.iter().all(|v| v.abs() < 0.01),
+            "{:?}",
+            e.velocity
+        );
+        assert!(f.timing.estimate_ns > 0);
+    }
 }
 
 #[test]

@@ -302,6 +302,28 @@ pub fn table(f: &StateFrame, instance: &str, all: bool) -> String {
             avail.join(" ")
         }
     );
+    let e = &f.estimate;
+    if e.attitude_known != 0 || e.foot_load.iter().any(|l| *l != 0.0) {
+        let [x, y, z, w] = e.attitude;
+        let (roll, pitch, yaw) =
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
+                .euler_angles();
+        let zmp = if e.zmp_valid != 0 {
+            format!("ZMP x {:+.3} y {:+.3} m", e.zmp[0], e.zmp[1])
+        } else {
+            "no ZMP".to_owned()
+        };
+        let _ = writeln!(
+            s,
+            "estimate  pelvis roll {:+.2}° pitch {:+.2}° yaw {:+.2}°  support {}  feet R {:.0} N L {:.0} N  {zmp} (level frame)",
+            roll.to_degrees(),
+            pitch.to_degrees(),
+            yaw.to_degrees(),
+            SUPPORT_NAMES.get(e.support as usize).unwrap_or(&"?"),
+            e.foot_load[0],
+            e.foot_load[1],
+        );
+    }
     if f.bus.available != 0 {
         let b = &f.bus;
         let open = |bit: u32| if b.open & bit != 0 { "up" } else { "DOWN" };
