@@ -24,9 +24,12 @@ cargo fmt --all --check
 logs=$(mktemp -d)
 # The fuzz targets build from here on at idle priority: they take only what the main build and
 # the tests leave of the CPU (the serial tail of the build, the tests' waiting). In a process
-# group of their own (setsid), to be paused and ended as one.
-setsid nice -n 19 bash scripts/fuzz.sh --build-only >"$logs/fuzz-build" 2>&1 &
+# group of their own (job control, `set -m`), to be paused and ended as one; not in a session of
+# their own (setsid): the kernel's autogroups would then share the CPU half and half, nice or not.
+set -m
+nice -n 19 bash scripts/fuzz.sh --build-only >"$logs/fuzz-build" 2>&1 &
 fuzz_build=$!
+set +m
 # On any exit, nothing of ours keeps running in the background.
 trap 'kill -CONT -- -$fuzz_build 2>/dev/null; kill -- -$fuzz_build $(jobs -p) 2>/dev/null || true; rm -rf "$logs"' EXIT
 cargo clippy --workspace --all-targets --locked -- -D warnings
