@@ -15,7 +15,7 @@ scene="${1:-sim-backend/scenes/ladder-on-rung.toml}"
 bash scripts/setup.sh --viewer   # the build's packages, and the Rerun viewer into .venv
 echo "viz: building hubod, hubo-stability and hubo (release) ..."
 cargo build --release -q -p hubod -p hubo-stability -p hubo-tools
-bin=./target/release
+bin="${CARGO_TARGET_DIR:-target}/release"
 "$bin/hubod" --instance viz --backend sim --scene "$scene" &
 pids=($!)
 trap 'kill -TERM "${pids[@]}" 2>/dev/null; wait 2>/dev/null || true' EXIT
