@@ -111,7 +111,7 @@ impl Daemon {
         };
         let ctl = Controller::new(&table, settings, &measured.position);
         // Hubo's IMU board reports angles; the simulator's IMU is an accelerometer. The model's
-        // FK places the feet (DRC-Hubo's: the only model so far; Hubo2+'s legs measure alike).
+        // FK places the feet: DRC-Hubo's, the only model so far (a Hubo2+ model is issue 18's).
         let imu = if backend.kind() == backend_kind::CAN {
             ImuKind::Tilt
         } else {
