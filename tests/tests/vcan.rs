@@ -796,17 +796,35 @@ fn currents_temperatures_power_and_drc_fingers_come_from_the_boards() {
         String::from_utf8_lossy(&out.stderr),
         d.log()
     );
-    let f = reader.next(Duration::from_secs(2)).unwrap();
+    // A stall of the guest (TCG: up to a few hundred ms) leaves the last current applied, and a
+    // finger can pass its target (seen in CI: RF1 0.634 just after the wait): the loop must bring
+    // it back and hold it there.
     let (rf1, lf2) = (
         hubo_ipc::slot_of("RF1").unwrap(),
         hubo_ipc::slot_of("LF2").unwrap(),
     );
-    assert!(
-        (f.joints[rf1].position - 0.6).abs() < 0.02 && (f.joints[lf2].position + 0.15).abs() < 0.02,
-        "RF1 {} LF2 {}",
-        f.joints[rf1].position,
-        f.joints[lf2].position
-    );
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    let (mut settled, mut last_seq) = (0, 0);
+    while settled < 50 {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the fingers did not settle for 50 cycles within 10 s"
+        );
+        let f = reader.next(Duration::from_secs(2)).unwrap();
+        if f.header.seq == last_seq {
+            continue;
+        }
+        last_seq = f.header.seq;
+        let (r, l) = (f.joints[rf1].position, f.joints[lf2].position);
+        settled = if (r - 0.6).abs() < 0.02 && (l + 0.15).abs() < 0.02 {
+            settled + 1
+        } else {
+            0
+        };
+        if settled == 0 {
+            eprintln!("fingers off target: RF1 {r} LF2 {l}");
+        }
+    }
     let _ = std::fs::remove_file(config);
 }
 
