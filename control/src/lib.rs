@@ -5,8 +5,17 @@
 //! - [`filter`]: first-order low-pass filters by cut-off frequency.
 //! - [`estimate`]: the [`Estimator`](estimate::Estimator): joint velocity, FT wrenches, pelvis
 //!   attitude from the IMU, the feet's centres of pressure and ZMP, the support phase.
+//! - [`controller`]: the interface of a controller in the cycle ([`LoopController`]).
+//! - [`preview`]: ZMP preview control of the cart-table model (Kajita et al. 2003).
+//! - [`walk`]: the [`Walker`](walk::Walker): footsteps generated ahead, the whole COM by preview
+//!   control, the legs by closed-form IK.
 
+pub mod controller;
 pub mod estimate;
 pub mod filter;
+pub mod preview;
+pub mod walk;
+
+pub use controller::LoopController;
 
 pub use estimate::{Estimate, EstimatorSettings, Support};

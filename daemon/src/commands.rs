@@ -66,7 +66,11 @@ impl core::fmt::Write for ReplyText {
     }
 }
 
-fn reply_with(id: u64, status: CommandStatus, args: core::fmt::Arguments<'_>) -> CommandReply {
+pub(crate) fn reply_with(
+    id: u64,
+    status: CommandStatus,
+    args: core::fmt::Arguments<'_>,
+) -> CommandReply {
     let mut t = ReplyText {
         buf: [0; hubo_ipc::wire::REPLY_MESSAGE_LEN],
         len: 0,
@@ -101,6 +105,19 @@ pub enum Decision {
     Reply(CommandReply),
     /// Valid: to send to the boards in the write stage.
     Board(BoardRequest),
+    /// Start a walk with these parameters (the update stage asks the walker, and answers).
+    Walk(WalkRequest),
+    /// Stop the walk (answered by the update stage).
+    WalkStop,
+}
+
+/// A walk asked for: its parameters as sent (the walker validates their ranges).
+#[derive(Debug, Clone, Copy)]
+pub struct WalkRequest {
+    /// The client's request id.
+    pub id: u64,
+    /// The parameters.
+    pub params: hubo_control::walk::WalkParams,
 }
 
 /// Board commands taken during an e-stop: those that cannot move a joint.
@@ -157,6 +174,19 @@ pub fn decide<S: Copy + Eq>(
                 )
             }
         }
+        Some(CommandCode::Walk) => {
+            if ctl.estopped() {
+                return reply(CommandStatus::Refused, IN_ESTOP);
+            }
+            match walk_request(req) {
+                Ok(w) => Decision::Walk(w),
+                Err(r) => {
+                    ctl.count(Rejection::BadCommand);
+                    Decision::Reply(r)
+                }
+            }
+        }
+        Some(CommandCode::WalkStop) => Decision::WalkStop,
         Some(code) => {
             if ctl.estopped() && !allowed_in_estop(code) {
                 return reply(CommandStatus::Refused, IN_ESTOP);
@@ -177,6 +207,32 @@ pub fn decide<S: Copy + Eq>(
 }
 
 /// The board command `req` asks for, or why its joint index does not fit it.
+#[allow(clippy::result_large_err)] // as for `Decision`: no box in the loop
+fn walk_request(req: &CommandRequest) -> Result<WalkRequest, CommandReply> {
+    use hubo_ipc::wire::walk_args as a;
+    let steps = req.args[a::STEPS];
+    if !(steps.is_finite() && steps.fract() == 0.0 && (1.0..=f64::from(u32::MAX)).contains(&steps))
+    {
+        return Err(reply_with(
+            req.id,
+            CommandStatus::Invalid,
+            format_args!("walk: steps = {steps}: must be a whole number from 1"),
+        ));
+    }
+    Ok(WalkRequest {
+        id: req.id,
+        params: hubo_control::walk::WalkParams {
+            steps: steps as u32,
+            length: req.args[a::LENGTH],
+            side: req.args[a::SIDE],
+            turn: req.args[a::TURN],
+            period: req.args[a::PERIOD],
+            lift: req.args[a::LIFT],
+            rise: req.args[a::RISE],
+        },
+    })
+}
+
 #[allow(clippy::result_large_err)] // as for `Decision`: no box in the loop
 fn board_request(req: &CommandRequest, code: CommandCode) -> Result<BoardRequest, CommandReply> {
     let invalid = |args| Err(reply_with(req.id, CommandStatus::Invalid, args));
@@ -221,7 +277,9 @@ fn board_request(req: &CommandRequest, code: CommandCode) -> Result<BoardRequest
             slot,
             on: req.args[0] != 0.0,
         },
-        CommandCode::EStop | CommandCode::Release => unreachable!("not a board command"),
+        CommandCode::EStop | CommandCode::Release | CommandCode::Walk | CommandCode::WalkStop => {
+            unreachable!("not a board command")
+        }
     };
     Ok(BoardRequest {
         id: req.id,
@@ -342,6 +400,7 @@ mod tests {
         match decide(ctl, log, &[0.0; NUM_SLOTS], &request(code, joint)) {
             Decision::Board(b) => b,
             Decision::Reply(r) => panic!("{code:?} answered at once: {}", r.message()),
+            d => panic!("{code:?} is not a board command: {d:?}"),
         }
     }
 

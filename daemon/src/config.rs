@@ -68,6 +68,8 @@ pub struct Config {
     pub realtime: RealtimeConfig,
     /// State estimation (what controllers read: filtered velocity and FT, attitude, ZMP).
     pub estimate: hubo_control::EstimatorSettings,
+    /// The walking controller (`hubo walk`): posture, timing, preview.
+    pub walk: hubo_control::walk::WalkerSettings,
 }
 
 /// `[channels]`: ports per channel (iceoryx2 fixes them when hubod makes the services).
@@ -146,6 +148,7 @@ impl Default for Config {
             channels: ChannelLimits::default(),
             realtime: RealtimeConfig::default(),
             estimate: hubo_control::EstimatorSettings::default(),
+            walk: hubo_control::walk::WalkerSettings::default(),
         }
     }
 }
@@ -327,6 +330,7 @@ impl Config {
             })
         })?;
         self.estimate.validate()?;
+        self.walk.validate()?;
         Ok(())
     }
 

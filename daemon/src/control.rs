@@ -360,7 +360,7 @@ impl<S: Copy + Eq> Controller<S> {
 }
 
 /// Iterates the set bits of a slot mask.
-struct Slots(u64);
+pub(crate) struct Slots(pub(crate) u64);
 
 impl Iterator for Slots {
     type Item = usize;

@@ -1,6 +1,7 @@
 //! The loop: wait for the deadline → read (the backend) → estimate (filtered velocity and FT,
 //! attitude, ZMP, support phase) → update (the control core: references, commands,
-//! trajectories, safety, filter) → write (the command, then board commands) → publish state. Everything it needs is allocated in [`Daemon::new`]; the cycle
+//! trajectories, the controllers — the walker —, safety, filter) → write (the command, then
+//! board commands) → publish state. Everything it needs is allocated in [`Daemon::new`]; the cycle
 //! allocates nothing (a test counts it), blocks on nothing but the deadline, and shares no lock
 //! with a client.
 
@@ -10,6 +11,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use hubo_control::estimate::{Estimator, ImuKind, PELVIS_IMU};
+use hubo_control::walk::Walker;
 use hubo_drivers::{Backend, Command, Measured};
 use hubo_ipc::channels::Instance;
 use hubo_ipc::wire::backend_kind;
@@ -117,7 +119,9 @@ impl Daemon {
         } else {
             ImuKind::Accelerometer
         };
-        let estimator = Estimator::new(&Robot::drchubo(), cfg.estimate, imu)?;
+        let robot = Robot::drchubo();
+        let estimator = Estimator::new(&robot, cfg.estimate, imu)?;
+        let walker = Walker::new(&robot, cfg.walk).context("the walker")?;
         let command = Command::for_table(&table, ctl.command());
 
         let mut frame = StateFrame::zeroed();
@@ -150,7 +154,7 @@ impl Daemon {
             _traj_worker: traj_worker,
             channels,
             backend,
-            core: ControlCore::new(ctl),
+            core: ControlCore::new(ctl, walker),
             estimator,
             measured,
             command,
@@ -285,8 +289,13 @@ impl Daemon {
             robot_time_ns: self.robot_time_ns,
             dt,
         };
-        self.core
-            .update(&self.inputs, &self.measured, tick, &self.log);
+        self.core.update(
+            &self.inputs,
+            &self.measured,
+            self.estimator.estimate(),
+            tick,
+            &self.log,
+        );
         let t2 = monotonic_ns();
 
         self.command.position = *self.core.ctl.command();
@@ -306,6 +315,7 @@ impl Daemon {
             wake_latency_ns: latency_ns,
             read_ns: t1 - t0,
             estimate_ns: t1e - t1,
+            control_ns: self.core.control_ns,
             update_ns: t2 - t1e,
             write_ns: t3 - t2,
             cycle_period_ns,
@@ -358,6 +368,7 @@ impl Daemon {
         f.power = self.measured.power;
         f.traj = self.core.runner.state;
         f.estimate = self.estimator.estimate().to_wire();
+        f.controller = self.core.walk_state;
     }
 
     /// Stops the backend. The channels are released when the daemon is dropped (the channel

@@ -338,6 +338,16 @@ impl Runner {
         }
     }
 
+    /// A joint in `mask` that a running trajectory drives, if one does.
+    pub fn driven(&self, mask: u64) -> Option<usize> {
+        self.active
+            .iter()
+            .flatten()
+            .flat_map(|a| a.traj.joints.iter())
+            .copied()
+            .find(|s| mask & (1 << s) != 0)
+    }
+
     fn step<S: Copy + Eq>(
         &mut self,
         k: usize,

@@ -15,7 +15,7 @@ pub use crate::slots::NUM_SLOTS;
 /// `"HUBO"` in ASCII; a frame without it was not written by a hubo-rs peer.
 pub const WIRE_MAGIC: u32 = 0x4855_424F;
 /// Version of the types in this file. Peers with another version are refused.
-pub const WIRE_VERSION: u32 = 8;
+pub const WIRE_VERSION: u32 = 9;
 
 /// Start of every frame.
 #[repr(C)]
@@ -323,6 +323,8 @@ pub struct LoopTiming {
     pub write_ns: u64,
     /// Time estimating the state (filters, attitude, ZMP, support phase), ns.
     pub estimate_ns: u64,
+    /// Time in the controllers' updates (the walker), ns: a part of `update_ns`.
+    pub control_ns: u64,
     /// Time from this cycle's wake-up to the previous one's, ns (0 on the first cycle).
     pub cycle_period_ns: u64,
     /// Cycles whose work ended after the next deadline, since start.
@@ -629,6 +631,85 @@ pub struct StateFrame {
     pub traj: [TrajState; MAX_TRAJS],
     /// What the loop estimated from this cycle's measurement (what its controllers read).
     pub estimate: EstimateState,
+    /// The controller hubod runs in its cycle (or ran last): a walk's progress.
+    pub controller: ControllerState,
+}
+
+/// [`ControllerState::kind`]: which controller.
+pub mod controller_kind {
+    /// None has run.
+    pub const NONE: u32 = 0;
+    /// The walker (`hubo walk`).
+    pub const WALK: u32 = 1;
+}
+
+/// [`ControllerState::status`].
+pub mod controller_status {
+    /// Not running.
+    pub const IDLE: u32 = 0;
+    /// Driving its joints.
+    pub const RUNNING: u32 = 1;
+    /// Finished what it was asked.
+    pub const DONE: u32 = 2;
+    /// Gave up (`ControllerState::failure` says why).
+    pub const FAILED: u32 = 3;
+}
+
+/// Capacity of [`ControllerState::failure`], bytes of UTF-8.
+pub const FAILURE_LEN: usize = 64;
+
+/// Progress of the controller hubod runs in its cycle, in every state frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
+pub struct ControllerState {
+    /// [`controller_kind`].
+    pub kind: u32,
+    /// [`controller_status`].
+    pub status: u32,
+    /// Counts up with every start (a client tells its walk from an earlier one).
+    pub run: u32,
+    /// Steps landed.
+    pub landed: u32,
+    /// Steps in the walk (lowered by a stop).
+    pub steps: u32,
+    /// 1 while a stop was asked and is being carried out.
+    pub stopping: u32,
+    /// Time since the start, s.
+    pub time_s: f64,
+    /// The pelvis's planned travel so far, m.
+    pub distance_m: f64,
+    /// The measured ZMP's distance from the reference, m.
+    pub zmp_error_m: f64,
+    /// Why it failed (UTF-8, zero-padded), when `status` is FAILED.
+    pub failure: [u8; FAILURE_LEN],
+}
+
+impl Default for ControllerState {
+    fn default() -> Self {
+        Zeroable::zeroed()
+    }
+}
+
+impl ControllerState {
+    /// The failure text.
+    pub fn failure(&self) -> &str {
+        let n = self
+            .failure
+            .iter()
+            .position(|b| *b == 0)
+            .unwrap_or(FAILURE_LEN);
+        core::str::from_utf8(&self.failure[..n]).unwrap_or("")
+    }
+
+    /// Sets the failure text (cut at a character boundary to fit).
+    pub fn set_failure(&mut self, why: &str) {
+        self.failure = [0; FAILURE_LEN];
+        let mut n = why.len().min(FAILURE_LEN);
+        while !why.is_char_boundary(n) {
+            n -= 1;
+        }
+        self.failure[..n].copy_from_slice(&why.as_bytes()[..n]);
+    }
 }
 
 /// Support phases, as [`EstimateState::support`] carries them.
@@ -700,6 +781,7 @@ impl StateFrame {
             power: PowerState::default(),
             traj: [TrajState::default(); MAX_TRAJS],
             estimate: EstimateState::default(),
+            controller: ControllerState::default(),
         }
     }
 
@@ -909,6 +991,10 @@ pub enum CommandCode {
     InitBoard = 9,
     /// Board command: motor driver of `joint`'s board on (`args[0]` = 1) or off (0).
     Fet = 10,
+    /// Start a walk ([`walk_args`]); the walker drives the legs until it is done.
+    Walk = 11,
+    /// Stop the walk: finish the step in the air, then stand on both feet.
+    WalkStop = 12,
 }
 
 impl CommandCode {
@@ -925,6 +1011,8 @@ impl CommandCode {
             8 => Self::NullImu,
             9 => Self::InitBoard,
             10 => Self::Fet,
+            11 => Self::Walk,
+            12 => Self::WalkStop,
             _ => return None,
         })
     }
@@ -945,8 +1033,26 @@ pub struct CommandRequest {
     pub code: u32,
     /// Slot the command is about, or [`ALL_JOINTS`].
     pub joint: i32,
-    /// Command-specific arguments.
-    pub args: [f64; 4],
+    /// Command-specific arguments (a walk's: [`walk_args`]).
+    pub args: [f64; 8],
+}
+
+/// The arguments of [`CommandCode::Walk`], by index into `CommandRequest::args`.
+pub mod walk_args {
+    /// Footsteps.
+    pub const STEPS: usize = 0;
+    /// Forward travel per step, m.
+    pub const LENGTH: usize = 1;
+    /// Sideways travel per step, m (left positive).
+    pub const SIDE: usize = 2;
+    /// Turn per step, rad (left positive).
+    pub const TURN: usize = 3;
+    /// Time per step, s.
+    pub const PERIOD: usize = 4;
+    /// Swing-foot lift, m.
+    pub const LIFT: usize = 5;
+    /// Height gained per step, m (stairs).
+    pub const RISE: usize = 6;
 }
 
 impl CommandRequest {
@@ -957,7 +1063,7 @@ impl CommandRequest {
             id,
             code: code as u32,
             joint,
-            args: [0.0; 4],
+            args: [0.0; 8],
         }
     }
 }

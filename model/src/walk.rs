@@ -11,6 +11,8 @@
 
 use hubo_ipc::slots::{NUM_SLOTS, slot_of};
 
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+
 use crate::trajectory::{Interpolation, Trajectory};
 
 /// Standard gravity, m/s².
@@ -19,7 +21,7 @@ const G: f64 = 9.81;
 const THIGH: f64 = 0.35;
 const SHANK: f64 = 0.35;
 /// Hip joints relative to the pelvis, and the sole below the ankle (Table 6.6).
-const HIP_Y: f64 = 0.0885;
+pub const HIP_Y: f64 = 0.0885;
 const HIP_Z: f64 = -0.05;
 const ANKLE_TO_SOLE: f64 = 0.14;
 /// A sole's half length and half width, m.
@@ -102,24 +104,72 @@ pub struct WalkError(pub String);
 /// the pelvis upright, the foot flat and straight ahead); `right` selects the leg. `None` when out
 /// of reach.
 pub fn leg_ik(right: bool, sole: (f64, f64, f64)) -> Option<[f64; 6]> {
-    let hip = (0.0, if right { -HIP_Y } else { HIP_Y }, HIP_Z);
-    let (dx, dy, dz) = (
-        sole.0 - hip.0,
-        sole.1 - hip.1,
-        sole.2 + ANKLE_TO_SOLE - hip.2,
-    );
-    // Hip roll turns the leg's plane toward the ankle; the rest is a planar two-link problem.
-    let roll = dy.atan2(-dz);
-    let r = (dy * dy + dz * dz).sqrt();
-    let l2 = dx * dx + r * r;
-    let c = (l2 - THIGH * THIGH - SHANK * SHANK) / (2.0 * THIGH * SHANK);
-    if !(-1.0..=1.0).contains(&c) {
+    leg_ik_pose(
+        right,
+        &Isometry3::identity(),
+        &Isometry3::translation(sole.0, sole.1, sole.2),
+    )
+}
+
+/// The highest the pelvis (upright, at `pelvis`'s x, y and heading; its z ignored) can be with
+/// the leg `right` still reaching `sole`, keeping the knee bent by at least `knee` rad.
+pub fn highest_pelvis(
+    right: bool,
+    pelvis: &Isometry3<f64>,
+    sole: &Isometry3<f64>,
+    knee: f64,
+) -> f64 {
+    let mut at0 = *pelvis;
+    at0.translation.z = 0.0;
+    let hip = at0 * Point3::new(0.0, if right { -HIP_Y } else { HIP_Y }, HIP_Z);
+    let ankle = sole * Point3::new(0.0, 0.0, ANKLE_TO_SOLE);
+    // Hip to ankle with the knee bent by `knee`: the triangle's third side.
+    let reach = (THIGH * THIGH + SHANK * SHANK + 2.0 * THIGH * SHANK * knee.cos()).sqrt();
+    let level = (hip - ankle).xy().norm();
+    ankle.z - hip.z + (reach * reach - level * level).max(0.0).sqrt()
+}
+
+/// Leg joint angles (HY, HR, HP, KN, AP, AR) that put the sole (the centre of the pad's bottom)
+/// at `sole` with the pelvis at `pelvis`, both poses in one frame; `right` selects the leg.
+/// `None` when out of reach. The closed form for a leg whose three hip axes (yaw, roll, pitch)
+/// meet in a point and whose two ankle axes meet (Kajita et al., *Introduction to Humanoid
+/// Robotics*, §2.5): the knee from the hip–ankle distance, the ankle from that vector in the
+/// foot's frame, the hip from the rotation left over.
+pub fn leg_ik_pose(
+    right: bool,
+    pelvis: &Isometry3<f64>,
+    sole: &Isometry3<f64>,
+) -> Option<[f64; 6]> {
+    let hip = pelvis * Point3::new(0.0, if right { -HIP_Y } else { HIP_Y }, HIP_Z);
+    let ankle = sole * Point3::new(0.0, 0.0, ANKLE_TO_SOLE);
+    // The hip seen from the ankle, in the foot's frame.
+    let r = sole.rotation.inverse() * (hip - ankle);
+    let c = r.norm();
+    let cos_knee = (c * c - THIGH * THIGH - SHANK * SHANK) / (2.0 * THIGH * SHANK);
+    // Straight legs land on 1 give or take rounding; beyond that, out of reach.
+    if !(-1.0..=1.0 + 1e-9).contains(&cos_knee) || c < 1e-9 {
         return None;
     }
-    let knee = c.acos();
-    let hip_pitch = (-dx).atan2(r) - (SHANK * knee.sin()).atan2(THIGH + SHANK * knee.cos());
-    // The foot flat: the pitches sum to zero, the rolls cancel.
-    Some([0.0, roll, hip_pitch, knee, -(hip_pitch + knee), -roll])
+    let cos_knee = cos_knee.min(1.0);
+    let knee = cos_knee.acos();
+    // The angle at the ankle between the shank and the ankle–hip line.
+    let alpha = (THIGH / c * (std::f64::consts::PI - knee).sin())
+        .clamp(-1.0, 1.0)
+        .asin();
+    let ankle_roll = r.y.atan2(r.z);
+    let ankle_pitch = -r.x.atan2(r.z.signum() * (r.y * r.y + r.z * r.z).sqrt()) - alpha;
+    // What the hip must do: the pelvis-to-foot rotation with the ankle and knee taken out.
+    let rest = pelvis.rotation.inverse()
+        * sole.rotation
+        * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -ankle_roll)
+        * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -(ankle_pitch + knee));
+    let m = rest.to_rotation_matrix();
+    let m = m.matrix();
+    let hip_yaw = (-m[(0, 1)]).atan2(m[(1, 1)]);
+    let (s, co) = hip_yaw.sin_cos();
+    let hip_roll = m[(2, 1)].atan2(-m[(0, 1)] * s + m[(1, 1)] * co);
+    let hip_pitch = (-m[(2, 0)]).atan2(m[(2, 2)]);
+    Some([hip_yaw, hip_roll, hip_pitch, knee, ankle_pitch, ankle_roll])
 }
 
 /// Solves `x[i-1] − (2 + k) x[i] + x[i+1] = −k p[i]` with `x[0] = p[0]`, `x[n-1] = p[n-1]`
@@ -400,7 +450,7 @@ pub fn slots_of(traj: &Trajectory, q: &[f64]) -> [f64; NUM_SLOTS] {
 mod tests {
     use super::*;
     use crate::{JointTable, Robot};
-    use nalgebra::{Isometry3, Point3};
+    use nalgebra::Vector3;
 
     fn sole_by_fk(robot: &Robot, q: &[f64; NUM_SLOTS], right: bool) -> Point3<f64> {
         let poses = robot.forward_kinematics(q, &Isometry3::identity());
@@ -439,6 +489,50 @@ mod tests {
             );
         }
         assert!(leg_ik(true, (0.0, -0.0885, -1.2)).is_none(), "out of reach");
+    }
+
+    #[test]
+    fn the_leg_ik_reaches_turned_feet_under_a_tilted_pelvis_by_the_model_fk() {
+        let robot = Robot::drchubo();
+        let pad_bottom = Isometry3::translation(0.0, 0.0, -0.005);
+        for (right, pelvis, sole) in [
+            (
+                true,
+                Isometry3::new(
+                    Vector3::new(0.02, 0.01, 0.82),
+                    Vector3::new(0.03, -0.05, 0.2),
+                ),
+                Isometry3::new(Vector3::new(0.1, -0.12, 0.0), Vector3::new(0.0, 0.0, 0.35)),
+            ),
+            (
+                false,
+                Isometry3::new(
+                    Vector3::new(-0.05, 0.0, 0.78),
+                    Vector3::new(-0.04, 0.06, -0.3),
+                ),
+                Isometry3::new(
+                    Vector3::new(-0.15, 0.14, 0.05),
+                    Vector3::new(0.05, -0.1, -0.2),
+                ),
+            ),
+        ] {
+            let a = leg_ik_pose(right, &pelvis, &sole).unwrap();
+            let mut q = [0.0; NUM_SLOTS];
+            let (names, pad) = if right {
+                (["RHY", "RHR", "RHP", "RKN", "RAP", "RAR"], "r_foot_pad")
+            } else {
+                (["LHY", "LHR", "LHP", "LKN", "LAP", "LAR"], "l_foot_pad")
+            };
+            for (n, v) in names.iter().zip(a) {
+                q[slot_of(n).unwrap()] = v;
+            }
+            let got = robot.forward_kinematics(&q, &pelvis)[robot.link(pad).unwrap()] * pad_bottom;
+            assert!(
+                (got.translation.vector - sole.translation.vector).norm() < 1e-9
+                    && got.rotation.angle_to(&sole.rotation) < 1e-9,
+                "{sole:?} → {got:?} ({a:?})"
+            );
+        }
     }
 
     #[test]

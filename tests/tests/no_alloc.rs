@@ -1,13 +1,16 @@
 //! The loop allocates nothing: a counting global allocator over 1000+ cycles of the real loop,
 //! with the real iceoryx2 channels, while a client streams references (good and bad) and sends
-//! e-stop / release and board commands through the command relay.
+//! e-stop / release and board commands through the command relay, and starts walks (the walker
+//! runs in the loop until an e-stop aborts it).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 use hubo_drivers::KinematicBackend;
-use hubo_ipc::wire::{ALL_JOINTS, CommandCode, CommandRequest, RefFrame, RefKind, RefMode};
+use hubo_ipc::wire::{
+    ALL_JOINTS, CommandCode, CommandRequest, CommandStatus, RefFrame, RefKind, RefMode, walk_args,
+};
 use hubo_ipc::{Endpoint, Instance, slot_of};
 use hubo_model::JointTable;
 use hubod::Daemon;
@@ -42,8 +45,10 @@ fn loop_allocates_nothing_over_1000_cycles() {
     // logging paths run too), a set-point, and e-stop / release commands.
     let stop = Arc::new(AtomicBool::new(false));
     let sent = Arc::new(AtomicU64::new(0));
+    let walks = Arc::new(AtomicU64::new(0));
     let client = {
-        let (stop, sent, instance) = (stop.clone(), sent.clone(), instance.clone());
+        let (stop, sent, walks, instance) =
+            (stop.clone(), sent.clone(), walks.clone(), instance.clone());
         std::thread::spawn(move || {
             let ep = Endpoint::new(&Instance::new(&instance).unwrap(), "client").unwrap();
             let mut tx = ep.ref_sender().unwrap();
@@ -75,6 +80,20 @@ fn loop_allocates_nothing_over_1000_cycles() {
                     )
                     .unwrap();
                 }
+                if i % 200 == 160 {
+                    // A walk, while released: the walker plans and drives the legs in the loop
+                    // until the next e-stop aborts it (at i % 200 == 50).
+                    let mut w = CommandRequest::new(0, CommandCode::Walk, ALL_JOINTS);
+                    w.args[walk_args::STEPS] = 20.0;
+                    w.args[walk_args::LENGTH] = 0.1;
+                    w.args[walk_args::PERIOD] = 0.5;
+                    w.args[walk_args::LIFT] = 0.04;
+                    let reply = cmd.call(w, Duration::from_secs(2)).unwrap();
+                    walks.fetch_add(
+                        u64::from(reply.status() == Some(CommandStatus::Ok)),
+                        Ordering::Relaxed,
+                    );
+                }
                 if i % 100 == 75 {
                     // A board command: decided in the update stage, answered in the write stage
                     // (the kinematic robot has no boards, so it refuses).
@@ -97,6 +116,7 @@ fn loop_allocates_nothing_over_1000_cycles() {
     log.drain();
 
     assert!(hubo_tests::alloc::installed());
+    let walks_before = walks.load(Ordering::Relaxed);
     let ((), counts) = hubo_tests::alloc::count(|| daemon.run(&never, Some(1500), None));
 
     stop.store(true, Ordering::Relaxed);
@@ -105,6 +125,10 @@ fn loop_allocates_nothing_over_1000_cycles() {
     assert!(
         sent.load(Ordering::Relaxed) > 1000,
         "the client barely sent anything"
+    );
+    assert!(
+        walks.load(Ordering::Relaxed) > walks_before,
+        "no walk was started while the loop was counted"
     );
     assert_eq!(
         counts,

@@ -45,6 +45,8 @@ enum Command {
     Top(command::top::Args),
     /// Trajectories: run a file inside hubod (--wait), cancel, or check it without moving.
     Traj(command::traj::Args),
+    /// Walk (inside hubod's loop): --steps --length --side --turn --period; `stop`.
+    Walk(command::walk::Args),
     /// Latency histogram of hubod's loop (wake-up, period, phases); --vs-cyclictest, --plot.
     Jitter(command::jitter::Args),
     /// Stability (thesis ch. 6): the live result of hubo-stability, or `check FILE` for a stance.
@@ -69,6 +71,7 @@ fn main() -> ExitCode {
             Command::Stability(a) => command::stability::run(&instance, a),
             Command::Jitter(a) => command::jitter::run(&instance, a),
             Command::Traj(a) => command::traj::run(&instance, a),
+            Command::Walk(a) => command::walk::run(&instance, a),
             Command::Top(a) => command::top::run(&instance, a),
             Command::Record(a) => command::record::run(&instance, a),
             // In-process simulators: no hubod involved.

@@ -210,7 +210,7 @@ fn main() -> Result<()> {
                     (rng.next() % 64) as i32 - 8,
                 );
                 r.code = code;
-                r.args = [rng.value(), rng.value(), rng.value(), rng.value()];
+                r.args = std::array::from_fn(|_| rng.value());
                 if rng.next().is_multiple_of(8) {
                     r.header.version = (rng.next() % 4) as u32;
                 }

@@ -15,3 +15,4 @@ pub mod top;
 pub mod traj;
 pub mod view;
 pub mod viz;
+pub mod walk;

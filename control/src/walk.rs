@@ -1,0 +1,1002 @@
+//! Walking inside hubod's cycle: footsteps generated ahead as the robot walks (turning by the
+//! hip yaw, side steps, stairs by a rise per step), a ZMP reference from them, the real centre of
+//! mass driven by ZMP preview control ([`crate::preview`]: the cart-table model of the whole
+//! robot's COM, not of the hip), the pelvis placed each cycle so that the model's COM — legs,
+//! arms and all — lands where the preview wants it, and the legs by closed-form IK.
+//!
+//! Frames: the *walk frame* is fixed at the start of a walk: its origin on the floor midway
+//! between the soles, x forward along the feet, z up. Poses of the pelvis and feet are in it.
+
+use hubo_ipc::slot_of;
+use hubo_ipc::wire::NUM_SLOTS;
+use hubo_model::Robot;
+use hubo_model::walk::{HIP_Y, highest_pelvis, leg_ik_pose};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::controller::{Input, LoopController, Output, Refusal, Status};
+use crate::preview::{MAX_HORIZON, PreviewAxis, PreviewError, PreviewGains};
+
+/// The leg joints, right then left, hip to ankle.
+pub const LEG_JOINTS: [[&str; 6]; 2] = [
+    ["RHY", "RHR", "RHP", "RKN", "RAP", "RAR"],
+    ["LHY", "LHR", "LHP", "LKN", "LAP", "LAR"],
+];
+/// Footsteps kept ahead (at most a 0.4 s period over a 2 s preview needs 6).
+const RING: usize = 16;
+/// The preview model's sample time, s, whatever the loop's period (a 1 kHz loop steps it every
+/// tenth cycle and eases the COM between samples).
+const PREVIEW_DT: f64 = 0.01;
+/// The sole pad's bottom below the pad link's origin, m.
+const PAD_BOTTOM: f64 = 0.005;
+
+/// What one walk is asked to do (the `hubo walk` command's arguments).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WalkParams {
+    /// Footsteps, the last of which brings the trailing foot alongside.
+    pub steps: u32,
+    /// Forward travel per step, m (negative: backwards).
+    pub length: f64,
+    /// Sideways travel per step, m (positive: to the left), made in pairs: the leading foot
+    /// steps out twice as far, the other closes up.
+    pub side: f64,
+    /// Turn per step, rad (positive: to the left).
+    pub turn: f64,
+    /// Time per step, s.
+    pub period: f64,
+    /// Swing-foot lift, m.
+    pub lift: f64,
+    /// Height gained per step, m (stairs: the rise; negative going down).
+    pub rise: f64,
+}
+
+impl Default for WalkParams {
+    fn default() -> Self {
+        Self {
+            steps: 4,
+            length: 0.1,
+            side: 0.0,
+            turn: 0.0,
+            period: 1.0,
+            lift: 0.04,
+            rise: 0.0,
+        }
+    }
+}
+
+impl WalkParams {
+    /// Checks every field against its range; the refusal names the first that is outside.
+    pub fn validate(&self) -> Result<(), Refusal> {
+        let check = |field, value: f64, lo: f64, hi: f64, rule| {
+            if value.is_finite() && (lo..=hi).contains(&value) {
+                Ok(())
+            } else {
+                Err(Refusal { field, value, rule })
+            }
+        };
+        check(
+            "steps",
+            f64::from(self.steps),
+            1.0,
+            10_000.0,
+            "must be 1-10000",
+        )?;
+        check("length", self.length, -0.2, 0.35, "must be -0.2 to 0.35 m")?;
+        check("side", self.side, -0.1, 0.1, "must be -0.1 to 0.1 m")?;
+        check(
+            "turn",
+            self.turn,
+            -0.35,
+            0.35,
+            "must be -0.35 to 0.35 rad (20° per step)",
+        )?;
+        check("period", self.period, 0.4, 3.0, "must be 0.4-3 s")?;
+        check("lift", self.lift, 0.0, 0.15, "must be 0-0.15 m")?;
+        check("rise", self.rise, -0.25, 0.25, "must be -0.25 to 0.25 m")?;
+        Ok(())
+    }
+}
+
+/// The walker's settings (hubod's config `[walk]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WalkerSettings {
+    /// Pelvis height above the soles while walking, m (legs bent: 0.89 is straight).
+    pub hip_height: f64,
+    /// Share of a step's period with both feet down.
+    pub double_support: f64,
+    /// Time to bend the knees and centre the COM before the first step, s.
+    pub prepare_s: f64,
+    /// Time to move the ZMP from the first support foot's partner onto it, s.
+    pub shift_s: f64,
+    /// Time to centre the COM over both feet after the last step, s.
+    pub settle_s: f64,
+    /// How far the preview looks ahead, s.
+    pub preview_s: f64,
+    /// Weight of the COM's jerk against the ZMP error (larger: gentler, less exact).
+    pub jerk_weight: f64,
+}
+
+impl Default for WalkerSettings {
+    fn default() -> Self {
+        Self {
+            hip_height: 0.80,
+            double_support: 0.2,
+            prepare_s: 1.5,
+            shift_s: 0.8,
+            settle_s: 1.0,
+            preview_s: 1.6,
+            jerk_weight: 1e-6,
+        }
+    }
+}
+
+impl WalkerSettings {
+    /// Checks the settings; the error names the key.
+    pub fn validate(&self) -> Result<(), hubo_model::SettingError> {
+        let check = |key: &'static str, v: f64, lo: f64, hi: f64, rule: &'static str| {
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(hubo_model::SettingError::new(key, v, rule))
+            }
+        };
+        check(
+            "walk.hip_height",
+            self.hip_height,
+            0.6,
+            0.87,
+            "must be 0.6-0.87 m (the knees bent, the feet in reach)",
+        )?;
+        check(
+            "walk.double_support",
+            self.double_support,
+            0.05,
+            0.5,
+            "must be 0.05-0.5",
+        )?;
+        check(
+            "walk.prepare_s",
+            self.prepare_s,
+            0.2,
+            10.0,
+            "must be 0.2-10 s",
+        )?;
+        check("walk.shift_s", self.shift_s, 0.2, 5.0, "must be 0.2-5 s")?;
+        check(
+            "walk.settle_s",
+            self.settle_s,
+            0.2,
+            10.0,
+            "must be 0.2-10 s",
+        )?;
+        let most = MAX_HORIZON as f64 * PREVIEW_DT;
+        if !(self.preview_s.is_finite() && self.preview_s >= 0.5 && self.preview_s <= most) {
+            return Err(hubo_model::SettingError::new(
+                "walk.preview_s",
+                self.preview_s,
+                "must be 0.5-4 s",
+            ));
+        }
+        check(
+            "walk.jerk_weight",
+            self.jerk_weight,
+            1e-9,
+            1e-2,
+            "must be 1e-9 to 1e-2",
+        )?;
+        Ok(())
+    }
+}
+
+/// A pose on the floor: position and heading.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Pose2 {
+    /// Position, m.
+    pub x: f64,
+    /// See `x`.
+    pub y: f64,
+    /// Height, m.
+    pub z: f64,
+    /// Heading, rad.
+    pub yaw: f64,
+}
+
+impl Pose2 {
+    /// This pose moved by `(dx, dy)` in its own heading, turned by `dyaw` and raised by `dz`.
+    fn then(self, dx: f64, dy: f64, dz: f64, dyaw: f64) -> Self {
+        let (s, c) = self.yaw.sin_cos();
+        Self {
+            x: self.x + c * dx - s * dy,
+            y: self.y + s * dx + c * dy,
+            z: self.z + dz,
+            yaw: self.yaw + dyaw,
+        }
+    }
+
+    fn isometry(self) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(self.x, self.y, self.z),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.yaw),
+        )
+    }
+
+    fn lerp(self, to: Self, u: f64) -> Self {
+        Self {
+            x: self.x + (to.x - self.x) * u,
+            y: self.y + (to.y - self.y) * u,
+            z: self.z + (to.z - self.z) * u,
+            yaw: self.yaw + angle_diff(to.yaw, self.yaw) * u,
+        }
+    }
+}
+
+/// `a − b` wrapped into (−π, π].
+fn angle_diff(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(std::f64::consts::TAU);
+    if d > std::f64::consts::PI {
+        d - std::f64::consts::TAU
+    } else {
+        d
+    }
+}
+
+/// 0 → 1 with zero slope at both ends.
+fn smooth(u: f64) -> f64 {
+    let u = u.clamp(0.0, 1.0);
+    u * u * (3.0 - 2.0 * u)
+}
+
+/// One footstep: a foot lifts from `from` and lands on `to` while the other stands on `support`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Step {
+    /// 1-based number in the walk.
+    k: u32,
+    right: bool,
+    from: Pose2,
+    to: Pose2,
+    support: Pose2,
+    lift: f64,
+    land: f64,
+    /// Where the plan's centre was before this step (to replan from it on a stop).
+    center_before: Pose2,
+}
+
+/// The footsteps, generated ahead of time as the walk goes: a small ring, never the whole walk.
+#[derive(Debug, Clone)]
+struct Plan {
+    params: WalkParams,
+    /// Steps in order; `steps[..len]` are kept.
+    steps: [Step; RING],
+    len: usize,
+    /// Steps in the walk (lowered by a stop).
+    total: u32,
+    next_k: u32,
+    next_right: bool,
+    center: Pose2,
+    /// Each foot's latest target, as generated (right, left).
+    last: [Pose2; 2],
+    /// Each foot's pose before the first kept step that moves it.
+    rest: [Pose2; 2],
+    /// Midway between the feet at the start.
+    start_mid: Pose2,
+    /// When the first step lifts, s.
+    first_lift: f64,
+    /// When the ZMP starts to move onto the first support foot, s.
+    shift_from: f64,
+    settle_s: f64,
+    single_support_s: f64,
+}
+
+impl Plan {
+    fn new(params: WalkParams, feet: [Pose2; 2], s: &WalkerSettings) -> Self {
+        let start_mid = feet[0].lerp(feet[1], 0.5);
+        // The foot toward the side or the turn leads; otherwise the right.
+        let first_left = params.side > 0.0 || (params.side == 0.0 && params.turn > 0.0);
+        Self {
+            params,
+            steps: [Step::default(); RING],
+            len: 0,
+            total: params.steps,
+            next_k: 1,
+            next_right: !first_left,
+            center: start_mid,
+            last: feet,
+            rest: feet,
+            start_mid,
+            first_lift: s.prepare_s + s.shift_s,
+            shift_from: s.prepare_s,
+            settle_s: s.settle_s,
+            single_support_s: params.period * (1.0 - s.double_support),
+        }
+    }
+
+    fn lift_of(&self, k: u32) -> f64 {
+        self.first_lift + f64::from(k - 1) * self.params.period
+    }
+
+    fn make_next(&mut self) -> Step {
+        let (k, right, p) = (self.next_k, self.next_right, self.params);
+        let center_before = self.center;
+        if k < self.total {
+            let leading = (p.side > 0.0 && !right) || (p.side < 0.0 && right);
+            let side = if leading { 2.0 * p.side } else { 0.0 };
+            self.center = self.center.then(p.length, side, p.rise, p.turn);
+        }
+        let f = usize::from(!right);
+        let to = self
+            .center
+            .then(0.0, if right { -HIP_Y } else { HIP_Y }, 0.0, 0.0);
+        let lift = self.lift_of(k);
+        let step = Step {
+            k,
+            right,
+            from: self.last[f],
+            to,
+            support: self.last[1 - f],
+            lift,
+            land: lift + self.single_support_s,
+            center_before,
+        };
+        self.last[f] = to;
+        self.next_k += 1;
+        self.next_right = !right;
+        step
+    }
+
+    /// Generates steps that lift before `until` (room permitting).
+    fn generate_until(&mut self, until: f64) {
+        while self.len < RING && self.next_k <= self.total && self.lift_of(self.next_k) <= until {
+            let s = self.make_next();
+            self.steps[self.len] = s;
+            self.len += 1;
+        }
+    }
+
+    /// Forgets steps whose double support has ended by `t`.
+    fn forget_before(&mut self, t: f64) {
+        while self.len >= 2 && self.steps[1].lift <= t {
+            let s = self.steps[0];
+            self.rest[usize::from(!s.right)] = s.to;
+            self.steps.copy_within(1..self.len, 0);
+            self.len -= 1;
+        }
+    }
+
+    /// Ends the walk as soon as it can at `t`: the first step not lifted yet brings its foot
+    /// alongside the other (the walk never stops with a foot in the air).
+    fn stop_at(&mut self, t: f64) {
+        if t < self.first_lift {
+            self.total = 0;
+            self.len = 0;
+            return;
+        }
+        if let Some(i) = self.steps[..self.len].iter().position(|s| s.lift > t) {
+            let s = self.steps[i];
+            self.total = s.k;
+            self.len = i;
+            self.center = s.center_before;
+            let f = usize::from(!s.right);
+            self.last[f] = s.from;
+            self.last[1 - f] = s.support;
+            self.next_k = s.k;
+            self.next_right = s.right;
+        } else {
+            self.total = self.total.min(self.next_k);
+        }
+    }
+
+    /// The last kept step that has lifted by `t` (optionally of one foot).
+    fn active(&self, t: f64, right: Option<bool>) -> Option<&Step> {
+        self.steps[..self.len]
+            .iter()
+            .rev()
+            .find(|s| s.lift <= t && right.is_none_or(|r| r == s.right))
+    }
+
+    /// The ZMP reference at `t`.
+    fn zmp(&self, t: f64) -> (f64, f64) {
+        let xy = |p: Pose2| (p.x, p.y);
+        if self.total == 0 {
+            return xy(self.start_mid);
+        }
+        let Some((i, s)) = self.steps[..self.len]
+            .iter()
+            .enumerate()
+            .rev()
+            .find(|(_, s)| s.lift <= t)
+        else {
+            // Before the first step: from the middle onto the first support foot.
+            let first = self.steps[..self.len]
+                .first()
+                .map_or(self.start_mid, |s| s.support);
+            let u = smooth((t - self.shift_from) / (self.first_lift - self.shift_from));
+            return xy(self.start_mid.lerp(first, u));
+        };
+        if t < s.land {
+            return xy(s.support);
+        }
+        if let Some(n) = self.steps[..self.len].get(i + 1) {
+            return xy(s
+                .support
+                .lerp(n.support, smooth((t - s.land) / (n.lift - s.land))));
+        }
+        if s.k >= self.total {
+            let mid = s.support.lerp(s.to, 0.5);
+            return xy(s.support.lerp(mid, smooth((t - s.land) / self.settle_s)));
+        }
+        xy(s.to) // beyond what is generated: the next support foot
+    }
+
+    /// Where foot `right` is at `t`.
+    fn foot(&self, right: bool, t: f64) -> Pose2 {
+        let Some(s) = self.active(t, Some(right)) else {
+            return self.rest[usize::from(!right)];
+        };
+        if t >= s.land {
+            return s.to;
+        }
+        let u = (t - s.lift) / (s.land - s.lift);
+        // Forward by a cycloid (zero speed and acceleration at both ends); up and down by a
+        // raised cosine that lands at zero speed.
+        let tau = std::f64::consts::TAU;
+        let c = (tau * u - (tau * u).sin()) / tau;
+        let mut p = s.from.lerp(s.to, c);
+        p.z = s.from.z
+            + (s.to.z - s.from.z) * smooth(u)
+            + self.params.lift * 0.5 * (1.0 - (tau * u).cos());
+        p
+    }
+
+    /// When the walk is over (the last step landed and the COM had time to settle), if known.
+    fn end(&self) -> Option<f64> {
+        if self.total == 0 {
+            return Some(self.shift_from);
+        }
+        let last = self.steps[..self.len].last()?;
+        (last.k >= self.total).then_some(last.land + 2.0 * self.settle_s)
+    }
+}
+
+/// How a walk is going (for the state frame).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct WalkProgress {
+    /// Steps landed.
+    pub landed: u32,
+    /// Steps in the walk (lowered by a stop).
+    pub steps: u32,
+    /// The pelvis's travel from its start, in the walk frame, m.
+    pub distance: f64,
+    /// The measured ZMP's distance from the reference, m (0 while not measured).
+    pub zmp_error: f64,
+    /// Time since the walk started, s.
+    pub time: f64,
+    /// Why it failed, if it did.
+    pub failure: Option<&'static str>,
+}
+
+/// Why the walker cannot be built.
+#[derive(Debug, thiserror::Error)]
+pub enum WalkerError {
+    /// A setting outside its range.
+    #[error(transparent)]
+    Setting(#[from] hubo_model::SettingError),
+    /// The preview controller refused.
+    #[error(transparent)]
+    Preview(#[from] PreviewError),
+    /// The model lacks a joint or link the walker needs.
+    #[error("the robot model has no {0}")]
+    Model(String),
+}
+
+/// The walking controller. See the module docs.
+pub struct Walker {
+    robot: Robot,
+    poses: Vec<Isometry3<f64>>,
+    legs: [[usize; 6]; 2],
+    mask: u64,
+    settings: WalkerSettings,
+    gains: PreviewGains,
+    axes: [PreviewAxis; 2],
+    plan: Option<Plan>,
+    status: Status,
+    /// Time into the walk, s.
+    t: f64,
+    /// Time of the preview model's latest sample, s.
+    preview_t: f64,
+    /// The pelvis height at the start, over the walk frame, m.
+    start_height: f64,
+    pelvis: Isometry3<f64>,
+    start_pelvis: Vector3<f64>,
+    window: [[f64; 2]; MAX_HORIZON + 1],
+    progress: WalkProgress,
+}
+
+impl Walker {
+    /// A walker for `robot` (in a loop of any period).
+    pub fn new(robot: &Robot, settings: WalkerSettings) -> Result<Self, WalkerError> {
+        settings.validate()?;
+        let mut legs = [[0usize; 6]; 2];
+        let mut mask = 0u64;
+        for (side, names) in LEG_JOINTS.iter().enumerate() {
+            for (i, n) in names.iter().enumerate() {
+                let s = slot_of(n).ok_or_else(|| WalkerError::Model(format!("joint {n}")))?;
+                legs[side][i] = s;
+                mask |= 1 << s;
+            }
+        }
+        for pad in ["r_foot_pad", "l_foot_pad"] {
+            robot
+                .link(pad)
+                .ok_or_else(|| WalkerError::Model(format!("link {pad}")))?;
+        }
+        let mut w = Self {
+            robot: robot.clone(),
+            poses: vec![Isometry3::identity(); robot.links.len()],
+            legs,
+            mask,
+            settings,
+            gains: PreviewGains::new(PREVIEW_DT, 0.8, 1, settings.jerk_weight)?,
+            axes: [PreviewAxis::at(0.0); 2],
+            plan: None,
+            status: Status::Idle,
+            t: 0.0,
+            preview_t: 0.0,
+            start_height: 0.0,
+            pelvis: Isometry3::identity(),
+            start_pelvis: Vector3::zeros(),
+            window: [[0.0; 2]; MAX_HORIZON + 1],
+            progress: WalkProgress::default(),
+        };
+        // The cart-table's height: the model's COM over the soles in the walking posture.
+        let feet = [
+            Pose2 {
+                y: -HIP_Y,
+                ..Pose2::default()
+            },
+            Pose2 {
+                y: HIP_Y,
+                ..Pose2::default()
+            },
+        ];
+        let pelvis = Isometry3::translation(0.0, 0.0, settings.hip_height);
+        let mut q = [0.0; NUM_SLOTS];
+        w.legs_into(&pelvis, &feet, &mut q)
+            .ok_or_else(|| WalkerError::Model("walking posture in reach of the legs".into()))?;
+        let com = w.com(&q, &pelvis);
+        let horizon = (settings.preview_s / PREVIEW_DT).round() as usize;
+        w.gains = PreviewGains::new(PREVIEW_DT, com.z, horizon, settings.jerk_weight)?;
+        Ok(w)
+    }
+
+    /// The cart-table model's height, m.
+    pub fn model_height(&self) -> f64 {
+        self.gains.height()
+    }
+
+    /// How the walk goes.
+    pub fn progress(&self) -> &WalkProgress {
+        &self.progress
+    }
+
+    /// The commanded pelvis in the walk frame.
+    pub fn pelvis(&self) -> &Isometry3<f64> {
+        &self.pelvis
+    }
+
+    /// The ZMP reference now, and the preview model's COM and ZMP (walk frame, m).
+    pub fn reference(&self) -> Option<([f64; 2], [f64; 2], [f64; 2])> {
+        let plan = self.plan.as_ref()?;
+        let (x, y) = plan.zmp(self.t);
+        Some((
+            [x, y],
+            [self.axes[0].state[0], self.axes[1].state[0]],
+            [self.axes[0].zmp(&self.gains), self.axes[1].zmp(&self.gains)],
+        ))
+    }
+
+    /// Where it is.
+    pub fn status(&self) -> Status {
+        self.status
+    }
+
+    /// Starts a walk from the posture of `input.command`, the feet where the model puts them.
+    pub fn start(&mut self, params: WalkParams, input: &Input<'_>) -> Result<(), Refusal> {
+        if self.status == Status::Running {
+            return Err(Refusal {
+                field: "walk",
+                value: f64::from(self.progress.landed),
+                rule: "a walk is running (its steps landed so far): stop it first",
+            });
+        }
+        params.validate()?;
+        // The pelvis level (the estimate's tilt, without its drifting yaw).
+        let tilt = if input.estimate.attitude_known {
+            let (r, p, _) = input.estimate.attitude.euler_angles();
+            UnitQuaternion::from_euler_angles(r, p, 0.0)
+        } else {
+            UnitQuaternion::identity()
+        };
+        let pelvis_level = Isometry3::from_parts(Translation3::identity(), tilt);
+        self.robot
+            .forward_kinematics_into(input.command, &pelvis_level, &mut self.poses);
+        let sole = |w: &Self, pad: &str| {
+            let i = w.robot.link(pad).expect("checked in new");
+            w.poses[i] * Isometry3::translation(0.0, 0.0, -PAD_BOTTOM)
+        };
+        let soles = [sole(self, "r_foot_pad"), sole(self, "l_foot_pad")];
+        let heading = |s: &Isometry3<f64>| {
+            let x = s.rotation * Vector3::x();
+            x.y.atan2(x.x)
+        };
+        let mid = (soles[0].translation.vector + soles[1].translation.vector) / 2.0;
+        let yaw = heading(&soles[0]) + angle_diff(heading(&soles[1]), heading(&soles[0])) / 2.0;
+        let frame = Pose2 {
+            x: mid.x,
+            y: mid.y,
+            z: mid.z,
+            yaw,
+        }
+        .isometry();
+        let to_walk = frame.inverse();
+        let feet = soles.map(|s| {
+            let p = to_walk * s;
+            Pose2 {
+                x: p.translation.x,
+                y: p.translation.y,
+                z: p.translation.z,
+                yaw: heading(&p),
+            }
+        });
+        let apart = (feet[1].y - feet[0].y).abs();
+        if (feet[0].z - feet[1].z).abs() > 0.01 || !(0.1..=0.35).contains(&apart) {
+            return Err(Refusal {
+                field: "feet",
+                value: apart,
+                rule: "the feet must stand level and 0.1-0.35 m apart (their distance, m) to start a walk",
+            });
+        }
+        self.pelvis = to_walk * pelvis_level;
+        self.start_height = self.pelvis.translation.z;
+        self.start_pelvis = self.pelvis.translation.vector;
+        let com = to_walk * self.robot.center_of_mass(&self.poses);
+        self.axes = [PreviewAxis::at(com.x), PreviewAxis::at(com.y)];
+        self.plan = Some(Plan::new(params, feet, &self.settings));
+        self.t = 0.0;
+        self.preview_t = 0.0;
+        self.progress = WalkProgress {
+            steps: params.steps,
+            ..WalkProgress::default()
+        };
+        self.status = Status::Running;
+        Ok(())
+    }
+
+    fn com(&mut self, q: &[f64; NUM_SLOTS], pelvis: &Isometry3<f64>) -> Point3<f64> {
+        self.robot
+            .forward_kinematics_into(q, pelvis, &mut self.poses);
+        self.robot.center_of_mass(&self.poses)
+    }
+
+    /// Both legs' angles into `q` for `pelvis` and the feet; `None` if a foot is out of reach.
+    fn legs_into(
+        &self,
+        pelvis: &Isometry3<f64>,
+        feet: &[Pose2; 2],
+        q: &mut [f64; NUM_SLOTS],
+    ) -> Option<()> {
+        for (side, foot) in feet.iter().enumerate() {
+            let a = leg_ik_pose(side == 0, pelvis, &foot.isometry())?;
+            for (s, v) in self.legs[side].iter().zip(a) {
+                q[*s] = v;
+            }
+        }
+        Some(())
+    }
+
+    /// The highest the pelvis may be above both feet (knees bent at least 0.05 rad).
+    fn highest(&self, pelvis: &Isometry3<f64>, feet: &[Pose2; 2]) -> f64 {
+        let [r, l] = feet.map(|f| f.isometry());
+        highest_pelvis(true, pelvis, &r, 0.05).min(highest_pelvis(false, pelvis, &l, 0.05))
+    }
+
+    fn fail(&mut self, why: &'static str) -> Status {
+        self.progress.failure = Some(why);
+        self.status = Status::Failed;
+        self.plan = None;
+        self.status
+    }
+
+    /// One preview sample of the COM.
+    fn advance(&mut self) {
+        let Some(plan) = self.plan.as_mut() else {
+            return;
+        };
+        self.preview_t += PREVIEW_DT;
+        let t = self.preview_t;
+        let horizon = self.gains.horizon();
+        plan.forget_before(t);
+        plan.generate_until(t + horizon as f64 * PREVIEW_DT + plan.params.period);
+        for (j, w) in self.window.iter_mut().take(horizon + 1).enumerate() {
+            let (x, y) = plan.zmp(t + j as f64 * PREVIEW_DT);
+            *w = [x, y];
+        }
+        for (a, axis) in self.axes.iter_mut().enumerate() {
+            let window = &self.window;
+            axis.step(&self.gains, |j| window[j][a]);
+        }
+    }
+
+    /// The preview model's COM at walk time `t` (at or a little past its latest sample).
+    fn com_at(&self, t: f64) -> [f64; 2] {
+        let tau = t - self.preview_t;
+        self.axes
+            .map(|a| a.state[0] + a.state[1] * tau + 0.5 * a.state[2] * tau * tau)
+    }
+}
+
+impl LoopController for Walker {
+    fn update(&mut self, input: &Input<'_>, out: &mut Output) -> Status {
+        if self.status != Status::Running {
+            return self.status;
+        }
+        // The walk's clock is the loop's (at most two periods after a stall); the preview
+        // samples every PREVIEW_DT of it (bounded: at most 0.1 s worth, ten samples, per cycle).
+        let dt = if input.dt.is_finite() {
+            input.dt.clamp(0.0, 0.1)
+        } else {
+            0.0
+        };
+        self.t += dt;
+        while self.preview_t + PREVIEW_DT <= self.t + 1e-9 {
+            self.advance();
+        }
+        let Some(plan) = self.plan.as_ref() else {
+            return self.fail("no plan");
+        };
+        let t = self.t;
+        let feet = [plan.foot(true, t), plan.foot(false, t)];
+        let end = plan.end();
+        let landed = plan.steps[..plan.len]
+            .iter()
+            .filter(|s| s.land <= t)
+            .map(|s| s.k)
+            .fold(self.progress.landed, u32::max);
+        let total = plan.total;
+        let zmp_ref = plan.zmp(t);
+        // The pelvis: its height eased from the start to the walking height, above the feet;
+        // its heading between the feet's; upright.
+        let rise = (feet[0].z + feet[1].z) / 2.0;
+        let bend = smooth(t / self.settings.prepare_s);
+        let z = self.start_height + (self.settings.hip_height - self.start_height) * bend + rise;
+        let yaw = feet[0].yaw + angle_diff(feet[1].yaw, feet[0].yaw) / 2.0;
+        let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+        let want = self.com_at(t);
+        let mut q = *input.command;
+        let mut pelvis = Isometry3::from_parts(
+            Translation3::new(self.pelvis.translation.x, self.pelvis.translation.y, z),
+            rotation,
+        );
+        // Where the pelvis must be for the whole model's COM to be where the preview wants it:
+        // a few fixed-point steps from last cycle's answer (the COM moves with the pelvis almost
+        // one to one).
+        for _ in 0..3 {
+            // Never higher than the legs reach (straight legs at the start are at the edge).
+            pelvis.translation.z = z.min(self.highest(&pelvis, &feet));
+            if self.legs_into(&pelvis, &feet, &mut q).is_none() {
+                return self.fail("a foot out of the legs' reach");
+            }
+            let com = self.com(&q, &pelvis);
+            pelvis.translation.x += want[0] - com.x;
+            pelvis.translation.y += want[1] - com.y;
+        }
+        if self.legs_into(&pelvis, &feet, &mut q).is_none() {
+            return self.fail("a foot out of the legs' reach");
+        }
+        self.pelvis = pelvis;
+        for side in &self.legs {
+            for s in side {
+                out.set(*s, q[*s]);
+            }
+        }
+        // Progress, and the ZMP measured against the reference (the estimate's level frame has
+        // the pelvis as origin and an IMU heading that drifts: compare relative to the pelvis).
+        let p = &mut self.progress;
+        p.landed = landed;
+        p.steps = total;
+        p.time = t;
+        p.distance = (pelvis.translation.vector - self.start_pelvis).xy().norm();
+        p.zmp_error = input.estimate.zmp.map_or(0.0, |m| {
+            let (_, _, heading) = input.estimate.attitude.euler_angles();
+            let rel = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw - heading) * m;
+            let measured = pelvis.translation.vector.xy() + rel.xy();
+            (measured - nalgebra::Vector2::new(zmp_ref.0, zmp_ref.1)).norm()
+        });
+        if end.is_some_and(|e| t >= e) {
+            self.status = Status::Done;
+            self.plan = None;
+        }
+        Status::Running
+    }
+
+    fn stop(&mut self) {
+        let t = self.t;
+        if let Some(plan) = self.plan.as_mut() {
+            plan.stop_at(t);
+        }
+    }
+
+    fn abort(&mut self) {
+        if self.status == Status::Running {
+            self.fail("aborted (e-stop)");
+        }
+    }
+
+    fn joints(&self) -> u64 {
+        self.mask
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(params: WalkParams) -> Plan {
+        let feet = [
+            Pose2 {
+                y: -HIP_Y,
+                ..Pose2::default()
+            },
+            Pose2 {
+                y: HIP_Y,
+                ..Pose2::default()
+            },
+        ];
+        Plan::new(params, feet, &WalkerSettings::default())
+    }
+
+    /// Every step of a plan, generated as the walk would (a window at a time).
+    fn steps(p: &mut Plan) -> Vec<Step> {
+        let mut out: Vec<Step> = Vec::new();
+        let mut t = 0.0;
+        while p.end().is_none_or(|e| t < e) && t < 1000.0 {
+            p.forget_before(t);
+            p.generate_until(t + 2.0);
+            for s in &p.steps[..p.len] {
+                if out.last().is_none_or(|l| l.k < s.k) {
+                    out.push(*s);
+                }
+            }
+            t += 0.01;
+        }
+        out
+    }
+
+    #[test]
+    fn a_straight_walk_ends_with_the_feet_together_steps_minus_one_lengths_ahead() {
+        let mut p = plan(WalkParams {
+            steps: 30,
+            length: 0.2,
+            ..WalkParams::default()
+        });
+        let s = steps(&mut p);
+        assert_eq!(s.len(), 30, "every step, though the ring holds {RING}");
+        assert!(s[0].right, "the right foot first");
+        let last = s.last().unwrap();
+        assert!((last.to.x - 29.0 * 0.2).abs() < 1e-9 && (last.support.x - last.to.x).abs() < 1e-9);
+        assert!((last.to.y - last.support.y).abs() > 2.0 * HIP_Y - 1e-9);
+    }
+
+    #[test]
+    fn side_steps_lead_with_the_foot_on_that_side_and_never_narrow_the_stance() {
+        let mut p = plan(WalkParams {
+            steps: 10,
+            length: 0.0,
+            side: 0.05,
+            ..WalkParams::default()
+        });
+        let s = steps(&mut p);
+        assert!(!s[0].right, "the left foot leads to the left");
+        for st in &s {
+            let (r, l) = if st.right {
+                (st.to, st.support)
+            } else {
+                (st.support, st.to)
+            };
+            assert!(
+                l.y - r.y >= 2.0 * HIP_Y - 1e-9,
+                "step {}: {r:?} {l:?}",
+                st.k
+            );
+        }
+        let last = s.last().unwrap();
+        let mid = (last.to.y + last.support.y) / 2.0;
+        assert!((mid - 0.5).abs() < 1e-9, "10 steps of 5 cm: {mid}");
+    }
+
+    #[test]
+    fn a_turn_in_place_turns_by_the_steps_that_move() {
+        let turn = 15f64.to_radians();
+        let mut p = plan(WalkParams {
+            steps: 7,
+            length: 0.0,
+            turn,
+            ..WalkParams::default()
+        });
+        let s = steps(&mut p);
+        assert!(!s[0].right, "the left foot opens a left turn");
+        let last = s.last().unwrap();
+        assert!((last.to.yaw - 6.0 * turn).abs() < 1e-9);
+        assert!((last.support.yaw - 6.0 * turn).abs() < 1e-9);
+        // In place: the feet stay about the start.
+        let mid = last.to.lerp(last.support, 0.5);
+        assert!(mid.x.hypot(mid.y) < 0.05, "{mid:?}");
+    }
+
+    #[test]
+    fn a_stop_closes_with_the_next_step_that_has_not_lifted() {
+        let mut p = plan(WalkParams {
+            steps: 40,
+            length: 0.1,
+            period: 1.0,
+            ..WalkParams::default()
+        });
+        // Into the third step's swing.
+        let t = p.first_lift + 2.5;
+        p.forget_before(t);
+        p.generate_until(t + 2.0);
+        p.stop_at(t);
+        assert_eq!(p.total, 4, "step 3 is in the air; step 4 closes");
+        let s = steps(&mut p);
+        let last = s.last().unwrap();
+        assert_eq!(last.k, 4);
+        assert!((last.to.x - last.support.x).abs() < 1e-9, "{last:?}");
+        // Before the first lift, a stop takes no step at all.
+        let mut q = plan(WalkParams::default());
+        q.generate_until(3.0);
+        q.stop_at(0.5);
+        assert_eq!((q.total, q.zmp(5.0)), (0, (0.0, 0.0)));
+    }
+
+    #[test]
+    fn the_zmp_reference_rests_on_the_support_foot_in_single_support() {
+        let mut p = plan(WalkParams {
+            steps: 8,
+            length: 0.15,
+            turn: 0.1,
+            ..WalkParams::default()
+        });
+        let mut t = 0.0;
+        let mut checked = 0;
+        while t < 14.0 {
+            p.forget_before(t);
+            p.generate_until(t + 2.0);
+            if let Some(s) = p.active(t, None).copied()
+                && t < s.land
+            {
+                let (x, y) = p.zmp(t);
+                assert!((x - s.support.x).abs() < 1e-12 && (y - s.support.y).abs() < 1e-12);
+                checked += 1;
+            }
+            t += 0.01;
+        }
+        assert!(checked > 400, "{checked}");
+    }
+
+    #[test]
+    fn walk_parameters_out_of_range_are_named() {
+        let bad = WalkParams {
+            period: 0.1,
+            ..WalkParams::default()
+        };
+        assert_eq!(
+            bad.validate().unwrap_err().to_string(),
+            "period = 0.1: must be 0.4-3 s"
+        );
+        let nan = WalkParams {
+            side: f64::NAN,
+            ..WalkParams::default()
+        };
+        assert_eq!(nan.validate().unwrap_err().field, "side");
+    }
+}

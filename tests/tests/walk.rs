@@ -1,0 +1,134 @@
+//! `hubo walk` against a real hubod (the kinematic robot: the walker's interface in the loop —
+//! start, progress, stop, refusals, e-stop — not physics, which the simulator's tests judge).
+
+#![allow(clippy::unwrap_used)] // a test: a panic is the failed test
+
+use std::time::Duration;
+
+use hubo_ipc::slot_of;
+use hubo_ipc::wire::{controller_status, daemon_flags};
+use hubo_tests::{Daemon, Reader, hubo, unique_instance};
+
+fn text(out: &std::process::Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+#[test]
+fn a_walk_runs_in_the_loop_to_its_end_and_reports_its_steps() {
+    let inst = unique_instance("walk");
+    let _d = Daemon::start(&inst, &[]);
+    let out = hubo(
+        &inst,
+        &[
+            "walk", "--steps", "4", "--length", "0.1", "--period", "0.6", "--json",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["status"], "done", "{v}");
+    assert_eq!(v["landed"], 4, "{v}");
+    // Four steps, the last closing up: the COM moves three step lengths (the pelvis a little
+    // less or more, where the arms and legs put the COM).
+    let d = v["distance_m"].as_f64().unwrap();
+    assert!((0.25..=0.35).contains(&d), "{v}");
+    // The legs stand bent at the end, and the controller's time is in every frame.
+    let r = Reader::connect(&inst).unwrap();
+    let f = r.next(Duration::from_secs(2)).unwrap();
+    assert_eq!(f.controller.status, controller_status::DONE);
+    let knee = f.joints[slot_of("RKN").unwrap()].command;
+    assert!(knee > 0.2, "knee {knee}");
+}
+
+#[test]
+fn bad_walks_are_refused_by_name_and_move_nothing() {
+    let inst = unique_instance("walkbad");
+    let _d = Daemon::start(&inst, &[]);
+    let r = Reader::connect(&inst).unwrap();
+    let before = r.next(Duration::from_secs(2)).unwrap();
+    for (args, says) in [
+        (
+            &["--length", "0.5"][..],
+            "length = 0.5: must be -0.2 to 0.35 m",
+        ),
+        (&["--length", "NaN"][..], "length = NaN"),
+        (&["--period", "0.1"][..], "period = 0.1: must be 0.4-3 s"),
+        (&["--turn", "45"][..], "turn = 0.78"),
+        (&["--steps", "0"][..], "steps = 0"),
+    ] {
+        let mut a = vec!["walk"];
+        a.extend_from_slice(args);
+        let out = hubo(&inst, &a);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {}", text(&out));
+        assert!(text(&out).contains(says), "{args:?}: {}", text(&out));
+    }
+    let after = r.next(Duration::from_secs(2)).unwrap();
+    assert_eq!(
+        after.controller.run, before.controller.run,
+        "nothing started"
+    );
+    for s in 0..hubo_ipc::wire::NUM_SLOTS {
+        assert_eq!(
+            after.joints[s].command, before.joints[s].command,
+            "slot {s}"
+        );
+    }
+}
+
+#[test]
+fn stop_ends_a_walk_early_on_both_feet_and_estop_aborts_one() {
+    let inst = unique_instance("walkstop");
+    let _d = Daemon::start(&inst, &[]);
+    let out = hubo(
+        &inst,
+        &["walk", "--steps", "40", "--period", "0.5", "--no-wait"],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    std::thread::sleep(Duration::from_secs(4));
+    let out = hubo(&inst, &["walk", "stop"]);
+    assert!(text(&out).contains("stopping"), "{}", text(&out));
+    let r = Reader::connect(&inst).unwrap();
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    let f = loop {
+        let f = r.next(Duration::from_secs(2)).unwrap();
+        if f.controller.status != controller_status::RUNNING {
+            break f;
+        }
+        assert!(std::time::Instant::now() < deadline, "the walk never ended");
+    };
+    assert_eq!(f.controller.status, controller_status::DONE);
+    assert!(
+        f.controller.steps < 40 && f.controller.landed == f.controller.steps,
+        "{:?}",
+        f.controller
+    );
+
+    // A walk in progress, then e-stop: the walker gives up, the joints hold, no walk starts.
+    let out = hubo(
+        &inst,
+        &["walk", "--steps", "40", "--period", "0.5", "--no-wait"],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    std::thread::sleep(Duration::from_secs(3));
+    assert!(hubo(&inst, &["cmd", "estop"]).status.success());
+    std::thread::sleep(Duration::from_millis(300));
+    let f = r.next(Duration::from_secs(2)).unwrap();
+    assert_eq!(f.controller.status, controller_status::FAILED);
+    assert_eq!(
+        f.controller.failure(),
+        "aborted (e-stop)",
+        "{:?}",
+        f.controller
+    );
+    assert!(f.daemon_flags & daemon_flags::ESTOP != 0);
+    let held = f.joints[slot_of("RHP").unwrap()].command;
+    std::thread::sleep(Duration::from_millis(500));
+    let g = r.next(Duration::from_secs(2)).unwrap();
+    assert_eq!(g.joints[slot_of("RHP").unwrap()].command, held);
+    let out = hubo(&inst, &["walk"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out).contains("e-stop"), "{}", text(&out));
+}
