@@ -610,14 +610,9 @@ impl Walker {
             });
         }
         params.validate()?;
-        // The pelvis level (the estimate's tilt, without its drifting yaw).
-        let tilt = if input.estimate.attitude_known {
-            let (r, p, _) = input.estimate.attitude.euler_angles();
-            UnitQuaternion::from_euler_angles(r, p, 0.0)
-        } else {
-            UnitQuaternion::identity()
-        };
-        let pelvis_level = Isometry3::from_parts(Translation3::identity(), tilt);
+        // The pelvis upright over level feet (a walk starts standing): the walk depends on the
+        // commanded posture alone, not on the estimate.
+        let pelvis_level = Isometry3::identity();
         self.robot
             .forward_kinematics_into(input.command, &pelvis_level, &mut self.poses);
         let sole = |w: &Self, pad: &str| {

@@ -754,6 +754,7 @@ impl Backend for SimBackend {
             pad.torque = Vec3::ZERO;
         }
         let v0 = self.world.bodies[self.pelvis].linvel();
+        let r0 = self.world.bodies[self.pelvis].position().rotation;
         for _ in 0..steps {
             self.step();
         }
@@ -802,7 +803,16 @@ impl Backend for SimBackend {
             Vec3::ZERO
         };
         let proper = r * (accel - self.world.gravity);
-        let gyro = r * rb.angvel();
+        // The period's mean rate, as the accelerometer's is the period's mean: the rotation from
+        // the period's start to its end over its length, in the body frame (an IMU's delta
+        // angle). The instant rate at the period's end aliases the contacts' vibration: its
+        // integral drifted 0.13 rad from the true pelvis in 10 s of walking.
+        let gyro = if steps > 0 {
+            let (axis, angle) = (r0.inverse() * rb.position().rotation).to_axis_angle();
+            axis * angle / (steps as f32 * self.world.integration_parameters.dt)
+        } else {
+            r * rb.angvel()
+        };
         out.imu[2] = ImuState {
             available: 1,
             reserved: 0,

@@ -41,6 +41,17 @@ fn a_walk_runs_in_the_loop_to_its_end_and_reports_its_steps() {
     assert_eq!(f.controller.status, controller_status::DONE);
     let knee = f.joints[slot_of("RKN").unwrap()].command;
     assert!(knee > 0.2, "knee {knee}");
+    // `hubo read` shows the walk; its JSON too.
+    let out = hubo(&inst, &["read"]);
+    assert!(
+        text(&out).contains("walk  done  step 4/4"),
+        "{}",
+        text(&out)
+    );
+    let out = hubo(&inst, &["read", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["controller"]["status"], "done", "{v}");
+    assert!(v["timing"]["control_ns"].is_u64(), "{v}");
 }
 
 #[test]

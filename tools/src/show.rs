@@ -110,7 +110,7 @@ pub fn json(f: &StateFrame, instance: &str, all: bool) -> Value {
         "daemon_flags": daemon_flag_names(f.daemon_flags),
         "filter_tau_s": f.filter_tau_s,
         "timing": {"period_ns": t.period_ns, "wake_latency_ns": t.wake_latency_ns, "read_ns": t.read_ns,
-            "estimate_ns": t.estimate_ns, "update_ns": t.update_ns, "write_ns": t.write_ns, "cycle_period_ns": t.cycle_period_ns,
+            "estimate_ns": t.estimate_ns, "update_ns": t.update_ns, "control_ns": t.control_ns, "write_ns": t.write_ns, "cycle_period_ns": t.cycle_period_ns,
             "overruns": t.overruns, "missed_deadlines": t.missed_deadlines, "log_dropped": t.log_dropped,
             "state_dropped": t.state_dropped, "channel_restarts": t.channel_restarts},
         "rejections": rejections,
@@ -126,8 +126,27 @@ pub fn json(f: &StateFrame, instance: &str, all: bool) -> Value {
             "frames_sent": f.bus.frames_sent, "frames_received": f.bus.frames_received},
         "power": {"available": f.power.available != 0, "volts": f.power.volts, "amps": f.power.amps, "watts": f.power.watts},
         "estimate": estimate_json(&f.estimate),
+        "controller": controller_json(&f.controller),
     })
 }
+
+/// The controller in the cycle (a walk): `null` when none has run.
+fn controller_json(c: &hubo_ipc::wire::ControllerState) -> Value {
+    use hubo_ipc::wire::{controller_kind, controller_status as st};
+    if c.kind == controller_kind::NONE {
+        return Value::Null;
+    }
+    json!({
+        "kind": if c.kind == controller_kind::WALK { "walk" } else { "?" },
+        "status": CONTROLLER_STATUS_NAMES.get(c.status as usize).unwrap_or(&"?"),
+        "run": c.run, "landed": c.landed, "steps": c.steps, "stopping": c.stopping != 0,
+        "time_s": c.time_s, "distance_m": c.distance_m, "zmp_error_m": c.zmp_error_m,
+        "failure": (c.status == st::FAILED).then(|| c.failure()),
+    })
+}
+
+/// [`hubo_ipc::wire::controller_status`] by value.
+pub const CONTROLLER_STATUS_NAMES: [&str; 4] = ["idle", "running", "done", "failed"];
 
 /// The loop's estimate (level frame: see `hubo_ipc::wire::EstimateState`).
 fn estimate_json(e: &hubo_ipc::wire::EstimateState) -> Value {
@@ -249,12 +268,13 @@ pub fn table(f: &StateFrame, instance: &str, all: bool) -> String {
     );
     let _ = writeln!(
         s,
-        "loop  period {:.1} ms  wake-up {:.0} µs  read {:.0} µs  estimate {:.0} µs  update {:.0} µs  write {:.0} µs  overruns {}  missed {}",
+        "loop  period {:.1} ms  wake-up {:.0} µs  read {:.0} µs  estimate {:.0} µs  update {:.0} µs (control {:.0})  write {:.0} µs  overruns {}  missed {}",
         t.period_ns as f64 * 1e-6,
         t.wake_latency_ns as f64 * 1e-3,
         t.read_ns as f64 * 1e-3,
         t.estimate_ns as f64 * 1e-3,
         t.update_ns as f64 * 1e-3,
+        t.control_ns as f64 * 1e-3,
         t.write_ns as f64 * 1e-3,
         t.overruns,
         t.missed_deadlines
@@ -322,6 +342,27 @@ pub fn table(f: &StateFrame, instance: &str, all: bool) -> String {
             SUPPORT_NAMES.get(e.support as usize).unwrap_or(&"?"),
             e.foot_load[0],
             e.foot_load[1],
+        );
+    }
+    let c = &f.controller;
+    if c.kind == hubo_ipc::wire::controller_kind::WALK {
+        let _ = writeln!(
+            s,
+            "walk  {}{}  step {}/{}  {:.2} m  {:.1} s  ZMP error {:.0} mm{}",
+            CONTROLLER_STATUS_NAMES
+                .get(c.status as usize)
+                .unwrap_or(&"?"),
+            if c.stopping != 0 { " (stopping)" } else { "" },
+            c.landed,
+            c.steps,
+            c.distance_m,
+            c.time_s,
+            c.zmp_error_m * 1e3,
+            if c.status == hubo_ipc::wire::controller_status::FAILED {
+                format!(": {}", c.failure())
+            } else {
+                String::new()
+            }
         );
     }
     if f.bus.available != 0 {

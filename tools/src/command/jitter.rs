@@ -17,7 +17,7 @@ use serde_json::json;
 /// `hubo jitter [--duration S] [--plot FILE] [--cyclictest-hist FILE] [--vs-cyclictest]`
 #[derive(clap::Args, Debug)]
 #[command(
-    after_help = "Examples:\n  hubo jitter --duration 60 --plot jitter.png\n  hubo jitter --vs-cyclictest --duration 30 --plot vs.svg\n  hubo jitter --cyclictest-hist hist.txt   # plot it with cyclictest's own scripts\n\n--vs-cyclictest needs cyclictest (Debian: rt-tests); it runs at the daemon's period, SCHED_FIFO at\n--priority, with its histogram at 1 µs, during the same interval."
+    after_help = "Examples:\n  hubo jitter --duration 60 --plot jitter.png\n  hubo jitter --vs-cyclictest --duration 30 --plot vs.svg\n  hubo jitter --cyclictest-hist hist.txt   # plot it with cyclictest's own scripts\n\n--vs-cyclictest needs cyclictest (Debian: rt-tests); it runs at the daemon's period, SCHED_FIFO at\n--priority, with its histogram at 1 µs, during the same interval.\n\nRows: wake-up latency, cycle period, then the cycle's phases (backend read, estimate, update, backend\nwrite); control is the part of update the controllers in the cycle take (the walker, while it walks)."
 )]
 pub struct Args {
     /// How long to record, s.
@@ -61,8 +61,9 @@ pub struct Collected {
     /// Delivery: from the loop stamping a frame to this reader holding it (through hubod's
     /// channel process and iceoryx2).
     pub delivery: Stream,
-    /// Phase times: backend read, estimate, update, backend write.
-    pub phases: [Stream; 4],
+    /// Phase times: backend read, estimate, update, backend write; and the controllers' part of
+    /// update (the walker).
+    pub phases: [Stream; 5],
     /// Frames this reader did not see (the state channel keeps only the latest).
     pub gaps: u64,
     /// Overruns and missed deadlines in the interval (summed over daemon restarts).
@@ -92,7 +93,13 @@ pub fn collect(
         latency_bins: bins,
         period: Stream::new(),
         delivery: Stream::new(),
-        phases: [Stream::new(), Stream::new(), Stream::new(), Stream::new()],
+        phases: [
+            Stream::new(),
+            Stream::new(),
+            Stream::new(),
+            Stream::new(),
+            Stream::new(),
+        ],
         gaps: 0,
         overruns: 0,
         missed_deadlines: 0,
@@ -137,11 +144,13 @@ pub fn collect(
         if t.cycle_period_ns > 0 {
             c.period.add_ns(t.cycle_period_ns);
         }
-        for (s, ns) in c
-            .phases
-            .iter_mut()
-            .zip([t.read_ns, t.estimate_ns, t.update_ns, t.write_ns])
-        {
+        for (s, ns) in c.phases.iter_mut().zip([
+            t.read_ns,
+            t.estimate_ns,
+            t.update_ns,
+            t.write_ns,
+            t.control_ns,
+        ]) {
             s.add_ns(ns);
         }
         last = f.timing;
@@ -241,6 +250,8 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
         ("estimate", c.phases[1].summary_us()),
         ("update", c.phases[2].summary_us()),
         ("backend write", c.phases[3].summary_us()),
+        // A part of update: the controllers in the cycle (the walker; ~0 while none runs).
+        ("control", c.phases[4].summary_us()),
     ];
     let period_sd = c.period.std_dev_us();
     let hist_stats = |h: &Histogram| json!({"n": h.n, "min": h.min, "mean": h.mean(), "p50": h.percentile(0.5), "p99": h.percentile(0.99), "p99_9": h.percentile(0.999), "max": h.max, "overflows": h.overflows});

@@ -96,7 +96,7 @@ fn render(
     let p = |q: f64| lat[((q * lat.len() as f64).ceil() as usize).clamp(1, lat.len()) - 1];
     let _ = writeln!(
         s,
-        "loop  {} cycles  wake-up p50 {:.0} µs  max {:.0} µs  overruns +{} ({} total)  read {:.0} µs  estimate {:.0} µs  update {:.0} µs  write {:.0} µs",
+        "loop  {} cycles  wake-up p50 {:.0} µs  max {:.0} µs  overruns +{} ({} total)  read {:.0} µs  estimate {:.0} µs  update {:.0} µs (control {:.0})  write {:.0} µs",
         lat.len(),
         p(0.5),
         p(1.0),
@@ -105,6 +105,7 @@ fn render(
         t.read_ns as f64 * 1e-3,
         t.estimate_ns as f64 * 1e-3,
         t.update_ns as f64 * 1e-3,
+        t.control_ns as f64 * 1e-3,
         t.write_ns as f64 * 1e-3
     );
     for tr in f.traj.iter().filter(|t| t.id != 0) {
