@@ -467,7 +467,7 @@ pub struct WalkProgress {
     pub steps: u32,
     /// The pelvis's travel from its start, in the walk frame, m.
     pub distance: f64,
-    /// The measured ZMP's distance from the reference, m (0 while not measured).
+    /// The measured ZMP's distance from the reference, m (NaN while the feet measure none).
     pub zmp_error: f64,
     /// Time since the walk started, s.
     pub time: f64,
@@ -801,7 +801,7 @@ impl LoopController for Walker {
         p.steps = total;
         p.time = t;
         p.distance = (pelvis.translation.vector - self.start_pelvis).xy().norm();
-        p.zmp_error = input.estimate.zmp.map_or(0.0, |m| {
+        p.zmp_error = input.estimate.zmp.map_or(f64::NAN, |m| {
             let (_, _, heading) = input.estimate.attitude.euler_angles();
             let rel = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw - heading) * m;
             let measured = pelvis.translation.vector.xy() + rel.xy();

@@ -378,6 +378,16 @@ mod tests {
     }
 
     #[test]
+    fn walk_settings_are_checked_by_key() {
+        let e = Config::parse("[walk]\nhip_height = 0.95\n", "c.toml").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "walk.hip_height = 0.95: must be 0.6-0.87 m (the knees bent, the feet in reach)"
+        );
+        assert!(Config::parse("[walk]\nstride = 1\n", "c.toml").is_err());
+    }
+
+    #[test]
     fn channel_limits_are_checked_by_key() {
         let e = Config::parse("[channels]\nmax_ref_senders = 65\n", "c.toml").unwrap_err();
         assert_eq!(

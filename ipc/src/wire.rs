@@ -678,7 +678,7 @@ pub struct ControllerState {
     pub time_s: f64,
     /// The pelvis's planned travel so far, m.
     pub distance_m: f64,
-    /// The measured ZMP's distance from the reference, m.
+    /// The measured ZMP's distance from the reference, m (NaN while the feet measure none).
     pub zmp_error_m: f64,
     /// Why it failed (UTF-8, zero-padded), when `status` is FAILED.
     pub failure: [u8; FAILURE_LEN],

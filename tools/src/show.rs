@@ -348,7 +348,7 @@ pub fn table(f: &StateFrame, instance: &str, all: bool) -> String {
     if c.kind == hubo_ipc::wire::controller_kind::WALK {
         let _ = writeln!(
             s,
-            "walk  {}{}  step {}/{}  {:.2} m  {:.1} s  ZMP error {:.0} mm{}",
+            "walk  {}{}  step {}/{}  {:.2} m  {:.1} s  ZMP error {}{}",
             CONTROLLER_STATUS_NAMES
                 .get(c.status as usize)
                 .unwrap_or(&"?"),
@@ -357,7 +357,11 @@ pub fn table(f: &StateFrame, instance: &str, all: bool) -> String {
             c.steps,
             c.distance_m,
             c.time_s,
-            c.zmp_error_m * 1e3,
+            if c.zmp_error_m.is_nan() {
+                "not measured".to_owned()
+            } else {
+                format!("{:.0} mm", c.zmp_error_m * 1e3)
+            },
             if c.status == hubo_ipc::wire::controller_status::FAILED {
                 format!(": {}", c.failure())
             } else {

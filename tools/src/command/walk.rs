@@ -135,13 +135,22 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     follow(&client, &before, args.json)
 }
 
+/// A ZMP error as text (NaN: the feet measure no ZMP, as on the kinematic robot).
+fn zmp_text(e: f64) -> String {
+    if e.is_nan() {
+        "ZMP not measured".to_owned()
+    } else {
+        format!("ZMP error {:.0} mm", e * 1e3)
+    }
+}
+
 /// Follows the walk started after `before` to its end.
 fn follow(client: &Client, before: &StateFrame, as_json: bool) -> Result<ExitCode> {
     let run = before.controller.run + 1;
     let mut seq = before.header.seq;
     let started = Instant::now();
     let (mut first, mut last_landed) = (None::<StateFrame>, u32::MAX);
-    let mut worst_zmp = 0.0_f64;
+    let mut worst_zmp = f64::NAN;
     let mut lowest_base = f64::INFINITY;
     let shown = !as_json;
     loop {
@@ -165,11 +174,11 @@ fn follow(client: &Client, before: &StateFrame, as_json: bool) -> Result<ExitCod
         if shown && c.landed != last_landed {
             last_landed = c.landed;
             eprintln!(
-                "step {}/{}  {:.2} m  ZMP error {:.0} mm  {:.1} s{}",
+                "step {}/{}  {:.2} m  {}  {:.1} s{}",
                 c.landed,
                 c.steps,
                 c.distance_m,
-                c.zmp_error_m * 1e3,
+                zmp_text(c.zmp_error_m),
                 c.time_s,
                 if c.stopping != 0 { "  (stopping)" } else { "" }
             );
@@ -214,11 +223,11 @@ fn follow(client: &Client, before: &StateFrame, as_json: bool) -> Result<ExitCod
             );
         } else {
             println!(
-                "walk {status}: {} steps, {:.2} m in {:.1} s (worst ZMP error {:.0} mm)",
+                "walk {status}: {} steps, {:.2} m in {:.1} s (worst {})",
                 c.landed,
                 c.distance_m,
                 c.time_s,
-                worst_zmp * 1e3
+                zmp_text(worst_zmp)
             );
         }
         return Ok(if c.status == st::DONE {
