@@ -30,7 +30,7 @@ enum Op {
         version_ok: bool,
         code: u32,
         joint: i32,
-        args: [f64; 4],
+        args: [f64; 8],
     },
     /// A trajectory request with any counts, slots and numbers.
     Traj {
