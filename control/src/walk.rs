@@ -231,6 +231,14 @@ impl Pose2 {
     }
 }
 
+/// Both soles under their hips at the origin of the walk frame (right, left).
+fn feet_under_hips() -> [Pose2; 2] {
+    [-HIP_Y, HIP_Y].map(|y| Pose2 {
+        y,
+        ..Pose2::default()
+    })
+}
+
 /// `a − b` wrapped into (−π, π].
 fn angle_diff(a: f64, b: f64) -> f64 {
     let d = (a - b).rem_euclid(std::f64::consts::TAU);
@@ -549,16 +557,7 @@ impl Walker {
             progress: WalkProgress::default(),
         };
         // The cart-table's height: the model's COM over the soles in the walking posture.
-        let feet = [
-            Pose2 {
-                y: -HIP_Y,
-                ..Pose2::default()
-            },
-            Pose2 {
-                y: HIP_Y,
-                ..Pose2::default()
-            },
-        ];
+        let feet = feet_under_hips();
         let pelvis = Isometry3::translation(0.0, 0.0, settings.hip_height);
         let mut q = [0.0; NUM_SLOTS];
         w.legs_into(&pelvis, &feet, &mut q)
@@ -837,17 +836,7 @@ mod tests {
     use super::*;
 
     fn plan(params: WalkParams) -> Plan {
-        let feet = [
-            Pose2 {
-                y: -HIP_Y,
-                ..Pose2::default()
-            },
-            Pose2 {
-                y: HIP_Y,
-                ..Pose2::default()
-            },
-        ];
-        Plan::new(params, feet, &WalkerSettings::default())
+        Plan::new(params, feet_under_hips(), &WalkerSettings::default())
     }
 
     /// Every step of a plan, generated as the walk would (a window at a time).
