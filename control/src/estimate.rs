@@ -45,7 +45,9 @@ pub struct EstimatorSettings {
     /// FT forces and torques: cut-off, Hz.
     pub ft_cutoff_hz: f64,
     /// Attitude: below this frequency the accelerometer's gravity corrects the gyro's integral,
-    /// Hz (the complementary filter's crossover).
+    /// Hz (the complementary filter's crossover). 0.1: a walk's sway (about 1 m/s² sideways at
+    /// 0.5 Hz) tilts the measured gravity by 0.1 rad; walking, the roll estimate was off by 0.034
+    /// rad on average at 0.5 Hz and by 0.009 at 0.1 Hz (issue 16's note).
     pub attitude_crossover_hz: f64,
     /// The accelerometer corrects only while its magnitude is within this fraction of g (not
     /// during an impact or a push).
@@ -61,7 +63,7 @@ impl Default for EstimatorSettings {
         Self {
             velocity_cutoff_hz: 20.0,
             ft_cutoff_hz: 15.0,
-            attitude_crossover_hz: 0.5,
+            attitude_crossover_hz: 0.1,
             accel_tolerance: 0.1,
             contact_on_n: 40.0,
             contact_off_n: 20.0,
@@ -449,7 +451,7 @@ mod tests {
         for _ in 0..1000 {
             e.update(&q, &feet_ft(0.0, 0.0), &biased, 0.01);
         }
-        let k = std::f64::consts::TAU * 0.5;
+        let k = std::f64::consts::TAU * EstimatorSettings::default().attitude_crossover_hz;
         assert!(tilt_error(&e) < 1.5 * 0.01 / k, "{}", tilt_error(&e));
         assert!(tilt_error(&e) > 0.1 * 0.01 / k, "the bias shows, a little");
     }

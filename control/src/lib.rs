@@ -9,11 +9,14 @@
 //! - [`preview`]: ZMP preview control of the cart-table model (Kajita et al. 2003).
 //! - [`walk`]: the [`Walker`](walk::Walker): footsteps generated ahead, the whole COM by preview
 //!   control, the legs by closed-form IK.
+//! - [`stabilizer`]: the walk's feedback: the measured DCM against the plan's, and each foot's
+//!   ankle turned until its centre of pressure is where that wants it.
 
 pub mod controller;
 pub mod estimate;
 pub mod filter;
 pub mod preview;
+pub mod stabilizer;
 pub mod walk;
 
 pub use controller::LoopController;

@@ -16,6 +16,15 @@ use serde::{Deserialize, Serialize};
 
 use crate::controller::{Input, LoopController, Output, Refusal, Status};
 use crate::preview::{MAX_HORIZON, PreviewAxis, PreviewError, PreviewGains};
+use crate::stabilizer::{Foot, Sample, Stabilizer, StabilizerSettings};
+use hubo_stability::zmp::cop_from_ft;
+
+/// FT slots of the feet (right, left), in `hubo_ipc::wire::FT_NAMES` order.
+const FOOT_FT: [usize; 2] = [2, 3];
+/// The sole below a foot's FT sensor, m (the sensor sits in the ankle: thesis Table 6.6).
+const SOLE_BELOW_SENSOR: f64 = 0.14;
+/// A foot carries load above this, N (below it its centre of pressure means nothing).
+const LOADED_N: f64 = 50.0;
 
 /// The leg joints, right then left, hip to ankle.
 pub const LEG_JOINTS: [[&str; 6]; 2] = [
@@ -27,6 +36,8 @@ const RING: usize = 16;
 /// The preview model's sample time, s, whatever the loop's period (a 1 kHz loop steps it every
 /// tenth cycle and eases the COM between samples).
 const PREVIEW_DT: f64 = 0.01;
+/// The sole pads, right and left.
+const PADS: [&str; 2] = ["r_foot_pad", "l_foot_pad"];
 /// The sole pad's bottom below the pad link's origin, m.
 const PAD_BOTTOM: f64 = 0.005;
 
@@ -115,6 +126,8 @@ pub struct WalkerSettings {
     pub preview_s: f64,
     /// Weight of the COM's jerk against the ZMP error (larger: gentler, less exact).
     pub jerk_weight: f64,
+    /// The stabilizer: feedback from the feet's FT sensors and the IMU.
+    pub stabilizer: StabilizerSettings,
 }
 
 impl Default for WalkerSettings {
@@ -127,6 +140,7 @@ impl Default for WalkerSettings {
             settle_s: 1.0,
             preview_s: 1.6,
             jerk_weight: 1e-6,
+            stabilizer: StabilizerSettings::default(),
         }
     }
 }
@@ -185,7 +199,7 @@ impl WalkerSettings {
             1e-2,
             "must be 1e-9 to 1e-2",
         )?;
-        Ok(())
+        self.stabilizer.validate()
     }
 }
 
@@ -518,6 +532,9 @@ pub struct Walker {
     start_pelvis: Vector3<f64>,
     window: [[f64; 2]; MAX_HORIZON + 1],
     progress: WalkProgress,
+    stabilizer: Stabilizer,
+    /// The foot the measured COM was anchored at last cycle (right: 0).
+    anchor: Option<usize>,
 }
 
 impl Walker {
@@ -533,7 +550,7 @@ impl Walker {
                 mask |= 1 << s;
             }
         }
-        for pad in ["r_foot_pad", "l_foot_pad"] {
+        for pad in PADS {
             robot
                 .link(pad)
                 .ok_or_else(|| WalkerError::Model(format!("link {pad}")))?;
@@ -555,6 +572,8 @@ impl Walker {
             start_pelvis: Vector3::zeros(),
             window: [[0.0; 2]; MAX_HORIZON + 1],
             progress: WalkProgress::default(),
+            stabilizer: Stabilizer::new(settings.stabilizer),
+            anchor: None,
         };
         // The cart-table's height: the model's COM over the soles in the walking posture.
         let feet = feet_under_hips();
@@ -658,6 +677,8 @@ impl Walker {
         self.plan = Some(Plan::new(params, feet, &self.settings));
         self.t = 0.0;
         self.preview_t = 0.0;
+        self.stabilizer.reset();
+        self.anchor = None;
         self.progress = WalkProgress {
             steps: params.steps,
             ..WalkProgress::default()
@@ -686,6 +707,95 @@ impl Walker {
             }
         }
         Some(())
+    }
+
+    /// The stabilizer's cycle: the measured COM (the measured joints' FK, turned by the IMU's
+    /// tilt, anchored at the standing foot's planned place), the plan's DCM, the feet's centres
+    /// of pressure; returns each ankle's (roll, pitch) offset.
+    fn stabilize(
+        &mut self,
+        input: &Input<'_>,
+        support: Option<bool>,
+        feet: &[Pose2; 2],
+        zmp_ref: (f64, f64),
+        yaw: f64,
+        dt: f64,
+    ) -> [[f64; 2]; 2] {
+        let e = input.estimate;
+        let com = if e.attitude_known {
+            let (roll, pitch, _) = e.attitude.euler_angles();
+            let pelvis = Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+                    * UnitQuaternion::from_euler_angles(roll, pitch, 0.0),
+            );
+            let mut q = *input.position;
+            for (v, c) in q.iter_mut().zip(input.command) {
+                if !v.is_finite() {
+                    *v = *c;
+                }
+            }
+            let anchor = match support {
+                Some(right) => usize::from(!right),
+                None => usize::from(e.foot_load[1] > e.foot_load[0]),
+            };
+            let com = self.com(&q, &pelvis);
+            let pad = self.robot.link(PADS[anchor]).expect("checked in new");
+            let sole = self.poses[pad] * Point3::new(0.0, 0.0, -PAD_BOTTOM);
+            let changed = self.anchor != Some(anchor);
+            self.anchor = Some(anchor);
+            let f = feet[anchor];
+            Some(([f.x + com.x - sole.x, f.y + com.y - sole.y], changed))
+        } else {
+            self.anchor = None;
+            None
+        };
+        let omega = (9.81 / self.gains.height()).sqrt();
+        let tau = self.t - self.preview_t;
+        let dcm_ref = self.axes.map(|a| {
+            let x = a.state[0] + a.state[1] * tau + 0.5 * a.state[2] * tau * tau;
+            let v = a.state[1] + a.state[2] * tau;
+            x + v / omega
+        });
+        let foot = |side: usize| {
+            let ft = &e.ft[FOOT_FT[side]];
+            let right = side == 0;
+            Foot {
+                x: feet[side].x,
+                y: feet[side].y,
+                yaw: feet[side].yaw,
+                cop: (ft.available != 0)
+                    .then(|| {
+                        cop_from_ft(
+                            &Vector3::from(ft.force),
+                            &Vector3::from(ft.torque),
+                            SOLE_BELOW_SENSOR,
+                            LOADED_N,
+                        )
+                    })
+                    .flatten()
+                    .map(|c| [c.x, c.y]),
+                swinging: support == Some(!right),
+                alone: support == Some(right),
+            }
+        };
+        let roll = e.attitude_known.then(|| e.attitude.euler_angles().0);
+        self.stabilizer.update(&Sample {
+            dt,
+            omega,
+            roll,
+            zmp_ref: [zmp_ref.0, zmp_ref.1],
+            dcm_ref,
+            com: com.map(|c| c.0),
+            anchor_changed: com.is_some_and(|c| c.1),
+            feet: [foot(0), foot(1)],
+            loads: e.foot_load,
+        })
+    }
+
+    /// What the stabilizer did last.
+    pub fn stabilizer(&self) -> &crate::stabilizer::Report {
+        self.stabilizer.report()
     }
 
     /// The highest the pelvis may be above both feet (knees bent at least 0.05 rad).
@@ -764,6 +874,21 @@ impl LoopController for Walker {
         let bend = smooth(t / self.settings.prepare_s);
         let z = self.start_height + (self.settings.hip_height - self.start_height) * bend + rise;
         let yaw = feet[0].yaw + angle_diff(feet[1].yaw, feet[0].yaw) / 2.0;
+        let support = plan
+            .active(t, None)
+            .filter(|s| t < s.land)
+            .map(|s| !s.right);
+        let ankle = if self.settings.stabilizer.enabled {
+            self.stabilize(input, support, &feet, zmp_ref, yaw, dt)
+        } else {
+            [[0.0; 2]; 2]
+        };
+        let mut feet = feet;
+        if self.settings.stabilizer.enabled {
+            for (f, dz) in feet.iter_mut().zip(self.stabilizer.foot_height()) {
+                f.z += dz;
+            }
+        }
         let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
         let want = self.com_at(t);
         let mut q = *input.command;
@@ -788,8 +913,15 @@ impl LoopController for Walker {
             return self.fail("a foot out of the legs' reach");
         }
         self.pelvis = pelvis;
-        for side in &self.legs {
-            for s in side {
+        for (side, legs) in self.legs.iter().enumerate() {
+            // The stabilizer's ankle roll (AR) and pitch (AP), and hip roll (HR), on top of the
+            // IK's.
+            q[legs[5]] += ankle[side][0];
+            q[legs[4]] += ankle[side][1];
+            if self.settings.stabilizer.enabled {
+                q[legs[1]] += self.stabilizer.hip_roll()[side];
+            }
+            for s in legs {
                 out.set(*s, q[*s]);
             }
         }

@@ -85,11 +85,12 @@ fn the_estimate_follows_the_simulated_pelvis_and_feet_standing_and_leaning() {
     assert!(still.1 < 0.005, "still: ZMP error {} m", still.1);
     // Leaning, the pelvis accelerates: a complementary filter takes part of that for tilt, and
     // the FT ZMP (the period's mean, low-passed) lags the contact points (the period's last
-    // step). Bounded, not small.
+    // step). Bounded, not small: at the 0.1 Hz crossover 0.40° and 102 mm, at 0.5 Hz 1.89° and
+    // 79 mm (issue 16's note: the walk needs the lower crossover).
     assert!(
         moving.0 < 3_f64.to_radians(),
         "leaning: tilt error {} rad",
         moving.0
     );
-    assert!(moving.1 < 0.1, "leaning: ZMP error {} m", moving.1);
+    assert!(moving.1 < 0.12, "leaning: ZMP error {} m", moving.1);
 }

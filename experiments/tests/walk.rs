@@ -1,0 +1,184 @@
+//! The walker (hubo-control) with its stabilizer on the simulated robot, in process and in
+//! lock-step at hubod's period: walks checked against the simulator's true pelvis — where it
+//! went, how low it got, and that it still stands 2 s after the walk.
+//!
+//! `HUBO_WALK_TRACE=FILE` writes one line per cycle to FILE.<period> (time, ZMP reference, COM
+//! reference, pelvis commanded, true pelvis, support, true and estimated roll and pitch, the
+//! stabilizer's DCM error and desired ZMP), for looking at a walk.
+
+#![allow(clippy::unwrap_used)] // a test: a panic is the failed test
+
+use std::io::Write;
+
+use hubo_control::controller::{Input, LoopController, Output, Status};
+use hubo_control::estimate::{Estimator, EstimatorSettings, ImuKind, PELVIS_IMU};
+use hubo_control::walk::{WalkParams, Walker, WalkerSettings};
+use hubo_experiments::lockstep::{PERIOD, Sim};
+use hubo_model::sim::SimConfig;
+use hubo_model::{JointTable, Robot, Scene};
+
+/// What a walk did, by the simulator's truth.
+#[derive(Debug)]
+struct Outcome {
+    status: Status,
+    /// The walker's planned pelvis travel, m.
+    planned: f64,
+    /// The true pelvis travel in the start heading, forward and left, m.
+    forward: f64,
+    left: f64,
+    /// Heading change, rad.
+    yaw: f64,
+    /// The pelvis's lowest height over the walk and the 2 s after it, m.
+    lowest: f64,
+}
+
+fn walk(params: WalkParams, start_after: usize) -> Outcome {
+    let robot = Robot::drchubo();
+    let table = JointTable::drchubo();
+    let mut sim = Sim::new(&robot, &table, &Scene::default(), SimConfig::default()).unwrap();
+    let mut est =
+        Estimator::new(&robot, EstimatorSettings::default(), ImuKind::Accelerometer).unwrap();
+    let mut walker = Walker::new(&robot, WalkerSettings::default()).unwrap();
+    let mut trace = std::env::var("HUBO_WALK_TRACE")
+        .ok()
+        .map(|p| std::fs::File::create(format!("{p}.{}", params.period)).unwrap());
+    let mut command = [0.0; hubo_ipc::wire::NUM_SLOTS];
+    let mut start = None;
+    let (mut lowest, mut status, mut after) = (f64::INFINITY, Status::Idle, 0);
+    for k in 0..10_000 {
+        sim.step();
+        for (s, c) in command.iter_mut().enumerate() {
+            *c = sim.reference(s);
+        }
+        let m = *sim.measured();
+        let e = *est.update(&m.position, &m.ft, &m.imu[PELVIS_IMU], PERIOD);
+        let input = Input {
+            dt: PERIOD,
+            position: &m.position,
+            command: &command,
+            estimate: &e,
+        };
+        if k < start_after {
+            continue;
+        }
+        if k == start_after {
+            walker.start(params, &input).unwrap();
+            start = Some(sim.base());
+        }
+        let mut out = Output::default();
+        status = walker.update(&input, &mut out);
+        for s in 0..hubo_ipc::wire::NUM_SLOTS {
+            if out.mask & (1 << s) != 0 {
+                sim.slew(&[s], out.position[s], table.limits(s).unwrap().velocity);
+            }
+        }
+        lowest = lowest.min(sim.base().translation.z);
+        if let (Some(f), Some((r, c, _))) = (trace.as_mut(), walker.reference()) {
+            let (b, p) = (sim.base(), walker.pelvis().translation);
+            let (roll, pitch, _) = b.rotation.euler_angles();
+            let (eroll, epitch, _) = e.attitude.euler_angles();
+            let st = walker.stabilizer();
+            let v = [
+                sim.time(),
+                r[0],
+                r[1],
+                c[0],
+                c[1],
+                p.x,
+                p.y,
+                b.translation.x,
+                b.translation.y,
+                b.translation.z,
+                e.support as u32 as f64,
+                roll,
+                pitch,
+                eroll,
+                epitch,
+                st.dcm_error[0],
+                st.dcm_error[1],
+                st.zmp_desired[0],
+                st.zmp_desired[1],
+            ];
+            let line: Vec<String> = v.iter().map(|x| format!("{x:.4}")).collect();
+            writeln!(f, "{}", line.join(" ")).unwrap();
+        }
+        if lowest < 0.5 {
+            break; // fallen
+        }
+        // After the walk: 2 s more, the legs held where the walker left them.
+        if status != Status::Running {
+            after += 1;
+            if after > 200 {
+                break;
+            }
+        }
+    }
+    let b0 = start.unwrap();
+    let d = sim.base().translation.vector - b0.translation.vector;
+    let h0 = b0.rotation.euler_angles().2;
+    let (s, c) = h0.sin_cos();
+    Outcome {
+        status,
+        planned: walker.progress().distance,
+        forward: c * d.x + s * d.y,
+        left: -s * d.x + c * d.y,
+        yaw: sim.base().rotation.euler_angles().2 - h0,
+        lowest,
+    }
+}
+
+/// Ended standing: the walk done, and the pelvis never below 0.6 m, through the walk and the 2 s
+/// after it.
+fn check_standing(o: &Outcome) {
+    assert_eq!(o.status, Status::Done, "{o:?}");
+    assert!(o.lowest > 0.6, "the pelvis fell below 0.6 m: {o:?}");
+}
+
+/// The CI's short walk: it ends standing, about where planned, straight.
+#[test]
+fn a_short_slow_walk_ends_standing_where_planned() {
+    let o = walk(
+        WalkParams {
+            steps: 6,
+            length: 0.1,
+            period: 1.0,
+            ..WalkParams::default()
+        },
+        300,
+    );
+    eprintln!("{o:?}");
+    check_standing(&o);
+    // Measured (2026-12-17): +7.6 % of the planned 0.453 m, 0.5 cm sideways, −1.3°.
+    assert!(
+        (o.forward - o.planned).abs() <= 0.1 * o.planned,
+        "travel not within 10 % of the plan: {o:?}"
+    );
+    assert!(o.left.abs() <= 0.05, "lateral drift over 5 cm: {o:?}");
+    assert!(o.yaw.abs() <= 3f64.to_radians(), "yaw drift over 3°: {o:?}");
+}
+
+/// Issue 16's walk (≈ 0.3 m/s): it ends standing, its travel within 5 % of the plan. Not yet its
+/// straightness: measured 21 cm sideways and 6.2° of yaw, beyond the issue's 5 cm and 3° (the
+/// feet slip and turn; printed here, in the issue's note, and still open).
+#[test]
+fn ten_steps_of_a_quarter_metre_at_0_8_s_end_standing() {
+    let o = walk(
+        WalkParams {
+            steps: 10,
+            length: 0.25,
+            period: 0.8,
+            ..WalkParams::default()
+        },
+        300,
+    );
+    eprintln!(
+        "{o:?}; drift {:.3} m sideways, {:.1}° of yaw",
+        o.left,
+        o.yaw.to_degrees()
+    );
+    check_standing(&o);
+    assert!(
+        (o.forward - o.planned).abs() <= 0.05 * o.planned,
+        "travel not within 5 % of the plan: {o:?}"
+    );
+}
