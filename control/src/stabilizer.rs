@@ -75,13 +75,7 @@ impl Default for StabilizerSettings {
 impl StabilizerSettings {
     /// Checks the settings; the error names the key.
     pub fn validate(&self) -> Result<(), hubo_model::SettingError> {
-        let check = |key: &'static str, v: f64, lo: f64, hi: f64, rule: &'static str| {
-            if v.is_finite() && (lo..=hi).contains(&v) {
-                Ok(())
-            } else {
-                Err(hubo_model::SettingError::new(key, v, rule))
-            }
-        };
+        let check = hubo_model::SettingError::check_range;
         check(
             "walk.stabilizer.dcm_gain",
             self.dcm_gain,

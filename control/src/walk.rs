@@ -148,13 +148,7 @@ impl Default for WalkerSettings {
 impl WalkerSettings {
     /// Checks the settings; the error names the key.
     pub fn validate(&self) -> Result<(), hubo_model::SettingError> {
-        let check = |key: &'static str, v: f64, lo: f64, hi: f64, rule: &'static str| {
-            if v.is_finite() && (lo..=hi).contains(&v) {
-                Ok(())
-            } else {
-                Err(hubo_model::SettingError::new(key, v, rule))
-            }
-        };
+        let check = hubo_model::SettingError::check_range;
         check(
             "walk.hip_height",
             self.hip_height,

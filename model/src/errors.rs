@@ -100,6 +100,21 @@ impl SettingError {
             limit,
         }
     }
+
+    /// `Ok` if `value` is finite and within `lo..=hi`, else the error naming `key` and `limit`.
+    pub fn check_range(
+        key: &'static str,
+        value: f64,
+        lo: f64,
+        hi: f64,
+        limit: &'static str,
+    ) -> Result<(), Self> {
+        if value.is_finite() && (lo..=hi).contains(&value) {
+            Ok(())
+        } else {
+            Err(Self::new(key, value, limit))
+        }
+    }
 }
 
 /// The 1-based line of byte `offset` in `text` (for errors on TOML entries).
