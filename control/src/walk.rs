@@ -745,12 +745,7 @@ impl Walker {
             None
         };
         let omega = (9.81 / self.gains.height()).sqrt();
-        let tau = self.t - self.preview_t;
-        let dcm_ref = self.axes.map(|a| {
-            let x = a.state[0] + a.state[1] * tau + 0.5 * a.state[2] * tau * tau;
-            let v = a.state[1] + a.state[2] * tau;
-            x + v / omega
-        });
+        let dcm_ref = self.com_at(self.t).map(|(x, v)| x + v / omega);
         let foot = |side: usize| {
             let ft = &e.ft[FOOT_FT[side]];
             let right = side == 0;
@@ -826,10 +821,15 @@ impl Walker {
     }
 
     /// The preview model's COM at walk time `t` (at or a little past its latest sample).
-    fn com_at(&self, t: f64) -> [f64; 2] {
+    /// Per axis, its position and velocity.
+    fn com_at(&self, t: f64) -> [(f64, f64); 2] {
         let tau = t - self.preview_t;
-        self.axes
-            .map(|a| a.state[0] + a.state[1] * tau + 0.5 * a.state[2] * tau * tau)
+        self.axes.map(|a| {
+            (
+                a.state[0] + a.state[1] * tau + 0.5 * a.state[2] * tau * tau,
+                a.state[1] + a.state[2] * tau,
+            )
+        })
     }
 }
 
@@ -884,7 +884,7 @@ impl LoopController for Walker {
             }
         }
         let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
-        let want = self.com_at(t);
+        let want = self.com_at(t).map(|(x, _)| x);
         let mut q = *input.command;
         let mut pelvis = Isometry3::from_parts(
             Translation3::new(self.pelvis.translation.x, self.pelvis.translation.y, z),
