@@ -30,8 +30,9 @@ set -m
 nice -n 19 bash scripts/fuzz.sh --build-only >"$logs/fuzz-build" 2>&1 &
 fuzz_build=$!
 set +m
-# On any exit, nothing of ours keeps running in the background.
-trap 'kill -CONT -- -$fuzz_build 2>/dev/null; kill -- -$fuzz_build $(jobs -p) 2>/dev/null || true; rm -rf "$logs"' EXIT
+# On any exit, nothing of ours keeps running in the background. Every command here must succeed
+# (`|| true`): under `set -e` a failing one (the group already gone) would make a passing run exit 1.
+trap 'kill -CONT -- -$fuzz_build 2>/dev/null || true; kill -- -$fuzz_build $(jobs -p) 2>/dev/null || true; rm -rf "$logs"' EXIT
 cargo clippy --workspace --all-targets --locked -- -D warnings
 
 stage "build"
