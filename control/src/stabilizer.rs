@@ -50,6 +50,10 @@ pub struct StabilizerSettings {
     pub force_return_s: f64,
     /// Largest height difference, m.
     pub force_limit: f64,
+    /// Each standing foot's heading as measured (the IMU's heading and the measured legs)
+    /// replaces the plan's in the legs' IK with this time constant, s: a foot that slipped round
+    /// is left where it is, and the pelvis and the next footstep keep the plan's heading.
+    pub foot_yaw_s: f64,
 }
 
 impl Default for StabilizerSettings {
@@ -68,6 +72,7 @@ impl Default for StabilizerSettings {
             force_gain: 0.0005,
             force_return_s: 0.5,
             force_limit: 0.02,
+            foot_yaw_s: 0.05,
         }
     }
 }
@@ -159,6 +164,13 @@ impl StabilizerSettings {
             0.0,
             0.05,
             "must be 0-0.05 m",
+        )?;
+        check(
+            "walk.stabilizer.foot_yaw_s",
+            self.foot_yaw_s,
+            0.01,
+            10.0,
+            "must be 0.01-10 s",
         )
     }
 }

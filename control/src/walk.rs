@@ -247,6 +247,12 @@ fn feet_under_hips() -> [Pose2; 2] {
     })
 }
 
+/// The heading of a pose's x axis, rad.
+fn heading(pose: &Isometry3<f64>) -> f64 {
+    let x = pose.rotation * Vector3::x();
+    x.y.atan2(x.x)
+}
+
 /// `a − b` wrapped into (−π, π].
 fn angle_diff(a: f64, b: f64) -> f64 {
     let d = (a - b).rem_euclid(std::f64::consts::TAU);
@@ -529,6 +535,12 @@ pub struct Walker {
     stabilizer: Stabilizer,
     /// The foot the measured COM was anchored at last cycle (right: 0).
     anchor: Option<usize>,
+    /// The IMU's heading and the pelvis's (walk frame) at the start, rad; NaN if unknown.
+    heading0: [f64; 2],
+    /// Per foot (right, left), its measured heading beyond the plan's, given to the IK, rad.
+    foot_yaw: [f64; 2],
+    /// Per foot, `foot_yaw` when it lifted (it returns to the plan over the swing), rad.
+    lift_yaw: [f64; 2],
 }
 
 impl Walker {
@@ -568,6 +580,9 @@ impl Walker {
             progress: WalkProgress::default(),
             stabilizer: Stabilizer::new(settings.stabilizer),
             anchor: None,
+            heading0: [f64::NAN; 2],
+            foot_yaw: [0.0; 2],
+            lift_yaw: [0.0; 2],
         };
         // The cart-table's height: the model's COM over the soles in the walking posture.
         let feet = feet_under_hips();
@@ -632,10 +647,6 @@ impl Walker {
             w.poses[i] * Isometry3::translation(0.0, 0.0, -PAD_BOTTOM)
         };
         let soles = [sole(self, "r_foot_pad"), sole(self, "l_foot_pad")];
-        let heading = |s: &Isometry3<f64>| {
-            let x = s.rotation * Vector3::x();
-            x.y.atan2(x.x)
-        };
         let mid = (soles[0].translation.vector + soles[1].translation.vector) / 2.0;
         let yaw = heading(&soles[0]) + angle_diff(heading(&soles[1]), heading(&soles[0])) / 2.0;
         let frame = Pose2 {
@@ -673,6 +684,14 @@ impl Walker {
         self.preview_t = 0.0;
         self.stabilizer.reset();
         self.anchor = None;
+        let e = input.estimate;
+        self.heading0 = if e.attitude_known {
+            [e.attitude.euler_angles().2, heading(&self.pelvis)]
+        } else {
+            [f64::NAN; 2]
+        };
+        self.foot_yaw = [0.0; 2];
+        self.lift_yaw = [0.0; 2];
         self.progress = WalkProgress {
             steps: params.steps,
             ..WalkProgress::default()
@@ -734,6 +753,7 @@ impl Walker {
                 None => usize::from(e.foot_load[1] > e.foot_load[0]),
             };
             let com = self.com(&q, &pelvis);
+            self.follow_foot_yaw(e, support, feet, yaw, dt);
             let pad = self.robot.link(PADS[anchor]).expect("checked in new");
             let sole = self.poses[pad] * Point3::new(0.0, 0.0, -PAD_BOTTOM);
             let changed = self.anchor != Some(anchor);
@@ -780,6 +800,34 @@ impl Walker {
             feet: [foot(0), foot(1)],
             loads: e.foot_load,
         })
+    }
+
+    /// Each standing, loaded foot's heading as measured — the pelvis's from the IMU (its change
+    /// since the start), plus the foot's from the measured legs (in `self.poses`, posed with the
+    /// pelvis at heading `yaw`) — against the plan's, followed into `foot_yaw`.
+    fn follow_foot_yaw(
+        &mut self,
+        e: &crate::estimate::Estimate,
+        support: Option<bool>,
+        feet: &[Pose2; 2],
+        yaw: f64,
+        dt: f64,
+    ) {
+        if self.heading0[0].is_nan() {
+            return;
+        }
+        let pelvis = self.heading0[1] + angle_diff(e.attitude.euler_angles().2, self.heading0[0]);
+        let follow = (dt / self.settings.stabilizer.foot_yaw_s).min(1.0);
+        for (side, pad) in PADS.iter().enumerate() {
+            if support == Some(side == 1) || e.foot_load[side] < LOADED_N {
+                continue; // in the air, or not carrying load
+            }
+            let link = self.robot.link(pad).expect("checked in new");
+            let measured = pelvis + angle_diff(heading(&self.poses[link]), yaw);
+            // `feet` carries last cycle's `foot_yaw`: the plan's heading is without it.
+            let error = angle_diff(measured, feet[side].yaw - self.foot_yaw[side]);
+            self.foot_yaw[side] += (error - self.foot_yaw[side]) * follow;
+        }
     }
 
     /// What the stabilizer did last.
@@ -872,12 +920,23 @@ impl LoopController for Walker {
             .active(t, None)
             .filter(|s| t < s.land)
             .map(|s| !s.right);
+        // A foot in the air returns from its measured heading at lift-off to the plan's, so it
+        // lands as planned; on the floor it keeps its measured heading (`follow_foot_yaw`).
+        let mut feet = feet;
+        for (side, f) in feet.iter_mut().enumerate() {
+            if let Some(s) = plan.active(t, Some(side == 0)).filter(|s| t < s.land) {
+                let u = smooth((t - s.lift) / (s.land - s.lift));
+                self.foot_yaw[side] = self.lift_yaw[side] * (1.0 - u);
+            } else {
+                self.lift_yaw[side] = self.foot_yaw[side];
+            }
+            f.yaw += self.foot_yaw[side];
+        }
         let ankle = if self.settings.stabilizer.enabled {
             self.stabilize(input, support, &feet, zmp_ref, yaw, dt)
         } else {
             [[0.0; 2]; 2]
         };
-        let mut feet = feet;
         if self.settings.stabilizer.enabled {
             for (f, dz) in feet.iter_mut().zip(self.stabilizer.foot_height()) {
                 f.z += dz;

@@ -122,6 +122,11 @@ impl Sim {
         )
     }
 
+    /// How many of the robot's colliders other than its soles touch the scene now.
+    pub fn touches_beyond_soles(&self) -> usize {
+        self.backend.scene_touches_beyond_soles()
+    }
+
     /// The simulator's own centre of mass (world, m) and mass (kg).
     pub fn true_center_of_mass(&self) -> ([f64; 3], f64) {
         self.backend.center_of_mass()

@@ -30,6 +30,8 @@ struct Outcome {
     yaw: f64,
     /// The pelvis's lowest height over the walk and the 2 s after it, m.
     lowest: f64,
+    /// Cycles in which a part of the robot other than its soles touched the scene.
+    touched: usize,
 }
 
 fn walk(params: WalkParams, start_after: usize) -> Outcome {
@@ -44,7 +46,7 @@ fn walk(params: WalkParams, start_after: usize) -> Outcome {
         .map(|p| std::fs::File::create(format!("{p}.{}", params.period)).unwrap());
     let mut command = [0.0; hubo_ipc::wire::NUM_SLOTS];
     let mut start = None;
-    let (mut lowest, mut status, mut after) = (f64::INFINITY, Status::Idle, 0);
+    let (mut lowest, mut status, mut after, mut touched) = (f64::INFINITY, Status::Idle, 0, 0);
     for k in 0..10_000 {
         sim.step();
         for (s, c) in command.iter_mut().enumerate() {
@@ -73,6 +75,7 @@ fn walk(params: WalkParams, start_after: usize) -> Outcome {
             }
         }
         lowest = lowest.min(sim.base().translation.z);
+        touched += usize::from(sim.touches_beyond_soles() > 0);
         if let (Some(f), Some((r, c, _))) = (trace.as_mut(), walker.reference()) {
             let (b, p) = (sim.base(), walker.pelvis().translation);
             let (roll, pitch, _) = b.rotation.euler_angles();
@@ -124,14 +127,16 @@ fn walk(params: WalkParams, start_after: usize) -> Outcome {
         left: -s * d.x + c * d.y,
         yaw: sim.base().rotation.euler_angles().2 - h0,
         lowest,
+        touched,
     }
 }
 
-/// Ended standing: the walk done, and the pelvis never below 0.6 m, through the walk and the 2 s
-/// after it.
+/// Ended standing: the walk done, the pelvis never below 0.6 m and only the soles touching the
+/// floor, through the walk and the 2 s after it.
 fn check_standing(o: &Outcome) {
     assert_eq!(o.status, Status::Done, "{o:?}");
     assert!(o.lowest > 0.6, "the pelvis fell below 0.6 m: {o:?}");
+    assert_eq!(o.touched, 0, "more than the soles touched the floor: {o:?}");
 }
 
 /// The CI's short walk: it ends standing, about where planned, straight.
@@ -157,11 +162,9 @@ fn a_short_slow_walk_ends_standing_where_planned() {
     assert!(o.yaw.abs() <= 3f64.to_radians(), "yaw drift over 3°: {o:?}");
 }
 
-/// Issue 16's walk (≈ 0.3 m/s): it ends standing, its travel within 5 % of the plan. Not yet its
-/// straightness: measured 21 cm sideways and 6.2° of yaw, beyond the issue's 5 cm and 3° (the
-/// feet slip and turn; printed here, in the issue's note, and still open).
+/// Issue 16's walk (≈ 0.3 m/s): it ends standing, its travel within 5 % of the plan, straight.
 #[test]
-fn ten_steps_of_a_quarter_metre_at_0_8_s_end_standing() {
+fn ten_steps_of_a_quarter_metre_at_0_8_s_end_standing_straight() {
     let o = walk(
         WalkParams {
             steps: 10,
@@ -181,4 +184,50 @@ fn ten_steps_of_a_quarter_metre_at_0_8_s_end_standing() {
         (o.forward - o.planned).abs() <= 0.05 * o.planned,
         "travel not within 5 % of the plan: {o:?}"
     );
+    assert!(o.left.abs() <= 0.05, "lateral drift over 5 cm: {o:?}");
+    assert!(o.yaw.abs() <= 3f64.to_radians(), "yaw drift over 3°: {o:?}");
+}
+
+/// A turn in place of 90° (six turning steps of 15° and one that closes): it ends standing,
+/// turned within ±5°, still about where it started.
+#[test]
+fn a_turn_in_place_of_90_degrees_ends_within_5_degrees() {
+    let o = walk(
+        WalkParams {
+            steps: 7,
+            length: 0.0,
+            turn: 15f64.to_radians(),
+            period: 0.8,
+            ..WalkParams::default()
+        },
+        300,
+    );
+    eprintln!("{o:?}; turned {:.1}°", o.yaw.to_degrees());
+    check_standing(&o);
+    assert!(
+        (o.yaw.to_degrees() - 90.0).abs() <= 5.0,
+        "turned {:.1}°, not 90 ± 5°: {o:?}",
+        o.yaw.to_degrees()
+    );
+    assert!(o.forward.hypot(o.left) <= 0.1, "moved off the spot: {o:?}");
+}
+
+/// Ten side steps of 5 cm to the left: the pelvis goes 0.5 m left (within 10 %), not forward.
+#[test]
+fn ten_side_steps_of_5_cm_go_half_a_metre_to_the_left() {
+    let o = walk(
+        WalkParams {
+            steps: 10,
+            length: 0.0,
+            side: 0.05,
+            period: 0.8,
+            ..WalkParams::default()
+        },
+        300,
+    );
+    eprintln!("{o:?}");
+    check_standing(&o);
+    assert!((o.left - 0.5).abs() <= 0.05, "not 0.5 m to the left: {o:?}");
+    assert!(o.forward.abs() <= 0.05, "drifted forward or back: {o:?}");
+    assert!(o.yaw.abs() <= 3f64.to_radians(), "yaw drift over 3°: {o:?}");
 }

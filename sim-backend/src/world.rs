@@ -873,6 +873,36 @@ impl SimBackend {
         f64::from(worst)
     }
 
+    /// How many of the robot's colliders other than its two sole pads touch the scene (floor,
+    /// stairs, ladder, bars) now — press on it, or are inside it; the solver's speculative
+    /// contacts a centimetre away do not count: a walk touches the scene with its soles alone
+    /// (for tests).
+    pub fn scene_touches_beyond_soles(&self) -> usize {
+        let soles = [self.pads[2].collider, self.pads[3].collider];
+        let scene = |h: ColliderHandle| {
+            self.world
+                .colliders
+                .get(h)
+                .is_some_and(|c| c.collision_groups().memberships.contains(SCENE))
+        };
+        let touching = |p: &ContactPair| {
+            p.solver_manifolds()
+                .iter()
+                .flat_map(|m| &m.points)
+                .any(|q| q.data.impulse > 0.0 || q.dist < 0.0)
+        };
+        self.world
+            .narrow_phase
+            .contact_pairs()
+            .filter(|p| match (scene(p.collider1), scene(p.collider2)) {
+                (true, false) => !soles.contains(&p.collider2),
+                (false, true) => !soles.contains(&p.collider1),
+                _ => false,
+            })
+            .filter(|p| touching(p))
+            .count()
+    }
+
     /// Centre of the scene's loose bar `i` in the world (for tests).
     pub fn bar_position(&self, i: usize) -> Option<[f64; 3]> {
         self.bars
