@@ -21,10 +21,21 @@ use crate::filter::LowPass;
 const FOOT_FT: [usize; 2] = [2, 3];
 /// The model links that are the feet's FT sensor frames (right, left).
 const FOOT_SENSOR_LINKS: [&str; 2] = ["r_ankle_ft", "l_ankle_ft"];
+/// The feet's sole pads (right, left).
+const FOOT_PADS: [&str; 2] = ["r_foot_pad", "l_foot_pad"];
 /// The sole below a foot's FT sensor, m (DRC-Hubo and Hubo2+: thesis Table 6.6).
 const SOLE_BELOW_SENSOR: f64 = 0.14;
 /// The pelvis IMU's slot in the state's `imu` array.
 pub const PELVIS_IMU: usize = 2;
+
+/// A centre of pressure (sensor frame, x forward) moved onto the sole of half extents `half`, if
+/// known.
+pub fn on_sole(c: Vector3<f64>, half: Option<[f64; 2]>) -> Vector3<f64> {
+    match half {
+        Some([hx, hy]) => Vector3::new(c.x.clamp(-hx, hx), c.y.clamp(-hy, hy), c.z),
+        None => c,
+    }
+}
 
 /// What the pelvis IMU's `accel` field holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -199,6 +210,8 @@ pub struct Estimator {
     imu_kind: ImuKind,
     /// The feet's FT sensor links, if the model has them.
     foot_sensors: [Option<usize>; 2],
+    /// Each sole pad's half length and width, m, if the model has them.
+    soles: [Option<[f64; 2]>; 2],
     poses: Vec<Isometry3<f64>>,
     last_position: Option<[f64; NUM_SLOTS]>,
     velocity: LowPass<NUM_SLOTS>,
@@ -216,6 +229,7 @@ impl Estimator {
         settings.validate()?;
         Ok(Self {
             foot_sensors: FOOT_SENSOR_LINKS.map(|l| robot.link(l)),
+            soles: FOOT_PADS.map(|l| robot.box_half_extents(l)),
             poses: vec![Isometry3::identity(); robot.links.len()],
             robot: robot.clone(),
             settings,
@@ -339,6 +353,8 @@ impl Estimator {
     }
 
     fn feet(&mut self, position: &[f64; NUM_SLOTS]) {
+        // (`on_sole`: a centre of pressure lies on the sole; one off it is of a wrench that is
+        // not the sole's alone — a swinging foot's inertia, a toe against a riser.)
         let q = position.map(|p| if p.is_finite() { p } else { 0.0 });
         let base = Isometry3::from_parts(Default::default(), self.estimate.attitude);
         self.robot
@@ -363,7 +379,7 @@ impl Estimator {
             in_contact[foot] = fz > s.contact_on_n || (was && fz > s.contact_off_n);
             e.foot_cop[foot] = if in_contact[foot] {
                 cop_from_ft(&f, &Vector3::from(ft.torque), SOLE_BELOW_SENSOR, 0.0)
-                    .map(|c| (sensor * Point3::from(c)).coords)
+                    .map(|c| (sensor * Point3::from(on_sole(c, self.soles[foot]))).coords)
             } else {
                 None
             };
@@ -483,6 +499,21 @@ mod tests {
         let (r, p, y) = e.estimate().attitude.euler_angles();
         assert!((r - 0.02).abs() < 1e-12 && (p - 0.03).abs() < 1e-12);
         assert!((y - 0.001).abs() < 1e-12, "yaw from the gyro: {y}");
+    }
+
+    #[test]
+    fn a_centre_of_pressure_off_the_sole_is_moved_onto_its_edge() {
+        let half = Robot::drchubo().box_half_extents("r_foot_pad");
+        assert_eq!(
+            half,
+            Some([0.11, 0.055]),
+            "the DRC-Hubo sole is 220 × 110 mm"
+        );
+        let c = on_sole(Vector3::new(0.4, -0.01, -0.14), half);
+        assert_eq!((c.x, c.y, c.z), (0.11, -0.01, -0.14));
+        let inside = Vector3::new(0.05, 0.02, -0.14);
+        assert_eq!(on_sole(inside, half), inside);
+        assert_eq!(on_sole(Vector3::new(1.0, 1.0, 0.0), None).x, 1.0);
     }
 
     #[test]

@@ -15,6 +15,7 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::controller::{Input, LoopController, Output, Refusal, Status};
+use crate::estimate::on_sole;
 use crate::preview::{MAX_HORIZON, PreviewAxis, PreviewError, PreviewGains};
 use crate::stabilizer::{Foot, Sample, Stabilizer, StabilizerSettings};
 use hubo_stability::zmp::cop_from_ft;
@@ -59,6 +60,32 @@ pub struct WalkParams {
     pub lift: f64,
     /// Height gained per step, m (stairs: the rise; negative going down).
     pub rise: f64,
+    /// The gait.
+    pub gait: Gait,
+}
+
+/// How the feet take turns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Gait {
+    /// Each step passes the other foot: `length` and `rise` per step.
+    #[default]
+    StepOver,
+    /// Both feet on every tread: the leading foot steps on, the other closes beside it (the
+    /// stair gait of thesis §4.2.2); `length` and `rise` per such pair of steps.
+    StepTo,
+}
+
+impl Gait {
+    /// The gait of a wire code (`hubo_ipc::wire::walk_args::GAIT`): 0 step-over, 1 step-to.
+    pub fn from_code(code: f64) -> Option<Self> {
+        if code == 0.0 {
+            Some(Self::StepOver)
+        } else if code == 1.0 {
+            Some(Self::StepTo)
+        } else {
+            None
+        }
+    }
 }
 
 impl Default for WalkParams {
@@ -71,6 +98,7 @@ impl Default for WalkParams {
             period: 1.0,
             lift: 0.04,
             rise: 0.0,
+            gait: Gait::StepOver,
         }
     }
 }
@@ -269,6 +297,33 @@ fn smooth(u: f64) -> f64 {
     u * u * (3.0 - 2.0 * u)
 }
 
+/// Where a swinging foot is at `u` (0 lift-off, 1 touch-down) on its way from `from` to `to`.
+fn swing(from: &Pose2, to: &Pose2, lift: f64, u: f64) -> Pose2 {
+    // `smooth` from 0 at `a` to 1 at `b`.
+    let part = |a: f64, b: f64| smooth((u - a) / (b - a));
+    let dz = to.z - from.z;
+    if dz.abs() < 1e-3 {
+        // Level: forward by a cycloid (zero speed and acceleration at both ends); up and down
+        // by a raised cosine that lands at zero speed.
+        let tau = std::f64::consts::TAU;
+        let mut p = from.lerp(*to, (tau * u - (tau * u).sin()) / tau);
+        p.z = from.z + dz * smooth(u) + lift * 0.5 * (1.0 - (tau * u).cos());
+        return p;
+    }
+    // A stair: the toe stands 2 cm before the riser going up and the heel the tread's depth
+    // behind the nosing going down, so the sole first rises clear of the tread above, or first
+    // passes the nosing below, before it moves the other way.
+    let top = from.z.max(to.z) + lift;
+    let (up, forward, down) = if dz > 0.0 {
+        ((0.0, 0.4), (0.35, 0.9), (0.85, 1.0))
+    } else {
+        ((0.0, 0.25), (0.1, 0.7), (0.6, 1.0))
+    };
+    let mut p = from.lerp(*to, part(forward.0, forward.1));
+    p.z = from.z + (top - from.z) * part(up.0, up.1) - (top - to.z) * part(down.0, down.1);
+    p
+}
+
 /// One footstep: a foot lifts from `from` and lands on `to` while the other stands on `support`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct Step {
@@ -341,9 +396,18 @@ impl Plan {
         let (k, right, p) = (self.next_k, self.next_right, self.params);
         let center_before = self.center;
         if k < self.total {
-            let leading = (p.side > 0.0 && !right) || (p.side < 0.0 && right);
-            let side = if leading { 2.0 * p.side } else { 0.0 };
-            self.center = self.center.then(p.length, side, p.rise, p.turn);
+            match p.gait {
+                Gait::StepOver => {
+                    let leading = (p.side > 0.0 && !right) || (p.side < 0.0 && right);
+                    let side = if leading { 2.0 * p.side } else { 0.0 };
+                    self.center = self.center.then(p.length, side, p.rise, p.turn);
+                }
+                // Odd steps lead onto the next tread; even ones close beside them.
+                Gait::StepTo if k % 2 == 1 => {
+                    self.center = self.center.then(p.length, p.side, p.rise, p.turn);
+                }
+                Gait::StepTo => {}
+            }
         }
         let f = usize::from(!right);
         let to = self
@@ -362,7 +426,13 @@ impl Plan {
         };
         self.last[f] = to;
         self.next_k += 1;
-        self.next_right = !right;
+        // Step-to: the foot that closed leads onto the next tread, so the feet take turns at
+        // leading (always the same leading foot walked the simulated robot off to one side).
+        self.next_right = if p.gait == Gait::StepTo && k % 2 == 0 {
+            right
+        } else {
+            !right
+        };
         step
     }
 
@@ -459,15 +529,7 @@ impl Plan {
             return s.to;
         }
         let u = (t - s.lift) / (s.land - s.lift);
-        // Forward by a cycloid (zero speed and acceleration at both ends); up and down by a
-        // raised cosine that lands at zero speed.
-        let tau = std::f64::consts::TAU;
-        let c = (tau * u - (tau * u).sin()) / tau;
-        let mut p = s.from.lerp(s.to, c);
-        p.z = s.from.z
-            + (s.to.z - s.from.z) * smooth(u)
-            + self.params.lift * 0.5 * (1.0 - (tau * u).cos());
-        p
+        swing(&s.from, &s.to, self.params.lift, u)
     }
 
     /// When the walk is over (the last step landed and the COM had time to settle), if known.
@@ -535,6 +597,8 @@ pub struct Walker {
     stabilizer: Stabilizer,
     /// The foot the measured COM was anchored at last cycle (right: 0).
     anchor: Option<usize>,
+    /// Each sole pad's half length and width, m.
+    soles: [Option<[f64; 2]>; 2],
     /// The IMU's heading and the pelvis's (walk frame) at the start, rad; NaN if unknown.
     heading0: [f64; 2],
     /// Per foot (right, left), its measured heading beyond the plan's, given to the IK, rad.
@@ -580,6 +644,7 @@ impl Walker {
             progress: WalkProgress::default(),
             stabilizer: Stabilizer::new(settings.stabilizer),
             anchor: None,
+            soles: PADS.map(|p| robot.box_half_extents(p)),
             heading0: [f64::NAN; 2],
             foot_yaw: [0.0; 2],
             lift_yaw: [0.0; 2],
@@ -783,6 +848,7 @@ impl Walker {
                         )
                     })
                     .flatten()
+                    .map(|c| on_sole(c, self.soles[side]))
                     .map(|c| [c.x, c.y]),
                 swinging: support == Some(!right),
                 alone: support == Some(right),
@@ -912,9 +978,12 @@ impl LoopController for Walker {
         let zmp_ref = plan.zmp(t);
         // The pelvis: its height eased from the start to the walking height, above the feet;
         // its heading between the feet's; upright.
-        let rise = (feet[0].z + feet[1].z) / 2.0;
+        // Above the lower foot: on a stair the legs never stretch to reach the lower tread, and
+        // the body rises with the trailing foot (the upper leg pushes up as it swings).
         let bend = smooth(t / self.settings.prepare_s);
-        let z = self.start_height + (self.settings.hip_height - self.start_height) * bend + rise;
+        let z = self.start_height
+            + (self.settings.hip_height - self.start_height) * bend
+            + feet[0].z.min(feet[1].z);
         let yaw = feet[0].yaw + angle_diff(feet[1].yaw, feet[0].yaw) / 2.0;
         let support = plan
             .active(t, None)
@@ -1150,6 +1219,61 @@ mod tests {
             t += 0.01;
         }
         assert!(checked > 400, "{checked}");
+    }
+
+    #[test]
+    fn step_to_puts_both_feet_on_every_tread_and_the_feet_take_turns_at_leading() {
+        let mut p = plan(WalkParams {
+            steps: 8,
+            length: 0.221,
+            rise: 0.195,
+            gait: Gait::StepTo,
+            ..WalkParams::default()
+        });
+        let s = steps(&mut p);
+        assert_eq!(s.len(), 8);
+        let leads: Vec<bool> = s.iter().step_by(2).map(|st| st.right).collect();
+        assert_eq!(leads, [true, false, true, false], "leading feet");
+        for (i, pair) in s.chunks(2).enumerate() {
+            let tread = (i + 1) as f64;
+            for st in pair {
+                assert!((st.to.x - 0.221 * tread).abs() < 1e-9, "{st:?}");
+                assert!((st.to.z - 0.195 * tread).abs() < 1e-9, "{st:?}");
+            }
+        }
+    }
+
+    /// The sole (half its length before and behind its centre) against the stair's edges: going
+    /// up, the toe starts 2 cm before the riser; going down, the toe 2 cm over the nosing it must
+    /// pass. Wherever the sole is over the step it passes, it is above it.
+    #[test]
+    fn a_stair_swing_clears_the_step_it_passes() {
+        let (half, tread, rise, lift) = (0.11, 0.221, 0.195, 0.04);
+        let at = |x: f64, z: f64| Pose2 {
+            x,
+            z,
+            ..Pose2::default()
+        };
+        // Up: from the floor at x = 0 onto the tread whose riser is at 0.13.
+        let (riser, top) = (half + 0.02, rise);
+        let mut lowest_over = f64::INFINITY;
+        for i in 0..=1000 {
+            let p = swing(&at(0.0, 0.0), &at(tread, rise), lift, f64::from(i) / 1000.0);
+            if p.x + half > riser {
+                lowest_over = lowest_over.min(p.z - top);
+            }
+        }
+        assert!(lowest_over >= -1e-9, "up: {lowest_over}");
+        // Down: from a tread at height `rise` (toe 2 cm over its nosing at 0.09) to the floor.
+        let nosing = half - 0.02;
+        let mut lowest_over = f64::INFINITY;
+        for i in 0..=1000 {
+            let p = swing(&at(0.0, rise), &at(tread, 0.0), lift, f64::from(i) / 1000.0);
+            if p.x - half < nosing {
+                lowest_over = lowest_over.min(p.z - rise);
+            }
+        }
+        assert!(lowest_over >= -1e-9, "down: {lowest_over}");
     }
 
     #[test]

@@ -219,6 +219,14 @@ fn walk_request(req: &CommandRequest) -> Result<WalkRequest, CommandReply> {
             format_args!("walk: steps = {steps}: must be a whole number from 1"),
         ));
     }
+    let code = req.args[a::GAIT];
+    let Some(gait) = hubo_control::walk::Gait::from_code(code) else {
+        return Err(reply_with(
+            req.id,
+            CommandStatus::Invalid,
+            format_args!("walk: gait = {code}: must be 0 (step over) or 1 (step to, stairs)"),
+        ));
+    };
     Ok(WalkRequest {
         id: req.id,
         params: hubo_control::walk::WalkParams {
@@ -229,6 +237,7 @@ fn walk_request(req: &CommandRequest) -> Result<WalkRequest, CommandReply> {
             period: req.args[a::PERIOD],
             lift: req.args[a::LIFT],
             rise: req.args[a::RISE],
+            gait,
         },
     })
 }

@@ -122,9 +122,13 @@ impl Sim {
         )
     }
 
-    /// How many of the robot's colliders other than its soles touch the scene now.
-    pub fn touches_beyond_soles(&self) -> usize {
-        self.backend.scene_touches_beyond_soles()
+    /// The robot's links other than its soles that touch the scene now, by name.
+    pub fn touches_beyond_soles(&self) -> Vec<String> {
+        self.backend
+            .scene_touches_beyond_soles()
+            .into_iter()
+            .map(|l| self.robot.links[l].name.clone())
+            .collect()
     }
 
     /// The simulator's own centre of mass (world, m) and mass (kg).

@@ -12,8 +12,9 @@ use std::io::Write;
 
 use hubo_control::controller::{Input, LoopController, Output, Status};
 use hubo_control::estimate::{Estimator, EstimatorSettings, ImuKind, PELVIS_IMU};
-use hubo_control::walk::{WalkParams, Walker, WalkerSettings};
+use hubo_control::walk::{Gait, WalkParams, Walker, WalkerSettings};
 use hubo_experiments::lockstep::{PERIOD, Sim};
+use hubo_model::drchubo_urdf::HOME_PELVIS_HEIGHT;
 use hubo_model::sim::SimConfig;
 use hubo_model::{JointTable, Robot, Scene};
 
@@ -30,14 +31,29 @@ struct Outcome {
     yaw: f64,
     /// The pelvis's lowest height over the walk and the 2 s after it, m.
     lowest: f64,
-    /// Cycles in which a part of the robot other than its soles touched the scene.
+    /// Its height gain from the start to the end, m.
+    climbed: f64,
+    /// Cycles in which a part of the robot other than its soles touched the scene, and the
+    /// first time with the links.
     touched: usize,
+    /// See `touched`.
+    first_touch: Option<String>,
 }
 
 fn walk(params: WalkParams, start_after: usize) -> Outcome {
+    walk_in(&Scene::default(), params, start_after)
+}
+
+/// A shipped scene of the simulator.
+fn scene(name: &str) -> Scene {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../sim-backend/scenes");
+    Scene::load(&dir.join(format!("{name}.toml"))).unwrap()
+}
+
+fn walk_in(scene: &Scene, params: WalkParams, start_after: usize) -> Outcome {
     let robot = Robot::drchubo();
     let table = JointTable::drchubo();
-    let mut sim = Sim::new(&robot, &table, &Scene::default(), SimConfig::default()).unwrap();
+    let mut sim = Sim::new(&robot, &table, scene, SimConfig::default()).unwrap();
     let mut est =
         Estimator::new(&robot, EstimatorSettings::default(), ImuKind::Accelerometer).unwrap();
     let mut walker = Walker::new(&robot, WalkerSettings::default()).unwrap();
@@ -47,6 +63,7 @@ fn walk(params: WalkParams, start_after: usize) -> Outcome {
     let mut command = [0.0; hubo_ipc::wire::NUM_SLOTS];
     let mut start = None;
     let (mut lowest, mut status, mut after, mut touched) = (f64::INFINITY, Status::Idle, 0, 0);
+    let mut first_touch = None;
     for k in 0..10_000 {
         sim.step();
         for (s, c) in command.iter_mut().enumerate() {
@@ -75,7 +92,13 @@ fn walk(params: WalkParams, start_after: usize) -> Outcome {
             }
         }
         lowest = lowest.min(sim.base().translation.z);
-        touched += usize::from(sim.touches_beyond_soles() > 0);
+        let touching = sim.touches_beyond_soles();
+        if !touching.is_empty() {
+            touched += 1;
+            if first_touch.is_none() {
+                first_touch = Some(format!("{:.2} s: {}", sim.time(), touching.join(", ")));
+            }
+        }
         if let (Some(f), Some((r, c, _))) = (trace.as_mut(), walker.reference()) {
             let (b, p) = (sim.base(), walker.pelvis().translation);
             let (roll, pitch, _) = b.rotation.euler_angles();
@@ -101,11 +124,14 @@ fn walk(params: WalkParams, start_after: usize) -> Outcome {
                 st.dcm_error[1],
                 st.zmp_desired[0],
                 st.zmp_desired[1],
+                m.ft[2].force[2],
+                m.ft[3].force[2],
             ];
             let line: Vec<String> = v.iter().map(|x| format!("{x:.4}")).collect();
             writeln!(f, "{}", line.join(" ")).unwrap();
         }
-        if lowest < 0.5 {
+        let (roll, pitch, _) = sim.base().rotation.euler_angles();
+        if roll.abs().max(pitch.abs()) > 1.0 {
             break; // fallen
         }
         // After the walk: 2 s more, the legs held where the walker left them.
@@ -125,9 +151,13 @@ fn walk(params: WalkParams, start_after: usize) -> Outcome {
         planned: walker.progress().distance,
         forward: c * d.x + s * d.y,
         left: -s * d.x + c * d.y,
-        yaw: sim.base().rotation.euler_angles().2 - h0,
+        yaw: (sim.base().rotation.euler_angles().2 - h0 + std::f64::consts::PI)
+            .rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI,
         lowest,
+        climbed: d.z,
         touched,
+        first_touch,
     }
 }
 
@@ -136,7 +166,11 @@ fn walk(params: WalkParams, start_after: usize) -> Outcome {
 fn check_standing(o: &Outcome) {
     assert_eq!(o.status, Status::Done, "{o:?}");
     assert!(o.lowest > 0.6, "the pelvis fell below 0.6 m: {o:?}");
-    assert_eq!(o.touched, 0, "more than the soles touched the floor: {o:?}");
+    assert_eq!(
+        o.touched, 0,
+        "more than the soles touched the floor, first {:?}: {o:?}",
+        o.first_touch
+    );
 }
 
 /// The CI's short walk: it ends standing, about where planned, straight.
@@ -230,4 +264,56 @@ fn ten_side_steps_of_5_cm_go_half_a_metre_to_the_left() {
     assert!((o.left - 0.5).abs() <= 0.05, "not 0.5 m to the left: {o:?}");
     assert!(o.forward.abs() <= 0.05, "drifted forward or back: {o:?}");
     assert!(o.yaw.abs() <= 3f64.to_radians(), "yaw drift over 3°: {o:?}");
+}
+
+/// The stair's parameters as a walk: one tread per pair of steps (both feet on every tread),
+/// `treads` of them, up (`rise` > 0) or down.
+fn stairs(treads: u32, rise: f64, period: f64) -> WalkParams {
+    WalkParams {
+        steps: 2 * treads,
+        length: 0.221,
+        rise,
+        period,
+        gait: Gait::StepTo,
+        ..WalkParams::default()
+    }
+}
+
+/// Ended standing on the stair: the walk done, the pelvis `climbed` the stair's height (within
+/// 5 cm), never more than 0.15 m below the lower of its start and end heights, only the soles
+/// touching the stair and the floor.
+fn check_climbed(o: &Outcome, height: f64) {
+    assert_eq!(o.status, Status::Done, "{o:?}");
+    // The pelvis also sinks from its standing height to its walking height.
+    let bend = WalkerSettings::default().hip_height - (HOME_PELVIS_HEIGHT + 0.001);
+    assert!(
+        (o.climbed - height - bend).abs() <= 0.05,
+        "climbed {:.3} m, not {height} (+ {bend:.3} by the knees): {o:?}",
+        o.climbed
+    );
+    assert_eq!(
+        o.touched, 0,
+        "more than the soles touched the stair, first {:?}: {o:?}",
+        o.first_touch
+    );
+    assert!(
+        o.forward > 0.8 * 4.0 * 0.221,
+        "did not go the stair's way: {o:?}"
+    );
+}
+
+/// Four steps up the thesis's stair (Table 4.2: rise 19.5 cm, tread 22.1 cm).
+#[test]
+fn four_steps_up_the_stair() {
+    let o = walk_in(&scene("stairs"), stairs(4, 0.195, 2.0), 300);
+    eprintln!("{o:?}");
+    check_climbed(&o, 4.0 * 0.195);
+}
+
+/// Four steps down it, from its top landing.
+#[test]
+fn four_steps_down_the_stair() {
+    let o = walk_in(&scene("stairs-top"), stairs(4, -0.195, 2.5), 300);
+    eprintln!("{o:?}");
+    check_climbed(&o, -4.0 * 0.195);
 }

@@ -1053,6 +1053,8 @@ pub mod walk_args {
     pub const LIFT: usize = 5;
     /// Height gained per step, m (stairs).
     pub const RISE: usize = 6;
+    /// The gait: 0 each step passes the other foot, 1 both feet on every tread (stairs).
+    pub const GAIT: usize = 7;
 }
 
 impl CommandRequest {

@@ -286,6 +286,18 @@ impl Robot {
         self.links.iter().position(|l| l.name == name)
     }
 
+    /// The half length and half width of the box of link `name` (a sole pad), m: where a centre
+    /// of pressure on it can be.
+    pub fn box_half_extents(&self, name: &str) -> Option<[f64; 2]> {
+        self.links[self.link(name)?]
+            .shapes
+            .iter()
+            .find_map(|s| match s.kind {
+                ShapeKind::Cuboid(h) => Some([h.x, h.y]),
+                _ => None,
+            })
+    }
+
     /// A joint's angle for the slot values `q` (0 for fixed and undriven joints).
     pub fn joint_angle(&self, joint: &Joint, q: &[f64; NUM_SLOTS]) -> f64 {
         match (joint.kind, joint.drive) {

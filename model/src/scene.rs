@@ -85,6 +85,8 @@ pub struct Stairs {
     pub rise: f64,
     /// Tread depth per step, m [0.221].
     pub tread: f64,
+    /// Depth of the top step, m: a landing to stand on [absent: a tread's].
+    pub landing: Option<f64>,
     /// Width, m [0.8].
     pub width: f64,
     /// Handrail height above the step nosing line, m [0.65]; 0 = no handrails.
@@ -100,6 +102,7 @@ impl Default for Stairs {
             steps: 5,
             rise: 0.195,
             tread: 0.221,
+            landing: None,
             width: 0.8,
             handrail_height: 0.65,
             friction: 2.0,
@@ -273,6 +276,15 @@ impl Scene {
                 1.0,
                 "must be between 0.05 and 1 m",
             )?;
+            if let Some(l) = s.landing {
+                check(
+                    "stairs.landing",
+                    l,
+                    0.05,
+                    10.0,
+                    "must be between 0.05 and 10 m",
+                )?;
+            }
             check(
                 "stairs.width",
                 s.width,
@@ -436,10 +448,14 @@ impl Scene {
                 // Solid blocks from the floor up to each step's top, so nothing can fall through.
                 let top = s.rise * f64::from(n + 1);
                 let x0 = s.distance + s.tread * f64::from(n);
+                let depth = match s.landing {
+                    Some(l) if n + 1 == s.steps => l,
+                    _ => s.tread,
+                };
                 out.push(SceneShape {
                     part: ScenePart::Step(n),
-                    kind: ShapeKind::Cuboid(Vector3::new(s.tread / 2.0, s.width / 2.0, top / 2.0)),
-                    pose: pose(x0 + s.tread / 2.0, 0.0, top / 2.0, 0.0),
+                    kind: ShapeKind::Cuboid(Vector3::new(depth / 2.0, s.width / 2.0, top / 2.0)),
+                    pose: pose(x0 + depth / 2.0, 0.0, top / 2.0, 0.0),
                     friction: s.friction,
                 });
             }

@@ -107,6 +107,8 @@ pub struct SimBackend {
     velocity_limit: [f64; NUM_SLOTS],
     /// The scene's loose bars.
     bars: Vec<RigidBodyHandle>,
+    /// Each robot collider's link (for naming what touches the scene).
+    collider_links: Vec<(ColliderHandle, usize)>,
     started: bool,
     cfg: SimConfig,
 }
@@ -161,6 +163,10 @@ fn collider_for(kind: &ShapeKind, pose: Pose) -> ColliderBuilder {
         ShapeKind::Sphere(r) => ColliderBuilder::ball(r as f32).position(pose),
     }
 }
+
+/// Closer than this, m, two colliders touch (a standing sole rests 1 mm from the floor, in the
+/// solver's contact skin).
+pub const TOUCHING: f32 = 0.002;
 
 const ROBOT: Group = Group::GROUP_1;
 const SCENE: Group = Group::GROUP_2;
@@ -364,6 +370,7 @@ impl SimBackend {
                 .additional_mass_properties(mp);
             bodies[l] = Some(world.bodies.insert(rb));
         }
+        let mut collider_links = Vec::new();
         for m in 0..n {
             let (o, off) = owner[m];
             let body = bodies[o].expect("owner has a body");
@@ -376,9 +383,10 @@ impl SimBackend {
                         SCENE,
                         InteractionTestMode::And,
                     ));
-                world
+                let h = world
                     .colliders
                     .insert_with_parent(c, body, &mut world.bodies);
+                collider_links.push((h, m));
             }
         }
 
@@ -593,6 +601,7 @@ impl SimBackend {
             ideal_position: start,
             velocity_limit,
             bars,
+            collider_links,
             started: false,
             cfg,
         })
@@ -873,11 +882,12 @@ impl SimBackend {
         f64::from(worst)
     }
 
-    /// How many of the robot's colliders other than its two sole pads touch the scene (floor,
-    /// stairs, ladder, bars) now — press on it, or are inside it; the solver's speculative
-    /// contacts a centimetre away do not count: a walk touches the scene with its soles alone
+    /// The robot's links other than its two sole pads that touch the scene (floor, stairs,
+    /// ladder, bars) now — within [`TOUCHING`] of it or inside it; the solver's speculative
+    /// contacts further away do not count, though it may give them an impulse — by index into
+    /// the model's links, once per contact pair: a walk touches the scene with its soles alone
     /// (for tests).
-    pub fn scene_touches_beyond_soles(&self) -> usize {
+    pub fn scene_touches_beyond_soles(&self) -> Vec<usize> {
         let soles = [self.pads[2].collider, self.pads[3].collider];
         let scene = |h: ColliderHandle| {
             self.world
@@ -889,18 +899,25 @@ impl SimBackend {
             p.solver_manifolds()
                 .iter()
                 .flat_map(|m| &m.points)
-                .any(|q| q.data.impulse > 0.0 || q.dist < 0.0)
+                .any(|q| q.dist < TOUCHING)
+        };
+        let link = |h: ColliderHandle| {
+            self.collider_links
+                .iter()
+                .find(|(c, _)| *c == h)
+                .map(|(_, l)| *l)
         };
         self.world
             .narrow_phase
             .contact_pairs()
-            .filter(|p| match (scene(p.collider1), scene(p.collider2)) {
-                (true, false) => !soles.contains(&p.collider2),
-                (false, true) => !soles.contains(&p.collider1),
-                _ => false,
+            .filter_map(|p| match (scene(p.collider1), scene(p.collider2)) {
+                (true, false) if !soles.contains(&p.collider2) => Some((p, p.collider2)),
+                (false, true) if !soles.contains(&p.collider1) => Some((p, p.collider1)),
+                _ => None,
             })
-            .filter(|p| touching(p))
-            .count()
+            .filter(|(p, _)| touching(p))
+            .filter_map(|(_, robot)| link(robot))
+            .collect()
     }
 
     /// Centre of the scene's loose bar `i` in the world (for tests).

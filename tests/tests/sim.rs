@@ -330,7 +330,7 @@ fn view_draws_the_scene_hubod_runs_without_being_told_which() {
 
 #[test]
 fn shipped_scene_files_load() {
-    for name in ["stairs", "ladder", "ladder-on-rung"] {
+    for name in ["stairs", "stairs-top", "ladder", "ladder-on-rung"] {
         let path = format!(
             "{}/../sim-backend/scenes/{name}.toml",
             env!("CARGO_MANIFEST_DIR")

@@ -26,14 +26,21 @@ E-stop during a walk holds every joint where it is, as everywhere else: on a rea
 the simulator the robot may then fall, a foot in the air. `hubo walk stop` is the gentle way:\n\
 the step in the air lands, then the feet come together.\n\
 \n\
+Stairs: `--stairs up|down` climbs one tread per pair of steps (the leading foot steps on, the\n\
+other closes beside it; the feet take turns at leading), the rise and tread those of the stairs\n\
+in hubod's scene unless --rise and --tread give them. The robot stands square to the stair, its\n\
+toes 2 cm before the first riser going up, or 2 cm over the nosing going down (the shipped\n\
+scenes stairs.toml and stairs-top.toml start it so).\n\
+\n\
 Examples: hubo walk --steps 10 --length 0.2 --period 0.9\n\
           hubo walk --steps 8 --length 0 --turn 12      (about 90° to the left, in place)\n\
-          hubo walk --steps 10 --length 0 --side 0.05   (0.5 m to the left)"
+          hubo walk --steps 10 --length 0 --side 0.05   (0.5 m to the left)\n\
+          hubo walk --stairs up --steps 4               (4 treads: 8 steps of 2 s)"
 )]
 pub struct Args {
     #[command(subcommand)]
     what: Option<What>,
-    /// Footsteps (the last brings the trailing foot alongside).
+    /// Footsteps (the last brings the trailing foot alongside); with --stairs, treads.
     #[arg(long, default_value_t = 4, value_name = "N")]
     steps: u32,
     /// Forward travel per step, m (negative: backwards).
@@ -60,26 +67,33 @@ pub struct Args {
         allow_negative_numbers = true
     )]
     turn: f64,
-    /// Time per step, s.
-    #[arg(long, default_value_t = 1.0, value_name = "S")]
-    period: f64,
+    /// Time per step, s [1; 2 with --stairs].
+    #[arg(long, value_name = "S")]
+    period: Option<f64>,
     /// Swing-foot lift, m.
     #[arg(long, default_value_t = 0.04, value_name = "M")]
     lift: f64,
-    /// Height gained per step, m (stairs: the rise; negative going down).
-    #[arg(
-        long,
-        default_value_t = 0.0,
-        value_name = "M",
-        allow_negative_numbers = true
-    )]
-    rise: f64,
+    /// Height gained per step, m (negative: down); with --stairs, the stair's rise (positive).
+    #[arg(long, value_name = "M", allow_negative_numbers = true)]
+    rise: Option<f64>,
+    /// Up or down the stairs: one tread per pair of steps.
+    #[arg(long, value_enum, value_name = "WAY", conflicts_with_all = ["length", "side", "turn"])]
+    stairs: Option<Way>,
+    /// With --stairs: the tread's depth, m [the scene's].
+    #[arg(long, value_name = "M", requires = "stairs")]
+    tread: Option<f64>,
     /// Start the walk and return at once (else: follow it to its end, exit 1 if it fails).
     #[arg(long)]
     no_wait: bool,
     /// The outcome as one JSON object.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum Way {
+    Up,
+    Down,
 }
 
 #[derive(clap::Subcommand, Debug, Clone)]
@@ -118,9 +132,18 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     req.args[walk_args::LENGTH] = args.length;
     req.args[walk_args::SIDE] = args.side;
     req.args[walk_args::TURN] = args.turn.to_radians();
-    req.args[walk_args::PERIOD] = args.period;
+    req.args[walk_args::PERIOD] = args.period.unwrap_or(1.0);
     req.args[walk_args::LIFT] = args.lift;
-    req.args[walk_args::RISE] = args.rise;
+    req.args[walk_args::RISE] = args.rise.unwrap_or(0.0);
+    if let Some(way) = args.stairs {
+        let (rise, tread) = stair_of(&client, args.rise, args.tread)?;
+        // Each tread takes two footsteps: hubod counts (and checks) footsteps.
+        req.args[walk_args::STEPS] = 2.0 * f64::from(args.steps);
+        req.args[walk_args::LENGTH] = tread;
+        req.args[walk_args::RISE] = if way == Way::Up { rise } else { -rise };
+        req.args[walk_args::PERIOD] = args.period.unwrap_or(2.0);
+        req.args[walk_args::GAIT] = 1.0;
+    }
     let (ok, text) = send(instance, req)?;
     if !ok {
         eprintln!("{text}");
@@ -133,6 +156,31 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     follow(&client, &before, args.json)
+}
+
+/// The stair's rise and tread: as given, else from the stairs of hubod's scene.
+fn stair_of(client: &Client, rise: Option<f64>, tread: Option<f64>) -> Result<(f64, f64)> {
+    if let Some(r) = rise
+        && r <= 0.0
+    {
+        bail!(
+            "--rise = {r}: with --stairs it is the stair's rise, above 0 (say up or down by --stairs)"
+        );
+    }
+    let (rise, tread) = match (rise, tread) {
+        (Some(r), Some(t)) => (r, t),
+        _ => {
+            let scene = client.scene(Duration::from_secs(2))?;
+            let Some(s) = scene.scene.stairs else {
+                bail!(
+                    "hubod's scene ({}) has no stairs: give the stair's --rise and --tread",
+                    scene.file
+                );
+            };
+            (rise.unwrap_or(s.rise), tread.unwrap_or(s.tread))
+        }
+    };
+    Ok((rise, tread))
 }
 
 /// A ZMP error as text (NaN: the feet measure no ZMP, as on the kinematic robot).
