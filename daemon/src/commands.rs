@@ -120,7 +120,11 @@ pub struct WalkRequest {
     pub params: hubo_control::walk::WalkParams,
 }
 
-/// Board commands taken during an e-stop: those that cannot move a joint.
+/// The largest push taken, N·s (the robot's momentum at about 7 m/s).
+const MAX_PUSH: f64 = 1000.0;
+
+/// Board commands taken during an e-stop: those that cannot move a joint (a push of the
+/// simulated robot moves none).
 fn allowed_in_estop(code: CommandCode) -> bool {
     !matches!(
         code,
@@ -286,6 +290,17 @@ fn board_request(req: &CommandRequest, code: CommandCode) -> Result<BoardRequest
             slot,
             on: req.args[0] != 0.0,
         },
+        CommandCode::Push => {
+            let impulse = [req.args[0], req.args[1], req.args[2]];
+            for (field, v) in ["push.x", "push.y", "push.z"].into_iter().zip(impulse) {
+                if !(v.is_finite() && v.abs() <= MAX_PUSH) {
+                    return invalid(format_args!(
+                        "{field} = {v}: must be within ±{MAX_PUSH} N·s"
+                    ));
+                }
+            }
+            BoardCommand::Push { impulse }
+        }
         CommandCode::EStop | CommandCode::Release | CommandCode::Walk | CommandCode::WalkStop => {
             unreachable!("not a board command")
         }
@@ -321,6 +336,13 @@ pub fn send_board<S: Copy + Eq>(
                     Hold::Measured => ctl.hold_at(s, measured[s]),
                     Hold::At(v) => ctl.hold_at(s, *v),
                 }
+            }
+            if let BoardCommand::Push { impulse: [x, y, z] } = b.cmd {
+                return reply_with(
+                    b.id,
+                    CommandStatus::Ok,
+                    format_args!("pushed the torso by ({x}, {y}, {z}) N·s"),
+                );
             }
             let what = if code == CommandCode::NullImu {
                 "IMU"

@@ -165,8 +165,9 @@ pub enum CommandFault {
     NotEncodable,
 }
 
-/// A command to the robot's boards (Hubo-ACH's console commands). `slot` `None` = all.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// A command to the robot's boards (Hubo-ACH's console commands), or to the simulator (a push).
+/// `slot` `None` = all.
+#[derive(Debug, Clone, Copy, PartialEq)]
 #[allow(missing_docs)] // `slot` = Hubo-ACH joint slot, `on` = switch on
 pub enum BoardCommand {
     /// Find the home switch.
@@ -183,7 +184,16 @@ pub enum BoardCommand {
     InitBoard { slot: Option<usize> },
     /// Motor driver on or off.
     Fet { slot: Option<usize>, on: bool },
+    /// Push the simulated robot's torso: an impulse, world frame, N·s (finite, checked by the
+    /// caller). Only the simulator can.
+    Push { impulse: [f64; 3] },
 }
+
+/// The refusal of a push by a backend that is not a simulator.
+pub const NOT_A_SIMULATOR: Refusal = Refusal {
+    reason: "only the simulated robot can be pushed (the sim backend)",
+    slot: None,
+};
 
 /// Why a board command was refused: a fixed reason and the joint it is about (no allocation:
 /// commands are handled inside the loop).
@@ -218,10 +228,12 @@ pub trait Backend: Send {
     /// refuse. On success, returns the joints whose reference must now be held at a position
     /// (`Some(value)`: that value; `None`: the measured position) — e.g. 0 after homing.
     fn board_command(&mut self, cmd: BoardCommand) -> Result<HoldAt, Refusal> {
-        let _ = cmd;
-        Err(Refusal {
-            reason: "this backend has no boards: home, ctrl, zero, null, init and fet are for the can backend",
-            slot: None,
+        Err(match cmd {
+            BoardCommand::Push { .. } => NOT_A_SIMULATOR,
+            _ => Refusal {
+                reason: "this backend has no boards: home, ctrl, zero, null, init and fet are for the can backend",
+                slot: None,
+            },
         })
     }
 }

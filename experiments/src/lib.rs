@@ -13,16 +13,20 @@ pub mod ladder_four_point;
 pub mod lockstep;
 pub mod plot;
 pub mod static_bounds;
+pub mod walking;
 pub mod zmp_lean;
 
 use std::fmt::Write as _;
 
 /// The experiments, by the name `hubo experiment` takes.
-pub const NAMES: [&str; 4] = [
+pub const NAMES: [&str; 7] = [
     "static-bounds",
     "zmp-lean",
     "ladder-four-point",
     "ladder-distance",
+    "walk-map",
+    "walk-feedback",
+    "walk-push",
 ];
 
 /// How to run.
@@ -150,6 +154,9 @@ pub fn run(
             "static-bounds" => static_bounds::run(opts, progress),
             "zmp-lean" => zmp_lean::run(opts, progress),
             "ladder-four-point" => ladder_four_point::run(opts, progress),
+            "walk-map" => walking::map(opts, progress),
+            "walk-feedback" => walking::feedback(opts, progress),
+            "walk-push" => walking::push(opts, progress),
             _ => ladder_distance::run(opts, progress),
         };
         out.push(result.map_err(|reason| ExperimentError::Failed {

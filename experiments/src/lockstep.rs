@@ -122,6 +122,13 @@ impl Sim {
         )
     }
 
+    /// Pushes the torso with `impulse` (world frame, N·s) within the next physics step.
+    pub fn push(&mut self, impulse: [f64; 3]) -> Result<(), SetupError> {
+        self.backend
+            .push_torso(impulse)
+            .map_err(|e| SetupError(e.to_string()))
+    }
+
     /// The robot's links other than its soles that touch the scene now, by name.
     pub fn touches_beyond_soles(&self) -> Vec<String> {
         self.backend

@@ -280,3 +280,124 @@ fn draw_confusion(
         .map_err(|e| e.to_string())?;
     Ok(())
 }
+
+/// One cell of a success map.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapCell {
+    /// Its column's value.
+    pub x: f64,
+    /// Its row's value.
+    pub y: f64,
+    /// Succeeded (green) or not (red).
+    pub ok: bool,
+    /// Written in the cell.
+    pub label: String,
+}
+
+/// One success map: a grid of the distinct x and y values of its cells.
+#[derive(Debug, Clone, Default)]
+pub struct MapPanel<'a> {
+    /// Under the x axis.
+    pub x_label: &'a str,
+    /// Beside the y axis.
+    pub y_label: &'a str,
+    /// Names for the x values in order (empty: the numbers).
+    pub x_names: Vec<String>,
+    /// Names for the y values in order (empty: the numbers).
+    pub y_names: Vec<String>,
+    /// The cells.
+    pub cells: Vec<MapCell>,
+}
+
+/// Success maps side by side.
+pub fn map_svg(title: &str, panels: &[MapPanel<'_>]) -> String {
+    let mut out = String::new();
+    {
+        let named = panels.iter().any(|p| !p.y_names.is_empty());
+        let width = (520 * panels.len().max(1) as u32).max(if named { 960 } else { 860 });
+        let root = SVGBackend::with_string(&mut out, (width, 540)).into_drawing_area();
+        let _ = root.fill(&WHITE);
+        let root = root.titled(title, ("sans-serif", 18)).unwrap_or(root);
+        let areas = root.split_evenly((1, panels.len().max(1)));
+        for (area, panel) in areas.iter().zip(panels) {
+            let _ = draw_map(area, panel);
+        }
+        let _ = root.present();
+    }
+    out
+}
+
+/// The distinct values, in order.
+fn levels(values: impl Iterator<Item = f64>) -> Vec<f64> {
+    let mut v: Vec<f64> = values.collect();
+    v.sort_by(f64::total_cmp);
+    v.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+    v
+}
+
+fn draw_map(
+    area: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    panel: &MapPanel<'_>,
+) -> Result<(), Box<dyn std::error::Error + 'static>> {
+    let cells = &panel.cells;
+    let xs = levels(cells.iter().map(|c| c.x));
+    let ys = levels(cells.iter().map(|c| c.y));
+    let index = |v: &[f64], x: f64| v.iter().position(|l| (l - x).abs() < 1e-9).unwrap_or(0) as f64;
+    let mut chart = ChartBuilder::on(area)
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(if panel.y_names.is_empty() { 64 } else { 300 })
+        .build_cartesian_2d(-0.5..xs.len() as f64 - 0.5, -0.5..ys.len() as f64 - 0.5)
+        .map_err(|e| e.to_string())?;
+    let name = |v: &[f64], names: &[String], x: &f64| {
+        let i = x.round();
+        if (x - i).abs() < 1e-6 && i >= 0.0 {
+            let i = i as usize;
+            names
+                .get(i)
+                .cloned()
+                .or_else(|| v.get(i).map(|l| format!("{l}")))
+                .unwrap_or_default()
+        } else {
+            String::new()
+        }
+    };
+    chart
+        .configure_mesh()
+        .x_desc(panel.x_label)
+        .y_desc(if panel.y_names.is_empty() {
+            panel.y_label
+        } else {
+            ""
+        })
+        .x_labels(xs.len() * 2 + 1)
+        .y_labels(ys.len() * 2 + 1)
+        .x_label_formatter(&|x| name(&xs, &panel.x_names, x))
+        .y_label_formatter(&|y| name(&ys, &panel.y_names, y))
+        .disable_mesh()
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let green = RGBColor(120, 200, 120);
+    let red = RGBColor(230, 110, 100);
+    chart
+        .draw_series(cells.iter().map(|c| {
+            let (x, y) = (index(&xs, c.x), index(&ys, c.y));
+            Rectangle::new(
+                [(x - 0.47, y - 0.47), (x + 0.47, y + 0.47)],
+                if c.ok { green } else { red }.filled(),
+            )
+        }))
+        .map_err(|e| e.to_string())?;
+    let size = if xs.len() > 6 { 11 } else { 14 };
+    chart
+        .draw_series(cells.iter().map(|c| {
+            let (x, y) = (index(&xs, c.x), index(&ys, c.y));
+            Text::new(
+                c.label.clone(),
+                (x - 0.35, y + 0.1),
+                ("sans-serif", size).into_font(),
+            )
+        }))
+        .map_err(|e| e.to_string())?;
+    Ok(())
+}

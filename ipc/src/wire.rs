@@ -995,6 +995,9 @@ pub enum CommandCode {
     Walk = 11,
     /// Stop the walk: finish the step in the air, then stand on both feet.
     WalkStop = 12,
+    /// Push the simulated robot's torso: `args[0..3]` an impulse, world frame, N·s (the sim
+    /// backend only; the others refuse).
+    Push = 13,
 }
 
 impl CommandCode {
@@ -1013,6 +1016,7 @@ impl CommandCode {
             10 => Self::Fet,
             11 => Self::Walk,
             12 => Self::WalkStop,
+            13 => Self::Push,
             _ => return None,
         })
     }

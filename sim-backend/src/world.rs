@@ -1,6 +1,8 @@
 //! Building the rapier world from the model and scene, stepping it, and reading the sensors.
 
-use hubo_drivers::{Backend, BackendError, Command, Measured, follow};
+use hubo_drivers::{
+    Backend, BackendError, BoardCommand, Command, Hold, HoldAt, Measured, Refusal, follow,
+};
 use hubo_ipc::wire::{
     BaseState, ContactPoint, FtState, ImuState, MAX_PAD_CONTACTS, NUM_SLOTS, PadContacts,
     backend_kind,
@@ -96,6 +98,9 @@ pub struct SimBackend {
     world: PhysicsWorld,
     joints: Vec<SimJoint>,
     pelvis: RigidBodyHandle,
+    /// The torso's body, and a push waiting for the next physics step (an impulse, N·s).
+    torso: RigidBodyHandle,
+    push: Option<Vec3>,
     /// FT sensors in Hubo-ACH's order: RHFT, LHFT, RFFT, LFFT.
     pads: [Pad; 4],
     /// The joint table's limits: what `write` accepts.
@@ -476,6 +481,10 @@ impl SimBackend {
             }
         }
         let pelvis = bodies[robot.root].expect("root body");
+        let torso = robot
+            .link("torso")
+            .and_then(|l| bodies[owner[l].0])
+            .ok_or_else(|| SimError::Model("the model has no torso".into()))?;
         if world.multibody_joints.rigid_body_link(pelvis).is_none() {
             return Err(SimError::Model("the pelvis is not in a multibody".into()));
         }
@@ -594,6 +603,8 @@ impl SimBackend {
             world,
             joints,
             pelvis,
+            torso,
+            push: None,
             pads,
             limits: *table.slots(),
             target: start,
@@ -656,10 +667,20 @@ impl SimBackend {
             self.world.bodies[j.child].add_torque(axis * torque, false);
             self.world.bodies[j.parent].add_torque(-axis * torque, false);
         }
+        // A push: its impulse as a force over this one physics step, at the torso's centre of
+        // mass (a force rather than a velocity change: the torso is a link of a multibody).
+        let push = self.push.take();
+        if let Some(impulse) = push {
+            let dt = self.world.integration_parameters.dt;
+            self.world.bodies[self.torso].add_force(impulse / dt, true);
+        }
         self.world.step();
         for j in &self.joints {
             self.world.bodies[j.child].reset_torques(false);
             self.world.bodies[j.parent].reset_torques(false);
+        }
+        if push.is_some() {
+            self.world.bodies[self.torso].reset_forces(false);
         }
         // Contact wrenches on the pads, summed over this control period.
         let inv_dt = 1.0 / self.world.integration_parameters.dt;
@@ -860,6 +881,22 @@ impl Backend for SimBackend {
         self.started = false;
         Ok(())
     }
+
+    fn board_command(&mut self, cmd: BoardCommand) -> Result<HoldAt, Refusal> {
+        match cmd {
+            BoardCommand::Push { impulse } => {
+                self.push_torso(impulse).map_err(|_| Refusal {
+                    reason: "a push must be finite and within ±1000 N·s",
+                    slot: None,
+                })?;
+                Ok([Hold::Keep; NUM_SLOTS])
+            }
+            _ => Err(Refusal {
+                reason: "the simulator has no boards: home, ctrl, zero, null, init and fet are for the can backend",
+                slot: None,
+            }),
+        }
+    }
 }
 
 impl SimBackend {
@@ -918,6 +955,18 @@ impl SimBackend {
             .filter(|(p, _)| touching(p))
             .filter_map(|(_, robot)| link(robot))
             .collect()
+    }
+
+    /// Pushes the torso: `impulse` (world frame, N·s) delivered within the next physics step.
+    /// Refused when not finite or over 1000 N·s (the robot's momentum at 7 m/s).
+    pub fn push_torso(&mut self, impulse: [f64; 3]) -> Result<(), SettingError> {
+        for (field, v) in ["push.x", "push.y", "push.z"].into_iter().zip(impulse) {
+            if !(v.is_finite() && v.abs() <= 1000.0) {
+                return Err(SettingError::new(field, v, "must be within ±1000 N·s"));
+            }
+        }
+        self.push = Some(v3(&Vector3::from(impulse)));
+        Ok(())
     }
 
     /// Centre of the scene's loose bar `i` in the world (for tests).

@@ -569,6 +569,21 @@ fn board_commands_are_refused_by_a_backend_without_boards() {
         "{}",
         text(&out.stdout)
     );
+    // Nor can the kinematic robot be pushed; a push that is not a number is refused by name.
+    let out = hubo(&inst, &["cmd", "push", "--x", "10"]);
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stdout));
+    assert!(
+        text(&out.stdout).contains("only the simulated robot can be pushed"),
+        "{}",
+        text(&out.stdout)
+    );
+    let out = hubo(&inst, &["cmd", "push", "--z", "NaN"]);
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stdout));
+    assert!(
+        text(&out.stdout).contains("push.z = NaN"),
+        "{}",
+        text(&out.stdout)
+    );
 }
 
 #[test]

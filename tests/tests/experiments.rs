@@ -48,8 +48,8 @@ fn quick(name: &str, jobs: &str) -> Value {
     }
     let svg = std::fs::read_to_string(dir.join(format!("{name}.svg"))).unwrap();
     assert!(
-        svg.starts_with("<svg") && svg.contains("<circle"),
-        "no points drawn"
+        svg.starts_with("<svg") && (svg.contains("<circle") || svg.contains("<rect")),
+        "no points or cells drawn"
     );
     let _ = std::fs::remove_dir_all(&dir);
     v["results"][name].clone()
@@ -236,4 +236,69 @@ fn ladder_distance_the_exact_methods_least_grip_lies_between_a_grip_that_failed_
         bracketed > 0,
         "no distance where 0.75 N·m fell and 1.5 N·m held: {runs:?}"
     );
+}
+
+/// The quick walk map (issue 16): the issue's walk (10 × 0.25 m at 0.8 s) and the thesis's stair
+/// (4 treads of 19.5 cm) each end standing, about as far as planned.
+#[test]
+fn walk_map_the_issue_walk_and_the_thesis_stair_end_standing_where_planned() {
+    let v = quick("walk-map", "1");
+    let runs = v["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 2, "{v}");
+    for r in runs {
+        assert_eq!(r["stood"], true, "{r}");
+    }
+    // The issue's limits: within 5 % of the planned distance, 5 cm sideways.
+    let (forward, planned) = (
+        runs[0]["forward_m"].as_f64().unwrap(),
+        runs[0]["planned_m"].as_f64().unwrap(),
+    );
+    assert!(
+        planned > 2.0 && (forward - planned).abs() <= 0.05 * planned,
+        "flat: {forward} of {planned} m"
+    );
+    assert!(
+        runs[0]["left_m"].as_f64().unwrap().abs() < 0.05,
+        "{}",
+        runs[0]
+    );
+    // Four rises, less the knees' bend from standing (0.891 m) to walking height (0.8 m).
+    let climbed = runs[1]["climbed_m"].as_f64().unwrap();
+    assert!(
+        (climbed - (4.0 * 0.195 - 0.091)).abs() < 0.05,
+        "stairs: {climbed} m"
+    );
+    assert!(
+        (v["fastest_m_per_s"].as_f64().unwrap() - 0.3125).abs() < 1e-9,
+        "{v}"
+    );
+}
+
+/// The quick feedback table: the issue's walk ends standing with the stabilizer and falls
+/// without it (the pattern alone, open loop).
+#[test]
+fn walk_feedback_the_stabilized_walk_stands_where_the_open_loop_one_falls() {
+    let v = quick("walk-feedback", "1");
+    let runs = v["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 2, "{v}");
+    assert_eq!(
+        (&runs[0]["stabilized"], &runs[0]["stood"]),
+        (&Value::Bool(true), &Value::Bool(true)),
+        "{v}"
+    );
+    assert_eq!(
+        (&runs[1]["stabilized"], &runs[1]["stood"]),
+        (&Value::Bool(false), &Value::Bool(false)),
+        "{v}"
+    );
+}
+
+/// The quick push: standing, a gentle frontal push (5 N·s) is survived, the largest (80 N·s)
+/// fells the robot.
+#[test]
+fn walk_push_a_gentle_push_is_survived_and_the_largest_is_not() {
+    let v = quick("walk-push", "1");
+    let s = &v["searches"][0];
+    assert_eq!(s["held_ns"].as_f64(), Some(5.0), "{v}");
+    assert_eq!(s["fell_ns"].as_f64(), Some(80.0), "{v}");
 }

@@ -626,3 +626,41 @@ fn the_command_line_clients_drive_the_simulator_as_they_drive_the_kinematic_robo
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// `hubo cmd push` pushes the simulated torso: a lateral impulse moves the pelvis sideways
+/// (a hard one tips the robot over); a push beyond range changes nothing and names its field.
+#[test]
+fn a_push_moves_the_simulated_robot_and_a_bad_one_is_refused_by_name() {
+    let inst = unique_instance("simpush");
+    let (_d, reader) = Daemon::start_with_reader(&inst, &["--backend", "sim"]);
+    let before = reader.next(Duration::from_secs(5)).unwrap();
+    let bad = hubo_tests::hubo(&inst, &["cmd", "push", "--y", "5000"]);
+    assert_eq!(bad.status.code(), Some(1));
+    let text = String::from_utf8_lossy(&bad.stdout);
+    assert!(
+        text.contains("push.y = 5000") && text.contains("1000"),
+        "{text}"
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let still = reader.next(Duration::from_secs(2)).unwrap();
+    let moved = |a: &StateFrame, b: &StateFrame| (b.base.position[1] - a.base.position[1]).abs();
+    assert!(moved(&before, &still) < 0.005, "a refused push moved it");
+    let out = hubo_tests::hubo(&inst, &["cmd", "push", "--y", "60"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("pushed the torso by (0, 60, 0)"),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let after = reader.next(Duration::from_secs(2)).unwrap();
+    assert!(
+        moved(&still, &after) > 0.02,
+        "60 N·s to the left moved the pelvis {:.3} m",
+        moved(&still, &after)
+    );
+}

@@ -765,6 +765,7 @@ impl Cycle {
                     },
                 );
             }
+            BoardCommand::Push { .. } => return Err(crate::backend::NOT_A_SIMULATOR),
             BoardCommand::InitBoard { slot } | BoardCommand::Fet { slot, .. } => {
                 let slot = selected(slot)?;
                 self.send_per_board(slot, |board| match cmd {

@@ -7,12 +7,13 @@ use anyhow::Result;
 use hubo_ipc::wire::{ALL_JOINTS, CommandCode, CommandRequest, CommandStatus};
 use hubo_ipc::{Endpoint, Instance};
 
-/// `hubo cmd estop|release|home|ctrl|zero|null-ft|null-imu|init|fet|status`
+/// `hubo cmd estop|release|home|ctrl|zero|null-ft|null-imu|init|fet|status|push`
 #[derive(clap::Args, Debug)]
 #[command(
     after_help = "Board commands (home, ctrl, zero, null-ft, null-imu, init, fet) go to the Hubo boards through\n\
 the can backend; other backends refuse them. Joints by Hubo-ACH name (or `all`); FT sensors\n\
-RHFT, LHFT, RFFT, LFFT (or `all`). Each prints hubod's reply; exit 1 if refused.\n\
+RHFT, LHFT, RFFT, LFFT (or `all`). `push` pushes the simulated robot (sim backend only).\n\
+Each prints hubod's reply; exit 1 if refused.\n\
 Examples: hubo cmd home all; hubo cmd ctrl RKN on; hubo cmd null-ft RFFT"
 )]
 pub struct Args {
@@ -45,6 +46,35 @@ pub enum What {
     Fet { joint: String, state: OnOff },
     /// A joint's (or every joint's) board status as hubod last read it: position, current, flags.
     Status { joint: String },
+    /// Push the simulated robot's torso (sim backend only): an impulse along the world's x
+    /// (forward at the start), y (left) and z, N·s, delivered within one 1 ms physics step.
+    /// Example: hubo cmd push --x 20 (from behind; the robot weighs about 50 kg).
+    Push {
+        /// Impulse along x, N·s.
+        #[arg(
+            long,
+            default_value_t = 0.0,
+            allow_negative_numbers = true,
+            value_name = "NS"
+        )]
+        x: f64,
+        /// Impulse along y, N·s.
+        #[arg(
+            long,
+            default_value_t = 0.0,
+            allow_negative_numbers = true,
+            value_name = "NS"
+        )]
+        y: f64,
+        /// Impulse along z, N·s.
+        #[arg(
+            long,
+            default_value_t = 0.0,
+            allow_negative_numbers = true,
+            value_name = "NS"
+        )]
+        z: f64,
+    },
 }
 
 #[derive(clap::ValueEnum, Debug, Clone, Copy)]
@@ -186,6 +216,11 @@ impl<'a> Session<'a> {
                 CommandRequest::new(0, CommandCode::InitBoard, joint_arg(joint)?)
             }
             What::Fet { joint, .. } => CommandRequest::new(0, CommandCode::Fet, joint_arg(joint)?),
+            What::Push { x, y, z } => {
+                let mut r = CommandRequest::new(0, CommandCode::Push, ALL_JOINTS);
+                r.args[..3].copy_from_slice(&[*x, *y, *z]);
+                r
+            }
         };
         if let What::Fet {
             state: OnOff::On, ..

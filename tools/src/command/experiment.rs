@@ -26,6 +26,10 @@ fn names() -> Vec<&'static str> {
                  the force scales each method needs
   ladder-distance  Figs. 6.9-6.10: torso distance x finger torque, each held 20 s; where the grip fails and
                  what each method (exact, Minkowski depth 1-4) predicted
+  walk-map       issue 16: flat walks over step length x period and stair climbs over rise x period:
+                 which end standing, how far they got, the fastest
+  walk-feedback  issue 16: walks with the stabilizer on and off, with model errors the walker does not know
+  walk-push      issue 16: the largest push on the torso survived, standing and walking, stabilized and not
   all            every experiment, then one confusion table per stability method over every simulated case
 
 Every run is its own simulator in lock-step: the same command gives the same numbers."
