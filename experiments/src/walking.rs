@@ -733,41 +733,45 @@ pub fn push(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> 
     let runs = if opts.quick { 2 } else { PUSH_RUNS };
     progress.add((cases.len() * runs) as u64);
     let results = parallel(opts.jobs, &cases, |c| {
-        // Bisection on separate runs: the largest impulse survived, and the smallest that felled it.
+        // Bisection on separate runs: the largest impulse survived, the smallest that felled it,
+        // and every run's impulse and outcome.
         let (mut held, mut fell) = (0.0, f64::INFINITY);
+        let mut probes = Vec::new();
+        let mut try_one = |probe: f64| -> Result<bool, String> {
+            let stood = walk(&c.run(probe), None)?.stood();
+            progress.done();
+            probes.push((probe, stood));
+            Ok(stood)
+        };
         if opts.quick {
             // A gentle push and the largest: one should hold, the other fell it.
             for probe in [5.0, PUSH_MAX] {
-                let stood = walk(&c.run(probe), None)?.stood();
-                progress.done();
-                if stood {
+                if try_one(probe)? {
                     held = probe;
                 } else {
                     fell = fell.min(probe);
                 }
             }
-            return Ok((held, fell));
-        }
-        let mut probe = PUSH_MAX;
-        for _ in 0..runs {
-            let stood = walk(&c.run(probe), None)?.stood();
-            progress.done();
-            if stood {
-                held = probe;
-            } else {
-                fell = probe;
+        } else {
+            let mut probe = PUSH_MAX;
+            for _ in 0..runs {
+                if try_one(probe)? {
+                    held = probe;
+                } else {
+                    fell = probe;
+                }
+                if held >= PUSH_MAX {
+                    break;
+                }
+                probe = (held + fell.min(PUSH_MAX)) / 2.0;
             }
-            if held >= PUSH_MAX {
-                break;
-            }
-            probe = (held + fell.min(PUSH_MAX)) / 2.0;
         }
-        Ok((held, fell))
+        Ok((held, fell, probes))
     })?;
     let mut md = format!(
         "The largest impulse on the torso (at its centre of mass, within one 1 ms physics step) survived, by bisection on separate runs between 0 and {PUSH_MAX} N·s; \"fell at\" is the smallest that felled it. Standing: knees bent, both feet down, pushed 2 s in and watched 3 s; walking: 10 steps of 0.15 m at 0.8 s, pushed in the middle of step 5's single support, the walk had to end standing. Frontal pushes come from behind (+x), lateral ones from the right (+y).\n\n| while | push | stabilized: held | fell at | open loop: held | fell at |\n|---|---|---|---|---|---|\n"
     );
-    let mut csv = String::from("walking,lateral,stabilized,held_ns,fell_ns\n");
+    let mut csv = String::from("while,push,stabilized,impulse_ns,stood\n");
     let mut rows = Vec::new();
     let fmt = |v: f64| {
         if v.is_finite() {
@@ -776,14 +780,20 @@ pub fn push(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> 
             format!("> {PUSH_MAX} N·s")
         }
     };
-    for (c, (held, fell)) in cases.iter().zip(&results) {
-        let _ = std::fmt::Write::write_fmt(
-            &mut csv,
-            format_args!(
-                "{},{},{},{held},{fell}\n",
-                c.walking, c.lateral, c.stabilized
-            ),
-        );
+    let names = |c: &PushCase| {
+        (
+            if c.walking { "walking" } else { "standing" },
+            if c.lateral { "lateral" } else { "frontal" },
+        )
+    };
+    for (c, (held, fell, probes)) in cases.iter().zip(&results) {
+        let (while_, push) = names(c);
+        for (impulse, stood) in probes {
+            let _ = std::fmt::Write::write_fmt(
+                &mut csv,
+                format_args!("{while_},{push},{},{impulse},{stood}\n", c.stabilized),
+            );
+        }
         rows.push(
             json!({"walking": c.walking, "lateral": c.lateral, "stabilized": c.stabilized,
             "held_ns": held, "fell_ns": if fell.is_finite() { json!(fell) } else { json!(null) }}),
@@ -798,7 +808,7 @@ pub fn push(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> 
                     .find(|(c, _)| {
                         c.walking == walking && c.lateral == lateral && c.stabilized == on
                     })
-                    .map(|(_, r)| *r)
+                    .map(|(_, r)| (r.0, r.1))
             };
             let (Some(on), off) = (find(true), find(false)) else {
                 continue;
@@ -821,7 +831,7 @@ pub fn push(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> 
     let cells: Vec<MapCell> = cases
         .iter()
         .zip(&results)
-        .map(|(c, (held, _))| MapCell {
+        .map(|(c, (held, ..))| MapCell {
             x: f64::from(u8::from(!c.stabilized)),
             y: f64::from(u8::from(c.walking) * 2 + u8::from(c.lateral)),
             ok: *held > 0.0,
