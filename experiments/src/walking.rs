@@ -738,10 +738,10 @@ pub fn push(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> 
         let (mut held, mut fell) = (0.0, f64::INFINITY);
         let mut probes = Vec::new();
         let mut try_one = |probe: f64| -> Result<bool, String> {
-            let stood = walk(&c.run(probe), None)?.stood();
+            let w = walk(&c.run(probe), None)?;
             progress.done();
-            probes.push((probe, stood));
-            Ok(stood)
+            probes.push((probe, w.stood(), w.verdict()));
+            Ok(w.stood())
         };
         if opts.quick {
             // A gentle push and the largest: one should hold, the other fell it.
@@ -771,7 +771,7 @@ pub fn push(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> 
     let mut md = format!(
         "The largest impulse on the torso (at its centre of mass, within one 1 ms physics step) survived, by bisection on separate runs between 0 and {PUSH_MAX} N·s; \"fell at\" is the smallest that felled it. Standing: knees bent, both feet down, pushed 2 s in and watched 3 s; walking: 10 steps of 0.15 m at 0.8 s, pushed in the middle of step 5's single support, the walk had to end standing. Frontal pushes come from behind (+x), lateral ones from the right (+y).\n\n| while | push | stabilized: held | fell at | open loop: held | fell at |\n|---|---|---|---|---|---|\n"
     );
-    let mut csv = String::from("while,push,stabilized,impulse_ns,stood\n");
+    let mut csv = String::from("while,push,stabilized,impulse_ns,stood,verdict\n");
     let mut rows = Vec::new();
     let fmt = |v: f64| {
         if v.is_finite() {
@@ -788,10 +788,13 @@ pub fn push(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> 
     };
     for (c, (held, fell, probes)) in cases.iter().zip(&results) {
         let (while_, push) = names(c);
-        for (impulse, stood) in probes {
+        for (impulse, stood, verdict) in probes {
             let _ = std::fmt::Write::write_fmt(
                 &mut csv,
-                format_args!("{while_},{push},{},{impulse},{stood}\n", c.stabilized),
+                format_args!(
+                    "{while_},{push},{},{impulse},{stood},{verdict}\n",
+                    c.stabilized
+                ),
             );
         }
         rows.push(
