@@ -138,7 +138,13 @@ pub fn run(
         return Err(ExperimentError::Jobs { jobs: opts.jobs });
     }
     let names: Vec<&'static str> = if name == "all" {
-        NAMES.to_vec()
+        // The stability experiments, whose cases the confusion tables count; the walks run by
+        // name (walk-map alone is 109 walks).
+        NAMES
+            .iter()
+            .copied()
+            .filter(|n| !n.starts_with("walk-"))
+            .collect()
     } else {
         vec![
             NAMES

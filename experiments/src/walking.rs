@@ -838,7 +838,7 @@ pub fn push(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> 
             x: f64::from(u8::from(!c.stabilized)),
             y: f64::from(u8::from(c.walking) * 2 + u8::from(c.lateral)),
             ok: *held > 0.0,
-            label: format!("{held:.0} N·s"),
+            label: format!("{held:.1} N·s"),
         })
         .collect();
     let svg = map_svg(

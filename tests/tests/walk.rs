@@ -143,3 +143,60 @@ fn stop_ends_a_walk_early_on_both_feet_and_estop_aborts_one() {
     assert_eq!(out.status.code(), Some(1));
     assert!(text(&out).contains("e-stop"), "{}", text(&out));
 }
+
+/// Through hubod and the simulator in lock-step, as a user would: `hubo walk` and `hubo walk
+/// --stairs up` end standing, about where planned (the simulator's true pelvis, from `--json`).
+#[test]
+fn through_hubod_the_simulated_robot_walks_and_climbs_where_planned() {
+    let scenes = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../sim-backend/scenes");
+    let json = |out: &std::process::Output| -> serde_json::Value {
+        assert!(out.status.success(), "{}", text(out));
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    // Flat: 6 steps of 0.1 m.
+    let inst = unique_instance("simwalk");
+    let d = Daemon::start(&inst, &["--backend", "sim", "--clock", "lockstep"]);
+    let v = json(&hubo(
+        &inst,
+        &["walk", "--steps", "6", "--length", "0.1", "--json"],
+    ));
+    drop(d);
+    assert_eq!(v["status"], "done", "{v}");
+    let planned = v["distance_m"].as_f64().unwrap();
+    let travel = &v["sim"]["travel_m"];
+    let (x, y) = (travel[0].as_f64().unwrap(), travel[1].as_f64().unwrap());
+    assert!(
+        planned > 0.4 && (x - planned).abs() <= 0.1 * planned && y.abs() <= 0.05,
+        "walked ({x:.3}, {y:.3}) m of {planned:.3}: {v}"
+    );
+    assert!(v["sim"]["lowest_pelvis_m"].as_f64().unwrap() > 0.6, "{v}");
+    // Stairs: the rise and tread from hubod's scene; 2 treads up.
+    let inst = unique_instance("simstair");
+    let scene = scenes.join("stairs.toml");
+    let _d = Daemon::start(
+        &inst,
+        &[
+            "--backend",
+            "sim",
+            "--clock",
+            "lockstep",
+            "--scene",
+            scene.to_str().unwrap(),
+        ],
+    );
+    let v = json(&hubo(
+        &inst,
+        &["walk", "--stairs", "up", "--steps", "2", "--json"],
+    ));
+    assert_eq!(
+        (&v["status"], &v["landed"]),
+        (&"done".into(), &4.into()),
+        "{v}"
+    );
+    // Two rises of 0.195 m above the walking height (0.8 m over the lower sole), 1 mm of start gap.
+    let z = v["sim"]["pelvis_end_m"][2].as_f64().unwrap();
+    assert!(
+        (z - (0.8 + 2.0 * 0.195)).abs() < 0.03,
+        "pelvis at {z:.3} m: {v}"
+    );
+}

@@ -30,7 +30,8 @@ fn names() -> Vec<&'static str> {
                  which end standing, how far they got, the fastest
   walk-feedback  issue 16: walks with the stabilizer on and off, with model errors the walker does not know
   walk-push      issue 16: the largest push on the torso survived, standing and walking, stabilized and not
-  all            every experiment, then one confusion table per stability method over every simulated case
+  all            every experiment above but the walks, then one confusion table per stability method over
+                 every simulated case
 
 Every run is its own simulator in lock-step: the same command gives the same numbers."
 )]
