@@ -170,6 +170,10 @@ fn through_hubod_the_simulated_robot_walks_and_climbs_where_planned() {
         "walked ({x:.3}, {y:.3}) m of {planned:.3}: {v}"
     );
     assert!(v["sim"]["lowest_pelvis_m"].as_f64().unwrap() > 0.6, "{v}");
+    // The measured ZMP follows the reference to within centimetres on average (5.6 cm measured
+    // in real time); its worst is a touchdown's moment.
+    let zmp = v["mean_zmp_error_m"].as_f64().unwrap();
+    assert!(zmp < 0.1, "mean ZMP error {zmp} m: {v}");
     // Stairs: the rise and tread from hubod's scene; 2 treads up.
     let inst = unique_instance("simstair");
     let scene = scenes.join("stairs.toml");

@@ -199,6 +199,8 @@ fn follow(client: &Client, before: &StateFrame, as_json: bool) -> Result<ExitCod
     let started = Instant::now();
     let (mut first, mut last_landed) = (None::<StateFrame>, u32::MAX);
     let mut worst_zmp = f64::NAN;
+    // The mean over the frames that measured one (the worst is a touchdown's moment).
+    let (mut zmp_sum, mut zmp_frames) = (0.0, 0u32);
     let mut lowest_base = f64::INFINITY;
     let shown = !as_json;
     loop {
@@ -216,6 +218,10 @@ fn follow(client: &Client, before: &StateFrame, as_json: bool) -> Result<ExitCod
         }
         let first = *first.get_or_insert(f);
         worst_zmp = worst_zmp.max(c.zmp_error_m);
+        if c.zmp_error_m.is_finite() {
+            zmp_sum += c.zmp_error_m;
+            zmp_frames += 1;
+        }
         if f.backend == backend_kind::SIM {
             lowest_base = lowest_base.min(f.base.position[2]);
         }
@@ -234,6 +240,11 @@ fn follow(client: &Client, before: &StateFrame, as_json: bool) -> Result<ExitCod
         if c.status == st::RUNNING {
             continue;
         }
+        let mean_zmp = if zmp_frames > 0 {
+            zmp_sum / f64::from(zmp_frames)
+        } else {
+            f64::NAN
+        };
         let status = match c.status {
             st::DONE => "done",
             st::FAILED => "failed",
@@ -258,6 +269,7 @@ fn follow(client: &Client, before: &StateFrame, as_json: bool) -> Result<ExitCod
                     "distance_m": c.distance_m,
                     "time_s": c.time_s,
                     "worst_zmp_error_m": worst_zmp,
+                    "mean_zmp_error_m": mean_zmp,
                     "failure": (c.status == st::FAILED).then(|| c.failure()),
                     "sim": sim,
                 })
@@ -270,12 +282,18 @@ fn follow(client: &Client, before: &StateFrame, as_json: bool) -> Result<ExitCod
                 c.failure()
             );
         } else {
+            let zmp = if mean_zmp.is_nan() {
+                "ZMP not measured".to_owned()
+            } else {
+                format!(
+                    "ZMP error mean {:.0} mm, worst {:.0} mm",
+                    mean_zmp * 1e3,
+                    worst_zmp * 1e3
+                )
+            };
             println!(
-                "walk {status}: {} steps, {:.2} m in {:.1} s (worst {})",
-                c.landed,
-                c.distance_m,
-                c.time_s,
-                zmp_text(worst_zmp)
+                "walk {status}: {} steps, {:.2} m in {:.1} s ({zmp})",
+                c.landed, c.distance_m, c.time_s
             );
         }
         return Ok(if c.status == st::DONE {
