@@ -13,6 +13,7 @@ pub mod drchubo_urdf;
 mod errors;
 pub mod ik;
 mod joint_table;
+pub mod ladder_grid;
 pub mod ladder_pose;
 pub mod robot;
 pub mod scene;

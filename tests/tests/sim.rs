@@ -664,3 +664,70 @@ fn a_push_moves_the_simulated_robot_and_a_bad_one_is_refused_by_name() {
         moved(&still, &after)
     );
 }
+
+/// `hubo ladder grid` writes the thesis's grid (§5.2.2: 70-90° by 1°, 20-35 cm by 1 cm): every
+/// file a scene that loads, its parameters in ladders.csv, and hubod simulates one of them.
+#[test]
+fn the_ladder_grid_is_every_incline_by_every_spacing_and_hubod_runs_its_scenes() {
+    let dir = std::env::temp_dir().join(format!("hubo-ladder-grid-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = hubo_tests::hubo(
+        "unused",
+        &["ladder", "grid", "--out", dir.to_str().unwrap(), "--json"],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["count"], 336, "{v}");
+    let index = std::fs::read_to_string(dir.join("ladders.csv")).unwrap();
+    assert_eq!(index.lines().count(), 337);
+    for line in index.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let scene = hubo_model::Scene::load(&dir.join(f[0])).unwrap();
+        let l = scene.ladder.unwrap();
+        assert_eq!(l.incline_deg, f[1].parse::<f64>().unwrap(), "{line}");
+        assert_eq!(l.rung_spacing, f[2].parse::<f64>().unwrap(), "{line}");
+    }
+    let one = dir.join("ladder-90deg-35cm.toml");
+    let status = std::process::Command::new(hubo_tests::bin("hubod"))
+        .args([
+            "--backend",
+            "sim",
+            "--no-rt",
+            "--cycles",
+            "10",
+            "--instance",
+        ])
+        .arg(unique_instance("grid"))
+        .arg("--scene")
+        .arg(&one)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success(), "hubod on {}", one.display());
+    // A bad range changes nothing and names itself.
+    let bad = hubo_tests::hubo(
+        "unused",
+        &[
+            "ladder",
+            "grid",
+            "--out",
+            dir.to_str().unwrap(),
+            "--inclines",
+            "80:95:5",
+        ],
+    );
+    assert!(!bad.status.success());
+    let e = String::from_utf8_lossy(&bad.stderr);
+    assert!(e.contains("ladder.incline_deg") && e.contains("95"), "{e}");
+    assert_eq!(
+        std::fs::read_dir(&dir).unwrap().count(),
+        337,
+        "the refused grid wrote files"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -45,7 +45,7 @@ enum Command {
     Top(command::top::Args),
     /// Trajectories: run a file inside hubod (--wait), cancel, or check it without moving.
     Traj(command::traj::Args),
-    /// Walk (inside hubod's loop): --steps --length --side --turn --period; `stop`.
+    /// Walk (inside hubod's loop): --steps --length --side --turn --period, --stairs up|down; `stop`.
     Walk(command::walk::Args),
     /// Latency histogram of hubod's loop (wake-up, period, phases); --vs-cyclictest, --plot.
     Jitter(command::jitter::Args),
@@ -53,6 +53,8 @@ enum Command {
     Stability(command::stability::Args),
     /// Rerun one of the thesis's experiments in the simulator: tables, CSV, SVG, JSON.
     Experiment(command::experiment::Args),
+    /// Ladder scenes: `grid` writes the thesis's grid of inclines × rung spacings (§5.2.2).
+    Ladder(command::ladder::Args),
 }
 
 fn main() -> ExitCode {
@@ -76,6 +78,7 @@ fn main() -> ExitCode {
             Command::Record(a) => command::record::run(&instance, a),
             // In-process simulators: no hubod involved.
             Command::Experiment(a) => command::experiment::run(a),
+            Command::Ladder(a) => command::ladder::run(a),
         });
     hubo_tools::exit::report(result)
 }

@@ -7,6 +7,7 @@ pub mod console;
 pub mod demo;
 pub mod experiment;
 pub mod jitter;
+pub mod ladder;
 pub mod pose;
 pub mod read;
 pub mod record;
