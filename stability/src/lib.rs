@@ -20,6 +20,7 @@
 
 pub mod exact;
 pub mod file;
+pub mod gate;
 #[cfg(feature = "hull")]
 pub mod hull;
 pub mod methods;
