@@ -17,7 +17,6 @@ use hubo_control::controller::{Input, LoopController, Output, Status};
 use hubo_control::estimate::{Estimator, EstimatorSettings, ImuKind, PELVIS_IMU};
 use hubo_control::walk::{Gait, WalkParams, Walker, WalkerSettings};
 use hubo_ipc::wire::NUM_SLOTS;
-use hubo_model::scene::Stairs;
 use hubo_model::sim::SimConfig;
 use hubo_model::{JointTable, Robot, Scene};
 use serde_json::json;
@@ -303,24 +302,19 @@ pub fn stairs(treads: u32, rise: f64, period: f64) -> WalkParams {
     }
 }
 
-/// The stair scene of `sim-backend/scenes/stairs.toml` with another rise: the robot at the origin,
-/// its toes 2 cm before the first riser, the arms in to clear the handrails.
-pub fn stair_scene(rise: f64) -> Scene {
-    let mut scene = Scene {
-        stairs: Some(Stairs {
-            distance: 0.13,
-            steps: 5,
-            rise,
-            tread: TREAD,
-            landing: Some(1.0),
-            ..Stairs::default()
-        }),
-        ..Scene::default()
-    };
-    for (j, v) in [("RSR", 0.12), ("LSR", -0.12), ("REB", -0.5), ("LEB", -0.5)] {
-        scene.start.joints.insert(j.into(), v);
+/// The stair scene `sim-backend/scenes/stairs.toml` (built in) with another rise: the robot at
+/// the origin, its toes 2 cm before the first riser, the arms in to clear the handrails.
+pub fn stair_scene(rise: f64) -> Result<Scene, String> {
+    let mut scene = Scene::parse(
+        include_str!("../../sim-backend/scenes/stairs.toml"),
+        "stairs.toml",
+    )
+    .map_err(|e| e.to_string())?;
+    if let Some(s) = scene.stairs.as_mut() {
+        s.rise = rise;
     }
-    scene
+    scene.validate().map_err(|e| e.to_string())?;
+    Ok(scene)
 }
 
 /// `robot` with `kg` more at the centre of mass of `link` (its inertia scaled with its mass):
@@ -373,7 +367,7 @@ pub fn map(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> {
                 "stairs",
                 r,
                 p,
-                Run::new(stair_scene(r), stairs(MAP_TREADS, r, p)),
+                Run::new(stair_scene(r)?, stairs(MAP_TREADS, r, p)),
             ));
         }
     }
@@ -520,7 +514,7 @@ pub fn map(opts: &Options, progress: &dyn Progress) -> Result<Outcome, String> {
 }
 
 /// The walks of `walk-feedback`, by name.
-fn feedback_walks(quick: bool) -> Vec<(&'static str, Scene, WalkParams)> {
+fn feedback_walks(quick: bool) -> Result<Vec<(&'static str, Scene, WalkParams)>, String> {
     let flat = (
         "10 × 0.25 m at 0.8 s",
         Scene::default(),
@@ -532,9 +526,9 @@ fn feedback_walks(quick: bool) -> Vec<(&'static str, Scene, WalkParams)> {
         },
     );
     if quick {
-        return vec![flat];
+        return Ok(vec![flat]);
     }
-    vec![
+    Ok(vec![
         flat,
         (
             "10 × 0.15 m at 1.0 s",
@@ -548,10 +542,10 @@ fn feedback_walks(quick: bool) -> Vec<(&'static str, Scene, WalkParams)> {
         ),
         (
             "4 treads up (rise 0.195 m, 2 s)",
-            stair_scene(0.195),
+            stair_scene(0.195)?,
             stairs(4, 0.195, 2.0),
         ),
-    ]
+    ])
 }
 
 /// `walk-feedback`.
@@ -567,7 +561,7 @@ pub fn feedback(opts: &Options, progress: &dyn Progress) -> Result<Outcome, Stri
         ]
     };
     let mut runs = Vec::new();
-    for (name, scene, params) in feedback_walks(opts.quick) {
+    for (name, scene, params) in feedback_walks(opts.quick)? {
         for (error, robot) in &errors {
             for on in [true, false] {
                 let mut run = Run::new(scene.clone(), params).stabilized(on);
