@@ -282,7 +282,7 @@ fn heading(pose: &Isometry3<f64>) -> f64 {
 }
 
 /// `a − b` wrapped into (−π, π].
-fn angle_diff(a: f64, b: f64) -> f64 {
+pub fn angle_diff(a: f64, b: f64) -> f64 {
     let d = (a - b).rem_euclid(std::f64::consts::TAU);
     if d > std::f64::consts::PI {
         d - std::f64::consts::TAU

@@ -15,7 +15,7 @@ use std::io::Write;
 
 use hubo_control::controller::{Input, LoopController, Output, Status};
 use hubo_control::estimate::{Estimator, EstimatorSettings, ImuKind, PELVIS_IMU};
-use hubo_control::walk::{Gait, WalkParams, Walker, WalkerSettings};
+use hubo_control::walk::{Gait, WalkParams, Walker, WalkerSettings, angle_diff};
 use hubo_ipc::wire::NUM_SLOTS;
 use hubo_model::sim::SimConfig;
 use hubo_model::{JointTable, Robot, Scene};
@@ -133,13 +133,6 @@ impl Walked {
             format!("✗ {why} at step {}", self.landed)
         }
     }
-}
-
-/// `a` wrapped into (−π, π].
-fn wrap(a: f64) -> f64 {
-    let tau = std::f64::consts::TAU;
-    let d = a.rem_euclid(tau);
-    if d > std::f64::consts::PI { d - tau } else { d }
 }
 
 /// Runs one walk; `trace` gets one line per cycle (time, ZMP reference x y, preview COM x y,
@@ -274,7 +267,7 @@ pub fn walk(run: &Run, mut trace: Option<&mut dyn Write>) -> Result<Walked, Stri
         planned: walker.progress().distance,
         forward: c * d.x + s * d.y,
         left: -s * d.x + c * d.y,
-        yaw: wrap(sim.base().rotation.euler_angles().2 - h0),
+        yaw: angle_diff(sim.base().rotation.euler_angles().2, h0),
         climbed: d.z,
         lowest,
         tipped,

@@ -35,7 +35,7 @@ scenes stairs.toml and stairs-top.toml start it so).\n\
 Examples: hubo walk --steps 10 --length 0.2 --period 0.9\n\
           hubo walk --steps 8 --length 0 --turn 12      (about 90° to the left, in place)\n\
           hubo walk --steps 10 --length 0 --side 0.05   (0.5 m to the left)\n\
-          hubo walk --stairs up --steps 4               (4 treads: 8 steps of 2 s)"
+          hubo walk --stairs up --steps 4               (4 treads: 8 steps of 2 s; down 2.5 s)"
 )]
 pub struct Args {
     #[command(subcommand)]
@@ -67,7 +67,7 @@ pub struct Args {
         allow_negative_numbers = true
     )]
     turn: f64,
-    /// Time per step, s [1; 2 with --stairs].
+    /// Time per step, s [1; with --stairs 2 up, 2.5 down].
     #[arg(long, value_name = "S")]
     period: Option<f64>,
     /// Swing-foot lift, m.
@@ -141,7 +141,10 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
         req.args[walk_args::STEPS] = 2.0 * f64::from(args.steps);
         req.args[walk_args::LENGTH] = tread;
         req.args[walk_args::RISE] = if way == Way::Up { rise } else { -rise };
-        req.args[walk_args::PERIOD] = args.period.unwrap_or(2.0);
+        // Measured in the simulator (experiments/tests/walk.rs): 4 treads of 19.5 cm stood at
+        // 2 s a step up; down, 2 s fell at the 7th step and 2.5 s stood.
+        let default = if way == Way::Up { 2.0 } else { 2.5 };
+        req.args[walk_args::PERIOD] = args.period.unwrap_or(default);
         req.args[walk_args::GAIT] = 1.0;
     }
     let (ok, text) = send(instance, req)?;
