@@ -5,6 +5,8 @@
 //! - [`filter`]: first-order low-pass filters by cut-off frequency.
 //! - [`estimate`]: the [`Estimator`](estimate::Estimator): joint velocity, FT wrenches, pelvis
 //!   attitude from the IMU, the feet's centres of pressure and ZMP, the support phase.
+//! - [`climb`]: the [`Climber`](climb::Climber): a planned ladder climb played primitive by
+//!   primitive, each change of stance gated by the exact stability method (beside the loop).
 //! - [`controller`]: the interface of a controller in the cycle ([`LoopController`]).
 //! - [`preview`]: ZMP preview control of the cart-table model (Kajita et al. 2003).
 //! - [`walk`]: the [`Walker`](walk::Walker): footsteps generated ahead, the whole COM by preview
@@ -12,6 +14,7 @@
 //! - [`stabilizer`]: the walk's feedback: the measured DCM against the plan's, and each foot's
 //!   ankle turned until its centre of pressure is where that wants it.
 
+pub mod climb;
 pub mod controller;
 pub mod estimate;
 pub mod filter;

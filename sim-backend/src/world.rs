@@ -7,6 +7,7 @@ use hubo_ipc::wire::{
     BaseState, ContactPoint, FtState, ImuState, MAX_PAD_CONTACTS, NUM_SLOTS, PadContacts,
     backend_kind,
 };
+use hubo_model::collide::{pose_of, shape_of};
 use hubo_model::robot::{Drive, JointKind, ShapeKind};
 use hubo_model::{JointLimits, JointPart, JointTable, Robot, Scene, SettingError};
 use nalgebra::{Isometry3, Matrix3, Vector3};
@@ -126,14 +127,6 @@ fn v3(v: &Vector3<f64>) -> Vec3 {
     Vec3::new(v.x as f32, v.y as f32, v.z as f32)
 }
 
-fn pose_of(iso: &Isometry3<f64>) -> Pose {
-    let q = iso.rotation.quaternion();
-    Pose::from_parts(
-        v3(&iso.translation.vector),
-        Quat::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32),
-    )
-}
-
 fn mat3(m: &Matrix3<f64>) -> Mat3 {
     Mat3::from_cols_array(&[
         m[(0, 0)] as f32,
@@ -149,24 +142,10 @@ fn mat3(m: &Matrix3<f64>) -> Mat3 {
 }
 
 /// A rapier collider for a model primitive at `pose` (relative to its body, or the world for
-/// scene shapes). rapier's cylinders run along y, ours along z.
+/// scene shapes), the model's own conversion (so the climb planner's clearance is the physics').
 fn collider_for(kind: &ShapeKind, pose: Pose) -> ColliderBuilder {
-    let to_z = Pose::from_parts(
-        Vec3::ZERO,
-        Quat::from_rotation_x(std::f32::consts::FRAC_PI_2),
-    );
-    match *kind {
-        ShapeKind::Cuboid(h) => {
-            ColliderBuilder::cuboid(h.x as f32, h.y as f32, h.z as f32).position(pose)
-        }
-        ShapeKind::Cylinder { radius, length } => {
-            ColliderBuilder::cylinder(length as f32 / 2.0, radius as f32).position(pose * to_z)
-        }
-        ShapeKind::Capsule { radius, length } => {
-            ColliderBuilder::capsule_z(length as f32 / 2.0, radius as f32).position(pose)
-        }
-        ShapeKind::Sphere(r) => ColliderBuilder::ball(r as f32).position(pose),
-    }
+    let (shape, in_primitive) = shape_of(kind);
+    ColliderBuilder::new(shape).position(pose * in_primitive)
 }
 
 /// Closer than this, m, two colliders touch (a standing sole rests 1 mm from the floor, in the

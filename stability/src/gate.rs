@@ -12,57 +12,7 @@ use serde::{Deserialize, Serialize};
 use crate::exact::{Caps, Exact};
 use crate::stance::{Stance, Wrench};
 
-/// A limb, by the side and the kind of its contact bodies' names (`r_palm`, `l_foot`, and a
-/// hand's phalanges `r_finger_a_proximal`, …).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Limb {
-    /// The left hand: its palm and fingers.
-    LeftHand,
-    /// The right hand: its palm and fingers.
-    RightHand,
-    /// The left foot.
-    LeftFoot,
-    /// The right foot.
-    RightFoot,
-}
-
-impl Limb {
-    /// Every limb.
-    pub const ALL: [Limb; 4] = [
-        Limb::LeftHand,
-        Limb::RightHand,
-        Limb::LeftFoot,
-        Limb::RightFoot,
-    ];
-
-    /// Whether the contact body called `name` belongs to this limb.
-    pub fn owns(self, name: &str) -> bool {
-        let (side, foot) = match self {
-            Limb::LeftHand => ("l_", false),
-            Limb::RightHand => ("r_", false),
-            Limb::LeftFoot => ("l_", true),
-            Limb::RightFoot => ("r_", true),
-        };
-        let Some(rest) = name.strip_prefix(side) else {
-            return false;
-        };
-        if foot {
-            rest == "foot"
-        } else {
-            rest == "palm" || rest.starts_with("finger_") || rest.starts_with("thumb_")
-        }
-    }
-
-    /// For people: "the left hand".
-    pub fn name(self) -> &'static str {
-        match self {
-            Limb::LeftHand => "the left hand",
-            Limb::RightHand => "the right hand",
-            Limb::LeftFoot => "the left foot",
-            Limb::RightFoot => "the right foot",
-        }
-    }
-}
+pub use hubo_model::climb::Limb;
 
 /// The gate's settings (`[gate]`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -133,6 +83,11 @@ impl Gate {
             exact: Exact::new(),
             remaining: None,
         }
+    }
+
+    /// Its settings.
+    pub fn settings(&self) -> GateSettings {
+        self.settings
     }
 
     /// Whether `limb` may leave `stance` (which must balance `required`, the wrench the contacts
