@@ -451,3 +451,38 @@ impl Climber {
         });
     }
 }
+
+impl std::fmt::Display for Event {
+    /// `  12.30 s  placeLFoot  gate: the left foot may leave (s* 0.40)`
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:7.2} s  {:11} ", self.time, self.primitive)?;
+        let s = |k: Option<f64>| k.map_or("none".to_owned(), |k| format!("{k:.2}"));
+        match &self.what {
+            What::Gate {
+                limb,
+                verdict,
+                obeyed,
+            } => {
+                let ignored = if *obeyed {
+                    ""
+                } else {
+                    " — gate off, going ahead"
+                };
+                match verdict {
+                    Verdict::Go { s_star } => {
+                        write!(f, "gate: {} may leave (s* {s_star:.2})", limb.name())
+                    }
+                    Verdict::Refuse { s_star, reason } => write!(
+                        f,
+                        "gate: {} must stay: {reason} (s* {}){ignored}",
+                        limb.name(),
+                        s(*s_star)
+                    ),
+                }
+            }
+            What::Started => write!(f, "moving"),
+            What::Done { s_star } => write!(f, "done (the stance now: s* {})", s(*s_star)),
+            What::Stopped(why) => write!(f, "stopped, holding: {why}"),
+        }
+    }
+}

@@ -28,7 +28,12 @@ fn main() {
     let mut file = args
         .get(3)
         .map(|p| std::fs::File::create(p).expect("trace file"));
-    let c = climb(&run, file.as_mut().map(|f| f as &mut dyn std::io::Write)).expect("a climb");
+    let c = climb(
+        &run,
+        file.as_mut().map(|f| f as &mut dyn std::io::Write),
+        &mut |_| {},
+    )
+    .expect("a climb");
     for e in &c.events {
         println!(
             "{:7.2} {:2} {:11} {:?}",

@@ -6,16 +6,13 @@ use std::io::Write;
 
 use hubo_control::climb::{Climber, Event, ExecSettings, Status, What};
 use hubo_ipc::wire::NUM_SLOTS;
-use hubo_model::climb::{ClimbSettings, Planner, sequence, standing_start};
+use hubo_model::climb::{ClimbSettings, Planned, Planner, STAND_BACK, sequence, standing_start};
 use hubo_model::sim::SimConfig;
 use hubo_model::{JointTable, Robot, Scene};
 use hubo_stability::gate::GateSettings;
 use hubo_stability::robot::StanceSettings;
 
 use crate::lockstep::{PERIOD, Sim, start_at};
-
-/// The soles' centres before the ladder's foot at the start, m.
-pub const STAND_BACK: f64 = 0.15;
 
 /// Simulated time after the climb ends (done or stopped) in which it must go on holding, s.
 pub const HOLD_S: f64 = 2.0;
@@ -56,6 +53,15 @@ impl Run {
             finger_torque: FINGER_TORQUE,
         }
     }
+}
+
+/// What a climb reports as it goes.
+#[derive(Debug, Clone, Copy)]
+pub enum Progress<'a> {
+    /// A primitive's path was planned.
+    Planned(&'a Planned),
+    /// The climber did something.
+    Event(&'a Event),
 }
 
 /// How a climb ended, by the simulator's truth.
@@ -108,15 +114,22 @@ impl Climbed {
 }
 
 /// Plans and runs one climb; `trace` gets one line per cycle (time, primitive, true pelvis
-/// x y z, planned pelvis x y z).
-pub fn climb(run: &Run, mut trace: Option<&mut dyn Write>) -> Result<Climbed, String> {
+/// x y z, planned pelvis x y z); `progress` hears of each primitive planned and each event as
+/// it happens.
+pub fn climb(
+    run: &Run,
+    mut trace: Option<&mut dyn Write>,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<Climbed, String> {
     let robot = Robot::drchubo();
     let table = JointTable::drchubo();
     let ladder = run.scene.ladder.clone().ok_or("the scene has no ladder")?;
     let (q, base) = standing_start(&robot, &ladder, STAND_BACK)?;
     let primitives = sequence(&ladder, &run.plan, run.rungs)?;
     let mut planner = Planner::new(&robot, &run.scene, run.plan, &q, &base)?;
-    let (plan, plan_error) = planner.plan(&primitives, &q, &base);
+    let (plan, plan_error) = planner.plan(&primitives, &q, &base, &mut |p| {
+        progress(Progress::Planned(p))
+    });
     let planned = plan.len();
     let (r, p, y) = base.rotation.euler_angles();
     let t = base.translation.vector;
@@ -146,7 +159,11 @@ pub fn climb(run: &Run, mut trace: Option<&mut dyn Write>) -> Result<Climbed, St
         sim.step();
         time += PERIOD;
         let state = sim.state();
+        let seen = climber.events().len();
         let status = climber.update(&state, PERIOD).clone();
+        for e in &climber.events()[seen..] {
+            progress(Progress::Event(e));
+        }
         for s in 0..NUM_SLOTS {
             if table.limits(s).is_some() {
                 let v = table.limits(s).map_or(0.0, |l| l.velocity);

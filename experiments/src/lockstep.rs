@@ -186,15 +186,7 @@ pub fn start_at(
     q: &[f64; NUM_SLOTS],
     base: [f64; 6],
 ) -> Scene {
-    scene.start.base = Some(base);
-    for (s, v) in q.iter().enumerate() {
-        if table.limits(s).is_some() && *v != 0.0 {
-            scene
-                .start
-                .joints
-                .insert(hubo_ipc::JOINT_NAMES[s].into(), *v);
-        }
-    }
+    scene.start = hubo_model::scene::Start::at(table, q, base);
     scene
 }
 

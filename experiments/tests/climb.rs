@@ -27,7 +27,7 @@ fn run(finger_torque: Option<f64>, gate: bool) -> Climbed {
         run.finger_torque = t;
     }
     run.exec.gate = gate;
-    let c = climb(&run, None).unwrap();
+    let c = climb(&run, None, &mut |_| {}).unwrap();
     for e in &c.events {
         eprintln!(
             "{:7.2} {:2} {:11} {:?}",

@@ -29,7 +29,7 @@ fn main() {
     let mut planner =
         Planner::new(&robot, &scene, settings, &q, &base).unwrap_or_else(|e| panic!("{e}"));
     let t = std::time::Instant::now();
-    let (done, err) = planner.plan(&prims, &q, &base);
+    let (done, err) = planner.plan(&prims, &q, &base, &mut |_| {});
     for p in &done {
         let closest = p.clearance.map_or("nothing within 5 cm".into(), |c| {
             format!(

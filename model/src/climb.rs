@@ -344,6 +344,24 @@ pub fn standing_start(
     Ok((s.q, s.base))
 }
 
+/// The soles' centres before the ladder's foot at a climb's start, m: near enough for the hands
+/// to reach a rung above the shoulders, far enough for the toes to clear the ladder's foot.
+pub const STAND_BACK: f64 = 0.15;
+
+/// `scene` with the robot starting where a climb of its ladder starts ([`standing_start`],
+/// [`STAND_BACK`] before the ladder): the scene to run hubod on for `hubo climb`.
+pub fn ready(scene: &Scene, robot: &Robot, table: &crate::JointTable) -> Result<Scene, String> {
+    let ladder = scene.ladder.as_ref().ok_or("the scene has no ladder")?;
+    let (q, base) = standing_start(robot, ladder, STAND_BACK)?;
+    let (r, p, y) = base.rotation.euler_angles();
+    let t = base.translation.vector;
+    // To the micrometre and microradian: a file for people to read.
+    let round = |v: f64| (v * 1e6).round() / 1e6;
+    let mut out = scene.clone();
+    out.start = crate::scene::Start::at(table, &q.map(round), [t.x, t.y, t.z, r, p, y].map(round));
+    Ok(out)
+}
+
 /// One pose of a path.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Waypoint {
@@ -537,21 +555,24 @@ impl<'r> Planner<'r> {
         }
     }
 
-    /// Plans every primitive in turn from the start pose, each from where the last ended.
-    /// Returns those planned, and what stopped the first that could not be.
+    /// Plans every primitive in turn from the start pose, each from where the last ended
+    /// (`planned` hears of each as it is done: planning takes seconds). Returns those planned, and
+    /// what stopped the first that could not be.
     pub fn plan(
         &mut self,
         primitives: &[Primitive],
         q: &[f64; NUM_SLOTS],
         base: &Isometry3<f64>,
+        planned: &mut dyn FnMut(&Planned),
     ) -> (Vec<Planned>, Option<PlanError>) {
         let mut out = Vec::new();
         let mut at = Waypoint { q: *q, base: *base };
         for p in primitives {
             match self.plan_one(p, &at) {
-                Ok(planned) => {
-                    at = *planned.path.last().unwrap_or(&at);
-                    out.push(planned);
+                Ok(one) => {
+                    at = *one.path.last().unwrap_or(&at);
+                    planned(&one);
+                    out.push(one);
                 }
                 Err(e) => return (out, Some(e)),
             }

@@ -10,7 +10,7 @@ use serde::Serialize;
 
 use crate::SettingError;
 use crate::scene::SceneError;
-use crate::scene::{Floor, Ladder, Scene};
+use crate::scene::{Floor, Ladder, Scene, Start};
 
 /// A range of values: `from`, `from + step`, … up to `to` (inclusive, to within a thousandth of
 /// a step).
@@ -101,6 +101,7 @@ pub struct GridLadder {
 struct GridFile<'a> {
     floor: &'a Floor,
     ladder: &'a Ladder,
+    start: &'a Start,
 }
 
 impl GridLadder {
@@ -114,6 +115,7 @@ impl GridLadder {
         let body = toml::to_string(&GridFile {
             floor: &self.scene.floor,
             ladder,
+            start: &self.scene.start,
         })
         .expect("plain numbers serialize");
         format!(
@@ -128,9 +130,27 @@ pub fn ladder_grid(spec: &GridSpec) -> Result<Vec<GridLadder>, SceneError> {
     let inclines = spec.inclines_deg.values("inclines")?;
     let spacings = spec.spacings.values("spacings")?;
     let mut out = Vec::with_capacity(inclines.len() * spacings.len());
+    // The robot starts where its climb starts, standing before the ladder's foot (the same for
+    // every ladder of the grid: they share the foot's distance).
+    let start = crate::climb::ready(
+        &Scene {
+            ladder: Some(Ladder::default()),
+            ..Scene::default()
+        },
+        &crate::Robot::drchubo(),
+        &crate::JointTable::drchubo(),
+    )
+    .map_err(|e| {
+        SettingError::new(
+            "start",
+            e,
+            "the robot must be able to stand before the ladder",
+        )
+    })?
+    .start;
     for &incline_deg in &inclines {
         for &spacing in &spacings {
-            let scene = Scene {
+            let mut scene = Scene {
                 ladder: Some(Ladder {
                     incline_deg,
                     rung_spacing: spacing,
@@ -141,6 +161,7 @@ pub fn ladder_grid(spec: &GridSpec) -> Result<Vec<GridLadder>, SceneError> {
                 ..Scene::default()
             };
             scene.validate()?;
+            scene.start = start.clone();
             out.push(GridLadder {
                 file: format!(
                     "ladder-{}deg-{}cm.toml",

@@ -155,6 +155,23 @@ pub struct Start {
     pub joints: BTreeMap<String, f64>,
 }
 
+impl Start {
+    /// The start at joint angles `q` (the joints of `table` that are not 0, by name) with the
+    /// pelvis at `base` (x, y, z, roll, pitch, yaw).
+    pub fn at(table: &crate::JointTable, q: &[f64; hubo_ipc::NUM_SLOTS], base: [f64; 6]) -> Self {
+        let joints = q
+            .iter()
+            .enumerate()
+            .filter(|(s, v)| table.limits(*s).is_some() && **v != 0.0)
+            .map(|(s, v)| (hubo_ipc::JOINT_NAMES[s].to_owned(), *v))
+            .collect();
+        Self {
+            base: Some(base),
+            joints,
+        }
+    }
+}
+
 /// One static primitive of a scene.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SceneShape {

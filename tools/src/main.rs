@@ -53,6 +53,8 @@ enum Command {
     Stability(command::stability::Args),
     /// Rerun one of the thesis's experiments in the simulator: tables, CSV, SVG, JSON.
     Experiment(command::experiment::Args),
+    /// Mount a ladder and climb it (--rungs N), every change of stance gated by the stability estimate.
+    Climb(command::climb::Args),
     /// Ladder scenes: `grid` writes the thesis's grid of inclines × rung spacings (§5.2.2).
     Ladder(command::ladder::Args),
 }
@@ -74,6 +76,7 @@ fn main() -> ExitCode {
             Command::Jitter(a) => command::jitter::run(&instance, a),
             Command::Traj(a) => command::traj::run(&instance, a),
             Command::Walk(a) => command::walk::run(&instance, a),
+            Command::Climb(a) => command::climb::run(&instance, a),
             Command::Top(a) => command::top::run(&instance, a),
             Command::Record(a) => command::record::run(&instance, a),
             // In-process simulators: no hubod involved.

@@ -21,7 +21,8 @@ enum What {
         after_help = "The thesis (§5.2.2, Fig. 5.3) swept inclines of 70-90° by 1° and rung spacings of 20-35 cm by\n\
 1 cm: 21 × 16 = 336 ladders, the default here. (It counts 756 ladders in its results and does\n\
 not say which grid made them.) Each file is a scene for `hubod --backend sim --scene FILE`: the\n\
-ladder 0.4 m in front of the robot standing at the origin, 4 cm rungs, stringers 0.65 m apart.\n\
+ladder's foot 0.4 m ahead of the origin, 4 cm rungs, stringers 0.65 m apart, and the robot\n\
+standing with its soles 15 cm before it, where `hubo climb` starts.\n\
 \n\
 Example: hubo ladder grid --out ladders; hubo ladder grid --inclines 80:90:5 --spacings 0.25:0.25:1"
     )]

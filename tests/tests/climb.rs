@@ -1,0 +1,117 @@
+//! `hubo climb` against a real hubod on the simulator: the robot standing before the thesis's
+//! reference ladder (a scene of `hubo ladder grid`) mounts it and climbs a rung, the references
+//! streamed from `hubo climb`, every limb's leaving gated; and what it refuses.
+
+#![allow(clippy::unwrap_used)] // a test: a panic is the failed test
+
+use std::time::Duration;
+
+use hubo_tests::{Daemon, Reader, hubo, unique_instance};
+
+fn text(out: &std::process::Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+/// The grid's 70°, 20 cm ladder, written by `hubo ladder grid` into a fresh directory.
+fn reference_scene(dir: &str) -> std::path::PathBuf {
+    let out_dir = std::env::temp_dir().join(dir);
+    let _ = std::fs::remove_dir_all(&out_dir);
+    let out = hubo(
+        "unused",
+        &[
+            "ladder",
+            "grid",
+            "--out",
+            out_dir.to_str().unwrap(),
+            "--inclines",
+            "70:70:1",
+            "--spacings",
+            "0.2:0.2:0.01",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    out_dir.join("ladder-70deg-20cm.toml")
+}
+
+#[test]
+fn through_hubod_the_simulated_robot_mounts_the_ladder_and_climbs_a_rung() {
+    let scene = reference_scene(&unique_instance("climbscene"));
+    let inst = unique_instance("climb");
+    let _d = Daemon::start(
+        &inst,
+        &["--backend", "sim", "--scene", scene.to_str().unwrap()],
+    );
+    let r = Reader::connect(&inst).unwrap();
+    let before = r.next(Duration::from_secs(2)).unwrap();
+    let out = hubo(&inst, &["climb", "--rungs", "1", "--json"]);
+    assert!(out.status.success(), "{}", text(&out));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["status"], "done", "{v}");
+    assert_eq!(
+        (v["completed"].as_u64(), v["primitives"].as_u64()),
+        (Some(7), Some(7)),
+        "{v}"
+    );
+    // Every limb that left a hold was let go by the gate, with its s*.
+    let gates: Vec<&serde_json::Value> = v["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["what"] == "gate")
+        .collect();
+    assert_eq!(gates.len(), 6, "{v}");
+    for g in gates {
+        assert_eq!(g["verdict"], "go", "{g}");
+        let s = g["s_star"].as_f64().unwrap();
+        assert!(s > 0.0 && s <= 0.8, "{g}");
+    }
+    // The robot is on the ladder: its pelvis a rung and more above where it stood, and it stays.
+    let after = r.next(Duration::from_secs(2)).unwrap();
+    let rose = after.base.position[2] - before.base.position[2];
+    assert!(rose > 0.3, "the pelvis rose {rose:.3} m");
+    std::thread::sleep(Duration::from_secs(1));
+    let later = r.next(Duration::from_secs(2)).unwrap();
+    assert!(
+        (later.base.position[2] - after.base.position[2]).abs() < 0.02,
+        "it holds: {} → {}",
+        after.base.position[2],
+        later.base.position[2]
+    );
+}
+
+#[test]
+fn climbs_that_cannot_be_are_refused_by_name_and_move_nothing() {
+    // The kinematic robot has no body to climb with.
+    let inst = unique_instance("climbkin");
+    let _d = Daemon::start(&inst, &[]);
+    let r = Reader::connect(&inst).unwrap();
+    let before = r.next(Duration::from_secs(2)).unwrap();
+    let out = hubo(&inst, &["climb"]);
+    assert_ne!(out.status.code(), Some(0), "{}", text(&out));
+    assert!(text(&out).contains("kinematic backend"), "{}", text(&out));
+    for (args, says) in [
+        (
+            &["--margin", "1.5"][..],
+            "--margin = 1.5: must be above 0 and at most 1",
+        ),
+        (&["--finger-torque", "NaN"][..], "--finger-torque = NaN"),
+        (&["--incline", "50"][..], "ladder.incline_deg"),
+    ] {
+        let mut a = vec!["climb"];
+        a.extend_from_slice(args);
+        let out = hubo(&inst, &a);
+        assert_ne!(out.status.code(), Some(0), "{args:?}: {}", text(&out));
+        assert!(text(&out).contains(says), "{args:?}: {}", text(&out));
+    }
+    let after = r.next(Duration::from_secs(2)).unwrap();
+    for s in 0..hubo_ipc::wire::NUM_SLOTS {
+        assert_eq!(
+            after.joints[s].command, before.joints[s].command,
+            "slot {s}"
+        );
+    }
+}
