@@ -10,7 +10,9 @@ use hubo_model::climb::{ClimbSettings, Planned, Planner, STAND_BACK, sequence, s
 use hubo_model::sim::SimConfig;
 use hubo_model::{JointTable, Robot, Scene};
 use hubo_stability::gate::GateSettings;
+use hubo_stability::gate::Verdict;
 use hubo_stability::robot::StanceSettings;
+use serde_json::{Value, json};
 
 use crate::lockstep::{PERIOD, Sim, start_at};
 
@@ -209,6 +211,72 @@ pub fn climb(
         worst_drop,
         events: climber.events().to_vec(),
         time,
+    })
+}
+
+/// One event as JSON (what `hubo climb --json` prints and the sweep's files hold).
+pub fn event_json(e: &Event) -> Value {
+    let mut v = json!({"time_s": e.time, "index": e.index, "primitive": e.primitive});
+    match &e.what {
+        What::Gate {
+            limb,
+            verdict,
+            obeyed,
+        } => {
+            v["what"] = "gate".into();
+            v["limb"] = limb.name().into();
+            v["obeyed"] = (*obeyed).into();
+            match verdict {
+                Verdict::Go { s_star } => {
+                    v["verdict"] = "go".into();
+                    v["s_star"] = json!(s_star);
+                }
+                Verdict::Refuse { s_star, reason } => {
+                    v["verdict"] = "refuse".into();
+                    v["s_star"] = json!(s_star);
+                    v["reason"] = (*reason).into();
+                }
+            }
+        }
+        What::Started => v["what"] = "moving".into(),
+        What::Done { s_star } => {
+            v["what"] = "done".into();
+            v["s_star"] = json!(s_star);
+        }
+        What::Stopped(why) => {
+            v["what"] = "stopped".into();
+            v["reason"] = why.as_str().into();
+        }
+    }
+    v
+}
+
+/// A climb as JSON: the ladder, the settings that matter, how it ended, every event. One file
+/// of the sweep ([`crate::climb_map`]), and what `hubo climb --lockstep --json` prints.
+pub fn report(run: &Run, c: &Climbed) -> Value {
+    let ladder = run.scene.ladder.clone().unwrap_or_default();
+    let (status, reason) = match &c.status {
+        Status::Done => ("done", None),
+        Status::Stopped { reason, .. } => ("stopped", Some(reason.clone())),
+        Status::Running { .. } => ("running", None),
+    };
+    json!({
+        "ladder": {"incline_deg": ladder.incline_deg, "rung_spacing": ladder.rung_spacing},
+        "rungs": run.rungs,
+        "gate": run.exec.gate,
+        "finger_torque_nm": run.finger_torque,
+        "status": status,
+        "reason": reason,
+        "climbed": c.climbed(),
+        "ended": c.stop_reason(),
+        "primitives": c.primitives,
+        "planned": c.planned,
+        "plan_error": c.plan_error,
+        "completed": c.completed,
+        "fell": c.fell,
+        "worst_drop_m": c.worst_drop,
+        "time_s": c.time,
+        "events": c.events.iter().map(event_json).collect::<Vec<_>>(),
     })
 }
 

@@ -7,6 +7,7 @@
 //! beside ours, CSV, an SVG picture, JSON, and its simulated [`Case`]s, from which `all` builds
 //! one confusion table per stability method.
 
+pub mod climb_map;
 pub mod climbing;
 pub mod ladder;
 pub mod ladder_distance;

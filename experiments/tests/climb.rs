@@ -98,3 +98,36 @@ fn with_weak_fingers_and_the_gate_off_the_robot_falls() {
         c.events
     );
 }
+
+/// The sweep writes one file per ladder and, run again, climbs only the ladders without one: a
+/// file half-written when a sweep was killed (`.part`) is not a result.
+#[test]
+fn the_sweep_goes_on_where_it_stopped() {
+    use hubo_experiments::{Quiet, climb_map};
+    let results = std::env::temp_dir().join(format!("climb-sweep-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&results);
+    let ladder = |incline: f64| {
+        let mut s = reference_ladder();
+        s.ladder.as_mut().unwrap().incline_deg = incline;
+        (format!("ladder-{incline}deg-20cm"), s)
+    };
+    let (a, b) = (ladder(70.0), ladder(90.0));
+    // Mounting only (0 rungs): the resumption is what is tested here.
+    let ran = climb_map::sweep(std::slice::from_ref(&a), &results, true, 0, 2, &Quiet).unwrap();
+    assert_eq!(ran, 1);
+    let dir = climb_map::folder(&results, true);
+    std::fs::write(dir.join(format!("{}.json.part", b.0)), "{\"ladder\":").unwrap();
+    let ran = climb_map::sweep(&[a, b], &results, true, 0, 2, &Quiet).unwrap();
+    assert_eq!(ran, 1, "only the ladder without a result");
+    let entries = climb_map::read(&dir).unwrap();
+    assert_eq!(entries.len(), 2, "{entries:?}");
+    assert!(entries.iter().all(|e| e.primitives == 3), "{entries:?}");
+    let o = climb_map::outcome(&entries, &[], "");
+    assert!(
+        o.markdown.contains("| ours, gate on (physics) | 2 |"),
+        "{}",
+        o.markdown
+    );
+    assert!(o.svg.contains("<svg"), "a picture");
+    let _ = std::fs::remove_dir_all(&results);
+}

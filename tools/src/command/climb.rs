@@ -5,18 +5,19 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use anyhow::{Result, bail};
-use hubo_control::climb::{Climber, Event, ExecSettings, Status, What};
+use anyhow::{Context, Result, bail};
+use hubo_control::climb::{Climber, ExecSettings, Status, What};
+use hubo_experiments::climb_map;
 use hubo_experiments::climbing::{self, Progress};
 use hubo_ipc::wire::{NUM_SLOTS, RefKind, RefMode, StateFrame, backend_kind};
 use hubo_ipc::{Instance, JOINT_NAMES, Pose};
 use hubo_model::climb::{ClimbSettings, Planned, Planner, sequence};
 use hubo_model::scene::Ladder;
 use hubo_model::{JointTable, Robot, Scene};
-use hubo_stability::gate::{GateSettings, Verdict};
+use hubo_stability::gate::GateSettings;
 use hubo_stability::robot::StanceSettings;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
-use serde_json::{Value, json};
+use serde_json::json;
 
 use hubo_tools::connect::Client;
 
@@ -46,6 +47,8 @@ Examples: hubo ladder grid --out ladders\n\
           hubo climb --lockstep --incline 70 --spacing 0.2 --rungs 2 --finger-torque 1"
 )]
 pub struct Args {
+    #[command(subcommand)]
+    what: Option<Sub>,
     /// Rungs to climb after mounting.
     #[arg(long, default_value_t = 2, value_name = "N")]
     rungs: u32,
@@ -83,6 +86,64 @@ pub struct Args {
 enum OnOff {
     On,
     Off,
+}
+
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum Gates {
+    On,
+    Off,
+    Both,
+}
+
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum Emit {
+    /// A GNU parallel command line over ssh (hosts in hosts.txt).
+    Parallel,
+    /// A Slurm job-array script.
+    Slurm,
+}
+
+#[derive(clap::Subcommand, Debug)]
+enum Sub {
+    /// Climb every ladder of a grid folder in lock-step over this machine's cores, then draw the
+    /// success map; resumable (ladders with a result are not run again).
+    #[command(
+        after_help = "Each ladder's result is a JSON file of its own (RESULTS/gate-on/STEM.json), written whole or\n\
+not at all, so an interrupted sweep goes on where it stopped when run again. --emit prints the\n\
+same sweep as a GNU parallel command over ssh or a Slurm job-array script instead of running it;\n\
+their results land in the same folders, and `hubo climb map` draws them.\n\
+\n\
+The thesis's planner counted a ladder solved when all 7 primitives were found (the mount and one\n\
+rung), hence --rungs 1.\n\
+\n\
+Example: hubo ladder grid --out ladders && hubo climb sweep --grid ladders --results climb-results"
+    )]
+    Sweep {
+        /// The grid's scene files (`hubo ladder grid --out DIR`).
+        #[arg(long, value_name = "DIR", default_value = "ladders")]
+        grid: PathBuf,
+        /// Where each ladder's result goes, and the map.
+        #[arg(long, value_name = "DIR", default_value = "climb-results")]
+        results: PathBuf,
+        /// The gate on, off (to measure its worth), or both sweeps.
+        #[arg(long, value_enum, default_value = "both")]
+        gate: Gates,
+        /// Rungs after mounting.
+        #[arg(long, default_value_t = 1, value_name = "N")]
+        rungs: u32,
+        /// Climbs at once [every core].
+        #[arg(long, value_name = "N")]
+        jobs: Option<u16>,
+        /// Print the sweep for a scheduler instead of running it.
+        #[arg(long, value_enum)]
+        emit: Option<Emit>,
+    },
+    /// Draw the success map (SVG, Markdown, CSV, JSON) of the results in a folder.
+    Map {
+        /// The results folder (of `hubo climb sweep`, or of runs made elsewhere).
+        #[arg(long, value_name = "DIR", default_value = "climb-results")]
+        results: PathBuf,
+    },
 }
 
 /// The ladder the arguments name, if they name one.
@@ -131,6 +192,18 @@ fn settings(args: &Args) -> Result<(ExecSettings, GateSettings, f64)> {
 }
 
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
+    match args.what {
+        Some(Sub::Sweep {
+            grid,
+            results,
+            gate,
+            rungs,
+            jobs,
+            emit,
+        }) => return sweep(&grid, &results, gate, rungs, jobs, emit),
+        Some(Sub::Map { results }) => return map(&results, ""),
+        None => {}
+    }
     let (exec, gate, torque) = settings(&args)?;
     let ladder = ladder_of(&args)?;
     if args.lockstep {
@@ -147,42 +220,6 @@ fn planned_line(p: &Planned) -> String {
         p.tries,
         if p.tries == 1 { "try" } else { "tries" }
     )
-}
-
-fn event_json(e: &Event) -> Value {
-    let mut v = json!({"time_s": e.time, "index": e.index, "primitive": e.primitive});
-    match &e.what {
-        What::Gate {
-            limb,
-            verdict,
-            obeyed,
-        } => {
-            v["what"] = "gate".into();
-            v["limb"] = limb.name().into();
-            v["obeyed"] = (*obeyed).into();
-            match verdict {
-                Verdict::Go { s_star } => {
-                    v["verdict"] = "go".into();
-                    v["s_star"] = json!(s_star);
-                }
-                Verdict::Refuse { s_star, reason } => {
-                    v["verdict"] = "refuse".into();
-                    v["s_star"] = json!(s_star);
-                    v["reason"] = (*reason).into();
-                }
-            }
-        }
-        What::Started => v["what"] = "moving".into(),
-        What::Done { s_star } => {
-            v["what"] = "done".into();
-            v["s_star"] = json!(s_star);
-        }
-        What::Stopped(why) => {
-            v["what"] = "stopped".into();
-            v["reason"] = why.as_str().into();
-        }
-    }
-    v
 }
 
 fn status_text(s: &Status) -> (&'static str, Option<String>) {
@@ -218,25 +255,8 @@ fn lockstep(
         }
     })
     .map_err(anyhow::Error::msg)?;
-    let (status, reason) = status_text(&c.status);
     if args.json {
-        println!(
-            "{}",
-            json!({
-                "status": status,
-                "reason": reason,
-                "climbed": c.climbed(),
-                "ended": c.stop_reason(),
-                "primitives": c.primitives,
-                "planned": c.planned,
-                "plan_error": c.plan_error,
-                "completed": c.completed,
-                "fell": c.fell,
-                "worst_drop_m": c.worst_drop,
-                "time_s": c.time,
-                "events": c.events.iter().map(event_json).collect::<Vec<_>>(),
-            })
-        );
+        println!("{}", climbing::report(&run, &c));
     } else {
         if let Some(e) = &c.plan_error {
             println!("planning stopped: {e}");
@@ -422,7 +442,7 @@ fn through_hubod(
                 "reason": reason,
                 "primitives": count,
                 "completed": done,
-                "events": climber.events().iter().map(event_json).collect::<Vec<_>>(),
+                "events": climber.events().iter().map(climbing::event_json).collect::<Vec<_>>(),
             })
         );
     } else {
@@ -433,4 +453,116 @@ fn through_hubod(
     } else {
         ExitCode::from(1)
     })
+}
+
+/// The grid folder's ladders, by file stem, in name order.
+fn grid_ladders(grid: &std::path::Path) -> Result<Vec<(String, Scene)>> {
+    let list = std::fs::read_dir(grid).with_context(|| {
+        format!(
+            "--grid {}: no such folder (make it with `hubo ladder grid --out {}`)",
+            grid.display(),
+            grid.display()
+        )
+    })?;
+    let mut files: Vec<PathBuf> = list
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        bail!("--grid {}: no scene files (*.toml) in it", grid.display());
+    }
+    files
+        .iter()
+        .map(|f| {
+            let scene = Scene::load(f)?;
+            if scene.ladder.is_none() {
+                bail!("{}: the scene has no [ladder]", f.display());
+            }
+            let stem = f
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            Ok((stem, scene))
+        })
+        .collect()
+}
+
+fn sweep(
+    grid: &std::path::Path,
+    results: &std::path::Path,
+    gates: Gates,
+    rungs: u32,
+    jobs: Option<u16>,
+    emit: Option<Emit>,
+) -> Result<ExitCode> {
+    let ladders = grid_ladders(grid)?;
+    let settings: Vec<bool> = match gates {
+        Gates::On => vec![true],
+        Gates::Off => vec![false],
+        Gates::Both => vec![true, false],
+    };
+    if let Some(emit) = emit {
+        for gate in settings {
+            match emit {
+                Emit::Parallel => {
+                    print!(
+                        "{}",
+                        climb_map::parallel_command(grid, results, gate, rungs)
+                    )
+                }
+                Emit::Slurm => print!(
+                    "{}",
+                    climb_map::slurm_script(grid, results, gate, rungs, ladders.len())
+                ),
+            }
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let jobs = jobs.map_or_else(
+        || std::thread::available_parallelism().map_or(1, |n| n.get()),
+        usize::from,
+    );
+    if jobs == 0 {
+        bail!("--jobs 0: must be at least 1");
+    }
+    let started = std::time::Instant::now();
+    let mut ran = 0;
+    for gate in settings {
+        let bar = super::experiment::progress_bar(if gate { "gate on" } else { "gate off" });
+        ran += climb_map::sweep(
+            &ladders,
+            results,
+            gate,
+            rungs,
+            jobs,
+            &super::experiment::Bar(bar.clone()),
+        )
+        .map_err(anyhow::Error::msg)?;
+        bar.finish_and_clear();
+    }
+    let wall = format!(
+        "`hubo climb sweep --grid {} --rungs {rungs}`: {ran} climbs run in {:.0} s on {jobs} threads (ladders with a result already were not run again).",
+        grid.display(),
+        started.elapsed().as_secs_f64()
+    );
+    map(results, &wall)
+}
+
+fn map(results: &std::path::Path, wall: &str) -> Result<ExitCode> {
+    let on = climb_map::read(&climb_map::folder(results, true)).map_err(anyhow::Error::msg)?;
+    let off = climb_map::read(&climb_map::folder(results, false)).map_err(anyhow::Error::msg)?;
+    if on.is_empty() && off.is_empty() {
+        bail!(
+            "--results {}: no results in gate-on/ or gate-off/ (run `hubo climb sweep` first)",
+            results.display()
+        );
+    }
+    let o = climb_map::outcome(&on, &off, wall);
+    let written = super::experiment::write(results, &o, wall)?;
+    println!("## {}\n\n{}", o.title, o.markdown);
+    for p in &written {
+        println!("wrote {}", p.display());
+    }
+    Ok(ExitCode::SUCCESS)
 }

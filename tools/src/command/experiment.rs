@@ -54,7 +54,7 @@ pub struct Args {
 }
 
 /// A progress bar on stderr (hidden when stderr is not a terminal).
-struct Bar(ProgressBar);
+pub(crate) struct Bar(pub(crate) ProgressBar);
 
 impl Progress for Bar {
     fn add(&self, runs: u64) {
@@ -65,7 +65,7 @@ impl Progress for Bar {
     }
 }
 
-fn write(out: &std::path::Path, o: &Outcome, header: &str) -> Result<Vec<PathBuf>> {
+pub(crate) fn write(out: &std::path::Path, o: &Outcome, header: &str) -> Result<Vec<PathBuf>> {
     let files = [
         (
             "md",
@@ -84,6 +84,18 @@ fn write(out: &std::path::Path, o: &Outcome, header: &str) -> Result<Vec<PathBuf
     Ok(paths)
 }
 
+/// A progress bar of runs on stderr, `prefix` before it.
+pub(crate) fn progress_bar(prefix: &str) -> ProgressBar {
+    let bar = ProgressBar::new(0);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} runs, {elapsed} (eta {eta})")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(prefix.to_owned());
+    bar
+}
+
 /// Runs `hubo experiment`.
 pub fn run(args: Args) -> Result<ExitCode> {
     let jobs = args.jobs.map_or_else(
@@ -96,13 +108,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
     };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("--out {}: cannot create it", args.out.display()))?;
-    let bar = ProgressBar::new(0);
-    bar.set_style(
-        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} runs, {elapsed} (eta {eta})")
-            .expect("a valid template")
-            .progress_chars("=> "),
-    );
-    bar.set_prefix(args.name.clone());
+    let bar = progress_bar(&args.name);
     let started = Instant::now();
     let outcomes = hubo_experiments::run(&args.name, &opts, &Bar(bar.clone()))?;
     bar.finish_and_clear();
