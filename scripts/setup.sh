@@ -13,7 +13,8 @@
 # screenshot test opens the web viewer in headless Chromium), urdfdom's check_urdf (our URDF
 # through the standard parser), rsvg-convert
 # (hubo view --out x.png), can-utils, cyclictest (hubo jitter --vs-cyclictest), systemd-analyze
-# (the units' checks; systemd need not run), QEMU with a Debian kernel and a static busybox when
+# (the units' checks; systemd need not run), GNU parallel (the climbing sweep's command line for
+# other machines, run here on this one), QEMU with a Debian kernel and a static busybox when
 # this kernel has no vcan (the CAN tests then run in a guest, tests/vcan/run.sh), cargo-nextest,
 # and cargo-fuzz with nightly Rust (scripts/fuzz.sh).
 set -euo pipefail
@@ -36,6 +37,7 @@ if [ "$all" = 1 ]; then
   command -v cyclictest >/dev/null 2>&1 || need_apt+=(rt-tests)
   command -v systemd-analyze >/dev/null 2>&1 || need_apt+=(systemd)
   command -v chromium >/dev/null 2>&1 || need_apt+=(chromium)
+  command -v parallel >/dev/null 2>&1 || need_apt+=(parallel)
   # The CAN tests need the kernel's vcan. Without it here, tests/vcan/run.sh boots Debian's
   # kernel in QEMU instead: install that (and a static busybox for the guest's initramfs).
   if ! { ip link show vcan0 >/dev/null 2>&1 || modinfo vcan >/dev/null 2>&1; }; then

@@ -246,30 +246,49 @@ pub fn parallel_command(grid: &Path, results: &Path, gate: bool, rungs: u32) -> 
 }
 
 /// A Slurm job-array script for the same sweep: one array task per ladder file of `grid`
-/// (`count` of them), each skipped if its result exists (a resubmitted array resumes).
-pub fn slurm_script(grid: &Path, results: &Path, gate: bool, rungs: u32, count: usize) -> String {
-    let dir = folder(results, gate);
-    let on = if gate { "on" } else { "off" };
+/// (`count` of them) climbing it with each gate setting of `gates`, each climb skipped if its
+/// result exists (a resubmitted array resumes).
+pub fn slurm_script(
+    grid: &Path,
+    results: &Path,
+    gates: &[bool],
+    rungs: u32,
+    count: usize,
+) -> String {
+    let dirs: Vec<String> = gates
+        .iter()
+        .map(|g| folder(results, *g).display().to_string())
+        .collect();
+    let mut climbs = String::new();
+    for (gate, dir) in gates.iter().zip(&dirs) {
+        let on = if *gate { "on" } else { "off" };
+        climbs.push_str(&format!(
+            "out={dir}/$(basename \"$f\" .toml).json
+if [ ! -s \"$out\" ]; then
+  hubo climb --lockstep --ladder \"$f\" --rungs {rungs} --gate {on} --json > \"$out.part\"
+  [ $? -le 1 ] && mv \"$out.part\" \"$out\"
+fi
+"
+        ));
+    }
     format!(
         "#!/bin/bash
-# The climbing sweep as a Slurm job array: sbatch this file; resubmit it to resume.
-#SBATCH --job-name=hubo-climb-{on}
+# The climbing sweep as a Slurm job array, one ladder per task: `mkdir -p {logs}` (Slurm
+# writes the logs there), then `sbatch` this file; submit it again to resume.
+# Each climb exits 0 (climbed) or 1 (a result all the same: refused, fell, no plan); 2 is an error.
+#SBATCH --job-name=hubo-climb
 #SBATCH --array=0-{last}
 #SBATCH --cpus-per-task=1
 #SBATCH --time=00:15:00
-#SBATCH --output={dir}/slurm-%A_%a.log
+#SBATCH --output={logs}/slurm-%A_%a.log
 set -u
 files=({grid}/*.toml)
 f=${{files[$SLURM_ARRAY_TASK_ID]}}
-out={dir}/$(basename \"$f\" .toml).json
-[ -s \"$out\" ] && exit 0
-mkdir -p {dir}
-# Exit 0: climbed, 1: a result all the same (refused, fell, no plan); 2: an error.
-hubo climb --lockstep --ladder \"$f\" --rungs {rungs} --gate {on} --json > \"$out.part\"
-[ $? -le 1 ] && mv \"$out.part\" \"$out\"
-",
+mkdir -p {all}
+{climbs}",
         last = count.saturating_sub(1),
-        dir = dir.display(),
+        logs = results.display(),
+        all = dirs.join(" "),
         grid = grid.display(),
     )
 }
@@ -330,11 +349,9 @@ mod tests {
             p.contains("--gate on") && p.contains("results/gate-on/{/.}.json"),
             "{p}"
         );
-        let s = slurm_script(g, r, false, 1, 336);
-        assert!(
-            s.contains("#SBATCH --array=0-335") && s.contains("--gate off"),
-            "{s}"
-        );
-        assert!(s.contains("[ -s \"$out\" ] && exit 0"), "{s}");
+        let s = slurm_script(g, r, &[true, false], 1, 336);
+        assert!(s.contains("#SBATCH --array=0-335"), "{s}");
+        assert!(s.contains("--gate on") && s.contains("--gate off"), "{s}");
+        assert!(s.contains("if [ ! -s \"$out\" ]; then"), "{s}");
     }
 }

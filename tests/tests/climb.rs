@@ -115,3 +115,80 @@ fn climbs_that_cannot_be_are_refused_by_name_and_move_nothing() {
         );
     }
 }
+
+/// The sweep as GNU parallel runs it (`hubo climb sweep --emit parallel`), here with this machine
+/// as its only host: its result lands where `hubo climb map` reads it, and a rerun resumes (the
+/// joblog says it was done: nothing runs again).
+#[test]
+fn the_sweeps_gnu_parallel_command_runs_and_resumes_and_its_result_is_mapped() {
+    let dir = std::env::temp_dir().join(unique_instance("climbpar"));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let hubo_at = |args: &[&str]| {
+        std::process::Command::new(hubo_tests::bin("hubo"))
+            .current_dir(&dir)
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let out = hubo_at(&[
+        "ladder",
+        "grid",
+        "--out",
+        "ladders",
+        "--inclines",
+        "70:70:1",
+        "--spacings",
+        "0.2:0.2:0.01",
+    ]);
+    assert!(out.status.success(), "{}", text(&out));
+    std::fs::write(dir.join("hosts.txt"), ":\n").unwrap();
+    // Mounting only (--rungs 0): what is tested is the route through the scheduler.
+    let out = hubo_at(&[
+        "climb", "sweep", "--emit", "parallel", "--gate", "on", "--rungs", "0",
+    ]);
+    assert!(out.status.success(), "{}", text(&out));
+    let script = dir.join("run.sh");
+    std::fs::write(&script, &out.stdout).unwrap();
+    let bin_dir = hubo_tests::bin("hubo").parent().unwrap().to_path_buf();
+    let path = format!(
+        "{}:{}",
+        bin_dir.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let run = || {
+        std::process::Command::new("bash")
+            .arg(&script)
+            .current_dir(&dir)
+            .env("PATH", &path)
+            .output()
+            .unwrap()
+    };
+    let out = run();
+    assert!(out.status.success(), "{}", text(&out));
+    let result = dir.join("climb-results/gate-on/ladder-70deg-20cm.json");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&result).unwrap()).unwrap();
+    assert_eq!(
+        (v["completed"].as_u64(), v["climbed"].as_bool()),
+        (Some(3), Some(true)),
+        "{v}"
+    );
+    // Run again: GNU parallel's joblog has it done, so the file is not written again.
+    let written = std::fs::metadata(&result).unwrap().modified().unwrap();
+    let out = run();
+    assert!(out.status.success(), "{}", text(&out));
+    assert_eq!(
+        std::fs::metadata(&result).unwrap().modified().unwrap(),
+        written
+    );
+    let out = hubo_at(&["climb", "map"]);
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(
+        text(&out).contains("| ours, gate on (physics) | 1 | 1 (100.0 %)"),
+        "{}",
+        text(&out)
+    );
+    assert!(dir.join("climb-results/climb-map.svg").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -146,31 +146,31 @@ Example: hubo ladder grid --out ladders && hubo climb sweep --grid ladders --res
     },
 }
 
-/// The ladder the arguments name, if they name one.
-fn ladder_of(args: &Args) -> Result<Option<Ladder>> {
+/// The scene with the ladder the arguments name, if they name one: a scene file whole (its
+/// floor too), or the default ladder with the incline and spacing given.
+fn ladder_of(args: &Args) -> Result<Option<Scene>> {
     if let Some(path) = &args.ladder {
         let scene = Scene::load(path)?;
-        let Some(l) = scene.ladder else {
+        if scene.ladder.is_none() {
             bail!("--ladder {}: the scene has no [ladder]", path.display());
-        };
-        return Ok(Some(l));
+        }
+        return Ok(Some(scene));
     }
     if args.incline.is_none() && args.spacing.is_none() {
         return Ok(None);
     }
     let d = Ladder::default();
-    let l = Ladder {
-        incline_deg: args.incline.unwrap_or(d.incline_deg),
-        rung_spacing: args.spacing.unwrap_or(d.rung_spacing),
-        ..d
+    let scene = Scene {
+        ladder: Some(Ladder {
+            incline_deg: args.incline.unwrap_or(d.incline_deg),
+            rung_spacing: args.spacing.unwrap_or(d.rung_spacing),
+            ..d
+        }),
+        ..Scene::default()
     };
     // The scene's own checks name the field, the value and the limit.
-    Scene {
-        ladder: Some(l.clone()),
-        ..Scene::default()
-    }
-    .validate()?;
-    Ok(Some(l))
+    scene.validate()?;
+    Ok(Some(scene))
 }
 
 fn settings(args: &Args) -> Result<(ExecSettings, GateSettings, f64)> {
@@ -207,9 +207,20 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     let (exec, gate, torque) = settings(&args)?;
     let ladder = ladder_of(&args)?;
     if args.lockstep {
-        return lockstep(&args, ladder.unwrap_or_default(), exec, gate, torque);
+        let scene = ladder.unwrap_or_else(|| Scene {
+            ladder: Some(Ladder::default()),
+            ..Scene::default()
+        });
+        return lockstep(&args, scene, exec, gate, torque);
     }
-    through_hubod(instance, &args, ladder, exec, gate, torque)
+    through_hubod(
+        instance,
+        &args,
+        ladder.and_then(|s| s.ladder),
+        exec,
+        gate,
+        torque,
+    )
 }
 
 fn planned_line(p: &Planned) -> String {
@@ -232,15 +243,11 @@ fn status_text(s: &Status) -> (&'static str, Option<String>) {
 
 fn lockstep(
     args: &Args,
-    ladder: Ladder,
+    scene: Scene,
     exec: ExecSettings,
     gate: GateSettings,
     torque: f64,
 ) -> Result<ExitCode> {
-    let scene = Scene {
-        ladder: Some(ladder),
-        ..Scene::default()
-    };
     let mut run = climbing::Run::new(scene, args.rungs);
     run.exec = exec;
     run.gate = gate;
@@ -503,19 +510,19 @@ fn sweep(
         Gates::Both => vec![true, false],
     };
     if let Some(emit) = emit {
-        for gate in settings {
-            match emit {
-                Emit::Parallel => {
+        match emit {
+            Emit::Parallel => {
+                for &gate in &settings {
                     print!(
                         "{}",
                         climb_map::parallel_command(grid, results, gate, rungs)
-                    )
+                    );
                 }
-                Emit::Slurm => print!(
-                    "{}",
-                    climb_map::slurm_script(grid, results, gate, rungs, ladders.len())
-                ),
             }
+            Emit::Slurm => print!(
+                "{}",
+                climb_map::slurm_script(grid, results, &settings, rungs, ladders.len())
+            ),
         }
         return Ok(ExitCode::SUCCESS);
     }
