@@ -6,7 +6,7 @@ use std::io::Write;
 
 use hubo_control::climb::{Climber, Event, ExecSettings, Status, What};
 use hubo_ipc::wire::NUM_SLOTS;
-use hubo_model::climb::{ClimbSettings, Planned, Planner, STAND_BACK, sequence, standing_start};
+use hubo_model::climb::{ClimbSettings, Planned, Planner, sequence, start_before};
 use hubo_model::sim::SimConfig;
 use hubo_model::{JointTable, Robot, Scene};
 use hubo_stability::gate::GateSettings;
@@ -126,7 +126,7 @@ pub fn climb(
     let robot = Robot::drchubo();
     let table = JointTable::drchubo();
     let ladder = run.scene.ladder.clone().ok_or("the scene has no ladder")?;
-    let (q, base) = standing_start(&robot, &ladder, STAND_BACK)?;
+    let (q, base, _) = start_before(&robot, &ladder, run.plan.clearance)?;
     let primitives = sequence(&ladder, &run.plan, run.rungs)?;
     let mut planner = Planner::new(&robot, &run.scene, run.plan, &q, &base)?;
     let (plan, plan_error) = planner.plan(&primitives, &q, &base, &mut |p| {

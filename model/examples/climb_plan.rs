@@ -1,8 +1,8 @@
 //! Plans the mount and a climb of N rungs on a ladder and prints each primitive's result.
 //!
-//!     cargo run --release -p hubo-model --example climb_plan -- INCLINE SPACING RUNGS [STAND_BACK]
+//!     cargo run --release -p hubo-model --example climb_plan -- INCLINE SPACING RUNGS
 
-use hubo_model::climb::{ClimbSettings, Planner, sequence, standing_start};
+use hubo_model::climb::{ClimbSettings, Planner, sequence, start_before};
 use hubo_model::scene::Ladder;
 use hubo_model::{Robot, Scene};
 
@@ -21,9 +21,9 @@ fn main() {
         }),
         ..Scene::default()
     };
-    let stand_back = a.get(3).copied().unwrap_or(0.15);
     let ladder = scene.ladder.clone().expect("the scene has a ladder");
-    let (q, base) = standing_start(&robot, &ladder, stand_back).unwrap_or_else(|e| panic!("{e}"));
+    let (q, base, back) = start_before(&robot, &ladder, 0.01).unwrap_or_else(|e| panic!("{e}"));
+    println!("standing {back:.2} m before the ladder");
     let settings = ClimbSettings::default();
     let prims = sequence(&ladder, &settings, rungs).unwrap_or_else(|e| panic!("{e}"));
     let mut planner =

@@ -210,9 +210,9 @@ pub struct Primitive {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ClimbSettings {
-    /// Rungs between the feet's rung and the hands' (the hands take rung `hand_offset` when the
-    /// feet are on rung 0) [5].
-    pub hand_offset: u32,
+    /// Height above the floor of the rung the hands first take: the rung nearest it, m [1.1]. The
+    /// hands stay that many rungs above the feet as the robot climbs.
+    pub hand_height: f64,
     /// How far a moving limb backs away from the ladder's plane before it travels, m [0.08].
     pub back_off: f64,
     /// How far above its new hold a foot travels before it goes down onto it, m [0.04].
@@ -231,7 +231,7 @@ pub struct ClimbSettings {
 impl Default for ClimbSettings {
     fn default() -> Self {
         Self {
-            hand_offset: 5,
+            hand_height: 1.1,
             back_off: 0.08,
             lift: 0.04,
             step: 0.01,
@@ -242,6 +242,14 @@ impl Default for ClimbSettings {
     }
 }
 
+/// The rung the hands first take: the one nearest [`ClimbSettings::hand_height`] (rung `n` is
+/// `(n + 1)` spacings up the ladder), never the feet's rung 0.
+pub fn hand_rung(ladder: &Ladder, settings: &ClimbSettings) -> u32 {
+    let rise = ladder.rung_spacing * ladder.incline_deg.to_radians().sin();
+    let n = (settings.hand_height / rise - 1.0).round();
+    n.max(1.0) as u32
+}
+
 /// The primitives that mount `ladder` and climb `rungs` rungs: placeHands, placeLFoot,
 /// placeRFoot, then per rung moveLHand, moveRHand, moveLFoot, moveRFoot.
 pub fn sequence(
@@ -249,7 +257,8 @@ pub fn sequence(
     settings: &ClimbSettings,
     rungs: u32,
 ) -> Result<Vec<Primitive>, String> {
-    let top_hand = settings.hand_offset + rungs;
+    let h = hand_rung(ladder, settings);
+    let top_hand = h + rungs;
     if top_hand >= ladder.rungs {
         return Err(format!(
             "rungs = {rungs}: the hands would need rung {top_hand}, and the ladder has {} (0-{})",
@@ -267,7 +276,6 @@ pub fn sequence(
         });
         *stance = to;
     };
-    let h = settings.hand_offset;
     let hands = stance
         .with(Limb::RightHand, Hold::Rung(h))
         .with(Limb::LeftHand, Hold::Rung(h));
@@ -344,15 +352,48 @@ pub fn standing_start(
     Ok((s.q, s.base))
 }
 
-/// The soles' centres before the ladder's foot at a climb's start, m: near enough for the hands
-/// to reach a rung above the shoulders, far enough for the toes to clear the ladder's foot.
+/// The nearest the soles' centres stand before the ladder's foot at a climb's start, m: near
+/// enough for the hands to reach a rung above the shoulders, far enough for the toes to clear the
+/// ladder's foot.
 pub const STAND_BACK: f64 = 0.15;
 
-/// `scene` with the robot starting where a climb of its ladder starts ([`standing_start`],
-/// [`STAND_BACK`] before the ladder): the scene to run hubod on for `hubo climb`.
+/// The climb's start before `ladder`: [`standing_start`] at [`STAND_BACK`], or farther back by
+/// 5 cm at a time (up to 0.5 m) until every link is `clearance` m from the ladder (on a steep
+/// ladder the hanging hands reach its rungs). Joint angles, pelvis pose, and the distance.
+pub fn start_before(
+    robot: &Robot,
+    ladder: &Ladder,
+    clearance: f64,
+) -> Result<([f64; NUM_SLOTS], Isometry3<f64>, f64), String> {
+    let shapes = Scene {
+        ladder: Some(ladder.clone()),
+        ..Scene::default()
+    }
+    .shapes();
+    let check = Clearance::new(robot, &shapes);
+    for k in 0..=7 {
+        let back = STAND_BACK + 0.05 * f64::from(k);
+        let (q, base) = standing_start(robot, ladder, back)?;
+        let poses = robot.forward_kinematics(&q, &base);
+        if check
+            .closest(&poses, clearance, |_, part| part == ScenePart::Floor)
+            .is_none()
+        {
+            return Ok((q, base, back));
+        }
+    }
+    Err(format!(
+        "the robot cannot stand within 0.5 m before this ladder ({}°) with {:.0} mm to spare",
+        ladder.incline_deg,
+        clearance * 1e3
+    ))
+}
+
+/// `scene` with the robot starting where a climb of its ladder starts ([`start_before`]): the
+/// scene to run hubod on for `hubo climb`.
 pub fn ready(scene: &Scene, robot: &Robot, table: &crate::JointTable) -> Result<Scene, String> {
     let ladder = scene.ladder.as_ref().ok_or("the scene has no ladder")?;
-    let (q, base) = standing_start(robot, ladder, STAND_BACK)?;
+    let (q, base, _) = start_before(robot, ladder, ClimbSettings::default().clearance)?;
     let (r, p, y) = base.rotation.euler_angles();
     let t = base.translation.vector;
     // To the micrometre and microradian: a file for people to read.
@@ -540,13 +581,27 @@ impl<'r> Planner<'r> {
         b: &Isometry3<f64>,
         back: f64,
         lift: f64,
+        free: bool,
     ) -> Vec<Isometry3<f64>> {
         let shift = |p: &Isometry3<f64>, v: Vector3<f64>| {
             Isometry3::from_parts(Translation3::from(p.translation.vector + v), p.rotation)
         };
         if limb.is_hand() {
             let out = -self.inward() * back;
-            vec![*a, shift(a, out), shift(b, out), *b]
+            let off = shift(b, out);
+            if free {
+                // From hanging at the side: back as far as the ladder's plane allows (on a steep
+                // ladder the hanging hand reaches it), up to the rung's height, then forward, so
+                // the hand rises clear of the rungs below and the COM moves forward late.
+                let t = off.translation.vector;
+                let s = a.translation.vector;
+                let x = s.x.min(t.x);
+                let back = Isometry3::from_parts(Translation3::new(x, s.y, s.z), a.rotation);
+                let up = Isometry3::from_parts(Translation3::new(x, t.y, t.z), off.rotation);
+                vec![*a, back, up, off, *b]
+            } else {
+                vec![*a, shift(a, out), off, *b]
+            }
         } else {
             // Back horizontally (a foot on a rung has the next rung's nosing above its toes).
             let up = Vector3::z() * lift;
@@ -656,15 +711,29 @@ impl<'r> Planner<'r> {
             }
         }
         // Each moving pad's corners, sampled every `step` along the longest.
-        let routes: Vec<(Limb, Vec<Isometry3<f64>>)> = moving
+        let mut routes: Vec<(Limb, Vec<Isometry3<f64>>)> = moving
             .iter()
             .map(|&limb| {
                 let a = poses[self.pads[limb.index()]];
                 let b = self.goal(limb, p.to.hold(limb)).unwrap_or(a);
-                (limb, self.corners(limb, &a, &b, back, lift))
+                let free = p.from.hold(limb) == Hold::Free;
+                let mut c = self.corners(limb, &a, &b, back, lift, free);
+                // A corner where the last one is (a hand already back) is no segment.
+                c.dedup_by(|next, last| {
+                    (next.translation.vector - last.translation.vector).norm() < 1e-3
+                        && next.rotation.angle_to(&last.rotation) < 1e-3
+                });
+                (limb, c)
             })
             .collect();
-        let segments = routes[0].1.len() - 1;
+        // Routes of unequal length: the shorter ones wait at their end.
+        let segments = routes.iter().map(|r| r.1.len()).max().unwrap_or(1) - 1;
+        for (_, c) in &mut routes {
+            while c.len() < segments + 1 {
+                let last = c[c.len() - 1];
+                c.push(last);
+            }
+        }
         // Standing on the floor alone, the COM stays where it is (over the feet).
         let com = if p.from.holding().all(|l| p.from.hold(l) == Hold::Floor) {
             let c = self.robot.center_of_mass(&poses);
@@ -684,8 +753,13 @@ impl<'r> Planner<'r> {
                 .map(|(_, c)| (c[seg + 1].translation.vector - c[seg].translation.vector).norm())
                 .fold(0.0, f64::max);
             let n = ((length / self.settings.step).ceil() as usize).max(1);
-            for k in 1..=n {
-                let t = k as f64 / n as f64;
+            // Each step's target; a step whose pose jumps is halved, down to an eighth (the
+            // thesis's recursive contact-space interpolation, §5.2.1).
+            let mut targets: Vec<(f64, f64, u32)> = (1..=n)
+                .rev()
+                .map(|k| ((k - 1) as f64 / n as f64, k as f64 / n as f64, 0))
+                .collect();
+            while let Some((t0, t, depth)) = targets.pop() {
                 let reach = routes
                     .iter()
                     .map(|(limb, c)| LinkGoal {
@@ -708,7 +782,13 @@ impl<'r> Planner<'r> {
                     .map(|j| (j, (s.q[j] - now.q[j]).abs()))
                     .find(|(_, d)| *d > self.settings.max_joint_step)
                 {
-                    return Err(Stop::Jump { slot, by });
+                    if depth >= 3 {
+                        return Err(Stop::Jump { slot, by });
+                    }
+                    let mid = 0.5 * (t0 + t);
+                    targets.push((mid, t, depth + 1));
+                    targets.push((t0, mid, depth + 1));
+                    continue;
                 }
                 let next = Waypoint {
                     q: s.q,
@@ -816,14 +896,17 @@ mod tests {
         }
         let last = prims.last().expect("primitives").to;
         assert_eq!(last.hold(Limb::LeftFoot), Hold::Rung(2));
-        assert_eq!(last.hold(Limb::RightHand), Hold::Rung(s.hand_offset + 2));
+        let h = hand_rung(&Ladder::default(), &s);
+        assert_eq!(last.hold(Limb::RightHand), Hold::Rung(h + 2));
+        // The default ladder (75°, 30 cm): rungs 0.29 m apart in height, the 4th at 1.16 m.
+        assert_eq!(h, 3);
         // Too few rungs for the hands: refused, naming the count.
         let short = Ladder {
-            rungs: 6,
+            rungs: 5,
             ..Ladder::default()
         };
-        let e = sequence(&short, &s, 2).expect_err("6 rungs are too few");
-        assert!(e.contains("rungs = 2") && e.contains("rung 7"), "{e}");
+        let e = sequence(&short, &s, 2).expect_err("5 rungs are too few");
+        assert!(e.contains("rungs = 2") && e.contains("rung 5"), "{e}");
     }
 
     #[test]

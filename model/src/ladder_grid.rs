@@ -130,24 +130,7 @@ pub fn ladder_grid(spec: &GridSpec) -> Result<Vec<GridLadder>, SceneError> {
     let inclines = spec.inclines_deg.values("inclines")?;
     let spacings = spec.spacings.values("spacings")?;
     let mut out = Vec::with_capacity(inclines.len() * spacings.len());
-    // The robot starts where its climb starts, standing before the ladder's foot (the same for
-    // every ladder of the grid: they share the foot's distance).
-    let start = crate::climb::ready(
-        &Scene {
-            ladder: Some(Ladder::default()),
-            ..Scene::default()
-        },
-        &crate::Robot::drchubo(),
-        &crate::JointTable::drchubo(),
-    )
-    .map_err(|e| {
-        SettingError::new(
-            "start",
-            e,
-            "the robot must be able to stand before the ladder",
-        )
-    })?
-    .start;
+    let (robot, table) = (crate::Robot::drchubo(), crate::JointTable::drchubo());
     for &incline_deg in &inclines {
         for &spacing in &spacings {
             let mut scene = Scene {
@@ -161,7 +144,16 @@ pub fn ladder_grid(spec: &GridSpec) -> Result<Vec<GridLadder>, SceneError> {
                 ..Scene::default()
             };
             scene.validate()?;
-            scene.start = start.clone();
+            // The robot starts where its climb starts, standing before the ladder.
+            scene.start = crate::climb::ready(&scene, &robot, &table)
+                .map_err(|e| {
+                    SettingError::new(
+                        "start",
+                        e,
+                        "the robot must be able to stand before the ladder",
+                    )
+                })?
+                .start;
             out.push(GridLadder {
                 file: format!(
                     "ladder-{}deg-{}cm.toml",

@@ -366,7 +366,7 @@ fn through_hubod(
     let table = JointTable::drchubo();
     let q: [f64; NUM_SLOTS] = std::array::from_fn(|s| first.joints[s].position);
     let base = if on_can {
-        hubo_model::climb::standing_start(&robot, &ladder, hubo_model::climb::STAND_BACK)
+        hubo_model::climb::start_before(&robot, &ladder, ClimbSettings::default().clearance)
             .map_err(anyhow::Error::msg)?
             .1
     } else {
