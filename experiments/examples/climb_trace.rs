@@ -35,10 +35,7 @@ fn main() {
     )
     .expect("a climb");
     for e in &c.events {
-        println!(
-            "{:7.2} {:2} {:11} {:?}",
-            e.time, e.index, e.primitive, e.what
-        );
+        println!("{e}");
     }
     println!(
         "planned {}/{} ({:?}); completed {}; {:?}; fell {} (worst drop {:.3} m); {:.1} s; {}",

@@ -29,10 +29,7 @@ fn run(finger_torque: Option<f64>, gate: bool) -> Climbed {
     run.exec.gate = gate;
     let c = climb(&run, None, &mut |_| {}).unwrap();
     for e in &c.events {
-        eprintln!(
-            "{:7.2} {:2} {:11} {:?}",
-            e.time, e.index, e.primitive, e.what
-        );
+        eprintln!("{e}");
     }
     eprintln!(
         "completed {}/{}, {:?}, worst drop {:.3} m",

@@ -260,3 +260,27 @@ impl Reader {
         out
     }
 }
+
+/// A command's stdout and stderr together, for assertion messages and searching.
+pub fn output_text(out: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+/// Fails unless every joint's command is as it was: what a refused request must leave.
+pub fn assert_commands_unchanged(
+    before: &hubo_ipc::wire::StateFrame,
+    after: &hubo_ipc::wire::StateFrame,
+) {
+    for s in 0..hubo_ipc::wire::NUM_SLOTS {
+        assert_eq!(
+            after.joints[s].command,
+            before.joints[s].command,
+            "slot {s} ({}) moved",
+            hubo_ipc::JOINT_NAMES[s]
+        );
+    }
+}

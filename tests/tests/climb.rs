@@ -6,14 +6,10 @@
 
 use std::time::Duration;
 
-use hubo_tests::{Daemon, Reader, hubo, unique_instance};
+use hubo_tests::{Daemon, Reader, assert_commands_unchanged, hubo, output_text, unique_instance};
 
 fn text(out: &std::process::Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    )
+    output_text(out)
 }
 
 /// The grid's 70°, 20 cm ladder, written by `hubo ladder grid` into a fresh directory.
@@ -108,12 +104,7 @@ fn climbs_that_cannot_be_are_refused_by_name_and_move_nothing() {
         assert!(text(&out).contains(says), "{args:?}: {}", text(&out));
     }
     let after = r.next(Duration::from_secs(2)).unwrap();
-    for s in 0..hubo_ipc::wire::NUM_SLOTS {
-        assert_eq!(
-            after.joints[s].command, before.joints[s].command,
-            "slot {s}"
-        );
-    }
+    assert_commands_unchanged(&before, &after);
 }
 
 /// The sweep as GNU parallel runs it (`hubo climb sweep --emit parallel`), here with this machine

@@ -7,14 +7,10 @@ use std::time::Duration;
 
 use hubo_ipc::slot_of;
 use hubo_ipc::wire::{controller_status, daemon_flags};
-use hubo_tests::{Daemon, Reader, hubo, unique_instance};
+use hubo_tests::{Daemon, Reader, assert_commands_unchanged, hubo, output_text, unique_instance};
 
 fn text(out: &std::process::Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    )
+    output_text(out)
 }
 
 #[test]
@@ -81,12 +77,7 @@ fn bad_walks_are_refused_by_name_and_move_nothing() {
         after.controller.run, before.controller.run,
         "nothing started"
     );
-    for s in 0..hubo_ipc::wire::NUM_SLOTS {
-        assert_eq!(
-            after.joints[s].command, before.joints[s].command,
-            "slot {s}"
-        );
-    }
+    assert_commands_unchanged(&before, &after);
 }
 
 #[test]
