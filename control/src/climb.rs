@@ -98,6 +98,25 @@ pub enum Status {
     },
 }
 
+impl Status {
+    /// `running`, `done` or `stopped`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Status::Running { .. } => "running",
+            Status::Done => "done",
+            Status::Stopped { .. } => "stopped",
+        }
+    }
+
+    /// Why it stopped, if it did.
+    pub fn reason(&self) -> Option<&str> {
+        match self {
+            Status::Stopped { reason, .. } => Some(reason),
+            _ => None,
+        }
+    }
+}
+
 /// One thing that happened, for the log and the recordings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Event {
@@ -198,6 +217,14 @@ impl Climber {
     /// What happened so far.
     pub fn events(&self) -> &[Event] {
         &self.events
+    }
+
+    /// Primitives done so far.
+    pub fn completed(&self) -> usize {
+        self.events
+            .iter()
+            .filter(|e| matches!(e.what, What::Done { .. }))
+            .count()
     }
 
     /// The status after the last update.

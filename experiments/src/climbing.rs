@@ -172,11 +172,7 @@ pub fn climb(
                 sim.slew(&[s], climber.reference()[s], v);
             }
         }
-        let done = climber
-            .events()
-            .iter()
-            .filter(|e| matches!(e.what, What::Done { .. }))
-            .count();
+        let done = climber.completed();
         let expected = if done == 0 { base } else { ends[done - 1] };
         let truth = sim.base();
         let drop = expected.translation.z - truth.translation.z;
@@ -196,11 +192,7 @@ pub fn climb(
             }
         }
     }
-    let completed = climber
-        .events()
-        .iter()
-        .filter(|e| matches!(e.what, What::Done { .. }))
-        .count();
+    let completed = climber.completed();
     Ok(Climbed {
         primitives: primitives.len(),
         planned,
@@ -255,18 +247,13 @@ pub fn event_json(e: &Event) -> Value {
 /// of the sweep ([`crate::climb_map`]), and what `hubo climb --lockstep --json` prints.
 pub fn report(run: &Run, c: &Climbed) -> Value {
     let ladder = run.scene.ladder.clone().unwrap_or_default();
-    let (status, reason) = match &c.status {
-        Status::Done => ("done", None),
-        Status::Stopped { reason, .. } => ("stopped", Some(reason.clone())),
-        Status::Running { .. } => ("running", None),
-    };
     json!({
         "ladder": {"incline_deg": ladder.incline_deg, "rung_spacing": ladder.rung_spacing},
         "rungs": run.rungs,
         "gate": run.exec.gate,
         "finger_torque_nm": run.finger_torque,
-        "status": status,
-        "reason": reason,
+        "status": c.status.name(),
+        "reason": c.status.reason(),
         "climbed": c.climbed(),
         "ended": c.stop_reason(),
         "primitives": c.primitives,

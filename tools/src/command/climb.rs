@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
-use hubo_control::climb::{Climber, ExecSettings, Status, What};
+use hubo_control::climb::{Climber, ExecSettings, Status};
 use hubo_experiments::climb_map;
 use hubo_experiments::climbing::{self, Progress};
 use hubo_ipc::wire::{NUM_SLOTS, RefKind, RefMode, StateFrame, backend_kind};
@@ -233,14 +233,6 @@ fn planned_line(p: &Planned) -> String {
     )
 }
 
-fn status_text(s: &Status) -> (&'static str, Option<String>) {
-    match s {
-        Status::Done => ("done", None),
-        Status::Stopped { reason, .. } => ("stopped", Some(reason.clone())),
-        Status::Running { .. } => ("running", None),
-    }
-}
-
 fn lockstep(
     args: &Args,
     scene: Scene,
@@ -435,12 +427,8 @@ fn through_hubod(
             break;
         }
     }
-    let done = climber
-        .events()
-        .iter()
-        .filter(|e| matches!(e.what, What::Done { .. }))
-        .count();
-    let (status, reason) = status_text(climber.status());
+    let done = climber.completed();
+    let (status, reason) = (climber.status().name(), climber.status().reason());
     if args.json {
         println!(
             "{}",
