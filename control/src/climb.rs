@@ -436,8 +436,17 @@ impl Climber {
         let e = self.stance.evaluate(state, &self.stance_settings);
         for limb in Limb::ALL {
             let holds = p.from.hold(limb) != Hold::Free && !p.kind.moving().contains(&limb);
-            if holds && !e.stance.bodies.iter().any(|b| limb.owns(&b.name)) {
-                return Some(format!("{} lost its hold (no contact left)", limb.name()));
+            // Lost: no touch point left and its FT sensor (FT slots are in limb order) unloaded.
+            // A sole on a round rung touches along a line, whose points can flicker.
+            let load = nalgebra::Vector3::from(state.ft[limb.index()].force).norm();
+            if holds
+                && !e.stance.bodies.iter().any(|b| limb.owns(&b.name))
+                && load < self.stance_settings.load_threshold_n
+            {
+                return Some(format!(
+                    "{} lost its hold (no contact left, {load:.0} N on its FT sensor)",
+                    limb.name()
+                ));
             }
         }
         let s = if e.stance.contacts.is_empty() {
