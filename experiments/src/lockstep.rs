@@ -114,12 +114,7 @@ impl Sim {
 
     /// The pelvis pose the simulator reports.
     pub fn base(&self) -> Isometry3<f64> {
-        let b = &self.measured.base;
-        let [x, y, z, w] = b.orientation;
-        Isometry3::from_parts(
-            Translation3::new(b.position[0], b.position[1], b.position[2]),
-            UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
-        )
+        base_pose(&self.measured.base)
     }
 
     /// Pushes the torso with `impulse` (world frame, N·s) within the next physics step.
@@ -176,6 +171,15 @@ impl Sim {
     pub fn tipping(&self) -> bool {
         self.sole_tilt() > TIP_ONSET
     }
+}
+
+/// A measured pelvis pose (the simulator's, in a state frame or a measurement) as an isometry.
+pub fn base_pose(b: &hubo_ipc::wire::BaseState) -> Isometry3<f64> {
+    let [x, y, z, w] = b.orientation;
+    Isometry3::from_parts(
+        Translation3::new(b.position[0], b.position[1], b.position[2]),
+        UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+    )
 }
 
 /// `scene` starting at joint angles `q` (the table's joints that are not 0) with the pelvis at

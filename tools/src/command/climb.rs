@@ -9,14 +9,13 @@ use anyhow::{Context, Result, bail};
 use hubo_control::climb::{Climber, ExecSettings, Status};
 use hubo_experiments::climb_map;
 use hubo_experiments::climbing::{self, Progress};
-use hubo_ipc::wire::{NUM_SLOTS, RefKind, RefMode, StateFrame, backend_kind};
+use hubo_ipc::wire::{NUM_SLOTS, RefKind, RefMode, backend_kind};
 use hubo_ipc::{Instance, JOINT_NAMES, Pose};
 use hubo_model::climb::{ClimbSettings, Planned, Planner, sequence};
 use hubo_model::scene::Ladder;
 use hubo_model::{JointTable, Robot, Scene};
 use hubo_stability::gate::GateSettings;
 use hubo_stability::robot::StanceSettings;
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use serde_json::json;
 
 use hubo_tools::connect::Client;
@@ -280,15 +279,6 @@ fn lockstep(
     })
 }
 
-fn base_of(f: &StateFrame) -> Isometry3<f64> {
-    let b = &f.base;
-    let [x, y, z, w] = b.orientation;
-    Isometry3::from_parts(
-        Translation3::new(b.position[0], b.position[1], b.position[2]),
-        UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
-    )
-}
-
 fn same_ladder(a: &Ladder, b: &Ladder) -> bool {
     let close = |x: f64, y: f64| (x - y).abs() < 1e-9;
     close(a.incline_deg, b.incline_deg)
@@ -362,7 +352,7 @@ fn through_hubod(
             .map_err(anyhow::Error::msg)?
             .1
     } else {
-        base_of(&first)
+        hubo_experiments::lockstep::base_pose(&first.base)
     };
     let plan_settings = ClimbSettings::default();
     let primitives = sequence(&ladder, &plan_settings, args.rungs).map_err(anyhow::Error::msg)?;
