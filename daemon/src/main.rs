@@ -28,10 +28,12 @@ CONFIGURATION
     scene_file            scene TOML (floor, stairs, ladder, start): the sim backend's world;
                           every backend publishes it on <instance>/scene for viewers
     [sim]      dt, solver_iterations, motor gains, finger_torque_limit, [sim.gains], [sim.joint_gains.X]
-    limits_file           joint table TOML (default: built-in DRC-Hubo table)
+    limits_file           joint table TOML (default: the shipped table of the CAN table's robot,
+                          drchubo or huboplus; DRC-Hubo's for the other backends)
     can_table             CAN table: \"drchubo\", \"huboplus\" or a file (drivers/data/*-can.toml)
     [can]      buses ([\"can0\", \"can1\"]), reply_timeout_s (≤ period_s / 2), fault_after_cycles,
-               reopen_every_cycles, drc_finger_gain_a_per_rad
+               reopen_every_cycles, drc_finger_gain_a_per_rad,
+               huboplus_finger_gain_duty_per_rad
     clock                 \"realtime\" (sleep to deadlines) or \"lockstep\" (no sleeping)
     [filter]   time_constant_s   reference filter time constant, s (default 0.2)
     [safety]   ref_timeout_s     a silent stream is held after this, s (default 0.5)
@@ -176,9 +178,25 @@ fn run(args: Args) -> Result<()> {
         print!("{}", toml::to_string(&cfg)?);
         return Ok(());
     }
-    let table = match cfg.limits_path() {
-        Some(p) => JointTable::load(&p)?,
-        None => JointTable::drchubo(),
+    let can_table = match cfg.backend {
+        BackendChoice::Can => Some(match hubo_drivers::can::CanTable::builtin(&cfg.can_table) {
+            Some(t) => t,
+            None => hubo_drivers::can::CanTable::load(std::path::Path::new(&cfg.can_table))?,
+        }),
+        _ => None,
+    };
+    // The joint limits: the file, else the shipped table of the robot the CAN table drives.
+    let table = match (cfg.limits_path(), &can_table) {
+        (Some(p), _) => JointTable::load(&p)?,
+        (None, Some(t)) => JointTable::builtin(&t.variant).ok_or_else(|| {
+            anyhow::anyhow!(
+                "CAN table '{}' is for variant '{}', which has no shipped joint table (built in: {}): give its limits with --limits",
+                cfg.can_table,
+                t.variant,
+                hubo_model::joint_table::BUILTIN_VARIANTS.join(", ")
+            )
+        })?,
+        (None, None) => JointTable::drchubo(),
     };
     // The simulator's world; for the other backends, the world the scene channel describes.
     let scene = match cfg.scene_path() {
@@ -201,10 +219,7 @@ fn run(args: Args) -> Result<()> {
             )
         }
         BackendChoice::Can => {
-            let can_table = match hubo_drivers::can::CanTable::builtin(&cfg.can_table) {
-                Some(t) => t,
-                None => hubo_drivers::can::CanTable::load(std::path::Path::new(&cfg.can_table))?,
-            };
+            let can_table = can_table.expect("loaded above for the can backend");
             // Every joint the safety layer knows must have a board, and the other way round.
             for slot in 0..hubo_ipc::NUM_SLOTS {
                 let (limits, board) = (

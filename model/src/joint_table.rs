@@ -88,11 +88,30 @@ struct JointRepr {
 }
 
 const DRCHUBO: &str = include_str!("../data/drchubo.toml");
+const HUBOPLUS: &str = include_str!("../data/huboplus.toml");
+
+/// The variants whose tables ship in the binary.
+pub const BUILTIN_VARIANTS: [&str; 2] = ["drchubo", "huboplus"];
 
 impl JointTable {
     /// The table shipped for DRC-Hubo (`model/data/drchubo.toml`, built into the binary).
     pub fn drchubo() -> Self {
         Self::parse(DRCHUBO, "model/data/drchubo.toml").expect("the shipped drchubo table is valid")
+    }
+
+    /// The table shipped for Hubo2+ (`model/data/huboplus.toml`, built into the binary).
+    pub fn huboplus() -> Self {
+        Self::parse(HUBOPLUS, "model/data/huboplus.toml")
+            .expect("the shipped huboplus table is valid")
+    }
+
+    /// A shipped table by variant name ([`BUILTIN_VARIANTS`]), `None` for any other name.
+    pub fn builtin(variant: &str) -> Option<Self> {
+        match variant {
+            "drchubo" => Some(Self::drchubo()),
+            "huboplus" => Some(Self::huboplus()),
+            _ => None,
+        }
     }
 
     /// Loads a table from a file.
@@ -206,6 +225,23 @@ mod tests {
         assert_eq!((leb.lower, leb.upper), (-2.66, 0.35));
         assert!(t.limits(18).is_none() && t.limits(25).is_none());
         assert!(t.limits(slot_of("RF3").unwrap()).is_none());
+    }
+
+    #[test]
+    fn the_huboplus_table_has_five_fingers_and_no_neck_or_wrist_roll() {
+        let t = JointTable::builtin("huboplus").unwrap();
+        assert_eq!(t.variant(), "huboplus");
+        assert_eq!(t.active_count(), 35);
+        for gone in ["NKY", "NK1", "NK2", "LWR", "RWR"] {
+            assert!(t.limits(slot_of(gone).unwrap()).is_none(), "{gone}");
+        }
+        for f in ["RF1", "RF5", "LF1", "LF5"] {
+            assert_eq!(t.part(slot_of(f).unwrap()), Some(JointPart::Finger), "{f}");
+        }
+        // Every Hubo2+ limit lies inside DRC-Hubo's or motion-rt's: nothing is wider than both.
+        let lkn = t.limits(slot_of("LKN").unwrap()).unwrap();
+        assert_eq!((lkn.lower, lkn.upper, lkn.velocity), (0.0, 2.609, 2.5));
+        assert!(JointTable::builtin("hubo3").is_none());
     }
 
     fn one(body: &str) -> String {

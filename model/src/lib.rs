@@ -16,7 +16,7 @@ pub mod collide;
 pub mod drchubo_urdf;
 mod errors;
 pub mod ik;
-mod joint_table;
+pub mod joint_table;
 pub mod ladder_grid;
 pub mod ladder_pose;
 pub mod robot;

@@ -511,6 +511,31 @@ fn config_errors_name_the_key() {
         err.contains("limits.toml:3: joint 'REB', field 'upper'"),
         "{err}"
     );
+    // A CAN table of a robot with no shipped joint table needs its limits: refused before any bus
+    // is opened, naming the variant. A wrong dir names its line.
+    let plus = include_str!("../../drivers/data/huboplus-can.toml");
+    for (text_of, want) in [
+        (
+            plus.replace("variant = \"huboplus\"", "variant = \"hubo4\""),
+            "is for variant 'hubo4', which has no shipped joint table".to_string(),
+        ),
+        (
+            plus.replacen("\ndir = 1", "\ndir = 2", 1),
+            "field 'dir': 2 must be 1 or -1".to_string(),
+        ),
+    ] {
+        let can = dir.join("robot-can.toml");
+        std::fs::write(&can, text_of).unwrap();
+        let out = Command::new(bin("hubod"))
+            .args(["--no-rt", "--instance", &unique_instance("cantab")])
+            .args(["--backend", "can", "--table"])
+            .arg(&can)
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        let err = text(&out.stderr);
+        assert!(err.contains(&want), "{err}");
+    }
     let out = Command::new(bin("hubod"))
         .args(["--no-rt", "--period", "-1"])
         .output()

@@ -509,6 +509,14 @@ const PERIOD_S: f64 = 0.1;
 
 /// hubod on the can backend with the virtual boards, generous timeouts for an emulated guest.
 fn can_daemon(inst: &str) -> (hubo_tests::Daemon, hubo_tests::Reader, std::path::PathBuf) {
+    can_daemon_with(inst, &[])
+}
+
+/// [`can_daemon`] with more of hubod's flags.
+fn can_daemon_with(
+    inst: &str,
+    extra: &[&str],
+) -> (hubo_tests::Daemon, hubo_tests::Reader, std::path::PathBuf) {
     let config = std::env::temp_dir().join(format!("{inst}.toml"));
     // The guest can stall for a second when its host is busy: commands wait up to 10 s for the loop.
     std::fs::write(&config, format!("period_s = {PERIOD_S}\ncommand_timeout_s = 10.0\n[can]\nreply_timeout_s = {}\nfault_after_cycles = 10\n", PERIOD_S / 2.0)).unwrap();
@@ -522,9 +530,66 @@ fn can_daemon(inst: &str) -> (hubo_tests::Daemon, hubo_tests::Reader, std::path:
             "--no-rt",
             "--config",
             config.to_str().unwrap(),
-        ],
+        ]
+        .into_iter()
+        .chain(extra.iter().copied())
+        .collect::<Vec<_>>(),
     );
     (d, r, config)
+}
+
+#[test]
+fn every_active_joint_of_each_robot_reaches_a_pose_on_its_virtual_boards() {
+    vcan();
+    for robot in ["drchubo", "huboplus"] {
+        let table = hubo_model::JointTable::builtin(robot).unwrap();
+        let _boards = Boards::start(&["--table", robot]);
+        let inst = hubo_tests::unique_instance(&format!("pose-{robot}"));
+        let (d, reader, config) = can_daemon_with(&inst, &["--table", robot]);
+        // Every joint the robot has, 0.1 rad (fingers 0.3) into its range from the middle.
+        let mut goal = Vec::new();
+        for (slot, l) in table.slots().iter().enumerate() {
+            let Some(l) = l else { continue };
+            let step = if table.part(slot) == Some(hubo_model::JointPart::Finger) {
+                0.3
+            } else {
+                0.1
+            };
+            let q = (0.5 * (l.lower + l.upper) + step).min(l.upper);
+            goal.push((slot, q));
+        }
+        let args: Vec<String> = goal
+            .iter()
+            .map(|(s, q)| format!("{}={q:.3}", hubo_ipc::JOINT_NAMES[*s]))
+            .collect();
+        let mut cmd: Vec<&str> = vec!["pose"];
+        cmd.extend(args.iter().map(String::as_str));
+        cmd.extend(["--wait", "--timeout", "60"]);
+        let out = hubo_tests::hubo(&inst, &cmd);
+        assert!(
+            out.status.success(),
+            "{robot}: {}\n{}",
+            hubo_tests::output_text(&out),
+            d.log()
+        );
+        assert!(
+            d.log().contains(&format!("{robot}, {} joints", goal.len())),
+            "hubod did not run the {robot} table:\n{}",
+            d.log()
+        );
+        // Measured on the boards' encoders, as the state channel shows them.
+        let f = reader.next(Duration::from_secs(5)).expect("a state frame");
+        for (slot, q) in &goal {
+            let at = f.joints[*slot].position;
+            assert!(
+                (at - q).abs() < 0.011,
+                "{robot}: {} at {at:.4} rad, not {q:.3}",
+                hubo_ipc::JOINT_NAMES[*slot]
+            );
+        }
+        drop(d);
+        let _ = std::fs::remove_file(config);
+    }
 }
 
 #[test]

@@ -30,6 +30,9 @@ pub struct CanSettings {
     /// DRC fingers take a current, not a position: hubod still commands their positions, and the
     /// driver sends `gain · (reference − position)`, A/rad [1.0] (saturated at the board's 0.1 A).
     pub drc_finger_gain_a_per_rad: f64,
+    /// Hubo+ fingers take an open-loop duty: the driver sends `gain · (reference − position)`,
+    /// duty/rad [1.0] (1 = 100 %; saturated at ±100 %, as Hubo-ACH clamps it).
+    pub huboplus_finger_gain_duty_per_rad: f64,
 }
 
 impl Default for CanSettings {
@@ -40,6 +43,7 @@ impl Default for CanSettings {
             fault_after_cycles: 3,
             reopen_every_cycles: 100,
             drc_finger_gain_a_per_rad: 1.0,
+            huboplus_finger_gain_duty_per_rad: 1.0,
         }
     }
 }
@@ -76,6 +80,15 @@ impl CanSettings {
                 "can.drc_finger_gain_a_per_rad",
                 self.drc_finger_gain_a_per_rad.to_string(),
                 "must be between 0 and 100 A/rad",
+            );
+        }
+        if !(self.huboplus_finger_gain_duty_per_rad.is_finite()
+            && (0.0..=10.0).contains(&self.huboplus_finger_gain_duty_per_rad))
+        {
+            return bad(
+                "can.huboplus_finger_gain_duty_per_rad",
+                self.huboplus_finger_gain_duty_per_rad.to_string(),
+                "must be between 0 and 10 per rad",
             );
         }
         if let Some(b) = self.buses.iter().find(|b| b.is_empty() || b.len() > 15) {

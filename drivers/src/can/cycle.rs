@@ -104,6 +104,7 @@ pub struct Cycle {
     fault_after_cycles: u32,
     reopen_every_cycles: u32,
     drc_finger_gain_a_per_rad: f64,
+    huboplus_finger_gain_duty_per_rad: f64,
     outbox: Outbox,
     /// Replies still expected this cycle.
     expected: usize,
@@ -152,6 +153,7 @@ impl Cycle {
             fault_after_cycles: settings.fault_after_cycles,
             reopen_every_cycles: settings.reopen_every_cycles,
             drc_finger_gain_a_per_rad: settings.drc_finger_gain_a_per_rad,
+            huboplus_finger_gain_duty_per_rad: settings.huboplus_finger_gain_duty_per_rad,
             outbox: Outbox::with_capacity(capacity),
             expected: 0,
             open: [false; 2],
@@ -330,7 +332,7 @@ impl Cycle {
                 .filter(|j| j.board == b && j.active && j.channel < 3)
             {
                 let ch = usize::from(j.channel);
-                let target = cmd.position[j.slot];
+                let target = j.dir * cmd.position[j.slot];
                 if kind == BoardKind::DrcNeck {
                     neck[ch] =
                         scale::neck_to_raw(target).map_err(|_| BackendError::InvalidCommand {
@@ -365,7 +367,8 @@ impl Cycle {
                         .iter()
                         .filter(|j| j.board == b && j.active && (1..=2).contains(&j.channel))
                     {
-                        let amps = self.drc_finger_gain_a_per_rad
+                        let amps = j.dir
+                            * self.drc_finger_gain_a_per_rad
                             * (cmd.position[j.slot] - self.position[j.slot]);
                         finger_current[usize::from(j.channel) - 1] =
                             scale::finger_current_to_raw(amps).map_err(|_| {
@@ -381,10 +384,32 @@ impl Cycle {
                         finger_current,
                     }
                 }
-                BoardKind::HuboPlusFingers => PcFrame::FingerDuty {
-                    board: number,
-                    duty: [0; 5],
-                },
+                BoardKind::HuboPlusFingers => {
+                    // Open-loop duty: a proportional position loop here closes it, as for the
+                    // DRC fingers' current.
+                    let mut duty = [0i8; 5];
+                    for j in self
+                        .table
+                        .joints
+                        .iter()
+                        .filter(|j| j.board == b && j.active && j.channel < 5)
+                    {
+                        let d = j.dir
+                            * self.huboplus_finger_gain_duty_per_rad
+                            * (cmd.position[j.slot] - self.position[j.slot]);
+                        duty[usize::from(j.channel)] =
+                            scale::finger_duty_to_raw(d).map_err(|_| {
+                                BackendError::InvalidCommand {
+                                    slot: j.slot as u8,
+                                    why: crate::CommandFault::NotEncodable,
+                                }
+                            })?;
+                    }
+                    PcFrame::FingerDuty {
+                        board: number,
+                        duty,
+                    }
+                }
                 BoardKind::Power => continue,
             };
             self.send(bus, frame);
@@ -572,10 +597,11 @@ impl Cycle {
             .iter()
             .find(|j| j.board == b && usize::from(j.channel) == channel)
         {
-            self.position[j.slot] = match raw {
-                Raw::Counts(c) => j.scale.to_rad(c),
-                Raw::Neck(n) => scale::neck_to_rad(n),
-            };
+            self.position[j.slot] = j.dir
+                * match raw {
+                    Raw::Counts(c) => j.scale.to_rad(c),
+                    Raw::Neck(n) => scale::neck_to_rad(n),
+                };
         }
     }
 
@@ -837,6 +863,7 @@ mod tests {
 
     /// The cycle, the boards, and the buses between them as the shell would move frames.
     struct Rig {
+        table: JointTable,
         cycle: Cycle,
         boards: VirtualBoards,
         now: f64,
@@ -849,10 +876,15 @@ mod tests {
 
     impl Rig {
         fn new() -> Self {
+            Self::with(JointTable::drchubo(), CanTable::drchubo())
+        }
+
+        fn with(table: JointTable, can: CanTable) -> Self {
             let settings = CanSettings::default();
             let mut r = Self {
-                cycle: Cycle::new(&JointTable::drchubo(), CanTable::drchubo(), &settings),
-                boards: VirtualBoards::new(CanTable::drchubo(), true),
+                cycle: Cycle::new(&table, can.clone(), &settings),
+                boards: VirtualBoards::new(can, true),
+                table,
                 now: 0.0,
                 m: Measured::default(),
                 pending: vec![],
@@ -912,7 +944,7 @@ mod tests {
             }
             self.exchange();
             self.cycle.end_read(DT, &mut self.m);
-            let hold = Command::for_table(&JointTable::drchubo(), &self.cycle.target);
+            let hold = Command::for_table(&self.table, &self.cycle.target);
             self.cycle.command(&hold).unwrap();
             self.flush();
             self.boards.step(DT, self.now);
@@ -1113,6 +1145,91 @@ mod tests {
             power, 1,
             "the power board once per round of {polled} boards"
         );
+    }
+
+    /// A pose inside every active joint's limits, away from 0: a fifth of the way from the
+    /// middle of its range toward the upper limit, plus its slot (so no two are alike).
+    fn pose_inside(table: &JointTable) -> [f64; NUM_SLOTS] {
+        let mut q = [0.0; NUM_SLOTS];
+        for (slot, l) in table.slots().iter().enumerate() {
+            if let Some(l) = l {
+                let mid = 0.5 * (l.lower + l.upper);
+                q[slot] = mid + (0.2 + 0.005 * slot as f64) * (l.upper - mid);
+            }
+        }
+        q
+    }
+
+    #[test]
+    fn every_active_joint_of_both_robots_reaches_a_pose_on_the_virtual_boards() {
+        for (table, can) in [
+            (JointTable::drchubo(), CanTable::drchubo()),
+            (JointTable::huboplus(), CanTable::huboplus()),
+        ] {
+            let mut r = Rig::with(table.clone(), can);
+            let goal = pose_inside(&table);
+            let cmd = Command::for_table(&table, &goal);
+            for _ in 0..400 {
+                r.exchange();
+                r.cycle.end_read(DT, &mut r.m);
+                r.cycle.command(&cmd).unwrap();
+                r.flush();
+                r.boards.step(DT, r.now);
+                r.now += DT;
+            }
+            for (slot, l) in table.slots().iter().enumerate() {
+                if l.is_some() {
+                    assert!(
+                        (r.m.position[slot] - goal[slot]).abs() < 0.01,
+                        "{}: {} at {:.4}, not {:.4}",
+                        table.variant(),
+                        hubo_ipc::JOINT_NAMES[slot],
+                        r.m.position[slot],
+                        goal[slot]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn dir_minus_one_turns_the_board_the_other_way_and_reads_it_back_the_same() {
+        let flip = |text: &str, name: &str| {
+            let at = text.find(&format!("name = \"{name}\"")).unwrap();
+            let dir = at + text[at..].find("dir = 1").unwrap();
+            format!("{}dir = -1{}", &text[..dir], &text[dir + "dir = 1".len()..])
+        };
+        let text = flip(
+            &flip(include_str!("../../data/huboplus-can.toml"), "REB"),
+            "RF3",
+        );
+        let can = CanTable::parse(&text, "huboplus-can.toml").unwrap();
+        let table = JointTable::huboplus();
+        let mut r = Rig::with(table.clone(), can.clone());
+        let goal = pose_inside(&table);
+        let cmd = Command::for_table(&table, &goal);
+        for _ in 0..400 {
+            r.exchange();
+            r.cycle.end_read(DT, &mut r.m);
+            r.cycle.command(&cmd).unwrap();
+            r.flush();
+            r.boards.step(DT, r.now);
+            r.now += DT;
+        }
+        for name in ["REB", "RF3", "LEB", "LF3"] {
+            let slot = slot_of(name).unwrap();
+            let j = can.joint(slot).unwrap();
+            let board = r.boards.counts(slot).unwrap() / j.scale.counts_per_rad();
+            assert!(
+                (r.m.position[slot] - goal[slot]).abs() < 0.01,
+                "{name} reaches its goal"
+            );
+            assert!(
+                (board - j.dir * goal[slot]).abs() < 0.01,
+                "{name}: the board counts {board:.3} rad, dir {}",
+                j.dir
+            );
+        }
     }
 
     #[test]

@@ -103,6 +103,25 @@ pub fn finger_current_to_raw(amps: f64) -> Result<i16, ScaleError> {
     Ok((amps / 0.01).round().clamp(-max, max) as i16)
 }
 
+/// A Hubo+ finger duty (−1…1 = full reverse…full forward) as the board's percent, saturated at
+/// ±100 % as Hubo-ACH's `getFingerInt` clamps it (not finite: an error).
+pub fn finger_duty_to_raw(duty: f64) -> Result<i8, ScaleError> {
+    if !duty.is_finite() {
+        return Err(ScaleError {
+            what: "finger duty",
+            value: duty,
+            lower: -1.0,
+            upper: 1.0,
+        });
+    }
+    Ok((duty.clamp(-1.0, 1.0) * 100.0).round() as i8)
+}
+
+/// A Hubo+ finger duty in percent as a fraction (−1…1).
+pub fn finger_duty_to_fraction(raw: i8) -> f64 {
+    f64::from(raw) / 100.0
+}
+
 /// Finger current steps as amps.
 pub fn finger_current_to_amps(raw: i16) -> f64 {
     f64::from(raw) * 0.01
@@ -226,6 +245,10 @@ mod tests {
         assert!(finger_current_to_raw(f64::NAN).is_err());
         assert_eq!(finger_current_to_raw(5.0), Ok(10));
         assert_eq!(finger_current_to_raw(-0.034), Ok(-3));
+        assert!(finger_duty_to_raw(f64::INFINITY).is_err());
+        assert_eq!(finger_duty_to_raw(0.456), Ok(46));
+        assert_eq!(finger_duty_to_raw(-3.0), Ok(-100));
+        assert_eq!(finger_duty_to_fraction(-25), -0.25);
     }
 
     proptest! {

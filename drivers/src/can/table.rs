@@ -38,6 +38,10 @@ pub struct CanJoint {
     pub scale: JointScale,
     /// Frames are sent for active joints only.
     pub active: bool,
+    /// +1 if the joint turns the way its board counts, −1 if the other way: every value to and
+    /// from the board (reference, encoder, finger current or duty) is multiplied by it. Hubo-ACH's
+    /// `dir` column, which it applied to the DRC finger current only.
+    pub dir: f64,
 }
 
 /// What a sensor board measures.
@@ -108,6 +112,7 @@ struct JointRepr {
     driven: f64,
     harmonic: f64,
     encoder: f64,
+    dir: i64,
     active: bool,
 }
 
@@ -292,6 +297,14 @@ impl CanTable {
                     ));
                 }
             }
+            if j.dir != 1 && j.dir != -1 {
+                return Err(err(
+                    line,
+                    entry,
+                    "dir",
+                    format!("{} must be 1 or -1", j.dir),
+                ));
+            }
             let scale = JointScale {
                 drive: j.drive,
                 driven: j.driven,
@@ -304,6 +317,7 @@ impl CanTable {
                 channel: j.channel as u8,
                 scale,
                 active: j.active,
+                dir: j.dir as f64,
             });
         }
 
@@ -462,11 +476,12 @@ mod tests {
                 "variant = \"t\"\n[[board]]\nname = \"A\"\nnumber = 1\nbus = 0\nkind = \"jmc2\"\n{extra}\n[[sensor]]\nname = \"S\"\nnumber = 1\nbus = 0\nkind = \"ft\"\nactive = true\n"
             )
         };
-        let joint = |name: &str, board: &str, channel: u32| {
+        let joint_dir = |name: &str, board: &str, channel: u32, dir: i32| {
             format!(
-                "[[joint]]\nname = \"{name}\"\nboard = \"{board}\"\nchannel = {channel}\ndrive = 1\ndriven = 1\nharmonic = 100\nencoder = 4000\nactive = true\n"
+                "[[joint]]\nname = \"{name}\"\nboard = \"{board}\"\nchannel = {channel}\ndrive = 1\ndriven = 1\nharmonic = 100\nencoder = 4000\ndir = {dir}\nactive = true\n"
             )
         };
+        let joint = |name: &str, board: &str, channel: u32| joint_dir(name, board, channel, 1);
         let cases = [
             (base(&joint("RXX", "A", 0)), 7, "joint 'RXX', field 'name'"),
             (
@@ -481,13 +496,18 @@ mod tests {
             ),
             (
                 base(&(joint("RHY", "A", 0) + &joint("RHR", "A", 0))),
-                16,
+                17,
                 "joint 'RHR', field 'channel': A channel 0 already drives RHY",
             ),
             (
                 base(&(joint("RHY", "A", 0) + &joint("RHY", "A", 1))),
-                16,
+                17,
                 "joint 'RHY', field 'name': listed twice",
+            ),
+            (
+                base(&joint_dir("RHY", "A", 0, 0)),
+                7,
+                "joint 'RHY', field 'dir': 0 must be 1 or -1",
             ),
             (
                 base("[[board]]\nname = \"B\"\nnumber = 1\nbus = 0\nkind = \"jmc1\"\n"),

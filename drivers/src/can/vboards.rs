@@ -14,6 +14,10 @@ pub const HOMING_S: f64 = 1.0;
 /// A DRC finger's speed per amp of its current command, rad/s/A (0.1 A, the board's
 /// saturation, moves it at 1 rad/s).
 pub const FINGER_RAD_S_PER_A: f64 = 10.0;
+/// How fast an emulated Hubo+ finger closes at 100 % duty, rad/s, and the current it then draws, A.
+pub const FINGER_RAD_S_AT_FULL_DUTY: f64 = 2.0;
+/// See [`FINGER_RAD_S_AT_FULL_DUTY`].
+pub const FINGER_A_AT_FULL_DUTY: f64 = 0.5;
 /// A motor's current at rest, A; the servo adds 1 A per 1000 counts of position error.
 pub const IDLE_CURRENT_A: f64 = 0.2;
 /// Board temperature reported, °C.
@@ -28,6 +32,8 @@ struct Joint {
     stuck: bool,
     /// DRC fingers: the current commanded, A (they move open-loop at a speed proportional to it).
     finger_current: Option<f64>,
+    /// Hubo+ fingers: the duty commanded, −1…1 (they move open-loop at a speed proportional to it).
+    finger_duty: Option<f64>,
     /// Counts per radian (for the finger speed).
     counts_per_rad: f64,
 }
@@ -102,8 +108,10 @@ impl VirtualBoards {
         ];
         for (j, cj) in joints.iter_mut().zip(&table.joints) {
             j.counts_per_rad = cj.scale.counts_per_rad();
-            if table.boards[cj.board].kind == BoardKind::DrcWristFingers && cj.channel > 0 {
-                j.finger_current = Some(0.0);
+            match table.boards[cj.board].kind {
+                BoardKind::DrcWristFingers if cj.channel > 0 => j.finger_current = Some(0.0),
+                BoardKind::HuboPlusFingers => j.finger_duty = Some(0.0),
+                _ => {}
             }
             if table.boards[cj.board].kind == BoardKind::DrcNeck {
                 // 12-bit absolute positions: 0 rad is mid-scale.
@@ -210,9 +218,13 @@ impl VirtualBoards {
             }
             let servoing =
                 !j.stuck && j.status.driver_on && (j.status.ctrl_on || j.homing_until.is_some());
-            match j.finger_current {
-                Some(amps) if servoing && j.homing_until.is_none() => {
-                    j.counts += amps * FINGER_RAD_S_PER_A * j.counts_per_rad * dt
+            let finger_speed = j
+                .finger_current
+                .map(|amps| amps * FINGER_RAD_S_PER_A)
+                .or(j.finger_duty.map(|d| d * FINGER_RAD_S_AT_FULL_DUTY));
+            match finger_speed {
+                Some(rad_s) if servoing && j.homing_until.is_none() => {
+                    j.counts += rad_s * j.counts_per_rad * dt
                 }
                 _ if servoing => j.counts += (j.target - j.counts) * k,
                 _ => {}
@@ -376,6 +388,14 @@ impl VirtualBoards {
                     }
                 }
             }
+            FingerDuty { duty, .. } => {
+                for (ch, d) in duty.iter().enumerate() {
+                    if let Some(j) = joint(ch) {
+                        self.joints[j].finger_duty =
+                            Some(super::scale::finger_duty_to_fraction(*d));
+                    }
+                }
+            }
             RefDrcNeck { raw, .. } => {
                 for (ch, r) in raw.iter().enumerate() {
                     if let Some(j) = joint(ch) {
@@ -472,6 +492,7 @@ impl VirtualBoards {
                         let j = &self.joints[j];
                         let amps = IDLE_CURRENT_A
                             + j.finger_current
+                                .or(j.finger_duty.map(|d| d * FINGER_A_AT_FULL_DUTY))
                                 .map_or((j.target - j.counts).abs() / 1000.0, f64::abs);
                         *r = (amps * per_amp).round().min(max) as u16;
                     }
