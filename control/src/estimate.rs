@@ -55,6 +55,9 @@ pub struct EstimatorSettings {
     pub velocity_cutoff_hz: f64,
     /// FT forces and torques: cut-off, Hz.
     pub ft_cutoff_hz: f64,
+    /// IMU accelerations and rates (the pelvis IMU and the foot tilt sensors): cut-off, Hz. The
+    /// attitude filter reads the raw IMU (its gyro integral needs no low-pass).
+    pub imu_cutoff_hz: f64,
     /// Attitude: below this frequency the accelerometer's gravity corrects the gyro's integral,
     /// Hz (the complementary filter's crossover). 0.1: a walk's sway (about 1 m/s² sideways at
     /// 0.5 Hz) tilts the measured gravity by 0.1 rad; walking, the roll estimate was off by 0.034
@@ -74,6 +77,7 @@ impl Default for EstimatorSettings {
         Self {
             velocity_cutoff_hz: 20.0,
             ft_cutoff_hz: 15.0,
+            imu_cutoff_hz: 20.0,
             attitude_crossover_hz: 0.1,
             accel_tolerance: 0.1,
             contact_on_n: 40.0,
@@ -88,6 +92,7 @@ impl EstimatorSettings {
         let rates = [
             ("estimate.velocity_cutoff_hz", self.velocity_cutoff_hz),
             ("estimate.ft_cutoff_hz", self.ft_cutoff_hz),
+            ("estimate.imu_cutoff_hz", self.imu_cutoff_hz),
             ("estimate.attitude_crossover_hz", self.attitude_crossover_hz),
         ];
         for (key, v) in rates {
@@ -146,6 +151,8 @@ pub struct Estimate {
     pub velocity: [f64; NUM_SLOTS],
     /// Low-passed FT wrenches in their sensors' frames (`available` as measured).
     pub ft: [FtState; 4],
+    /// Low-passed IMUs (`available` as measured), in the state frame's order.
+    pub imu: [ImuState; 3],
     /// The pelvis in the level frame's orientation; identity while `attitude_known` is false.
     pub attitude: UnitQuaternion<f64>,
     /// The IMU has reported: `attitude` means something.
@@ -171,6 +178,7 @@ impl Estimate {
             foot_load: self.foot_load,
             velocity: self.velocity,
             ft: self.ft,
+            imu: self.imu,
             ..EstimateState::default()
         };
         for (k, c) in self.foot_cop.iter().enumerate() {
@@ -192,6 +200,7 @@ impl Default for Estimate {
         Self {
             velocity: [0.0; NUM_SLOTS],
             ft: [FtState::default(); 4],
+            imu: [ImuState::default(); 3],
             attitude: UnitQuaternion::identity(),
             attitude_known: false,
             foot_load: [0.0; 2],
@@ -216,6 +225,7 @@ pub struct Estimator {
     last_position: Option<[f64; NUM_SLOTS]>,
     velocity: LowPass<NUM_SLOTS>,
     ft: [LowPass<6>; 4],
+    imu: [LowPass<6>; 3],
     estimate: Estimate,
 }
 
@@ -237,6 +247,7 @@ impl Estimator {
             last_position: None,
             velocity: LowPass::new(settings.velocity_cutoff_hz),
             ft: [LowPass::new(settings.ft_cutoff_hz); 4],
+            imu: [LowPass::new(settings.imu_cutoff_hz); 3],
             estimate: Estimate::default(),
         })
     }
@@ -246,13 +257,14 @@ impl Estimator {
         &self.estimate
     }
 
-    /// One cycle: the measured joint positions, FT sensors and pelvis IMU, `dt` s after the
-    /// previous call. Allocation-free; non-finite inputs are skipped (the estimate holds).
+    /// One cycle: the measured joint positions, FT sensors and IMUs (the state frame's order:
+    /// the pelvis IMU is [`PELVIS_IMU`]), `dt` s after the previous call. Allocation-free;
+    /// non-finite inputs are skipped (the estimate holds).
     pub fn update(
         &mut self,
         position: &[f64; NUM_SLOTS],
         ft: &[FtState; 4],
-        imu: &ImuState,
+        imus: &[ImuState; 3],
         dt: f64,
     ) -> &Estimate {
         let dt = if dt.is_finite() && dt > 0.0 { dt } else { 1e-3 };
@@ -278,7 +290,28 @@ impl Estimator {
             out.force = [y[0], y[1], y[2]];
             out.torque = [y[3], y[4], y[5]];
         }
-        self.attitude(imu, dt);
+        for (k, (raw, filter)) in imus.iter().zip(self.imu.iter_mut()).enumerate() {
+            let out = &mut self.estimate.imu[k];
+            out.available = raw.available;
+            if raw.available == 0 {
+                filter.reset();
+                out.accel = [0.0; 3];
+                out.gyro = [0.0; 3];
+                continue;
+            }
+            let x = [
+                raw.accel[0],
+                raw.accel[1],
+                raw.accel[2],
+                raw.gyro[0],
+                raw.gyro[1],
+                raw.gyro[2],
+            ];
+            let y = filter.update(&x, dt);
+            out.accel = [y[0], y[1], y[2]];
+            out.gyro = [y[3], y[4], y[5]];
+        }
+        self.attitude(&imus[PELVIS_IMU], dt);
         self.feet(position);
         &self.estimate
     }
@@ -418,6 +451,13 @@ mod tests {
         }
     }
 
+    /// The state frame's IMUs with `imu` as the pelvis's.
+    fn pelvis(imu: ImuState) -> [ImuState; 3] {
+        let mut all = [ImuState::default(); 3];
+        all[PELVIS_IMU] = imu;
+        all
+    }
+
     /// Both feet loaded with `right` and `left` N straight up, no torque.
     fn feet_ft(right: f64, left: f64) -> [FtState; 4] {
         let mut ft = [FtState::default(); 4];
@@ -433,18 +473,70 @@ mod tests {
     }
 
     #[test]
+    fn velocity_ft_and_imu_filters_pass_their_cut_off_at_minus_3_db() {
+        use crate::filter::{gain_at, low_pass_gain};
+        let s = EstimatorSettings::default();
+        let dt = 0.01;
+        let half_power = std::f64::consts::FRAC_1_SQRT_2;
+        // Velocity: a joint at sin(ωt)/ω moves at cos(ωt), amplitude 1; the estimate is the
+        // difference quotient (gain sin(ωdt/2)/(ωdt/2) of the true rate) low-passed.
+        let fc = s.velocity_cutoff_hz;
+        let w = std::f64::consts::TAU * fc;
+        let mut e = estimator(ImuKind::Accelerometer);
+        let mut q = [0.0; NUM_SLOTS];
+        let g = gain_at(fc, dt, 2.0, |x| {
+            q[5] = x / w;
+            e.update(&q, &feet_ft(0.0, 0.0), &pelvis(still_imu(0.0, 0.0)), dt)
+                .velocity[5]
+        });
+        let want = low_pass_gain(fc, fc, dt) * (w * dt / 2.0).sin() / (w * dt / 2.0);
+        assert!((g - want).abs() < 1e-3, "velocity: {g} vs {want}");
+        assert!(
+            (g - half_power).abs() < 0.02,
+            "velocity gain {g:.3} at {fc} Hz"
+        );
+        // FT: the right foot's Fz around 300 N.
+        let fc = s.ft_cutoff_hz;
+        let mut e = estimator(ImuKind::Accelerometer);
+        let g = gain_at(fc, dt, 2.0, |x| {
+            e.update(
+                &q,
+                &feet_ft(300.0 + x, 300.0),
+                &pelvis(still_imu(0.0, 0.0)),
+                dt,
+            )
+            .ft[2]
+                .force[2]
+        });
+        assert!((g - low_pass_gain(fc, fc, dt)).abs() < 1e-3, "FT: {g}");
+        assert!((g - half_power).abs() < 0.05, "FT gain {g:.3} at {fc} Hz");
+        // IMU: the pelvis gyro's roll rate.
+        let fc = s.imu_cutoff_hz;
+        let mut e = estimator(ImuKind::Accelerometer);
+        let g = gain_at(fc, dt, 2.0, |x| {
+            let mut imu = still_imu(0.0, 0.0);
+            imu.gyro[0] = x;
+            e.update(&q, &feet_ft(0.0, 0.0), &pelvis(imu), dt).imu[PELVIS_IMU].gyro[0]
+        });
+        assert!((g - low_pass_gain(fc, fc, dt)).abs() < 1e-3, "IMU: {g}");
+        assert!((g - half_power).abs() < 0.05, "IMU gain {g:.3} at {fc} Hz");
+        // An IMU that is not there stays not there.
+        assert_eq!(e.estimate().imu[0].available, 0);
+    }
+
+    #[test]
     fn a_ramp_in_position_gives_its_velocity() {
         let mut e = estimator(ImuKind::Accelerometer);
         let mut q = [0.0; NUM_SLOTS];
         for k in 0..200 {
             q[5] = 0.5 * k as f64 * 0.01; // 0.5 rad/s
-            e.update(&q, &feet_ft(0.0, 0.0), &ImuState::default(), 0.01);
+            e.update(&q, &feet_ft(0.0, 0.0), &pelvis(ImuState::default()), 0.01);
         }
         assert!((e.estimate().velocity[5] - 0.5).abs() < 1e-9);
         assert_eq!(e.estimate().velocity[4], 0.0);
         // A NaN position holds the velocity, and does not poison the filter.
         q[5] = f64::NAN;
-        e.update(&q, &feet_ft(0.0, 0.0), &ImuState::default(), 0.01);
+        e.update(&q, &feet_ft(0.0, 0.0), &pelvis(ImuState::default()), 0.01);
         assert!(e.estimate().velocity[5].is_finite());
     }
 
@@ -458,14 +550,14 @@ mod tests {
             let up = e.estimate().attitude.inverse() * Vector3::z();
             up.angle(&Vector3::from(tilted.accel))
         };
-        e.update(&q, &feet_ft(0.0, 0.0), &tilted, 0.01);
+        e.update(&q, &feet_ft(0.0, 0.0), &pelvis(tilted), 0.01);
         assert!(tilt_error(&e) < 1e-9, "{}", tilt_error(&e));
         // A gyro biased by 0.01 rad/s about x: the tilt error stays bounded (bias / k), where a
         // gyro alone would drift 0.1 rad in these 10 s.
         let mut biased = tilted;
         biased.gyro = [0.01, 0.0, 0.0];
         for _ in 0..1000 {
-            e.update(&q, &feet_ft(0.0, 0.0), &biased, 0.01);
+            e.update(&q, &feet_ft(0.0, 0.0), &pelvis(biased), 0.01);
         }
         let k = std::f64::consts::TAU * EstimatorSettings::default().attitude_crossover_hz;
         assert!(tilt_error(&e) < 1.5 * 0.01 / k, "{}", tilt_error(&e));
@@ -476,11 +568,11 @@ mod tests {
     fn an_impact_does_not_tilt_the_estimate() {
         let mut e = estimator(ImuKind::Accelerometer);
         let q = [0.0; NUM_SLOTS];
-        e.update(&q, &feet_ft(0.0, 0.0), &still_imu(0.0, 0.0), 0.01);
+        e.update(&q, &feet_ft(0.0, 0.0), &pelvis(still_imu(0.0, 0.0)), 0.01);
         let mut bump = still_imu(0.0, 0.0);
         bump.accel = [30.0, 0.0, 9.81]; // 3 g sideways for 0.1 s
         for _ in 0..10 {
-            e.update(&q, &feet_ft(0.0, 0.0), &bump, 0.01);
+            e.update(&q, &feet_ft(0.0, 0.0), &pelvis(bump), 0.01);
         }
         assert!(e.estimate().attitude.angle() < 1e-9);
     }
@@ -494,8 +586,8 @@ mod tests {
             accel: [0.02, 0.03, 0.0],
             gyro: [0.0, 0.0, 0.1],
         };
-        e.update(&[0.0; NUM_SLOTS], &feet_ft(0.0, 0.0), &imu, 0.01);
-        e.update(&[0.0; NUM_SLOTS], &feet_ft(0.0, 0.0), &imu, 0.01);
+        e.update(&[0.0; NUM_SLOTS], &feet_ft(0.0, 0.0), &pelvis(imu), 0.01);
+        e.update(&[0.0; NUM_SLOTS], &feet_ft(0.0, 0.0), &pelvis(imu), 0.01);
         let (r, p, y) = e.estimate().attitude.euler_angles();
         assert!((r - 0.02).abs() < 1e-12 && (p - 0.03).abs() < 1e-12);
         assert!((y - 0.001).abs() < 1e-12, "yaw from the gyro: {y}");
@@ -521,7 +613,7 @@ mod tests {
         let mut e = estimator(ImuKind::Accelerometer);
         let q = [0.0; NUM_SLOTS];
         let imu = still_imu(0.0, 0.0);
-        let est = *e.update(&q, &feet_ft(300.0, 100.0), &imu, 0.01);
+        let est = *e.update(&q, &feet_ft(300.0, 100.0), &pelvis(imu), 0.01);
         assert_eq!(est.support, Support::Double);
         let [r, l] = est.foot_cop.map(Option::unwrap);
         assert!(r.y < 0.0 && l.y > 0.0, "right foot on the right: {r} {l}");
@@ -537,7 +629,7 @@ mod tests {
         // back at 30 N it is not again (below the on threshold). The filter settles first.
         let settle = |e: &mut Estimator, right, left| {
             for _ in 0..100 {
-                e.update(&q, &feet_ft(right, left), &imu, 0.01);
+                e.update(&q, &feet_ft(right, left), &pelvis(imu), 0.01);
             }
             e.estimate().support
         };

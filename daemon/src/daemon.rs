@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use hubo_control::estimate::{Estimator, ImuKind, PELVIS_IMU};
+use hubo_control::estimate::{Estimator, ImuKind};
 use hubo_control::walk::Walker;
 use hubo_drivers::{Backend, Command, Measured};
 use hubo_ipc::channels::Instance;
@@ -279,8 +279,7 @@ impl Daemon {
         }
         let t1 = monotonic_ns();
         let m = &self.measured;
-        self.estimator
-            .update(&m.position, &m.ft, &m.imu[PELVIS_IMU], dt);
+        self.estimator.update(&m.position, &m.ft, &m.imu, dt);
         let t1e = monotonic_ns();
 
         let tick = Tick {

@@ -14,7 +14,7 @@
 use std::io::Write;
 
 use hubo_control::controller::{Input, LoopController, Output, Status};
-use hubo_control::estimate::{Estimator, EstimatorSettings, ImuKind, PELVIS_IMU};
+use hubo_control::estimate::{Estimator, EstimatorSettings, ImuKind};
 use hubo_control::walk::{Gait, WalkParams, Walker, WalkerSettings, angle_diff};
 use hubo_ipc::wire::NUM_SLOTS;
 use hubo_model::sim::SimConfig;
@@ -162,7 +162,7 @@ pub fn walk(run: &Run, mut trace: Option<&mut dyn Write>) -> Result<Walked, Stri
             *c = sim.reference(s);
         }
         let m = *sim.measured();
-        let e = *est.update(&m.position, &m.ft, &m.imu[PELVIS_IMU], PERIOD);
+        let e = *est.update(&m.position, &m.ft, &m.imu, PERIOD);
         let input = Input {
             dt: PERIOD,
             position: &m.position,

@@ -5,7 +5,7 @@
 
 #![allow(clippy::unwrap_used)] // a test: a panic is the failed test
 
-use hubo_control::estimate::{Estimator, EstimatorSettings, ImuKind, PELVIS_IMU, Support};
+use hubo_control::estimate::{Estimator, EstimatorSettings, ImuKind, Support};
 use hubo_experiments::lockstep::{PERIOD, Sim};
 use hubo_model::sim::SimConfig;
 use hubo_model::{JointTable, Robot, Scene};
@@ -47,7 +47,7 @@ fn the_estimate_follows_the_simulated_pelvis_and_feet_standing_and_leaning() {
         }
         sim.step();
         let m = sim.measured();
-        let e = *est.update(&m.position, &m.ft, &m.imu[PELVIS_IMU], PERIOD);
+        let e = *est.update(&m.position, &m.ft, &m.imu, PERIOD);
         if k < 50 {
             continue; // the first half second: the robot settles on its soles
         }

@@ -15,7 +15,7 @@ pub use crate::slots::NUM_SLOTS;
 /// `"HUBO"` in ASCII; a frame without it was not written by a hubo-rs peer.
 pub const WIRE_MAGIC: u32 = 0x4855_424F;
 /// Version of the types in this file. Peers with another version are refused.
-pub const WIRE_VERSION: u32 = 9;
+pub const WIRE_VERSION: u32 = 10;
 
 /// Start of every frame.
 #[repr(C)]
@@ -751,6 +751,8 @@ pub struct EstimateState {
     pub velocity: [f64; NUM_SLOTS],
     /// Low-passed FT wrenches, in [`FT_NAMES`] order (`StateFrame::ft` is the raw one).
     pub ft: [FtState; 4],
+    /// Low-passed IMUs, in [`IMU_NAMES`] order (`StateFrame::imu` is the raw one).
+    pub imu: [ImuState; 3],
 }
 
 impl Default for EstimateState {
