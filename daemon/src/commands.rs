@@ -128,12 +128,15 @@ const MAX_PUSH: f64 = 1000.0;
 fn allowed_in_estop(code: CommandCode) -> bool {
     !matches!(
         code,
-        CommandCode::Home | CommandCode::CtrlOn | CommandCode::ZeroEncoder | CommandCode::Fet
+        CommandCode::Home
+            | CommandCode::CtrlOn
+            | CommandCode::ZeroEncoder
+            | CommandCode::Fet
+            | CommandCode::Gains
     )
 }
 
-const IN_ESTOP: &str =
-    "in e-stop: `hubo cmd release` first (only ctrl off, null and init are taken during e-stop)";
+const IN_ESTOP: &str = "in e-stop: `hubo cmd release` first (only ctrl off, null, init, beep and alarm are taken during e-stop)";
 
 /// One request from a client, validated (version, code, joint index, e-stop rules): e-stop and
 /// release take effect at once, a refusal is answered at once, a valid board command is handed
@@ -261,6 +264,10 @@ fn board_request(req: &CommandRequest, code: CommandCode) -> Result<BoardRequest
                 "FT sensor index {} is not valid (0-3 or all)",
                 req.joint
             )),
+            CommandCode::NullTilt => invalid(format_args!(
+                "tilt sensor index {} is not valid (0-1 or all)",
+                req.joint
+            )),
             _ => invalid(format_args!(
                 "joint index {} is not valid (0-{} or all)",
                 req.joint,
@@ -289,6 +296,74 @@ fn board_request(req: &CommandRequest, code: CommandCode) -> Result<BoardRequest
         CommandCode::Fet => BoardCommand::Fet {
             slot,
             on: req.args[0] != 0.0,
+        },
+        CommandCode::Beep => {
+            let Some(slot) = slot else {
+                return invalid(format_args!("beep takes one joint, not all"));
+            };
+            let s = req.args[0];
+            if !(s.is_finite() && (0.1..=25.5).contains(&s)) {
+                return invalid(format_args!(
+                    "beep seconds = {s}: must be 0.1-25.5 (the board counts tenths in a byte)"
+                ));
+            }
+            // Hubo-ACH's floor(t / 0.1); the epsilon keeps 0.3 from becoming 2 tenths.
+            let tenths = (s * 10.0 + 1e-9).floor() as u8;
+            BoardCommand::Beep { slot, tenths }
+        }
+        CommandCode::Alarm => {
+            let Some(slot) = slot else {
+                return invalid(format_args!("alarm takes one joint, not all"));
+            };
+            let sound = req.args[0];
+            if !(sound.fract() == 0.0 && (0.0..=4.0).contains(&sound)) {
+                return invalid(format_args!(
+                    "alarm sound = {sound}: must be 1, 2, 3, 4, or 0 (off)"
+                ));
+            }
+            BoardCommand::Alarm {
+                slot,
+                sound: (sound > 0.0).then(|| sound as u8 - 1),
+            }
+        }
+        CommandCode::Gains => {
+            let Some(slot) = slot else {
+                return invalid(format_args!("gains takes one joint, not all"));
+            };
+            let mut g = [0u16; 3];
+            for (k, field) in ["kp", "ki", "kd"].into_iter().enumerate() {
+                let v = req.args[k];
+                if !(v.fract() == 0.0 && (0.0..=f64::from(u16::MAX)).contains(&v)) {
+                    return invalid(format_args!(
+                        "gains {field} = {v}: must be a whole number 0-65535 (the board's 16 bits)"
+                    ));
+                }
+                g[k] = v as u16;
+            }
+            let current = match req.args[3] {
+                0.0 => false,
+                1.0 => true,
+                v => {
+                    return invalid(format_args!(
+                        "gains loop = {v}: must be 0 (position) or 1 (current)"
+                    ));
+                }
+            };
+            BoardCommand::Gains {
+                slot,
+                current,
+                kp: g[0],
+                ki: g[1],
+                kd: g[2],
+            }
+        }
+        CommandCode::NullTilt => match slot {
+            Some(s) if s >= 2 => {
+                return invalid(format_args!(
+                    "tilt sensor index {s} is not valid (0-1: TILT_R TILT_L, or all)"
+                ));
+            }
+            foot => BoardCommand::NullTilt { foot },
         },
         CommandCode::Push => {
             let impulse = [req.args[0], req.args[1], req.args[2]];
@@ -344,10 +419,10 @@ pub fn send_board<S: Copy + Eq>(
                     format_args!("pushed the torso by ({x}, {y}, {z}) N·s"),
                 );
             }
-            let what = if code == CommandCode::NullImu {
-                "IMU"
-            } else {
-                name(b.slot)
+            let what = match (code, b.slot) {
+                (CommandCode::NullImu, _) => "IMU",
+                (CommandCode::NullTilt, Some(s)) => hubo_ipc::wire::IMU_NAMES[s],
+                _ => name(b.slot),
             };
             reply_with(
                 b.id,
@@ -475,6 +550,128 @@ mod tests {
             reply.message()
         );
         assert_eq!(backend.1, 1);
+    }
+
+    #[test]
+    fn beep_alarm_gains_and_null_tilt_are_checked_and_each_refusal_names_the_value() {
+        let (mut ctl, log, _) = setup();
+        let lsp = hubo_ipc::slot_of("LSP").unwrap() as i32;
+        let ask = |ctl: &mut Controller<u32>, code, joint, args: &[f64]| {
+            let mut r = request(code, joint);
+            r.args[..args.len()].copy_from_slice(args);
+            decide(ctl, &log, &[0.0; NUM_SLOTS], &r)
+        };
+        for (code, joint, args, says) in [
+            (
+                CommandCode::Beep,
+                lsp,
+                &[0.0][..],
+                "beep seconds = 0: must be 0.1-25.5",
+            ),
+            (CommandCode::Beep, lsp, &[f64::NAN], "beep seconds = NaN"),
+            (
+                CommandCode::Beep,
+                ALL_JOINTS,
+                &[1.0],
+                "beep takes one joint",
+            ),
+            (
+                CommandCode::Alarm,
+                lsp,
+                &[5.0],
+                "alarm sound = 5: must be 1, 2, 3, 4, or 0",
+            ),
+            (CommandCode::Alarm, lsp, &[1.5], "alarm sound = 1.5"),
+            (
+                CommandCode::Gains,
+                lsp,
+                &[70000.0, 0.0, 0.0],
+                "gains kp = 70000: must be a whole number 0-65535",
+            ),
+            (CommandCode::Gains, lsp, &[1.0, -1.0, 0.0], "gains ki = -1"),
+            (
+                CommandCode::Gains,
+                lsp,
+                &[1.0, 1.0, f64::INFINITY],
+                "gains kd = inf",
+            ),
+            (
+                CommandCode::Gains,
+                lsp,
+                &[1.0, 1.0, 1.0, 2.0],
+                "gains loop = 2",
+            ),
+            (
+                CommandCode::Gains,
+                ALL_JOINTS,
+                &[1.0, 1.0, 1.0],
+                "gains takes one joint",
+            ),
+            (
+                CommandCode::NullTilt,
+                2,
+                &[],
+                "tilt sensor index 2 is not valid",
+            ),
+        ] {
+            let Decision::Reply(r) = ask(&mut ctl, code, joint, args) else {
+                panic!("{code:?} {args:?} was taken");
+            };
+            assert_eq!(
+                r.status(),
+                Some(CommandStatus::Invalid),
+                "{code:?} {args:?}"
+            );
+            assert!(r.message().contains(says), "{code:?}: {}", r.message());
+        }
+        // Valid ones become the board commands they mean.
+        let Decision::Board(b) = ask(&mut ctl, CommandCode::Beep, lsp, &[0.3]) else {
+            panic!("beep refused");
+        };
+        assert_eq!(
+            b.cmd,
+            BoardCommand::Beep {
+                slot: lsp as usize,
+                tenths: 3
+            }
+        );
+        let Decision::Board(b) = ask(&mut ctl, CommandCode::Alarm, lsp, &[1.0]) else {
+            panic!("alarm refused");
+        };
+        assert_eq!(
+            b.cmd,
+            BoardCommand::Alarm {
+                slot: lsp as usize,
+                sound: Some(0)
+            }
+        );
+        let Decision::Board(b) = ask(&mut ctl, CommandCode::Gains, lsp, &[900.0, 2.0, 30.0, 1.0])
+        else {
+            panic!("gains refused");
+        };
+        assert_eq!(
+            b.cmd,
+            BoardCommand::Gains {
+                slot: lsp as usize,
+                current: true,
+                kp: 900,
+                ki: 2,
+                kd: 30
+            }
+        );
+        // In e-stop new gains are refused; a beep or an alarm still gets through.
+        ctl.estop(&[0.0; NUM_SLOTS]);
+        let Decision::Reply(r) = ask(&mut ctl, CommandCode::Gains, lsp, &[1.0, 1.0, 1.0]) else {
+            panic!("gains taken in e-stop");
+        };
+        assert_eq!(
+            (r.status(), r.message()),
+            (Some(CommandStatus::Refused), IN_ESTOP)
+        );
+        assert!(matches!(
+            ask(&mut ctl, CommandCode::Beep, lsp, &[1.0]),
+            Decision::Board(_)
+        ));
     }
 
     #[test]

@@ -187,6 +187,20 @@ pub enum BoardCommand {
     /// Push the simulated robot's torso: an impulse, world frame, N·s (finite, checked by the
     /// caller). Only the simulator can.
     Push { impulse: [f64; 3] },
+    /// Beep the joint's board for `tenths` × 0.1 s.
+    Beep { slot: usize, tenths: u8 },
+    /// Sound alarm `sound` (0-3) on the joint's board, or silence it (`None`).
+    Alarm { slot: usize, sound: Option<u8> },
+    /// Set the joint's position gains (or its current gains), the board's own integers.
+    Gains {
+        slot: usize,
+        current: bool,
+        kp: u16,
+        ki: u16,
+        kd: u16,
+    },
+    /// Null a foot's tilt sensor (0 = right, 1 = left, in `IMU_NAMES` order), or both.
+    NullTilt { foot: Option<usize> },
 }
 
 /// The refusal of a push by a backend that is not a simulator.

@@ -1000,6 +1000,15 @@ pub enum CommandCode {
     /// Push the simulated robot's torso: `args[0..3]` an impulse, world frame, N·s (the sim
     /// backend only; the others refuse).
     Push = 13,
+    /// Board command: beep `joint`'s board for `args[0]` s (0.1-25.5, in 0.1 s steps).
+    Beep = 14,
+    /// Board command: sound alarm `args[0]` (1-4) on `joint`'s board, or silence it (0).
+    Alarm = 15,
+    /// Board command: set `joint`'s gains to `args[0..3]` = kp, ki, kd (the board's integers,
+    /// 0-65535); its current loop's instead if `args[3]` = 1. Refused in e-stop.
+    Gains = 16,
+    /// Board command: null foot tilt sensor `joint` (0 = TILT_R, 1 = TILT_L) or all.
+    NullTilt = 17,
 }
 
 impl CommandCode {
@@ -1019,6 +1028,10 @@ impl CommandCode {
             11 => Self::Walk,
             12 => Self::WalkStop,
             13 => Self::Push,
+            14 => Self::Beep,
+            15 => Self::Alarm,
+            16 => Self::Gains,
+            17 => Self::NullTilt,
             _ => return None,
         })
     }

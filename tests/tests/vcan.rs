@@ -783,6 +783,125 @@ fn board_commands_put_the_right_frames_on_the_bus_and_ctrl_waits_for_homing() {
 }
 
 #[test]
+fn beep_alarm_gains_and_tilt_put_their_frames_on_the_bus_and_the_tilt_is_in_state() {
+    vcan();
+    use hubo_drivers::can::vboards::FOOT_TILT_OFFSET;
+    let _boards = Boards::start(&[]);
+    let inst = hubo_tests::unique_instance("beep");
+    let (d, reader, config) = can_daemon(&inst);
+    let cmd = |args: &[&str]| {
+        let mut all = vec!["cmd", "--timeout", "20"];
+        all.extend_from_slice(args);
+        let out = hubo_tests::hubo(&inst, &all);
+        (out.status.code(), hubo_tests::output_text(&out))
+    };
+    // The foot tilt sensors, read every cycle: the boards' offset, in rad, in TILT_R / TILT_L.
+    let f = reader.next(Duration::from_secs(5)).expect("a state frame");
+    for (k, want) in FOOT_TILT_OFFSET.iter().enumerate() {
+        assert_eq!(f.imu[k].available, 1, "tilt {k} not read");
+        for a in 0..2 {
+            assert!(
+                (f.imu[k].accel[a] - want[a]).abs() < 2e-4,
+                "tilt {k}: {:?}",
+                f.imu[k]
+            );
+        }
+    }
+    let dumps = [Candump::start("vcan0"), Candump::start("vcan1")];
+    for args in [
+        &["beep", "LSP", "--seconds", "1.5"][..],
+        &["alarm", "RKN", "3"],
+        &["gains", "RKN", "--kp", "900", "--ki", "2", "--kd", "30"],
+        &[
+            "gains",
+            "LSR",
+            "--kp",
+            "40",
+            "--ki",
+            "0",
+            "--kd",
+            "1",
+            "--current",
+        ],
+        &["null-tilt", "TILT_L"],
+    ] {
+        let (code, text) = cmd(args);
+        assert_eq!(code, Some(0), "{args:?}: {text}\n{}", d.log());
+        assert!(text.contains("sent"), "{text}");
+    }
+    // Refused with the reason, and nothing sent: a board without gains, a gain out of range, a
+    // beep too short, gains in e-stop.
+    for (args, says) in [
+        (
+            &["gains", "RF1", "--kp", "1", "--ki", "1", "--kd", "1"][..],
+            "no gains",
+        ),
+        (
+            &["gains", "RKN", "--kp", "70000", "--ki", "0", "--kd", "0"],
+            "gains kp = 70000",
+        ),
+        (&["beep", "LSP", "--seconds", "0"], "beep seconds = 0"),
+        (&["null-tilt", "IMU"], "not a foot tilt sensor"),
+    ] {
+        let (code, text) = cmd(args);
+        assert_ne!(code, Some(0), "{args:?} was taken: {text}");
+        assert!(text.contains(says), "{args:?}: {text}");
+    }
+    let (code, _) = cmd(&["estop"]);
+    assert_eq!(code, Some(0));
+    let (code, text) = cmd(&["gains", "RKN", "--kp", "1", "--ki", "1", "--kd", "1"]);
+    assert_eq!(code, Some(1), "{text}");
+    assert!(text.contains("e-stop"), "{text}");
+    std::thread::sleep(Duration::from_millis(500));
+    // The left foot's tilt nulled in state, the right one not.
+    let f = reader.next(Duration::from_secs(5)).expect("a state frame");
+    assert_eq!(
+        f.imu[1].accel, [0.0; 3],
+        "TILT_L after null-tilt: {:?}",
+        f.imu[1]
+    );
+    assert!(f.imu[0].accel[0] != 0.0);
+    let [can0, can1] = dumps.map(|d| {
+        d.stop()
+            .iter()
+            .filter_map(|l| parse_candump(l))
+            .map(|(_, f)| f)
+            .filter(|f| f.id == 0x01)
+            .map(|f| f.bytes().to_vec())
+            .collect::<Vec<_>>()
+    });
+    // Decoded here by the protocol reference, not by the driver: beep [BNO, 0x83, tenths],
+    // alarm [BNO, 0x82, sound 0-3], gains [BNO, 0x07 + channel (0x09 + channel: current),
+    // kp, ki, kd as u16 LE], null tilt [sensor + 0x2F, 0x81, 0x04]. RKN = JMC2 channel 0 (can0),
+    // LSP and LSR = JMC10 channels 0 and 1 (can1), LFFT = sensor 2.
+    for (frames, want, what) in [
+        (&can1, &[0x0Au8, 0x83, 15][..], "beep LSP 1.5 s"),
+        (&can0, &[0x02, 0x82, 2], "alarm 3 on RKN"),
+        (
+            &can0,
+            &[0x02, 0x07, 0x84, 0x03, 2, 0, 30, 0],
+            "position gains RKN",
+        ),
+        (&can1, &[0x0A, 0x0A, 40, 0, 0, 0, 1, 0], "current gains LSR"),
+        (&can0, &[0x31, 0x81, 0x04], "null TILT_L"),
+    ] {
+        assert!(
+            frames.iter().any(|f| f == want),
+            "no {what} frame {want:02x?}; commands seen: {frames:02x?}"
+        );
+    }
+    // The refused ones sent nothing: one gains frame per accepted command.
+    let gains = |frames: &[Vec<u8>]| {
+        frames
+            .iter()
+            .filter(|f| f.len() == 8 && (0x07..=0x0A).contains(&f[1]))
+            .count()
+    };
+    assert_eq!(gains(&can0) + gains(&can1), 2);
+    let _ = std::fs::remove_file(config);
+}
+
+#[test]
 fn currents_temperatures_power_and_drc_fingers_come_from_the_boards() {
     vcan();
     use hubo_drivers::can::vboards::{BOARD_TEMPERATURE_C, IDLE_CURRENT_A};

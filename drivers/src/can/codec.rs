@@ -38,6 +38,8 @@ pub const MAX_BOARD: u8 = 0x35;
 pub const IMU_SENSOR: u8 = 3;
 /// Home flag of a homed joint in a status reply (Hubo-ACH's `HUBO_HOME_OK`; wrists report 2).
 pub const HOME_OK: u8 = 6;
+/// The alarm "sound" that silences it (Hubo-ACH's `ALARM_OFF`; 0-3 are its four sounds).
+pub const ALARM_OFF: u8 = 4;
 /// DRC finger current saturation, in 10 mA steps (Hubo-ACH's `HUBO_FINGER_SAT_VALUE`).
 pub const FINGER_CURRENT_MAX: i16 = 10;
 
@@ -53,6 +55,8 @@ pub mod code {
     pub const SET_ENC_ZERO: u8 = 0x06;
     /// Position gains, set 0 (0x08: set 1).
     pub const SET_POS_GAIN_0: u8 = 0x07;
+    /// Current gains, set 0 (0x0A: set 1).
+    pub const SET_CUR_GAIN_0: u8 = 0x09;
     /// Motor driver (FET) on/off.
     pub const SWITCH_DRIVER: u8 = 0x0B;
     /// Open-loop PWM (Hubo+ fingers).
@@ -71,6 +75,10 @@ pub mod code {
     pub const SET_UPP_POS_LIM: u8 = 0x56;
     /// Null a sensor.
     pub const NULL_SENSOR: u8 = 0x81;
+    /// Sound an alarm (sound 0-3, 4 = off).
+    pub const ALARM: u8 = 0x82;
+    /// Beep for a time, in 0.1 s.
+    pub const BEEP: u8 = 0x83;
     /// Read the power board.
     pub const VC_READ: u8 = 0xE0;
     /// Initialise a board.
@@ -175,6 +183,18 @@ pub enum PcFrame {
         ki: u16,
         kd: u16,
     },
+    /// Current gains (`set` 0 or 1).
+    CurGain {
+        board: u8,
+        set: u8,
+        kp: u16,
+        ki: u16,
+        kd: u16,
+    },
+    /// Sound alarm `sound` (0-3; [`ALARM_OFF`] silences it).
+    Alarm { board: u8, sound: u8 },
+    /// Beep for `tenths` × 0.1 s.
+    Beep { board: u8, tenths: u8 },
     /// A firmware position limit, counts.
     PosLimit {
         board: u8,
@@ -374,20 +394,28 @@ impl PcFrame {
                 kp,
                 ki,
                 kd,
+            }
+            | CurGain {
+                board,
+                set,
+                kp,
+                ki,
+                kd,
             } => {
                 fit("gain set", i64::from(set), 1)?;
+                let base = if matches!(self, CurGain { .. }) {
+                    code::SET_CUR_GAIN_0
+                } else {
+                    code::SET_POS_GAIN_0
+                };
                 let (p, i, d) = (kp.to_le_bytes(), ki.to_le_bytes(), kd.to_le_bytes());
-                cmd(&[
-                    board,
-                    code::SET_POS_GAIN_0 + set,
-                    p[0],
-                    p[1],
-                    i[0],
-                    i[1],
-                    d[0],
-                    d[1],
-                ])
+                cmd(&[board, base + set, p[0], p[1], i[0], i[1], d[0], d[1]])
             }
+            Alarm { board, sound } => {
+                fit("alarm sound", i64::from(sound), i64::from(ALARM_OFF))?;
+                cmd(&[board, code::ALARM, sound])
+            }
+            Beep { board, tenths } => cmd(&[board, code::BEEP, tenths]),
             PosLimit {
                 board,
                 channel,
@@ -620,6 +648,34 @@ impl PcFrame {
                             kp: u16_at(d, 2),
                             ki: u16_at(d, 4),
                             kd: u16_at(d, 6),
+                        }
+                    }
+                    c @ (code::SET_CUR_GAIN_0 | 0x0A) => {
+                        len(8)?;
+                        PcFrame::CurGain {
+                            board,
+                            set: c - code::SET_CUR_GAIN_0,
+                            kp: u16_at(d, 2),
+                            ki: u16_at(d, 4),
+                            kd: u16_at(d, 6),
+                        }
+                    }
+                    code::ALARM => {
+                        len(3)?;
+                        if d[2] > ALARM_OFF {
+                            return Err(DecodeError::Impossible {
+                                id,
+                                field: "alarm sound",
+                                value: i64::from(d[2]),
+                            });
+                        }
+                        PcFrame::Alarm { board, sound: d[2] }
+                    }
+                    code::BEEP => {
+                        len(3)?;
+                        PcFrame::Beep {
+                            board,
+                            tenths: d[2],
                         }
                     }
                     c @ 0x50..=0x5B => {
@@ -1390,6 +1446,24 @@ mod tests {
                     ki,
                     kd
                 }),
+            (
+                any_board.clone(),
+                0u8..=1,
+                any::<u16>(),
+                any::<u16>(),
+                any::<u16>()
+            )
+                .prop_map(|(board, set, kp, ki, kd)| PcFrame::CurGain {
+                    board,
+                    set,
+                    kp,
+                    ki,
+                    kd
+                }),
+            (any_board.clone(), 0u8..=ALARM_OFF)
+                .prop_map(|(board, sound)| PcFrame::Alarm { board, sound }),
+            (any_board.clone(), any::<u8>())
+                .prop_map(|(board, tenths)| PcFrame::Beep { board, tenths }),
             (
                 any_board.clone(),
                 0u8..=4,

@@ -18,6 +18,10 @@ use hubo_model::{JointLimits, JointPart, JointTable};
 use super::CanSettings;
 use super::bus::{ERROR_BUS_OFF, Received};
 use super::codec::{BoardFrame, BoardKind, Channel, IMU_SENSOR, JointStatus, NullKind, PcFrame};
+
+/// The sensor numbers of the foot FT boards that carry the tilt sensors, in the state's
+/// `IMU_NAMES` order (TILT_R = RFFT 1, TILT_L = LFFT 2).
+const FOOT_TILT_SENSORS: [u8; 2] = [1, 2];
 use super::frame::CanFrame;
 use super::scale;
 use super::table::{CanJoint, CanTable, SensorKind};
@@ -481,6 +485,11 @@ impl Cycle {
                 SensorKind::Imu => self.send(bus, PcFrame::RequestImu { sensor: number }),
             }
             expected += 1;
+            if kind == SensorKind::Ft && FOOT_TILT_SENSORS.contains(&number) {
+                // The feet's FT boards carry the tilt sensors, read every cycle as Hubo-ACH did.
+                self.send(bus, PcFrame::RequestTilt { sensor: number });
+                expected += 1;
+            }
         }
         expected
     }
@@ -564,6 +573,17 @@ impl Cycle {
                     amps,
                     watts,
                 };
+            }
+            BoardFrame::Tilt { sensor, ax, ay, az } => {
+                if let Some(k) = FOOT_TILT_SENSORS.iter().position(|n| *n == sensor) {
+                    // Angles, rad, in `accel` (Hubo-ACH's a_x, a_y, a_z), as for the IMU.
+                    self.imu[k] = ImuState {
+                        available: 1,
+                        reserved: 0,
+                        accel: scale::tilt_si(ax, ay, az),
+                        gyro: [0.0; 3],
+                    };
+                }
             }
             BoardFrame::Imu {
                 sensor,
@@ -792,6 +812,103 @@ impl Cycle {
                 );
             }
             BoardCommand::Push { .. } => return Err(crate::backend::NOT_A_SIMULATOR),
+            BoardCommand::Beep { slot, tenths } => {
+                let (number, bus) = self.board_of(selected(Some(slot))?)?;
+                self.send(
+                    bus,
+                    PcFrame::Beep {
+                        board: number,
+                        tenths,
+                    },
+                );
+            }
+            BoardCommand::Alarm { slot, sound } => {
+                let (number, bus) = self.board_of(selected(Some(slot))?)?;
+                self.send(
+                    bus,
+                    PcFrame::Alarm {
+                        board: number,
+                        sound: sound.unwrap_or(super::codec::ALARM_OFF),
+                    },
+                );
+            }
+            BoardCommand::Gains {
+                slot,
+                current,
+                kp,
+                ki,
+                kd,
+            } => {
+                selected(Some(slot))?;
+                let j = *self.table.joint(slot).expect("selected");
+                let board = &self.table.boards[j.board];
+                // Position and current loops run on the JMCs and the DRC wrist channel; the
+                // finger channels are driven open-loop from here and the DRC neck has no gains.
+                let closed_loop = match board.kind {
+                    BoardKind::Jmc { .. } => true,
+                    BoardKind::DrcWristFingers => j.channel == 0,
+                    _ => false,
+                };
+                if !closed_loop || j.channel > 1 {
+                    return Err(Refusal {
+                        reason: "its board has no gains to set (fingers and the DRC neck)",
+                        slot: Some(slot),
+                    });
+                }
+                let (board, set, bus) = (board.number, j.channel, board.bus);
+                self.send(
+                    bus,
+                    if current {
+                        PcFrame::CurGain {
+                            board,
+                            set,
+                            kp,
+                            ki,
+                            kd,
+                        }
+                    } else {
+                        PcFrame::PosGain {
+                            board,
+                            set,
+                            kp,
+                            ki,
+                            kd,
+                        }
+                    },
+                );
+            }
+            BoardCommand::NullTilt { foot } => {
+                // The feet's FT boards carry the tilt sensors: RFFT (1), LFFT (2).
+                for (k, number) in [1u8, 2].into_iter().enumerate() {
+                    if foot.is_some_and(|f| f != k) {
+                        continue;
+                    }
+                    match self
+                        .table
+                        .sensors
+                        .iter()
+                        .find(|s| s.number == number && s.active)
+                    {
+                        Some(s) => {
+                            let bus = s.bus;
+                            self.send(
+                                bus,
+                                PcFrame::NullSensor {
+                                    sensor: number,
+                                    kind: NullKind::Acc,
+                                },
+                            );
+                        }
+                        None if foot.is_some() => {
+                            return Err(Refusal {
+                                reason: "that foot's tilt sensor is not on this robot",
+                                slot: None,
+                            });
+                        }
+                        None => {}
+                    }
+                }
+            }
             BoardCommand::InitBoard { slot } | BoardCommand::Fet { slot, .. } => {
                 let slot = selected(slot)?;
                 self.send_per_board(slot, |board| match cmd {
@@ -801,6 +918,16 @@ impl Cycle {
             }
         }
         Ok(hold)
+    }
+
+    /// The board number and bus of an active joint.
+    fn board_of(&self, slot: Option<usize>) -> Result<(u8, u8), Refusal> {
+        let j = slot.and_then(|s| self.table.joint(s)).ok_or(Refusal {
+            reason: "names no joint (one joint, not all)",
+            slot,
+        })?;
+        let b = &self.table.boards[j.board];
+        Ok((b.number, b.bus))
     }
 
     /// Queues one frame per board with a selected active joint (`slot` `None`: every one).
@@ -1229,6 +1356,99 @@ mod tests {
                 "{name}: the board counts {board:.3} rad, dir {}",
                 j.dir
             );
+        }
+    }
+
+    #[test]
+    fn beep_alarm_gains_and_tilt_reach_the_boards_and_the_tilt_comes_back_in_state() {
+        let mut r = Rig::new();
+        r.step();
+        // The feet's tilt sensors: the boards' offset, in rad, in TILT_R and TILT_L.
+        for (k, want) in crate::can::vboards::FOOT_TILT_OFFSET.iter().enumerate() {
+            assert_eq!(r.m.imu[k].available, 1);
+            for a in 0..2 {
+                assert!((r.m.imu[k].accel[a] - want[a]).abs() < 2e-4, "tilt {k}.{a}");
+            }
+        }
+        let (lsp, rkn) = (slot_of("LSP").unwrap(), slot_of("RKN").unwrap());
+        for cmd in [
+            BoardCommand::Beep {
+                slot: lsp,
+                tenths: 15,
+            },
+            BoardCommand::Alarm {
+                slot: rkn,
+                sound: Some(2),
+            },
+            BoardCommand::Gains {
+                slot: slot_of("LSR").unwrap(),
+                current: false,
+                kp: 900,
+                ki: 2,
+                kd: 30,
+            },
+            BoardCommand::Gains {
+                slot: rkn,
+                current: true,
+                kp: 40,
+                ki: 0,
+                kd: 1,
+            },
+            BoardCommand::NullTilt { foot: Some(1) },
+        ] {
+            r.cycle.board_command(cmd).unwrap();
+            r.flush();
+        }
+        r.step();
+        r.step();
+        assert_eq!(r.boards.beeps, vec![(board_of("LSP"), 15)]);
+        let rkn_board = r.cycle.table.joint(rkn).unwrap().board;
+        assert_eq!(r.boards.alarm[rkn_board], Some(2));
+        let index = |name: &str| {
+            let slot = slot_of(name).unwrap();
+            r.cycle
+                .table
+                .joints
+                .iter()
+                .position(|j| j.slot == slot)
+                .unwrap()
+        };
+        assert_eq!(r.boards.gains[index("LSR")], [Some([900, 2, 30]), None]);
+        assert_eq!(r.boards.gains[index("RKN")], [None, Some([40, 0, 1])]);
+        assert_eq!(r.m.imu[1].accel, [0.0; 3], "the left foot nulled");
+        assert!(r.m.imu[0].accel[0] != 0.0, "the right one not");
+        // Silenced by name.
+        r.cycle
+            .board_command(BoardCommand::Alarm {
+                slot: rkn,
+                sound: None,
+            })
+            .unwrap();
+        r.flush();
+        assert_eq!(r.boards.alarm[rkn_board], None);
+        // Boards without gains, joints the robot lacks: refused, nothing queued.
+        for (cmd, why) in [
+            (
+                BoardCommand::Gains {
+                    slot: slot_of("RF1").unwrap(),
+                    current: false,
+                    kp: 1,
+                    ki: 1,
+                    kd: 1,
+                },
+                "no gains",
+            ),
+            (
+                BoardCommand::Beep {
+                    slot: slot_of("RF3").unwrap(),
+                    tenths: 1,
+                },
+                "not an active joint",
+            ),
+        ] {
+            let e = r.cycle.board_command(cmd).unwrap_err();
+            assert!(e.reason.contains(why), "{}", e.reason);
+            assert!(r.cycle.outbox().frames().is_empty());
         }
     }
 

@@ -150,6 +150,15 @@ pub fn tilt_si(ax: i16, ay: i16, az: i16) -> [f64; 3] {
     ]
 }
 
+/// Foot tilt angles, rad, as a reply's integers (for the virtual boards).
+pub fn tilt_raw(ax: f64, ay: f64, az: f64) -> [i16; 3] {
+    [
+        sat16(ax.to_degrees() * 100.0),
+        sat16(ay.to_degrees() * 100.0),
+        sat16(az.to_degrees() * 750.0),
+    ]
+}
+
 /// An IMU reply: tilt angles ax, ay (rad) and rates wx, wy (rad/s).
 pub fn imu_si(ax: i16, ay: i16, wx: i16, wy: i16) -> [f64; 4] {
     [ax, ay, wx, wy].map(|v| (f64::from(v) / 100.0).to_radians())

@@ -18,6 +18,8 @@ pub const FINGER_RAD_S_PER_A: f64 = 10.0;
 pub const FINGER_RAD_S_AT_FULL_DUTY: f64 = 2.0;
 /// See [`FINGER_RAD_S_AT_FULL_DUTY`].
 pub const FINGER_A_AT_FULL_DUTY: f64 = 0.5;
+/// The tilt the emulated feet report until nulled, rad (right, left; ax, ay, az).
+pub const FOOT_TILT_OFFSET: [[f64; 3]; 2] = [[0.012, -0.008, 0.0], [-0.006, 0.010, 0.0]];
 /// A motor's current at rest, A; the servo adds 1 A per 1000 counts of position error.
 pub const IDLE_CURRENT_A: f64 = 0.2;
 /// Board temperature reported, °C.
@@ -79,6 +81,14 @@ pub struct VirtualBoards {
     pub ft: [[f64; 3]; 8],
     /// IMU values: (ax, ay rad; wx, wy rad/s).
     pub imu: [f64; 4],
+    /// Foot tilt angles (right, left; ax, ay, az rad): a sensor offset until nulled.
+    pub tilt: [[f64; 3]; 2],
+    /// Per board, the alarm sounding (0-3), if one is.
+    pub alarm: Vec<Option<u8>>,
+    /// Per joint (table order), the position and current gains last set (kp, ki, kd).
+    pub gains: Vec<[Option<[u16; 3]>; 2]>,
+    /// Beeps asked for: (board number, tenths of a second), oldest first.
+    pub beeps: Vec<(u8, u8)>,
     /// Power: volts, amps, watts.
     pub power: [f64; 3],
     /// Frames that did not decode (garbage, wrong length, unknown ids).
@@ -119,7 +129,7 @@ impl VirtualBoards {
                 j.target = 2047.5;
             }
         }
-        let n = table.boards.len();
+        let (n, joint_count) = (table.boards.len(), table.joints.len());
         Self {
             table,
             joints,
@@ -129,6 +139,10 @@ impl VirtualBoards {
             bus_off: [false; 2],
             ft: [[0.0; 3]; 8],
             imu: [0.0; 4],
+            tilt: FOOT_TILT_OFFSET,
+            alarm: vec![None; n],
+            gains: vec![[None; 2]; joint_count],
+            beeps: Vec::new(),
             power: [48.0, 5.0, 240.0],
             decode_errors: 0,
         }
@@ -293,16 +307,19 @@ impl VirtualBoards {
                 ));
             }
             PcFrame::RequestTilt { sensor } if sensor_on_bus(sensor) => {
-                replies.push(reply(
-                    BoardFrame::Tilt {
-                        sensor,
-                        ax: 0,
-                        ay: 0,
-                        az: 0,
-                    },
-                    0.0,
-                ));
+                let [ax, ay, az] = match sensor {
+                    1 | 2 => {
+                        let t = self.tilt[usize::from(sensor) - 1];
+                        super::scale::tilt_raw(t[0], t[1], t[2])
+                    }
+                    _ => [0; 3],
+                };
+                replies.push(reply(BoardFrame::Tilt { sensor, ax, ay, az }, 0.0));
             }
+            PcFrame::NullSensor {
+                sensor: sensor @ (1 | 2),
+                kind: super::codec::NullKind::Acc,
+            } if sensor_on_bus(sensor) => self.tilt[usize::from(sensor) - 1] = [0.0; 3],
             PcFrame::RequestFt { .. }
             | PcFrame::RequestImu { .. }
             | PcFrame::RequestTilt { .. }
@@ -346,6 +363,9 @@ impl VirtualBoards {
             | Home { board, .. }
             | InitBoard { board }
             | PosGain { board, .. }
+            | CurGain { board, .. }
+            | Alarm { board, .. }
+            | Beep { board, .. }
             | PosLimit { board, .. }
             | MaxAccVel { board, .. } => board,
             _ => return,
@@ -388,6 +408,21 @@ impl VirtualBoards {
                     }
                 }
             }
+            PosGain {
+                set, kp, ki, kd, ..
+            }
+            | CurGain {
+                set, kp, ki, kd, ..
+            } => {
+                let current = usize::from(matches!(f, CurGain { .. }));
+                if let Some(j) = joint(usize::from(set)) {
+                    self.gains[j][current] = Some([kp, ki, kd]);
+                }
+            }
+            Alarm { sound, .. } => {
+                self.alarm[b] = (sound != super::codec::ALARM_OFF).then_some(sound);
+            }
+            Beep { tenths, .. } => self.beeps.push((number, tenths)),
             FingerDuty { duty, .. } => {
                 for (ch, d) in duty.iter().enumerate() {
                     if let Some(j) = joint(ch) {

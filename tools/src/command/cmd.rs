@@ -7,14 +7,16 @@ use anyhow::Result;
 use hubo_ipc::wire::{ALL_JOINTS, CommandCode, CommandRequest, CommandStatus};
 use hubo_ipc::{Endpoint, Instance};
 
-/// `hubo cmd estop|release|home|ctrl|zero|null-ft|null-imu|init|fet|status|push`
+/// `hubo cmd estop|release|home|ctrl|zero|null-ft|null-imu|null-tilt|init|fet|beep|alarm|gains|status|push`
 #[derive(clap::Args, Debug)]
 #[command(
-    after_help = "Board commands (home, ctrl, zero, null-ft, null-imu, init, fet) go to the Hubo boards through\n\
-the can backend; other backends refuse them. Joints by Hubo-ACH name (or `all`); FT sensors\n\
-RHFT, LHFT, RFFT, LFFT (or `all`). `push` pushes the simulated robot (sim backend only).\n\
-Each prints hubod's reply; exit 1 if refused.\n\
-Examples: hubo cmd home all; hubo cmd ctrl RKN on; hubo cmd null-ft RFFT"
+    after_help = "Board commands (home, ctrl, zero, null-ft, null-imu, null-tilt, init, fet, beep, alarm, gains)\n\
+go to the Hubo boards through the can backend; other backends refuse them. Joints by Hubo-ACH\n\
+name (or `all`); FT sensors RHFT, LHFT, RFFT, LFFT (or `all`); foot tilt sensors TILT_R, TILT_L\n\
+(or `all`). `push` pushes the simulated robot (sim backend only). hubod checks every value and\n\
+names the one it refuses. Each prints hubod's reply; exit 1 if refused.\n\
+Examples: hubo cmd home all; hubo cmd ctrl RKN on; hubo cmd null-ft RFFT; hubo cmd beep LSP;\n\
+hubo cmd gains RKN --kp 900 --ki 0 --kd 30"
 )]
 pub struct Args {
     #[command(subcommand)]
@@ -40,6 +42,35 @@ pub enum What {
     NullFt { sensor: String },
     /// Null the IMU.
     NullImu,
+    /// Null a foot tilt sensor's offsets (TILT_R, TILT_L or all).
+    NullTilt { sensor: String },
+    /// Beep a joint's board.
+    Beep {
+        joint: String,
+        /// How long, s (0.1-25.5, in 0.1 s steps).
+        #[arg(long, default_value_t = 0.5, value_name = "S")]
+        seconds: f64,
+    },
+    /// Sound one of a joint's board's four alarms, or silence it.
+    Alarm { joint: String, sound: AlarmSound },
+    /// Set a joint's position-loop gains on its board (or its current loop's, --current): the
+    /// board's own integers, 0-65535. Refused in e-stop and for boards without gains (fingers,
+    /// the DRC neck).
+    Gains {
+        joint: String,
+        /// Proportional gain.
+        #[arg(long, value_name = "N", allow_negative_numbers = true)]
+        kp: f64,
+        /// Integral gain.
+        #[arg(long, value_name = "N", allow_negative_numbers = true)]
+        ki: f64,
+        /// Derivative gain.
+        #[arg(long, value_name = "N", allow_negative_numbers = true)]
+        kd: f64,
+        /// The current loop's gains instead of the position loop's.
+        #[arg(long)]
+        current: bool,
+    },
     /// Initialise a joint's board (or all boards).
     Init { joint: String },
     /// Motor driver (FET) of a joint's board on or off.
@@ -81,6 +112,33 @@ pub enum What {
 pub enum OnOff {
     On,
     Off,
+}
+
+/// Hubo-ACH's four alarm sounds, or off.
+#[derive(clap::ValueEnum, Debug, Clone, Copy)]
+pub enum AlarmSound {
+    #[value(name = "1")]
+    One,
+    #[value(name = "2")]
+    Two,
+    #[value(name = "3")]
+    Three,
+    #[value(name = "4")]
+    Four,
+    Off,
+}
+
+fn tilt_arg(name: &str) -> Result<i32> {
+    if name.eq_ignore_ascii_case("all") {
+        return Ok(ALL_JOINTS);
+    }
+    hubo_ipc::wire::IMU_NAMES[..2]
+        .iter()
+        .position(|n| n.eq_ignore_ascii_case(name))
+        .map(|i| i as i32)
+        .ok_or_else(|| {
+            anyhow::anyhow!("'{name}' is not a foot tilt sensor (TILT_R, TILT_L or all)")
+        })
 }
 
 /// A joint name (or `all`) as the request's joint field.
@@ -212,6 +270,36 @@ impl<'a> Session<'a> {
                 CommandRequest::new(0, CommandCode::NullFt, sensor_arg(sensor)?)
             }
             What::NullImu => CommandRequest::new(0, CommandCode::NullImu, ALL_JOINTS),
+            What::NullTilt { sensor } => {
+                CommandRequest::new(0, CommandCode::NullTilt, tilt_arg(sensor)?)
+            }
+            What::Beep { joint, seconds } => {
+                let mut r = CommandRequest::new(0, CommandCode::Beep, joint_arg(joint)?);
+                r.args[0] = *seconds;
+                r
+            }
+            What::Alarm { joint, sound } => {
+                let mut r = CommandRequest::new(0, CommandCode::Alarm, joint_arg(joint)?);
+                r.args[0] = match sound {
+                    AlarmSound::One => 1.0,
+                    AlarmSound::Two => 2.0,
+                    AlarmSound::Three => 3.0,
+                    AlarmSound::Four => 4.0,
+                    AlarmSound::Off => 0.0,
+                };
+                r
+            }
+            What::Gains {
+                joint,
+                kp,
+                ki,
+                kd,
+                current,
+            } => {
+                let mut r = CommandRequest::new(0, CommandCode::Gains, joint_arg(joint)?);
+                r.args[..4].copy_from_slice(&[*kp, *ki, *kd, f64::from(u8::from(*current))]);
+                r
+            }
             What::Init { joint } => {
                 CommandRequest::new(0, CommandCode::InitBoard, joint_arg(joint)?)
             }
