@@ -138,6 +138,16 @@ pub enum BackendError {
         /// The interface and the errno.
         error: crate::can::bus::BusError,
     },
+    /// Configured gains a joint's board cannot take.
+    #[error("can.{}.{}: {reason}", if *current { "current_gains" } else { "gains" }, JOINT_NAMES[usize::from(*slot)])]
+    Gains {
+        /// The joint.
+        slot: u8,
+        /// Its current loop's (else its position loop's).
+        current: bool,
+        /// Why.
+        reason: &'static str,
+    },
     /// A command reached the backend that the safety layer should have stopped.
     #[error("refused the command for {} (slot {slot}): {why}", JOINT_NAMES[usize::from(*slot)])]
     InvalidCommand {

@@ -485,6 +485,11 @@ fn config_errors_name_the_key() {
         ("period_s = \"fast\"\n", "period_s"),
         ("period_s = -0.01\n", "period_s"),
         ("[safety]\nref_timeout = 1\n", "ref_timeout"),
+        (
+            "[can.gains.RKX]\nkp = 1\nki = 1\nkd = 1\n",
+            "can.gains = 'RKX'",
+        ),
+        ("[can.gains.RKN]\nkp = 70000\nki = 1\nkd = 1\n", "kp"),
     ] {
         let path = dir.join("hubod.toml");
         std::fs::write(&path, body).unwrap();

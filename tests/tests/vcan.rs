@@ -517,9 +517,18 @@ fn can_daemon_with(
     inst: &str,
     extra: &[&str],
 ) -> (hubo_tests::Daemon, hubo_tests::Reader, std::path::PathBuf) {
+    can_daemon_config(inst, extra, "")
+}
+
+/// [`can_daemon_with`] with more of its config file (`config` is appended).
+fn can_daemon_config(
+    inst: &str,
+    extra: &[&str],
+    config_text: &str,
+) -> (hubo_tests::Daemon, hubo_tests::Reader, std::path::PathBuf) {
     let config = std::env::temp_dir().join(format!("{inst}.toml"));
     // The guest can stall for a second when its host is busy: commands wait up to 10 s for the loop.
-    std::fs::write(&config, format!("period_s = {PERIOD_S}\ncommand_timeout_s = 10.0\n[can]\nreply_timeout_s = {}\nfault_after_cycles = 10\n", PERIOD_S / 2.0)).unwrap();
+    std::fs::write(&config, format!("period_s = {PERIOD_S}\ncommand_timeout_s = 10.0\n[can]\nreply_timeout_s = {}\nfault_after_cycles = 10\n{config_text}", PERIOD_S / 2.0)).unwrap();
     let (d, r) = hubo_tests::Daemon::start_with_reader(
         inst,
         &[
@@ -788,7 +797,10 @@ fn beep_alarm_gains_and_tilt_put_their_frames_on_the_bus_and_the_tilt_is_in_stat
     use hubo_drivers::can::vboards::FOOT_TILT_OFFSET;
     let _boards = Boards::start(&[]);
     let inst = hubo_tests::unique_instance("beep");
-    let (d, reader, config) = can_daemon(&inst);
+    // Gains from the config are set at start: the capture begins before hubod.
+    let dumps = [Candump::start("vcan0"), Candump::start("vcan1")];
+    let (d, reader, config) =
+        can_daemon_config(&inst, &[], "[can.gains.RAP]\nkp = 700\nki = 1\nkd = 20\n");
     let cmd = |args: &[&str]| {
         let mut all = vec!["cmd", "--timeout", "20"];
         all.extend_from_slice(args);
@@ -807,7 +819,6 @@ fn beep_alarm_gains_and_tilt_put_their_frames_on_the_bus_and_the_tilt_is_in_stat
             );
         }
     }
-    let dumps = [Candump::start("vcan0"), Candump::start("vcan1")];
     for args in [
         &["beep", "LSP", "--seconds", "1.5"][..],
         &["alarm", "RKN", "3"],
@@ -884,6 +895,11 @@ fn beep_alarm_gains_and_tilt_put_their_frames_on_the_bus_and_the_tilt_is_in_stat
         ),
         (&can1, &[0x0A, 0x0A, 40, 0, 0, 0, 1, 0], "current gains LSR"),
         (&can0, &[0x31, 0x81, 0x04], "null TILT_L"),
+        (
+            &can0,
+            &[0x03, 0x07, 0xBC, 0x02, 1, 0, 20, 0],
+            "RAP's gains from the config",
+        ),
     ] {
         assert!(
             frames.iter().any(|f| f == want),
@@ -897,7 +913,11 @@ fn beep_alarm_gains_and_tilt_put_their_frames_on_the_bus_and_the_tilt_is_in_stat
             .filter(|f| f.len() == 8 && (0x07..=0x0A).contains(&f[1]))
             .count()
     };
-    assert_eq!(gains(&can0) + gains(&can1), 2);
+    assert_eq!(
+        gains(&can0) + gains(&can1),
+        3,
+        "the config's and two commands'"
+    );
     let _ = std::fs::remove_file(config);
 }
 

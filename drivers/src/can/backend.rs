@@ -5,6 +5,7 @@
 //! is concluded from the replies (positions, faults, counters) is the cycle's. No allocation
 //! after `start`.
 
+use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use hubo_ipc::wire::{BusState, backend_kind};
@@ -33,6 +34,23 @@ pub struct CanSettings {
     /// Hubo+ fingers take an open-loop duty: the driver sends `gain · (reference − position)`,
     /// duty/rad [1.0] (1 = 100 %; saturated at ±100 %, as Hubo-ACH clamps it).
     pub huboplus_finger_gain_duty_per_rad: f64,
+    /// Position-loop gains to set on the boards at start, by joint (`[can.gains.RKN]`); the
+    /// boards keep their own for the others.
+    pub gains: BTreeMap<String, GainSet>,
+    /// Current-loop gains to set at start, by joint (`[can.current_gains.RKN]`).
+    pub current_gains: BTreeMap<String, GainSet>,
+}
+
+/// A board's gains: its own integers (0-65535), as `H_SET_POS_GAIN` / `H_SET_CUR_GAIN` take them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainSet {
+    /// Proportional.
+    pub kp: u16,
+    /// Integral.
+    pub ki: u16,
+    /// Derivative.
+    pub kd: u16,
 }
 
 impl Default for CanSettings {
@@ -44,6 +62,8 @@ impl Default for CanSettings {
             reopen_every_cycles: 100,
             drc_finger_gain_a_per_rad: 1.0,
             huboplus_finger_gain_duty_per_rad: 1.0,
+            gains: BTreeMap::new(),
+            current_gains: BTreeMap::new(),
         }
     }
 }
@@ -90,6 +110,14 @@ impl CanSettings {
                 self.huboplus_finger_gain_duty_per_rad.to_string(),
                 "must be between 0 and 10 per rad",
             );
+        }
+        for (key, table) in [
+            ("can.gains", &self.gains),
+            ("can.current_gains", &self.current_gains),
+        ] {
+            if let Some(name) = table.keys().find(|n| hubo_ipc::joint_slot(n).is_err()) {
+                return bad(key, format!("'{name}'"), "must be Hubo-ACH joint names");
+            }
         }
         if let Some(b) = self.buses.iter().find(|b| b.is_empty() || b.len() > 15) {
             return bad(
@@ -218,6 +246,30 @@ impl Backend for CanBackend {
             self.exchange(patient);
         }
         self.cycle.end_start(out);
+        // The configured gains; a joint whose board cannot take them stops the start.
+        for (current, table) in [
+            (false, &self.settings.gains),
+            (true, &self.settings.current_gains),
+        ] {
+            for (name, g) in table {
+                let slot = hubo_ipc::joint_slot(name).expect("checked by validate");
+                let cmd = BoardCommand::Gains {
+                    slot,
+                    current,
+                    kp: g.kp,
+                    ki: g.ki,
+                    kd: g.kd,
+                };
+                self.cycle
+                    .board_command(cmd)
+                    .map_err(|r| BackendError::Gains {
+                        slot: slot as u8,
+                        current,
+                        reason: r.reason,
+                    })?;
+            }
+        }
+        self.flush();
         Ok(())
     }
 
