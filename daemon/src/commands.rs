@@ -136,7 +136,7 @@ fn allowed_in_estop(code: CommandCode) -> bool {
     )
 }
 
-const IN_ESTOP: &str = "in e-stop: `hubo cmd release` first (only ctrl off, null, init, beep and alarm are taken during e-stop)";
+const IN_ESTOP: &str = "in e-stop: `hubo cmd release` first (only ctrl off, comply off, null, init, beep and alarm are taken during e-stop)";
 
 /// One request from a client, validated (version, code, joint index, e-stop rules): e-stop and
 /// release take effect at once, a refusal is answered at once, a valid board command is handed
@@ -195,7 +195,9 @@ pub fn decide<S: Copy + Eq>(
         }
         Some(CommandCode::WalkStop) => Decision::WalkStop,
         Some(code) => {
-            if ctl.estopped() && !allowed_in_estop(code) {
+            // Compliance makes joints yield: never entered during an e-stop (left, it may be).
+            let enters_compliance = code == CommandCode::Comply && req.args[0] != 0.0;
+            if ctl.estopped() && (!allowed_in_estop(code) || enters_compliance) {
                 return reply(CommandStatus::Refused, IN_ESTOP);
             }
             match board_request(req, code) {
@@ -356,6 +358,36 @@ fn board_request(req: &CommandRequest, code: CommandCode) -> Result<BoardRequest
                 ki: g[1],
                 kd: g[2],
             }
+        }
+        CommandCode::Comply => {
+            let Some(slot) = slot else {
+                return invalid(format_args!("comply takes one joint, not all"));
+            };
+            let on = match req.args[0] {
+                0.0 => false,
+                1.0 => true,
+                v => return invalid(format_args!("comply on = {v}: must be 1 (on) or 0 (off)")),
+            };
+            let gains = match req.args[4] {
+                0.0 => None,
+                1.0 => {
+                    let g = hubo_drivers::ComplyGains {
+                        kp: req.args[1],
+                        kd: req.args[2],
+                        max_pwm: req.args[3],
+                    };
+                    if let Err((field, why)) = g.check() {
+                        return invalid(format_args!("comply {field} = {why}"));
+                    }
+                    Some(g)
+                }
+                v => {
+                    return invalid(format_args!(
+                        "comply gains flag = {v}: must be 1 (given) or 0 (the table's)"
+                    ));
+                }
+            };
+            BoardCommand::Comply { slot, on, gains }
         }
         CommandCode::NullTilt => match slot {
             Some(s) if s >= 2 => {
@@ -613,6 +645,25 @@ mod tests {
                 &[],
                 "tilt sensor index 2 is not valid",
             ),
+            (CommandCode::Comply, lsp, &[2.0], "comply on = 2"),
+            (
+                CommandCode::Comply,
+                ALL_JOINTS,
+                &[1.0],
+                "comply takes one joint",
+            ),
+            (
+                CommandCode::Comply,
+                lsp,
+                &[1.0, -1.0, 0.0, 8.0, 1.0],
+                "comply kp = -1 must be 0-1000",
+            ),
+            (
+                CommandCode::Comply,
+                lsp,
+                &[1.0, 0.0, 0.0, 0.0, 3.0],
+                "comply gains flag = 3",
+            ),
         ] {
             let Decision::Reply(r) = ask(&mut ctl, code, joint, args) else {
                 panic!("{code:?} {args:?} was taken");
@@ -670,6 +721,15 @@ mod tests {
         );
         assert!(matches!(
             ask(&mut ctl, CommandCode::Beep, lsp, &[1.0]),
+            Decision::Board(_)
+        ));
+        // Compliance: never entered in e-stop; left, it may be.
+        let Decision::Reply(r) = ask(&mut ctl, CommandCode::Comply, lsp, &[1.0]) else {
+            panic!("compliance entered in e-stop");
+        };
+        assert_eq!(r.status(), Some(CommandStatus::Refused));
+        assert!(matches!(
+            ask(&mut ctl, CommandCode::Comply, lsp, &[0.0]),
             Decision::Board(_)
         ));
     }

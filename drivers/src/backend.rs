@@ -175,6 +175,37 @@ pub enum CommandFault {
     NotEncodable,
 }
 
+/// A compliant joint's PD on the PC, as Hubo-ACH's DRC `comply`: duty (%) = Kp·(ref − pos) −
+/// Kd·vel, clamped to ±`max_pwm`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ComplyGains {
+    /// %/rad.
+    pub kp: f64,
+    /// %/(rad/s).
+    pub kd: f64,
+    /// The largest duty, % (≤ 100).
+    pub max_pwm: f64,
+}
+
+impl ComplyGains {
+    /// Checks the ranges; the error names the field, the value and the limit.
+    pub fn check(&self) -> Result<(), (&'static str, String)> {
+        for (field, v, max) in [("kp", self.kp, 1000.0), ("kd", self.kd, 1000.0)] {
+            if !(v.is_finite() && (0.0..=max).contains(&v)) {
+                return Err((field, format!("{v} must be 0-{max}")));
+            }
+        }
+        if !(self.max_pwm.is_finite() && self.max_pwm > 0.0 && self.max_pwm <= 100.0) {
+            return Err((
+                "max_pwm",
+                format!("{} must be above 0 and at most 100 %", self.max_pwm),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// A command to the robot's boards (Hubo-ACH's console commands), or to the simulator (a push).
 /// `slot` `None` = all.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -211,6 +242,13 @@ pub enum BoardCommand {
     },
     /// Null a foot's tilt sensor (0 = right, 1 = left, in `IMU_NAMES` order), or both.
     NullTilt { foot: Option<usize> },
+    /// Compliance on (the board's PWM from a PD on the PC, so a person can push the joint) or
+    /// off (position control again, from where it is). `gains` overrides the table's.
+    Comply {
+        slot: usize,
+        on: bool,
+        gains: Option<ComplyGains>,
+    },
 }
 
 /// The refusal of a push by a backend that is not a simulator.

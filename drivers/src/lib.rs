@@ -12,7 +12,7 @@ pub mod can;
 pub mod kinematic;
 
 pub use backend::{
-    Backend, BackendError, BoardCommand, Command, CommandFault, Hold, HoldAt, Measured, Refusal,
-    follow,
+    Backend, BackendError, BoardCommand, Command, CommandFault, ComplyGains, Hold, HoldAt,
+    Measured, Refusal, follow,
 };
 pub use kinematic::KinematicBackend;

@@ -188,8 +188,11 @@ pub mod joint_flags {
     pub const BOARD_ERROR: u32 = 1 << 10;
     /// `current` and `temperature` were measured (by the joint's board).
     pub const CURRENT: u32 = 1 << 11;
+    /// The joint complies: its board runs open-loop PWM from a PD on the PC (CAN backend,
+    /// `hubo cmd comply`), so a person can push it.
+    pub const COMPLIANT: u32 = 1 << 12;
     /// The flags a backend reports (the rest are hubod's).
-    pub const FROM_BACKEND: u32 = HOMED | CTRL_ON | DRIVER_ON | BOARD_ERROR | CURRENT;
+    pub const FROM_BACKEND: u32 = HOMED | CTRL_ON | DRIVER_ON | BOARD_ERROR | CURRENT | COMPLIANT;
 }
 
 /// One joint in a state frame.
@@ -1009,6 +1012,10 @@ pub enum CommandCode {
     Gains = 16,
     /// Board command: null foot tilt sensor `joint` (0 = TILT_R, 1 = TILT_L) or all.
     NullTilt = 17,
+    /// Board command: compliance of `joint` (and its board-mates) on (`args[0]` = 1) or off (0);
+    /// with `args[4]` = 1, `args[1..4]` = kp (%/rad), kd (%/(rad/s)), max PWM (%) instead of the
+    /// CAN table's. Entering it is refused in e-stop.
+    Comply = 18,
 }
 
 impl CommandCode {
@@ -1032,6 +1039,7 @@ impl CommandCode {
             15 => Self::Alarm,
             16 => Self::Gains,
             17 => Self::NullTilt,
+            18 => Self::Comply,
             _ => return None,
         })
     }

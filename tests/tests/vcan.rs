@@ -922,6 +922,123 @@ fn beep_alarm_gains_and_tilt_put_their_frames_on_the_bus_and_the_tilt_is_in_stat
 }
 
 #[test]
+fn a_compliant_arm_joint_yields_to_a_push_and_holds_without_a_jump_when_it_ends() {
+    vcan();
+    use hubo_ipc::wire::joint_flags::COMPLIANT;
+    let control = std::env::temp_dir().join(format!("vboards-push-{}.txt", std::process::id()));
+    std::fs::write(&control, "").unwrap();
+    let push = |nm: f64| {
+        use std::io::Write;
+        let mut f = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&control)
+            .unwrap();
+        writeln!(f, "push LSP {nm}").unwrap();
+    };
+    let _boards = Boards::start(&["--control", control.to_str().unwrap()]);
+    let inst = hubo_tests::unique_instance("comply");
+    let (d, reader, config) = can_daemon(&inst);
+    let cmd = |args: &[&str]| {
+        let mut all = vec!["cmd", "--timeout", "20"];
+        all.extend_from_slice(args);
+        let out = hubo_tests::hubo(&inst, &all);
+        (out.status.code(), hubo_tests::output_text(&out))
+    };
+    let lsp = hubo_ipc::slot_of("LSP").unwrap();
+    let wait_for = |what: &str, ok: &dyn Fn(&hubo_ipc::wire::JointState) -> bool| {
+        let deadline = std::time::Instant::now() + Duration::from_secs(30);
+        loop {
+            let f = reader.next(Duration::from_secs(5)).expect("a state frame");
+            if ok(&f.joints[lsp]) {
+                return f.joints[lsp];
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "{what}: LSP {:?}\n{}",
+                f.joints[lsp],
+                d.log()
+            );
+        }
+    };
+    // Refused with the reason: a board that cannot, a joint without gains, bad gains.
+    for (args, says) in [
+        (&["comply", "RF1", "on"][..], "cannot comply"),
+        (&["comply", "LHY", "on"], "no compliance gains"),
+        (
+            &[
+                "comply",
+                "LSP",
+                "on",
+                "--kp",
+                "80",
+                "--kd",
+                "0",
+                "--max-pwm",
+                "150",
+            ],
+            "comply max_pwm = 150",
+        ),
+    ] {
+        let (code, text) = cmd(args);
+        assert_ne!(code, Some(0), "{args:?} was taken: {text}");
+        assert!(text.contains(says), "{args:?}: {text}");
+    }
+    // Stiff: the push moves nothing.
+    push(10.0);
+    std::thread::sleep(Duration::from_secs(1));
+    let stiff = wait_for("stiff", &|_| true).position;
+    assert!(stiff.abs() < 0.005, "a stiff LSP yielded to {stiff}");
+    let dump = Candump::start("vcan1");
+    let (code, text) = cmd(&["comply", "LSP", "on"]);
+    assert_eq!(code, Some(0), "{text}\n{}", d.log());
+    wait_for("compliance on", &|j| j.flags & COMPLIANT != 0);
+    // It yields to the push: the PD (80 %/rad) balances it near 0.06 rad on these boards.
+    let yielded = wait_for("yielding", &|j| j.position > 0.04).position;
+    // Compliance ends while the arm is pushed aside: where it is becomes the reference, and
+    // it stays there when the push lets go (stiff again: no spring back to 0, no jump).
+    let (code, text) = cmd(&["comply", "LSP", "off"]);
+    assert_eq!(code, Some(0), "{text}");
+    let off = wait_for("compliance off", &|j| j.flags & COMPLIANT == 0);
+    push(0.0);
+    std::thread::sleep(Duration::from_secs(2));
+    let after = wait_for("holding", &|_| true);
+    assert!(
+        (after.position - off.position).abs() < 0.01 && after.position > 0.03,
+        "it moved from {:.4} to {:.4} after compliance (pushed to {yielded:.4})",
+        off.position,
+        after.position
+    );
+    assert!((after.command - after.position).abs() < 0.01, "{after:?}");
+    // In e-stop compliance is never entered.
+    assert_eq!(cmd(&["estop"]).0, Some(0));
+    let (code, text) = cmd(&["comply", "LSP", "on"]);
+    assert_eq!(code, Some(1), "{text}");
+    assert!(text.contains("e-stop"), "{text}");
+    // The frames: high-resolution PWM to JMC10 (LSP ch0, LSR ch1), decoded here: [0x0A, 0x0D,
+    // 0x03, hi|dir, lo, hi|dir, lo], duty in 0.1 %, at most 8 %.
+    let pwm: Vec<i32> = dump
+        .stop()
+        .iter()
+        .filter_map(|l| parse_candump(l))
+        .map(|(_, f)| f)
+        .filter(|f| f.id == 0x01 && f.len == 7 && f.data[0] == 0x0A && f.data[1] == 0x0D)
+        .map(|f| {
+            assert_eq!(f.data[2], 0x03, "high-resolution mode");
+            let m = (i32::from(f.data[3] & 0xF0) << 4) | i32::from(f.data[4]);
+            if f.data[3] & 1 == 1 { -m } else { m }
+        })
+        .collect();
+    assert!(pwm.len() >= 5, "{} PWM frames", pwm.len());
+    assert!(pwm.iter().all(|d| d.abs() <= 80), "{pwm:?}");
+    assert!(
+        pwm.iter().any(|d| *d != 0),
+        "the PD never answered the push"
+    );
+    let _ = std::fs::remove_file(config);
+    let _ = std::fs::remove_file(control);
+}
+
+#[test]
 fn currents_temperatures_power_and_drc_fingers_come_from_the_boards() {
     vcan();
     use hubo_drivers::can::vboards::{BOARD_TEMPERATURE_C, IDLE_CURRENT_A};

@@ -9,7 +9,7 @@ use hubo_ipc::{JOINT_NAMES, slots::UNUSED};
 use serde_json::{Value, json};
 
 /// Joint flag bits and their names in JSON.
-const JOINT_FLAG_NAMES: [(u32, &str); 12] = [
+const JOINT_FLAG_NAMES: [(u32, &str); 13] = [
     (joint_flags::ACTIVE, "active"),
     (joint_flags::CLAMPED, "clamped"),
     (joint_flags::SLEW_LIMITED, "slew_limited"),
@@ -22,6 +22,7 @@ const JOINT_FLAG_NAMES: [(u32, &str); 12] = [
     (joint_flags::DRIVER_ON, "driver_on"),
     (joint_flags::BOARD_ERROR, "board_error"),
     (joint_flags::CURRENT, "current"),
+    (joint_flags::COMPLIANT, "compliant"),
 ];
 
 /// Daemon flag bits and their names in JSON.

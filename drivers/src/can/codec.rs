@@ -38,6 +38,8 @@ pub const MAX_BOARD: u8 = 0x35;
 pub const IMU_SENSOR: u8 = 3;
 /// Home flag of a homed joint in a status reply (Hubo-ACH's `HUBO_HOME_OK`; wrists report 2).
 pub const HOME_OK: u8 = 6;
+/// The largest high-resolution PWM duty, 0.1 % (100 %).
+pub const PWM_MAX: i16 = 1000;
 /// The alarm "sound" that silences it (Hubo-ACH's `ALARM_OFF`; 0-3 are its four sounds).
 pub const ALARM_OFF: u8 = 4;
 /// DRC finger current saturation, in 10 mA steps (Hubo-ACH's `HUBO_FINGER_SAT_VALUE`).
@@ -153,6 +155,10 @@ pub enum PcFrame {
     },
     /// Hubo+ finger duties, percent, ±100 (open-loop PWM).
     FingerDuty { board: u8, duty: [i8; 5] },
+    /// Open-loop PWM of a 1- or 2-channel board in high resolution (compliance): duty per
+    /// channel in 0.1 %, ±[`PWM_MAX`]; the board's convention: negative duty drives the joint
+    /// toward positive counts (as Hubo-ACH's compliance formula has it).
+    Pwm { board: u8, duty: [i16; 2] },
     /// Encoder request (`choice` 0; the Hubo+ finger board also gets 1 for fingers 3–4).
     GetEncoder { board: u8, choice: u8 },
     /// Status request.
@@ -360,6 +366,16 @@ impl PcFrame {
                 }
                 cmd(&d)
             }
+            Pwm { board, duty } => {
+                let mut d = [board, code::OPENLOOP_PWM, 0x03, 0, 0, 0, 0];
+                for (i, x) in duty.iter().enumerate() {
+                    fit("PWM duty", i64::from(*x), i64::from(PWM_MAX))?;
+                    let (dir, m) = (u8::from(*x < 0), x.unsigned_abs());
+                    d[3 + 2 * i] = ((m & 0xF00) >> 4) as u8 | dir;
+                    d[4 + 2 * i] = (m & 0xFF) as u8;
+                }
+                cmd(&d)
+            }
             GetEncoder { board, choice } => cmd(&[board, code::GET_ENCODER, choice]),
             GetStatus { board } => cmd(&[board, code::GET_STATUS, 0]),
             GetCurrent { board } => cmd(&[board, code::GET_CURRENT]),
@@ -554,6 +570,22 @@ impl PcFrame {
                                 });
                             }
                         }
+                    }
+                    code::OPENLOOP_PWM if f.len == 7 && d[2] == 0x03 => {
+                        let mut duty = [0i16; 2];
+                        for (i, x) in duty.iter_mut().enumerate() {
+                            let (hi, lo) = (d[3 + 2 * i], d[4 + 2 * i]);
+                            let m = (i16::from(hi & 0xF0) << 4) | i16::from(lo);
+                            if m > PWM_MAX || hi & 0x0E != 0 {
+                                return Err(DecodeError::Impossible {
+                                    id,
+                                    field: "PWM duty",
+                                    value: i64::from(m),
+                                });
+                            }
+                            *x = if hi & 1 == 1 { -m } else { m };
+                        }
+                        PcFrame::Pwm { board, duty }
                     }
                     code::OPENLOOP_PWM => {
                         len(8)?;
@@ -1460,6 +1492,8 @@ mod tests {
                     ki,
                     kd
                 }),
+            (any_board.clone(), [-PWM_MAX..=PWM_MAX, -PWM_MAX..=PWM_MAX])
+                .prop_map(|(board, duty)| PcFrame::Pwm { board, duty }),
             (any_board.clone(), 0u8..=ALARM_OFF)
                 .prop_map(|(board, sound)| PcFrame::Alarm { board, sound }),
             (any_board.clone(), any::<u8>())

@@ -18,6 +18,7 @@ use hubo_model::{JointLimits, JointPart, JointTable};
 use super::CanSettings;
 use super::bus::{ERROR_BUS_OFF, Received};
 use super::codec::{BoardFrame, BoardKind, Channel, IMU_SENSOR, JointStatus, NullKind, PcFrame};
+use crate::ComplyGains;
 
 /// The sensor numbers of the foot FT boards that carry the tilt sensors, in the state's
 /// `IMU_NAMES` order (TILT_R = RFFT 1, TILT_L = LFFT 2).
@@ -98,6 +99,15 @@ fn joints_on(table: &CanTable, board: u8, channels: u8) -> impl Iterator<Item = 
         .filter(move |j| Some(j.board) == index && j.channel < channels)
 }
 
+/// The active joints of the board at `board` (an index into the table's boards).
+fn board_joints(table: &CanTable, board: usize) -> impl Iterator<Item = CanJoint> + '_ {
+    table
+        .joints
+        .iter()
+        .filter(move |j| j.board == board && j.active)
+        .copied()
+}
+
 /// See the module docs.
 pub struct Cycle {
     /// The joint table's limits: what `command` accepts.
@@ -132,7 +142,14 @@ pub struct Cycle {
     /// Status flags per slot, from the boards' status replies (one board polled per cycle).
     status: [JointStatus; NUM_SLOTS],
     status_next: usize,
+    /// Per slot, the compliance PD it runs, if it complies.
+    comply: [Option<ComplyGains>; NUM_SLOTS],
+    /// Measured velocity per slot (Δposition/Δt), for the compliance PD and its entry rule.
+    velocity: [f64; NUM_SLOTS],
 }
+
+/// A joint enters compliance only slower than this, rad/s: its PD starts from rest.
+pub const COMPLY_ENTRY_SPEED: f64 = 0.2;
 
 impl Cycle {
     /// The cycle for the boards of `table`, accepting commands inside the limits of `joints`;
@@ -150,7 +167,7 @@ impl Cycle {
         // The most frames one step queues: a read (two encoder requests per board, status and
         // current of one, the power board, every sensor), a command (one per board), or a board
         // command (one per joint, board or sensor).
-        let capacity = 2 * table.boards.len() + 3 + table.sensors.len() + table.joints.len();
+        let capacity = 2 * table.boards.len() + 3 + 2 * table.sensors.len() + table.joints.len();
         Self {
             limits: *joints.slots(),
             wrist: std::array::from_fn(|s| joints.part(s) == Some(JointPart::Wrist)),
@@ -167,6 +184,8 @@ impl Cycle {
             target: [0.0; NUM_SLOTS],
             position: [0.0; NUM_SLOTS],
             previous: [0.0; NUM_SLOTS],
+            comply: [None; NUM_SLOTS],
+            velocity: [0.0; NUM_SLOTS],
             ft: [FtState::default(); 4],
             imu: [ImuState::default(); 3],
             counters: BusState {
@@ -353,7 +372,35 @@ impl Cycle {
                             })?;
                 }
             }
+            let complying = self
+                .table
+                .joints
+                .iter()
+                .any(|j| j.board == b && j.active && self.comply[j.slot].is_some());
             let frame = match kind {
+                BoardKind::Jmc { .. } if complying => {
+                    // Hubo-ACH's DRC comply: duty = −(Kp·(ref − pos) − Kd·vel), in 0.1 %.
+                    let mut duty = [0i16; 2];
+                    for j in self
+                        .table
+                        .joints
+                        .iter()
+                        .filter(|j| j.board == b && j.active)
+                    {
+                        let Some(g) = self.comply[j.slot] else {
+                            continue;
+                        };
+                        let u = g.kp * (cmd.position[j.slot] - self.position[j.slot])
+                            - g.kd * self.velocity[j.slot];
+                        let max = 10.0 * g.max_pwm;
+                        duty[usize::from(j.channel).min(1)] =
+                            (-10.0 * j.dir * u).clamp(-max, max).round() as i16;
+                    }
+                    PcFrame::Pwm {
+                        board: number,
+                        duty,
+                    }
+                }
                 BoardKind::Jmc { channels } => PcFrame::RefJmc {
                     board: number,
                     counts: [counts[0], if channels == 2 { counts[1] } else { counts[0] }],
@@ -656,6 +703,11 @@ impl Cycle {
                     f::CURRENT
                 } else {
                     0
+                }
+                | if self.comply[j.slot].is_some() {
+                    f::COMPLIANT
+                } else {
+                    0
                 };
         }
     }
@@ -909,6 +961,48 @@ impl Cycle {
                     }
                 }
             }
+            BoardCommand::Comply { slot, on, gains } => {
+                selected(Some(slot))?;
+                let j = *self.table.joint(slot).expect("selected");
+                if !matches!(self.table.boards[j.board].kind, BoardKind::Jmc { .. }) {
+                    return Err(Refusal {
+                        reason: "its board cannot comply (only 1- and 2-channel JMCs run open-loop PWM)",
+                        slot: Some(slot),
+                    });
+                }
+                // A board runs PWM for all its channels: its joints comply together.
+                if on {
+                    for m in board_joints(&self.table, j.board) {
+                        if m.comply.is_none() {
+                            return Err(Refusal {
+                                reason: "has no compliance gains in the CAN table (comply = {...})",
+                                slot: Some(m.slot),
+                            });
+                        }
+                        if self.velocity[m.slot].abs() > COMPLY_ENTRY_SPEED {
+                            return Err(Refusal {
+                                reason: "is moving faster than 0.2 rad/s: compliance is entered at rest",
+                                slot: Some(m.slot),
+                            });
+                        }
+                    }
+                    if let Some(g) = gains {
+                        g.check().map_err(|_| Refusal {
+                            reason: "compliance gains out of range (kp, kd 0-1000; max_pwm 0-100 %)",
+                            slot: Some(slot),
+                        })?;
+                    }
+                }
+                for m in board_joints(&self.table, j.board) {
+                    self.comply[m.slot] = match (on, m.slot == slot, gains) {
+                        (false, ..) => None,
+                        (true, true, Some(g)) => Some(g),
+                        (true, ..) => m.comply,
+                    };
+                    // From where it is: no jump when it starts or stops complying.
+                    hold[m.slot] = Hold::Measured;
+                }
+            }
             BoardCommand::InitBoard { slot } | BoardCommand::Fet { slot, .. } => {
                 let slot = selected(slot)?;
                 self.send_per_board(slot, |board| match cmd {
@@ -963,6 +1057,7 @@ impl Cycle {
             } else {
                 0.0
             };
+            self.velocity[j.slot] = out.velocity[j.slot];
         }
         self.previous = self.position;
         out.ft = self.ft;
@@ -1450,6 +1545,109 @@ mod tests {
             assert!(e.reason.contains(why), "{}", e.reason);
             assert!(r.cycle.outbox().frames().is_empty());
         }
+    }
+
+    #[test]
+    fn a_compliant_arm_yields_to_a_push_and_holds_where_it_is_when_compliance_ends() {
+        use crate::can::vboards::{Fault, PUSH_RAD_S_PER_NM, PWM_RAD_S_AT_FULL_DUTY};
+        let mut r = Rig::new();
+        let table = JointTable::drchubo();
+        let (lsp, lsr) = (slot_of("LSP").unwrap(), slot_of("LSR").unwrap());
+        // hubod's side: the references the loop commands, holds applied as it applies them.
+        let mut refs = r.cycle.target;
+        let run = |r: &mut Rig, refs: &[f64; NUM_SLOTS], cycles: usize| {
+            for _ in 0..cycles {
+                r.exchange();
+                r.cycle.end_read(DT, &mut r.m);
+                r.cycle.command(&Command::for_table(&table, refs)).unwrap();
+                r.flush();
+                r.boards.step(DT, r.now);
+                r.now += DT;
+            }
+        };
+        let push = |r: &mut Rig, nm: f64| {
+            r.boards.inject(Fault::Push {
+                slot: lsp,
+                torque_nm: nm,
+            })
+        };
+        run(&mut r, &refs, 10);
+        // Under position control a push moves nothing.
+        push(&mut r, 10.0);
+        run(&mut r, &refs, 100);
+        let stiff = r.m.position[lsp];
+        assert!(stiff.abs() < 1e-3, "a stiff joint yielded to {stiff}");
+        // Compliance on LSP: its board-mate LSR complies with it; both flagged.
+        let hold = r
+            .cycle
+            .board_command(BoardCommand::Comply {
+                slot: lsp,
+                on: true,
+                gains: None,
+            })
+            .unwrap();
+        for s in [lsp, lsr] {
+            assert_eq!(hold[s], Hold::Measured);
+            refs[s] = r.m.position[s];
+        }
+        run(&mut r, &refs, 300);
+        use hubo_ipc::wire::joint_flags::COMPLIANT;
+        assert!(r.m.board_flags[lsp] & COMPLIANT != 0 && r.m.board_flags[lsr] & COMPLIANT != 0);
+        // It settles where the PD's duty balances the push (80 %/rad, well inside 8 %).
+        let yielded = r.m.position[lsp];
+        let balance = 10.0 * PUSH_RAD_S_PER_NM / (PWM_RAD_S_AT_FULL_DUTY * 0.80);
+        assert!(
+            (yielded - balance).abs() < 0.005,
+            "pushed to {yielded:.4} rad, the balance is {balance:.4}"
+        );
+        // Let go, end compliance: the reference becomes where it is, and it stays there.
+        push(&mut r, 0.0);
+        run(&mut r, &refs, 1);
+        let hold = r
+            .cycle
+            .board_command(BoardCommand::Comply {
+                slot: lsr,
+                on: false,
+                gains: None,
+            })
+            .unwrap();
+        let at = r.m.position[lsp];
+        for s in [lsp, lsr] {
+            assert_eq!(hold[s], Hold::Measured);
+            refs[s] = r.m.position[s];
+        }
+        run(&mut r, &refs, 100);
+        assert!(r.m.board_flags[lsp] & COMPLIANT == 0);
+        assert!(
+            (r.m.position[lsp] - at).abs() < 0.002,
+            "jumped from {at:.4} to {:.4}",
+            r.m.position[lsp]
+        );
+        // Refused: a board that cannot, a joint without gains, a joint on the move.
+        for (slot, why) in [("RF1", "cannot comply"), ("LHY", "no compliance gains")] {
+            let e = r
+                .cycle
+                .board_command(BoardCommand::Comply {
+                    slot: slot_of(slot).unwrap(),
+                    on: true,
+                    gains: None,
+                })
+                .unwrap_err();
+            assert!(e.reason.contains(why), "{slot}: {}", e.reason);
+        }
+        let rsy = slot_of("RSY").unwrap();
+        refs[rsy] = 1.0;
+        run(&mut r, &refs, 3);
+        let e = r
+            .cycle
+            .board_command(BoardCommand::Comply {
+                slot: rsy,
+                on: true,
+                gains: None,
+            })
+            .unwrap_err();
+        assert!(e.reason.contains("moving"), "{}", e.reason);
+        assert!(r.cycle.outbox().frames().is_empty());
     }
 
     #[test]

@@ -11,6 +11,7 @@ use toml::Spanned;
 
 use super::codec::{BoardKind, MAX_BOARD};
 use super::scale::JointScale;
+use crate::ComplyGains;
 
 /// One board on the bus.
 #[derive(Debug, Clone, PartialEq)]
@@ -42,6 +43,8 @@ pub struct CanJoint {
     /// from the board (reference, encoder, finger current or duty) is multiplied by it. Hubo-ACH's
     /// `dir` column, which it applied to the DRC finger current only.
     pub dir: f64,
+    /// Compliance gains, if the joint may comply (`hubo cmd comply`).
+    pub comply: Option<ComplyGains>,
 }
 
 /// What a sensor board measures.
@@ -114,6 +117,8 @@ struct JointRepr {
     encoder: f64,
     dir: i64,
     active: bool,
+    #[serde(default)]
+    comply: Option<ComplyGains>,
 }
 
 #[derive(Deserialize)]
@@ -305,6 +310,22 @@ impl CanTable {
                     format!("{} must be 1 or -1", j.dir),
                 ));
             }
+            if let Some(c) = &j.comply {
+                c.check().map_err(|(field, why)| {
+                    err(line, entry.clone(), "comply", format!("{field} {why}"))
+                })?;
+                if !matches!(boards[board].kind, BoardKind::Jmc { .. }) {
+                    return Err(err(
+                        line,
+                        entry,
+                        "comply",
+                        format!(
+                            "{} cannot run open-loop PWM (only 1- and 2-channel JMCs can)",
+                            j.board
+                        ),
+                    ));
+                }
+            }
             let scale = JointScale {
                 drive: j.drive,
                 driven: j.driven,
@@ -318,6 +339,7 @@ impl CanTable {
                 scale,
                 active: j.active,
                 dir: j.dir as f64,
+                comply: j.comply,
             });
         }
 

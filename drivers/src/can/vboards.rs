@@ -18,6 +18,11 @@ pub const FINGER_RAD_S_PER_A: f64 = 10.0;
 pub const FINGER_RAD_S_AT_FULL_DUTY: f64 = 2.0;
 /// See [`FINGER_RAD_S_AT_FULL_DUTY`].
 pub const FINGER_A_AT_FULL_DUTY: f64 = 0.5;
+/// How fast an emulated JMC joint turns at 100 % open-loop duty, rad/s.
+pub const PWM_RAD_S_AT_FULL_DUTY: f64 = 10.0;
+/// How fast an external torque turns a joint in open-loop PWM, rad/s per N·m (a back-drivable
+/// joint: a PD that answers with duty settles where the two balance).
+pub const PUSH_RAD_S_PER_NM: f64 = 0.05;
 /// The tilt the emulated feet report until nulled, rad (right, left; ax, ay, az).
 pub const FOOT_TILT_OFFSET: [[f64; 3]; 2] = [[0.012, -0.008, 0.0], [-0.006, 0.010, 0.0]];
 /// A motor's current at rest, A; the servo adds 1 A per 1000 counts of position error.
@@ -36,6 +41,10 @@ struct Joint {
     finger_current: Option<f64>,
     /// Hubo+ fingers: the duty commanded, −1…1 (they move open-loop at a speed proportional to it).
     finger_duty: Option<f64>,
+    /// A JMC channel in open-loop PWM (compliance): its duty, −1…1; `None`: position control.
+    pwm: Option<f64>,
+    /// An external torque on the joint, N·m (a person pushing it): it moves a joint in PWM.
+    push_nm: f64,
     /// Counts per radian (for the finger speed).
     counts_per_rad: f64,
 }
@@ -56,6 +65,9 @@ pub enum Fault {
     /// Bus `bus` is off (its controller left the bus after errors): no board on it answers
     /// (`false`: restarted).
     BusOff { bus: u8, on: bool },
+    /// Not a fault: a person pushes the joint with `torque_nm` (0: lets go). A joint under
+    /// position control does not yield; one in PWM (compliance) does.
+    Push { slot: usize, torque_nm: f64 },
 }
 
 /// A reply to send: on which bus, what, and when (the simulation time it is due).
@@ -181,6 +193,15 @@ impl VirtualBoards {
                     *b = on;
                 }
             }
+            Fault::Push { slot, torque_nm } => {
+                if let Some(j) = self.table.joints.iter().position(|j| j.slot == slot) {
+                    self.joints[j].push_nm = if torque_nm.is_finite() {
+                        torque_nm
+                    } else {
+                        0.0
+                    };
+                }
+            }
         }
     }
 
@@ -232,6 +253,13 @@ impl VirtualBoards {
             }
             let servoing =
                 !j.stuck && j.status.driver_on && (j.status.ctrl_on || j.homing_until.is_some());
+            if let Some(d) = j.pwm.filter(|_| servoing) {
+                // The board's convention: negative duty turns toward positive counts.
+                let rad_s = -d * PWM_RAD_S_AT_FULL_DUTY + j.push_nm * PUSH_RAD_S_PER_NM;
+                j.counts += rad_s * j.counts_per_rad * dt;
+                j.target = j.counts;
+                continue;
+            }
             let finger_speed = j
                 .finger_current
                 .map(|amps| amps * FINGER_RAD_S_PER_A)
@@ -353,6 +381,7 @@ impl VirtualBoards {
             | RefDrcNeck { board, .. }
             | RefDrcWristFingers { board, .. }
             | FingerDuty { board, .. }
+            | Pwm { board, .. }
             | GetEncoder { board, .. }
             | GetStatus { board }
             | GetCurrent { board }
@@ -390,6 +419,14 @@ impl VirtualBoards {
                 for (ch, c) in counts.iter().enumerate() {
                     if let Some(j) = joint(ch) {
                         self.joints[j].target = f64::from(*c);
+                        self.joints[j].pwm = None;
+                    }
+                }
+            }
+            Pwm { duty, .. } => {
+                for (ch, d) in duty.iter().enumerate() {
+                    if let Some(j) = joint(ch) {
+                        self.joints[j].pwm = Some(f64::from(*d) / f64::from(super::codec::PWM_MAX));
                     }
                 }
             }

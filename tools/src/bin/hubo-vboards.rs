@@ -1,6 +1,7 @@
 //! `hubo-vboards`: every JMC, FT, IMU and power board of a CAN table, answering on real CAN
 //! interfaces (vcan in tests) as the boards would — so that the `can` backend is tested exactly
-//! as it runs on the robot. Faults on command-line flags or from a timed fault file.
+//! as it runs on the robot. Faults on command-line flags or from a timed fault file; a person's
+//! push on a joint (`push LSP 10`, N·m) on the control file, which a compliant joint yields to.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -118,6 +119,20 @@ fn fault_words(table: &CanTable, w: &[&str]) -> Result<Action> {
                 slot: hubo_ipc::joint_slot(arg)?,
                 on: false,
             },
+            "push" => {
+                let nm: f64 = w
+                    .get(2)
+                    .context("missing torque, N·m")?
+                    .parse()
+                    .context("torque is not a number")?;
+                if !(nm.is_finite() && nm.abs() <= 100.0) {
+                    bail!("{nm} N·m must be within ±100");
+                }
+                Fault::Push {
+                    slot: hubo_ipc::joint_slot(arg)?,
+                    torque_nm: nm,
+                }
+            }
             "garbage" => Fault::Garbage {
                 board: board_number(table, arg)?,
                 on: true,
@@ -127,7 +142,7 @@ fn fault_words(table: &CanTable, w: &[&str]) -> Result<Action> {
                 on: false,
             },
             other => bail!(
-                "unknown fault '{other}' (silent, answer, late, stuck, unstuck, garbage, clean, error, busoff)"
+                "unknown fault '{other}' (silent, answer, late, stuck, unstuck, garbage, clean, error, busoff, push)"
             ),
         },
     ))

@@ -7,11 +7,11 @@ use anyhow::Result;
 use hubo_ipc::wire::{ALL_JOINTS, CommandCode, CommandRequest, CommandStatus};
 use hubo_ipc::{Endpoint, Instance};
 
-/// `hubo cmd estop|release|home|ctrl|zero|null-ft|null-imu|null-tilt|init|fet|beep|alarm|gains|status|push`
+/// `hubo cmd estop|release|home|ctrl|zero|null-ft|null-imu|null-tilt|init|fet|beep|alarm|gains|comply|status|push`
 #[derive(clap::Args, Debug)]
 #[command(
-    after_help = "Board commands (home, ctrl, zero, null-ft, null-imu, null-tilt, init, fet, beep, alarm, gains)\n\
-go to the Hubo boards through the can backend; other backends refuse them. Joints by Hubo-ACH\n\
+    after_help = "Board commands (home, ctrl, zero, null-ft, null-imu, null-tilt, init, fet, beep, alarm, gains,\n\
+comply) go to the Hubo boards through the can backend; other backends refuse them. Joints by Hubo-ACH\n\
 name (or `all`); FT sensors RHFT, LHFT, RFFT, LFFT (or `all`); foot tilt sensors TILT_R, TILT_L\n\
 (or `all`). `push` pushes the simulated robot (sim backend only). hubod checks every value and\n\
 names the one it refuses. Each prints hubod's reply; exit 1 if refused.\n\
@@ -50,6 +50,23 @@ pub enum What {
         /// How long, s (0.1-25.5, in 0.1 s steps).
         #[arg(long, default_value_t = 0.5, value_name = "S")]
         seconds: f64,
+    },
+    /// Compliance on or off: the joint's board runs open-loop PWM from a PD on the PC (duty % =
+    /// kp·(ref − pos) − kd·vel, at most max-pwm %), so a person can push it; its board-mates
+    /// comply with it. Gains from the CAN table unless given. Entered only at rest, never in
+    /// e-stop; off takes the reference from where the joint is (no jump).
+    Comply {
+        joint: String,
+        state: OnOff,
+        /// Proportional gain, %/rad.
+        #[arg(long, value_name = "N", allow_negative_numbers = true, requires_all = ["kd", "max_pwm"])]
+        kp: Option<f64>,
+        /// Derivative gain, %/(rad/s).
+        #[arg(long, value_name = "N", allow_negative_numbers = true, requires_all = ["kp", "max_pwm"])]
+        kd: Option<f64>,
+        /// The largest duty, %.
+        #[arg(long, value_name = "PCT", allow_negative_numbers = true, requires_all = ["kp", "kd"])]
+        max_pwm: Option<f64>,
     },
     /// Sound one of a joint's board's four alarms, or silence it.
     Alarm { joint: String, sound: AlarmSound },
@@ -276,6 +293,20 @@ impl<'a> Session<'a> {
             What::Beep { joint, seconds } => {
                 let mut r = CommandRequest::new(0, CommandCode::Beep, joint_arg(joint)?);
                 r.args[0] = *seconds;
+                r
+            }
+            What::Comply {
+                joint,
+                state,
+                kp,
+                kd,
+                max_pwm,
+            } => {
+                let mut r = CommandRequest::new(0, CommandCode::Comply, joint_arg(joint)?);
+                r.args[0] = f64::from(u8::from(matches!(state, OnOff::On)));
+                if let (Some(kp), Some(kd), Some(m)) = (kp, kd, max_pwm) {
+                    r.args[1..5].copy_from_slice(&[*kp, *kd, *m, 1.0]);
+                }
                 r
             }
             What::Alarm { joint, sound } => {
