@@ -211,6 +211,23 @@ impl Default for Estimate {
     }
 }
 
+/// A sensor's two 3-vectors (force and torque, acceleration and rate) low-passed together; a
+/// sensor that is not there restarts its filter and reads zero.
+fn low_pass_pair(
+    filter: &mut LowPass<6>,
+    available: u32,
+    a: [f64; 3],
+    b: [f64; 3],
+    dt: f64,
+) -> ([f64; 3], [f64; 3]) {
+    if available == 0 {
+        filter.reset();
+        return ([0.0; 3], [0.0; 3]);
+    }
+    let y = filter.update(&[a[0], a[1], a[2], b[0], b[1], b[2]], dt);
+    ([y[0], y[1], y[2]], [y[3], y[4], y[5]])
+}
+
 /// The state estimator. Built once (it allocates the FK's buffer then); [`Estimator::update`]
 /// allocates nothing.
 pub struct Estimator {
@@ -272,44 +289,13 @@ impl Estimator {
         for (k, (raw, filter)) in ft.iter().zip(self.ft.iter_mut()).enumerate() {
             let out = &mut self.estimate.ft[k];
             out.available = raw.available;
-            if raw.available == 0 {
-                filter.reset();
-                out.force = [0.0; 3];
-                out.torque = [0.0; 3];
-                continue;
-            }
-            let x = [
-                raw.force[0],
-                raw.force[1],
-                raw.force[2],
-                raw.torque[0],
-                raw.torque[1],
-                raw.torque[2],
-            ];
-            let y = filter.update(&x, dt);
-            out.force = [y[0], y[1], y[2]];
-            out.torque = [y[3], y[4], y[5]];
+            (out.force, out.torque) =
+                low_pass_pair(filter, raw.available, raw.force, raw.torque, dt);
         }
         for (k, (raw, filter)) in imus.iter().zip(self.imu.iter_mut()).enumerate() {
             let out = &mut self.estimate.imu[k];
             out.available = raw.available;
-            if raw.available == 0 {
-                filter.reset();
-                out.accel = [0.0; 3];
-                out.gyro = [0.0; 3];
-                continue;
-            }
-            let x = [
-                raw.accel[0],
-                raw.accel[1],
-                raw.accel[2],
-                raw.gyro[0],
-                raw.gyro[1],
-                raw.gyro[2],
-            ];
-            let y = filter.update(&x, dt);
-            out.accel = [y[0], y[1], y[2]];
-            out.gyro = [y[3], y[4], y[5]];
+            (out.accel, out.gyro) = low_pass_pair(filter, raw.available, raw.accel, raw.gyro, dt);
         }
         self.attitude(&imus[PELVIS_IMU], dt);
         self.feet(position);

@@ -811,34 +811,13 @@ impl Cycle {
             }
             BoardCommand::NullFt { sensor } => {
                 // State's FT order (RHFT, LHFT, RFFT, LFFT) to sensor numbers.
-                let numbers = [6u8, 7, 1, 2];
-                for (i, number) in numbers.iter().enumerate() {
-                    if sensor.is_some_and(|s| s != i) {
-                        continue;
-                    }
-                    match self
-                        .table
-                        .sensors
-                        .iter()
-                        .find(|s| s.number == *number && s.active)
-                    {
-                        Some(s) => {
-                            let bus = s.bus;
-                            self.send(
-                                bus,
-                                PcFrame::NullSensor {
-                                    sensor: *number,
-                                    kind: NullKind::Ft,
-                                },
-                            );
-                        }
-                        None if sensor.is_some() => {
-                            return Err(Refusal {
+                for (i, number) in [6u8, 7, 1, 2].into_iter().enumerate() {
+                    if sensor.is_none_or(|s| s == i) {
+                        self.null_sensor(number, NullKind::Ft, sensor.is_some())
+                            .map_err(|()| Refusal {
                                 reason: "that FT sensor is not on this robot",
                                 slot: None,
-                            });
-                        }
-                        None => {}
+                            })?;
                     }
                 }
             }
@@ -931,33 +910,13 @@ impl Cycle {
             }
             BoardCommand::NullTilt { foot } => {
                 // The feet's FT boards carry the tilt sensors: RFFT (1), LFFT (2).
-                for (k, number) in [1u8, 2].into_iter().enumerate() {
-                    if foot.is_some_and(|f| f != k) {
-                        continue;
-                    }
-                    match self
-                        .table
-                        .sensors
-                        .iter()
-                        .find(|s| s.number == number && s.active)
-                    {
-                        Some(s) => {
-                            let bus = s.bus;
-                            self.send(
-                                bus,
-                                PcFrame::NullSensor {
-                                    sensor: number,
-                                    kind: NullKind::Acc,
-                                },
-                            );
-                        }
-                        None if foot.is_some() => {
-                            return Err(Refusal {
+                for (k, number) in FOOT_TILT_SENSORS.into_iter().enumerate() {
+                    if foot.is_none_or(|f| f == k) {
+                        self.null_sensor(number, NullKind::Acc, foot.is_some())
+                            .map_err(|()| Refusal {
                                 reason: "that foot's tilt sensor is not on this robot",
                                 slot: None,
-                            });
-                        }
-                        None => {}
+                            })?;
                     }
                 }
             }
@@ -1012,6 +971,31 @@ impl Cycle {
             }
         }
         Ok(hold)
+    }
+
+    /// Queues a null of sensor `number` if the robot has it active; an error if it does not
+    /// and it was `asked` for by name (for "all", a missing one is skipped).
+    fn null_sensor(&mut self, number: u8, kind: NullKind, asked: bool) -> Result<(), ()> {
+        match self
+            .table
+            .sensors
+            .iter()
+            .find(|s| s.number == number && s.active)
+        {
+            Some(s) => {
+                let bus = s.bus;
+                self.send(
+                    bus,
+                    PcFrame::NullSensor {
+                        sensor: number,
+                        kind,
+                    },
+                );
+                Ok(())
+            }
+            None if asked => Err(()),
+            None => Ok(()),
+        }
     }
 
     /// The board number and bus of an active joint.
