@@ -1158,6 +1158,18 @@ mod tests {
             &self.m
         }
 
+        /// `cycles` loop cycles commanding `cmd` (as hubod's write stage would, every cycle).
+        fn drive(&mut self, cmd: &Command, cycles: usize) {
+            for _ in 0..cycles {
+                self.exchange();
+                self.cycle.end_read(DT, &mut self.m);
+                self.cycle.command(cmd).unwrap();
+                self.flush();
+                self.boards.step(DT, self.now);
+                self.now += DT;
+            }
+        }
+
         fn faulted(&self, name: &str) -> bool {
             self.m.fault[slot_of(name).unwrap()]
         }
@@ -1375,14 +1387,7 @@ mod tests {
             let mut r = Rig::with(table.clone(), can);
             let goal = pose_inside(&table);
             let cmd = Command::for_table(&table, &goal);
-            for _ in 0..400 {
-                r.exchange();
-                r.cycle.end_read(DT, &mut r.m);
-                r.cycle.command(&cmd).unwrap();
-                r.flush();
-                r.boards.step(DT, r.now);
-                r.now += DT;
-            }
+            r.drive(&cmd, 400);
             for (slot, l) in table.slots().iter().enumerate() {
                 if l.is_some() {
                     assert!(
@@ -1414,14 +1419,7 @@ mod tests {
         let mut r = Rig::with(table.clone(), can.clone());
         let goal = pose_inside(&table);
         let cmd = Command::for_table(&table, &goal);
-        for _ in 0..400 {
-            r.exchange();
-            r.cycle.end_read(DT, &mut r.m);
-            r.cycle.command(&cmd).unwrap();
-            r.flush();
-            r.boards.step(DT, r.now);
-            r.now += DT;
-        }
+        r.drive(&cmd, 400);
         for name in ["REB", "RF3", "LEB", "LF3"] {
             let slot = slot_of(name).unwrap();
             let j = can.joint(slot).unwrap();
@@ -1540,14 +1538,7 @@ mod tests {
         // hubod's side: the references the loop commands, holds applied as it applies them.
         let mut refs = r.cycle.target;
         let run = |r: &mut Rig, refs: &[f64; NUM_SLOTS], cycles: usize| {
-            for _ in 0..cycles {
-                r.exchange();
-                r.cycle.end_read(DT, &mut r.m);
-                r.cycle.command(&Command::for_table(&table, refs)).unwrap();
-                r.flush();
-                r.boards.step(DT, r.now);
-                r.now += DT;
-            }
+            r.drive(&Command::for_table(&table, refs), cycles);
         };
         let push = |r: &mut Rig, nm: f64| {
             r.boards.inject(Fault::Push {
