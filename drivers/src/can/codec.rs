@@ -81,6 +81,8 @@ pub mod code {
     pub const ALARM: u8 = 0x82;
     /// Beep for a time, in 0.1 s.
     pub const BEEP: u8 = 0x83;
+    /// Ask for a parameter frame (A–I, `params::ParamFrame`).
+    pub const REQ_PARAMS: u8 = 0x24;
     /// Read the power board.
     pub const VC_READ: u8 = 0xE0;
     /// Initialise a board.
@@ -201,6 +203,9 @@ pub enum PcFrame {
     Alarm { board: u8, sound: u8 },
     /// Beep for `tenths` × 0.1 s.
     Beep { board: u8, tenths: u8 },
+    /// Ask for one parameter frame (`index`: [`super::params::ParamFrame::request_index`]); the
+    /// board answers on `0x1C0 + board`.
+    RequestParams { board: u8, index: u8 },
     /// A firmware position limit, counts.
     PosLimit {
         board: u8,
@@ -432,6 +437,16 @@ impl PcFrame {
                 cmd(&[board, code::ALARM, sound])
             }
             Beep { board, tenths } => cmd(&[board, code::BEEP, tenths]),
+            RequestParams { board, index } => {
+                if super::params::ParamFrame::from_request_index(index).is_none() {
+                    return Err(EncodeError::OutOfRange {
+                        field: "parameter frame index",
+                        value: i64::from(index),
+                        limit: 22,
+                    });
+                }
+                cmd(&[board, code::REQ_PARAMS, index])
+            }
             PosLimit {
                 board,
                 channel,
@@ -702,6 +717,17 @@ impl PcFrame {
                             });
                         }
                         PcFrame::Alarm { board, sound: d[2] }
+                    }
+                    code::REQ_PARAMS => {
+                        len(3)?;
+                        if super::params::ParamFrame::from_request_index(d[2]).is_none() {
+                            return Err(DecodeError::Impossible {
+                                id,
+                                field: "parameter frame index",
+                                value: i64::from(d[2]),
+                            });
+                        }
+                        PcFrame::RequestParams { board, index: d[2] }
                     }
                     code::BEEP => {
                         len(3)?;
@@ -1498,6 +1524,15 @@ mod tests {
                 .prop_map(|(board, sound)| PcFrame::Alarm { board, sound }),
             (any_board.clone(), any::<u8>())
                 .prop_map(|(board, tenths)| PcFrame::Beep { board, tenths }),
+            (
+                any_board.clone(),
+                prop::sample::select(super::super::params::ParamFrame::ALL.to_vec()),
+                0u8..5
+            )
+                .prop_map(|(board, f, ch)| PcFrame::RequestParams {
+                    board,
+                    index: f.request_index(ch)
+                }),
             (
                 any_board.clone(),
                 0u8..=4,

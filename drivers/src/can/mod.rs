@@ -6,6 +6,7 @@ pub mod bus;
 pub mod codec;
 pub mod cycle;
 pub mod frame;
+pub mod params;
 pub mod scale;
 pub mod table;
 pub mod vboards;
