@@ -94,6 +94,9 @@ impl Daemon {
         backend
             .start(&mut measured)
             .context("starting the backend")?;
+        for w in backend.start_warnings() {
+            tracing::warn!("{w}");
+        }
         for (slot, lim) in table.slots().iter().enumerate() {
             if let Some(l) = lim
                 && !l.contains(measured.position[slot])

@@ -33,7 +33,8 @@ CONFIGURATION
     can_table             CAN table: \"drchubo\", \"huboplus\" or a file (drivers/data/*-can.toml)
     [can]      buses ([\"can0\", \"can1\"]), reply_timeout_s (≤ period_s / 2), fault_after_cycles,
                reopen_every_cycles, drc_finger_gain_a_per_rad,
-               huboplus_finger_gain_duty_per_rad
+               huboplus_finger_gain_duty_per_rad, read_board_params, board_param_timeout_s,
+               [can.gains.JOINT], [can.current_gains.JOINT]
     clock                 \"realtime\" (sleep to deadlines) or \"lockstep\" (no sleeping)
     [filter]   time_constant_s   reference filter time constant, s (default 0.2)
     [safety]   ref_timeout_s     a silent stream is held after this, s (default 0.5)
@@ -88,6 +89,9 @@ struct Args {
     /// CAN interfaces of bus 0 and bus 1 [config: can.buses].
     #[arg(long, value_name = "IF0,IF1", value_delimiter = ',')]
     bus: Option<Vec<String>>,
+    /// Do not read the boards' parameters at start [config: can.read_board_params = false].
+    #[arg(long)]
+    skip_board_params: bool,
     /// How long the can backend waits for the boards' replies each cycle, s [config: can.reply_timeout_s].
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     reply_timeout: Option<f64>,
@@ -139,6 +143,9 @@ fn effective_config(args: &Args) -> Result<Config> {
             )
         };
         cfg.can.buses = [a.clone(), b.clone()];
+    }
+    if args.skip_board_params {
+        cfg.can.read_board_params = false;
     }
     if let Some(v) = &args.limits {
         cfg.limits_file = v.display().to_string();

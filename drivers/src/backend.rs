@@ -286,6 +286,12 @@ pub trait Backend: Send {
     /// Not real-time. Leaves the robot safe and closes devices.
     fn stop(&mut self) -> Result<(), BackendError>;
 
+    /// Not real-time. What `start` found worth a warning (e.g. firmware limits wider than the
+    /// joint table's), one line each, for hubod to log.
+    fn start_warnings(&self) -> Vec<String> {
+        Vec::new()
+    }
+
     /// Real-time: queue a board command (no waiting for the board). Backends without boards
     /// refuse. On success, returns the joints whose reference must now be held at a position
     /// (`Some(value)`: that value; `None`: the measured position) — e.g. 0 after homing.

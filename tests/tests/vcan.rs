@@ -1039,6 +1039,55 @@ fn a_compliant_arm_joint_yields_to_a_push_and_holds_without_a_jump_when_it_ends(
 }
 
 #[test]
+fn board_parameters_are_asked_for_at_start_and_a_wider_firmware_limit_is_named() {
+    vcan();
+    let _boards = Boards::start(&["--firmware-limit", "LKN=-0.77:2.71"]);
+    let dump = Candump::start("vcan0");
+    let inst = hubo_tests::unique_instance("params");
+    let (d, _reader, config) = can_daemon(&inst);
+    std::thread::sleep(Duration::from_millis(500));
+    let log = d.log();
+    assert!(
+        log.contains(
+            "LKN: its board's firmware limits -0.770…2.710 rad are wider than hubod's 0.000…2.609"
+        ),
+        "{log}"
+    );
+    assert!(!log.contains("did not all come"), "{log}");
+    drop(d);
+    // The requests, decoded here: [BNO, 0x24, index]; JMC2 (RKN, channel 0): A-F are 1-6, G-I
+    // 20-22 (protocol reference §1.4).
+    let asked: Vec<u8> = dump
+        .stop()
+        .iter()
+        .filter_map(|l| parse_candump(l))
+        .map(|(_, f)| f)
+        .filter(|f| f.id == 0x01 && f.len == 3 && f.data[0] == 0x02 && f.data[1] == 0x24)
+        .map(|f| f.data[2])
+        .collect();
+    assert_eq!(
+        asked,
+        vec![1, 2, 3, 4, 5, 6, 20, 21, 22],
+        "RKN's parameter requests"
+    );
+    // Skipped by the flag: not one request.
+    let dump = Candump::start("vcan0");
+    let inst = hubo_tests::unique_instance("noparams");
+    let (d, _reader, config2) = can_daemon_with(&inst, &["--skip-board-params"]);
+    std::thread::sleep(Duration::from_millis(500));
+    drop(d);
+    let asked = dump
+        .stop()
+        .iter()
+        .filter_map(|l| parse_candump(l))
+        .filter(|(_, f)| f.id == 0x01 && f.len == 3 && f.data[1] == 0x24)
+        .count();
+    assert_eq!(asked, 0);
+    let _ = std::fs::remove_file(config);
+    let _ = std::fs::remove_file(config2);
+}
+
+#[test]
 fn currents_temperatures_power_and_drc_fingers_come_from_the_boards() {
     vcan();
     use hubo_drivers::can::vboards::{BOARD_TEMPERATURE_C, IDLE_CURRENT_A};

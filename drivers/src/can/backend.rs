@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use hubo_ipc::wire::{BusState, backend_kind};
 use hubo_model::{JointTable, SettingError};
 
-use super::bus::{CanBus, wait_readable};
+use super::bus::{CanBus, Received, wait_readable};
 use super::cycle::Cycle;
 use super::table::CanTable;
 use crate::{Backend, BackendError, BoardCommand, Command, HoldAt, Measured, Refusal};
@@ -39,6 +39,10 @@ pub struct CanSettings {
     pub gains: BTreeMap<String, GainSet>,
     /// Current-loop gains to set at start, by joint (`[can.current_gains.RKN]`).
     pub current_gains: BTreeMap<String, GainSet>,
+    /// Read every joint's board parameters (frames A–I) at start, as Hubo-ACH did [true].
+    pub read_board_params: bool,
+    /// How long to wait for each parameter frame, s [0.02]: at most 9 frames × this per joint.
+    pub board_param_timeout_s: f64,
 }
 
 /// A board's gains: its own integers (0-65535), as `H_SET_POS_GAIN` / `H_SET_CUR_GAIN` take them.
@@ -64,6 +68,8 @@ impl Default for CanSettings {
             huboplus_finger_gain_duty_per_rad: 1.0,
             gains: BTreeMap::new(),
             current_gains: BTreeMap::new(),
+            read_board_params: true,
+            board_param_timeout_s: 0.02,
         }
     }
 }
@@ -111,6 +117,15 @@ impl CanSettings {
                 "must be between 0 and 10 per rad",
             );
         }
+        if !(self.board_param_timeout_s.is_finite()
+            && (0.001..=0.5).contains(&self.board_param_timeout_s))
+        {
+            return bad(
+                "can.board_param_timeout_s",
+                self.board_param_timeout_s.to_string(),
+                "must be between 0.001 and 0.5 s",
+            );
+        }
         for (key, table) in [
             ("can.gains", &self.gains),
             ("can.current_gains", &self.current_gains),
@@ -136,6 +151,7 @@ pub struct CanBackend {
     settings: CanSettings,
     buses: [Option<CanBus>; 2],
     started: bool,
+    warnings: Vec<String>,
 }
 
 impl CanBackend {
@@ -147,6 +163,7 @@ impl CanBackend {
             settings,
             buses: [None, None],
             started: false,
+            warnings: Vec::new(),
         }
     }
 
@@ -171,6 +188,41 @@ impl CanBackend {
             }
         }
         self.cycle.clear_outbox();
+    }
+
+    /// Every joint's parameter frames, one request and one reply at a time as Hubo-ACH read
+    /// them (a board answers them on the ID of its current replies, so nothing else may be
+    /// asked meanwhile); each waits at most `board_param_timeout_s`. Start only.
+    fn read_board_params(&mut self) {
+        let timeout = Duration::from_secs_f64(self.settings.board_param_timeout_s);
+        for (slot, bus, frame, request, reply_id) in self.cycle.param_requests() {
+            let Some(handle) = &self.buses[usize::from(bus)] else {
+                continue;
+            };
+            // What is still queued is a late answer to something else.
+            while let Ok(Some(_)) = handle.try_recv() {}
+            let Ok(f) = request.encode() else { continue };
+            if handle.send(&f).is_err() {
+                continue;
+            }
+            let deadline = Instant::now() + timeout;
+            'wait: while let Some(left) = deadline.checked_duration_since(Instant::now()) {
+                let mut buses = [None, None];
+                buses[usize::from(bus)] = Some(handle);
+                if wait_readable(buses, left).is_err() {
+                    break;
+                }
+                while let Ok(Some(r)) = handle.try_recv() {
+                    if let Received::Frame(f) = r
+                        && f.id == reply_id
+                        && f.len == 8
+                    {
+                        self.cycle.param_reply(slot, frame, &f.data);
+                        break 'wait;
+                    }
+                }
+            }
+        }
     }
 
     /// Tries the buses the cycle says are due. Not real-time, but only while a bus is down
@@ -222,6 +274,10 @@ impl Backend for CanBackend {
         backend_kind::CAN
     }
 
+    fn start_warnings(&self) -> Vec<String> {
+        self.warnings.clone()
+    }
+
     fn start(&mut self, out: &mut Measured) -> Result<(), BackendError> {
         for b in 0..2 {
             let bus = CanBus::open(&self.settings.buses[b]).map_err(|error| BackendError::Bus {
@@ -244,6 +300,10 @@ impl Backend for CanBackend {
         // only) holds from the first cycle.
         for _ in 0..self.cycle.board_count() {
             self.exchange(patient);
+        }
+        if self.settings.read_board_params {
+            self.read_board_params();
+            self.warnings = self.cycle.param_warnings();
         }
         self.cycle.end_start(out);
         // The configured gains; a joint whose board cannot take them stops the start.

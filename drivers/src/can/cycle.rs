@@ -18,6 +18,7 @@ use hubo_model::{JointLimits, JointPart, JointTable};
 use super::CanSettings;
 use super::bus::{ERROR_BUS_OFF, Received};
 use super::codec::{BoardFrame, BoardKind, Channel, IMU_SENSOR, JointStatus, NullKind, PcFrame};
+use super::params::{BoardParams, ParamFrame};
 use crate::ComplyGains;
 
 /// The sensor numbers of the foot FT boards that carry the tilt sensors, in the state's
@@ -146,6 +147,9 @@ pub struct Cycle {
     comply: [Option<ComplyGains>; NUM_SLOTS],
     /// Measured velocity per slot (Δposition/Δt), for the compliance PD and its entry rule.
     velocity: [f64; NUM_SLOTS],
+    /// Per slot, the board's parameters as read at start, and which frames (bit per A–I) came.
+    params: [BoardParams; NUM_SLOTS],
+    params_got: [u16; NUM_SLOTS],
 }
 
 /// A joint enters compliance only slower than this, rad/s: its PD starts from rest.
@@ -186,6 +190,8 @@ impl Cycle {
             previous: [0.0; NUM_SLOTS],
             comply: [None; NUM_SLOTS],
             velocity: [0.0; NUM_SLOTS],
+            params: [BoardParams::default(); NUM_SLOTS],
+            params_got: [0; NUM_SLOTS],
             ft: [FtState::default(); 4],
             imu: [ImuState::default(); 3],
             counters: BusState {
@@ -973,6 +979,83 @@ impl Cycle {
         Ok(hold)
     }
 
+    /// The parameter requests of every active joint (start only): slot, bus, the frame it
+    /// asks for, and the reply's CAN ID.
+    pub fn param_requests(&self) -> Vec<(usize, u8, ParamFrame, PcFrame, u16)> {
+        let mut out = Vec::new();
+        for j in self.table.joints.iter().filter(|j| j.active) {
+            let b = &self.table.boards[j.board];
+            if b.kind == BoardKind::Power {
+                continue;
+            }
+            for f in ParamFrame::ALL {
+                let request = PcFrame::RequestParams {
+                    board: b.number,
+                    index: f.request_index(j.channel),
+                };
+                out.push((
+                    j.slot,
+                    b.bus,
+                    f,
+                    request,
+                    super::codec::ID_CURRENT_BASE + u16::from(b.number),
+                ));
+            }
+        }
+        out
+    }
+
+    /// A parameter frame of `slot` came (start only).
+    pub fn param_reply(&mut self, slot: usize, frame: ParamFrame, data: &[u8; 8]) {
+        self.params[slot].apply(frame, data);
+        self.params_got[slot] |= 1 << frame as u16;
+    }
+
+    /// The parameters of `slot`'s board, if every frame of them came.
+    pub fn params(&self, slot: usize) -> Option<&BoardParams> {
+        (self.params_got[slot] == (1 << ParamFrame::ALL.len()) - 1).then(|| &self.params[slot])
+    }
+
+    /// What the parameters read say against the tables: firmware limits wider than the joint
+    /// table's (hubod's apply; the firmware's are the last line behind them), an encoder
+    /// resolution other than the CAN table's, joints whose parameters did not all come.
+    pub fn param_warnings(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        let mut missing = Vec::new();
+        for j in self.table.joints.iter().filter(|j| j.active) {
+            let name = hubo_ipc::JOINT_NAMES[j.slot];
+            let Some(p) = self.params(j.slot) else {
+                missing.push(name);
+                continue;
+            };
+            if let Some(l) = self.limits[j.slot] {
+                let rad = |c: i32| j.dir * j.scale.to_rad(c);
+                let (a, b) = (rad(p.lower_limit), rad(p.upper_limit));
+                let (lo, hi) = (a.min(b), a.max(b));
+                if lo < l.lower - 1e-3 || hi > l.upper + 1e-3 {
+                    out.push(format!(
+                        "{name}: its board's firmware limits {lo:.3}…{hi:.3} rad are wider than hubod's {:.3}…{:.3} (hubod's apply)",
+                        l.lower, l.upper
+                    ));
+                }
+            }
+            if f64::from(p.encoder_resolution) != j.scale.encoder {
+                out.push(format!(
+                    "{name}: its board counts {} per motor turn, the CAN table says {}",
+                    p.encoder_resolution, j.scale.encoder
+                ));
+            }
+        }
+        if !missing.is_empty() {
+            out.push(format!(
+                "board parameters did not all come for {} joint(s): {}",
+                missing.len(),
+                missing.join(" ")
+            ));
+        }
+        out
+    }
+
     /// Queues a null of sensor `number` if the robot has it active; an error if it does not
     /// and it was `asked` for by name (for "all", a missing one is skipped).
     fn null_sensor(&mut self, number: u8, kind: NullKind, asked: bool) -> Result<(), ()> {
@@ -1623,6 +1706,56 @@ mod tests {
             .unwrap_err();
         assert!(e.reason.contains("moving"), "{}", e.reason);
         assert!(r.cycle.outbox().frames().is_empty());
+    }
+
+    #[test]
+    fn board_parameters_are_read_and_firmware_limits_wider_than_hubods_are_named() {
+        let mut r = Rig::new();
+        let read = |r: &mut Rig| {
+            for (slot, bus, frame, request, id) in r.cycle.param_requests() {
+                let mut replies = Vec::new();
+                r.boards
+                    .handle(bus, &request.encode().unwrap(), r.now, &mut replies);
+                if let Some(reply) = replies.iter().find(|x| x.frame.id == id) {
+                    r.cycle.param_reply(slot, frame, &reply.frame.data);
+                }
+            }
+        };
+        read(&mut r);
+        let lkn = slot_of("LKN").unwrap();
+        let p = *r.cycle.params(lkn).expect("LKN's parameters");
+        assert_eq!((p.encoder_resolution, p.kp), (4000, 100));
+        assert!(
+            r.cycle.param_warnings().is_empty(),
+            "{:?}",
+            r.cycle.param_warnings()
+        );
+        // A board whose firmware allows more than hubod does, and one that does not answer.
+        let index = r
+            .cycle
+            .table
+            .joints
+            .iter()
+            .position(|j| j.slot == lkn)
+            .unwrap();
+        let per_rad = r.cycle.table.joints[index].scale.counts_per_rad();
+        r.boards.params[index].lower_limit = (-0.77 * per_rad) as i32;
+        r.boards.inject(Fault::Silent {
+            board: board_of("REB"),
+            on: true,
+        });
+        let mut r2 = Rig::new();
+        r2.boards = std::mem::replace(&mut r.boards, VirtualBoards::new(CanTable::drchubo(), true));
+        read(&mut r2);
+        let w = r2.cycle.param_warnings().join("\n");
+        assert!(
+            w.contains("LKN: its board's firmware limits -0.770…2.609 rad are wider than hubod's 0.000…2.609"),
+            "{w}"
+        );
+        assert!(
+            w.contains("did not all come for 2 joint(s): RSY REB"),
+            "{w}"
+        );
     }
 
     #[test]

@@ -5,6 +5,7 @@
 
 use super::codec::{BoardFrame, BoardKind, Channel, HOME_OK, JointStatus, PcFrame};
 use super::frame::CanFrame;
+use super::params::BoardParams;
 use super::table::{CanTable, SensorKind};
 
 /// Servo time constant of a virtual joint, s.
@@ -18,6 +19,30 @@ pub const FINGER_RAD_S_PER_A: f64 = 10.0;
 pub const FINGER_RAD_S_AT_FULL_DUTY: f64 = 2.0;
 /// See [`FINGER_RAD_S_AT_FULL_DUTY`].
 pub const FINGER_A_AT_FULL_DUTY: f64 = 0.5;
+/// The parameters an emulated board reports for joint `j`: its table's encoder and direction,
+/// firmware limits those of the robot's shipped joint table (a well-set-up robot: none wider
+/// than hubod's), round gains.
+fn default_params(j: &super::table::CanJoint, table: &CanTable) -> BoardParams {
+    let limits =
+        hubo_model::JointTable::builtin(&table.variant).and_then(|t| t.limits(j.slot).copied());
+    let counts = |rad: f64| (j.dir * rad * j.scale.counts_per_rad()).round() as i32;
+    let (lower, upper) = limits.map_or((0, 0), |l| {
+        let (a, b) = (counts(l.lower), counts(l.upper));
+        (a.min(b), a.max(b))
+    });
+    BoardParams {
+        kp: 100,
+        kd: 10,
+        encoder_resolution: (j.scale.encoder as u16) & 0x3FFF,
+        motor_direction: j.dir < 0.0,
+        lower_limit: lower,
+        upper_limit: upper,
+        max_pwm: 100,
+        can_rate: 5,
+        ..BoardParams::default()
+    }
+}
+
 /// How fast an emulated JMC joint turns at 100 % open-loop duty, rad/s.
 pub const PWM_RAD_S_AT_FULL_DUTY: f64 = 10.0;
 /// How fast an external torque turns a joint in open-loop PWM, rad/s per N·m (a back-drivable
@@ -101,6 +126,8 @@ pub struct VirtualBoards {
     pub gains: Vec<[Option<[u16; 3]>; 2]>,
     /// Beeps asked for: (board number, tenths of a second), oldest first.
     pub beeps: Vec<(u8, u8)>,
+    /// Per joint (table order), the parameters its board reports (frames A–I).
+    pub params: Vec<BoardParams>,
     /// Power: volts, amps, watts.
     pub power: [f64; 3],
     /// Frames that did not decode (garbage, wrong length, unknown ids).
@@ -142,6 +169,11 @@ impl VirtualBoards {
             }
         }
         let (n, joint_count) = (table.boards.len(), table.joints.len());
+        let params = table
+            .joints
+            .iter()
+            .map(|j| default_params(j, &table))
+            .collect();
         Self {
             table,
             joints,
@@ -155,6 +187,7 @@ impl VirtualBoards {
             alarm: vec![None; n],
             gains: vec![[None; 2]; joint_count],
             beeps: Vec::new(),
+            params,
             power: [48.0, 5.0, 240.0],
             decode_errors: 0,
         }
@@ -395,6 +428,7 @@ impl VirtualBoards {
             | CurGain { board, .. }
             | Alarm { board, .. }
             | Beep { board, .. }
+            | RequestParams { board, .. }
             | PosLimit { board, .. }
             | MaxAccVel { board, .. } => board,
             _ => return,
@@ -460,6 +494,21 @@ impl VirtualBoards {
                 self.alarm[b] = (sound != super::codec::ALARM_OFF).then_some(sound);
             }
             Beep { tenths, .. } => self.beeps.push((number, tenths)),
+            RequestParams { index, .. } => {
+                // Frames G–I are the board's: any of its joints answers them.
+                if let Some((frame, ch)) = super::params::ParamFrame::from_request_index(index)
+                    && let Some(j) = joint(usize::from(ch))
+                {
+                    replies.push(Reply {
+                        bus,
+                        frame: CanFrame::new(
+                            super::codec::ID_CURRENT_BASE + u16::from(number),
+                            &self.params[j].encode(frame),
+                        ),
+                        at: now + delay,
+                    });
+                }
+            }
             FingerDuty { duty, .. } => {
                 for (ch, d) in duty.iter().enumerate() {
                     if let Some(j) = joint(ch) {

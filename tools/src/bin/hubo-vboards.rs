@@ -37,6 +37,10 @@ struct Args {
     /// Joints whose encoder is stuck (Hubo-ACH names).
     #[arg(long, value_name = "JOINT")]
     stuck: Vec<String>,
+    /// A joint whose board reports firmware limits other than the joint table's, rad (e.g.
+    /// `LKN=-0.77:2.71`; default: the shipped joint table's).
+    #[arg(long, value_name = "JOINT=LOWER:UPPER")]
+    firmware_limit: Vec<String>,
     /// Timed faults, one per line.
     #[arg(long, value_name = "FILE")]
     faults: Option<PathBuf>,
@@ -222,6 +226,34 @@ fn run(args: Args) -> Result<()> {
             slot: hubo_ipc::joint_slot(j)?,
             on: true,
         });
+    }
+    for spec in &args.firmware_limit {
+        let bad = || anyhow::anyhow!("--firmware-limit {spec}: must be JOINT=LOWER:UPPER in rad");
+        let (name, range) = spec.split_once('=').ok_or_else(bad)?;
+        let (lo, hi) = range.split_once(':').ok_or_else(bad)?;
+        let (lo, hi): (f64, f64) = (
+            lo.parse().map_err(|_| bad())?,
+            hi.parse().map_err(|_| bad())?,
+        );
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(bad());
+        }
+        let slot = hubo_ipc::joint_slot(name)?;
+        let index = table
+            .joints
+            .iter()
+            .position(|j| j.slot == slot && j.active)
+            .with_context(|| {
+                format!(
+                    "--firmware-limit: {name} is not an active joint of {}",
+                    table.variant
+                )
+            })?;
+        let j = table.joints[index];
+        let counts = |rad: f64| (j.dir * rad * j.scale.counts_per_rad()).round() as i32;
+        let (a, b) = (counts(lo), counts(hi));
+        boards.params[index].lower_limit = a.min(b);
+        boards.params[index].upper_limit = a.max(b);
     }
     eprintln!(
         "hubo-vboards: {} boards, {} sensors of {} on {} / {}",
