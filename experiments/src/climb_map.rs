@@ -122,7 +122,7 @@ fn percent(n: usize, of: usize) -> f64 {
 
 /// The map of the results with the gate on and off (either may be empty): a picture of primitives
 /// completed per ladder, the table beside the thesis's, CSV and JSON.
-pub fn outcome(on: &[Entry], off: &[Entry], wall: &str) -> Outcome {
+pub fn outcome(on: &[Entry], off: &[Entry]) -> Outcome {
     let panel = |entries: &[Entry], title: &'static str| MapPanel {
         x_label: title,
         y_label: "rung spacing, cm",
@@ -195,7 +195,7 @@ pub fn outcome(on: &[Entry], off: &[Entry], wall: &str) -> Outcome {
     }
     let falls_after_go = count(on, &|e| e.fell);
     md.push_str(&format!(
-        "\nOf {both} ladders run both ways: the gate refused a change on {prevented} where the robot fell without it (falls prevented), and on {false_refusals} that were climbed without it (its false refusals). Falls with the gate on (after changes it allowed): {falls_after_go}.\n\n{wall}\n"
+        "\nOf {both} ladders run both ways: the gate refused a change on {prevented} where the robot fell without it (falls prevented), and on {false_refusals} that were climbed without it (its false refusals). Falls with the gate on (after changes it allowed): {falls_after_go}.\n"
     ));
     let mut csv = String::from(
         "gate,incline_deg,rung_spacing_m,primitives,completed,climbed,fell,ended,time_s\n",
@@ -325,7 +325,7 @@ mod tests {
             entry(71.0, false, 7, true, "fell"),
             entry(72.0, false, 7, false, "climbed"),
         ];
-        let o = outcome(&on, &off, "");
+        let o = outcome(&on, &off);
         assert_eq!(o.json["falls_prevented"], 1, "{}", o.json);
         assert_eq!(o.json["false_refusals"], 1, "{}", o.json);
         assert!(

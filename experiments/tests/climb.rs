@@ -119,7 +119,7 @@ fn the_sweep_goes_on_where_it_stopped() {
     let entries = climb_map::read(&dir).unwrap();
     assert_eq!(entries.len(), 2, "{entries:?}");
     assert!(entries.iter().all(|e| e.primitives == 3), "{entries:?}");
-    let o = climb_map::outcome(&entries, &[], "");
+    let o = climb_map::outcome(&entries, &[]);
     assert!(
         o.markdown.contains("| ours, gate on (physics) | 2 |"),
         "{}",

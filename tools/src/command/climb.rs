@@ -543,7 +543,7 @@ fn map(results: &std::path::Path, wall: &str) -> Result<ExitCode> {
             results.display()
         );
     }
-    let o = climb_map::outcome(&on, &off, wall);
+    let o = climb_map::outcome(&on, &off);
     let written = super::experiment::write(results, &o, wall)?;
     println!("## {}\n\n{}", o.title, o.markdown);
     for p in &written {
