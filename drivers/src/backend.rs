@@ -299,7 +299,7 @@ pub trait Backend: Send {
         Err(match cmd {
             BoardCommand::Push { .. } => NOT_A_SIMULATOR,
             _ => Refusal {
-                reason: "this backend has no boards: home, ctrl, zero, null, init and fet are for the can backend",
+                reason: "this backend has no boards: home, ctrl, zero, null, init, fet, beep, alarm, gains and comply are for the can backend",
                 slot: None,
             },
         })

@@ -55,6 +55,11 @@ fn each_console_command_gets_its_reply_and_refusals_say_why() {
         "null-imu",
         "init all",
         "fet LEB on",
+        "null-tilt all",
+        "beep LSP",
+        "alarm RKN 2",
+        "gains RKN --kp 900 --ki 0 --kd 30",
+        "comply LSP on",
     ] {
         let (code, text) = console(&inst, &format!("{cmd}\n"));
         assert_eq!(code, Some(1), "{cmd}: {text}");

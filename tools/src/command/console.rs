@@ -21,7 +21,7 @@ use super::cmd::{Session, What};
 /// `hubo console`
 #[derive(clap::Args, Debug)]
 #[command(
-    after_help = "Commands: estop, release, home J|all, ctrl J|all on|off, zero J, null-ft S|all, null-imu,\ninit J|all, fet J on|off, status J|all; help; quit. Tab completes names.\nExample: printf 'status all\\nhome RKN\\n' | hubo console"
+    after_help = "Commands: estop, release, home J|all, ctrl J|all on|off, zero J, null-ft S|all, null-imu,\nnull-tilt T|all, init J|all, fet J on|off, beep J [--seconds S], alarm J 1-4|off,\ngains J --kp --ki --kd [--current], comply J on|off, status J|all; help; quit. Tab completes\nnames.\nExample: printf 'status all\\nhome RKN\\n' | hubo console"
 )]
 pub struct Args {
     /// How long to wait for each reply, s.
@@ -37,9 +37,26 @@ struct Line {
     what: What,
 }
 
-const WORDS: [&str; 14] = [
-    "estop", "release", "home", "ctrl", "zero", "null-ft", "null-imu", "init", "fet", "status",
-    "help", "quit", "on", "off",
+const WORDS: [&str; 19] = [
+    "estop",
+    "release",
+    "home",
+    "ctrl",
+    "zero",
+    "null-ft",
+    "null-imu",
+    "null-tilt",
+    "init",
+    "fet",
+    "beep",
+    "alarm",
+    "gains",
+    "comply",
+    "status",
+    "help",
+    "quit",
+    "on",
+    "off",
 ];
 
 /// Completes the word under the cursor: a command first, then joint names, sensors, all, on/off.
@@ -155,7 +172,7 @@ fn one(session: &mut Session<'_>, line: &str, timeout: Duration) -> Step {
         Some("quit" | "exit") => return Step::Quit,
         Some("help") => {
             println!(
-                "estop | release | home J|all | ctrl J|all on|off | zero J | null-ft S|all | null-imu | init J|all | fet J on|off | status J|all | quit"
+                "estop | release | home J|all | ctrl J|all on|off | zero J | null-ft S|all | null-imu | null-tilt T|all | init J|all | fet J on|off | beep J [--seconds S] | alarm J 1-4|off | gains J --kp N --ki N --kd N [--current] | comply J on|off | status J|all | quit"
             );
             return Step::Done;
         }
