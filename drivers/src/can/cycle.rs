@@ -100,6 +100,14 @@ fn joints_on(table: &CanTable, board: u8, channels: u8) -> impl Iterator<Item = 
         .filter(move |j| Some(j.board) == index && j.channel < channels)
 }
 
+/// A reference the board's packing cannot hold.
+fn not_encodable(slot: usize) -> BackendError {
+    BackendError::InvalidCommand {
+        slot: slot as u8,
+        why: crate::CommandFault::NotEncodable,
+    }
+}
+
 /// The active joints of the board at `board` (an index into the table's boards).
 fn board_joints(table: &CanTable, board: usize) -> impl Iterator<Item = CanJoint> + '_ {
     table
@@ -343,6 +351,9 @@ impl Cycle {
     }
 
     fn queue_references(&mut self, cmd: &Command) -> Result<(), BackendError> {
+        // The fingers' position error in the board's direction: their current or duty closes it.
+        let position = self.position;
+        let finger_error = |j: &CanJoint| j.dir * (cmd.position[j.slot] - position[j.slot]);
         for b in 0..self.table.boards.len() {
             if !self.boards[b].polled {
                 continue;
@@ -363,19 +374,12 @@ impl Cycle {
                 let ch = usize::from(j.channel);
                 let target = j.dir * cmd.position[j.slot];
                 if kind == BoardKind::DrcNeck {
-                    neck[ch] =
-                        scale::neck_to_raw(target).map_err(|_| BackendError::InvalidCommand {
-                            slot: j.slot as u8,
-                            why: crate::CommandFault::NotEncodable,
-                        })?;
+                    neck[ch] = scale::neck_to_raw(target).map_err(|_| not_encodable(j.slot))?;
                 } else {
-                    counts[ch] =
-                        j.scale
-                            .to_counts(target)
-                            .map_err(|_| BackendError::InvalidCommand {
-                                slot: j.slot as u8,
-                                why: crate::CommandFault::NotEncodable,
-                            })?;
+                    counts[ch] = j
+                        .scale
+                        .to_counts(target)
+                        .map_err(|_| not_encodable(j.slot))?;
                 }
             }
             let complying = self
@@ -424,16 +428,10 @@ impl Cycle {
                         .iter()
                         .filter(|j| j.board == b && j.active && (1..=2).contains(&j.channel))
                     {
-                        let amps = j.dir
-                            * self.drc_finger_gain_a_per_rad
-                            * (cmd.position[j.slot] - self.position[j.slot]);
+                        let amps = self.drc_finger_gain_a_per_rad * finger_error(j);
                         finger_current[usize::from(j.channel) - 1] =
-                            scale::finger_current_to_raw(amps).map_err(|_| {
-                                BackendError::InvalidCommand {
-                                    slot: j.slot as u8,
-                                    why: crate::CommandFault::NotEncodable,
-                                }
-                            })?;
+                            scale::finger_current_to_raw(amps)
+                                .map_err(|_| not_encodable(j.slot))?;
                     }
                     PcFrame::RefDrcWristFingers {
                         board: number,
@@ -451,16 +449,9 @@ impl Cycle {
                         .iter()
                         .filter(|j| j.board == b && j.active && j.channel < 5)
                     {
-                        let d = j.dir
-                            * self.huboplus_finger_gain_duty_per_rad
-                            * (cmd.position[j.slot] - self.position[j.slot]);
+                        let d = self.huboplus_finger_gain_duty_per_rad * finger_error(j);
                         duty[usize::from(j.channel)] =
-                            scale::finger_duty_to_raw(d).map_err(|_| {
-                                BackendError::InvalidCommand {
-                                    slot: j.slot as u8,
-                                    why: crate::CommandFault::NotEncodable,
-                                }
-                            })?;
+                            scale::finger_duty_to_raw(d).map_err(|_| not_encodable(j.slot))?;
                     }
                     PcFrame::FingerDuty {
                         board: number,
