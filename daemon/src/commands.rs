@@ -123,6 +123,9 @@ pub struct WalkRequest {
 /// The largest push taken, N·s (the robot's momentum at about 7 m/s).
 const MAX_PUSH: f64 = 1000.0;
 
+/// The largest firmware limit or home offset taken, rad: a joint's range is within one turn.
+const MAX_FIRMWARE_ANGLE: f64 = std::f64::consts::TAU;
+
 /// Board commands taken during an e-stop: those that cannot move a joint (a push of the
 /// simulated robot moves none).
 fn allowed_in_estop(code: CommandCode) -> bool {
@@ -133,6 +136,8 @@ fn allowed_in_estop(code: CommandCode) -> bool {
             | CommandCode::ZeroEncoder
             | CommandCode::Fet
             | CommandCode::Gains
+            | CommandCode::SetLimits
+            | CommandCode::SetHome
     )
 }
 
@@ -389,6 +394,54 @@ fn board_request(req: &CommandRequest, code: CommandCode) -> Result<BoardRequest
             };
             BoardCommand::Comply { slot, on, gains }
         }
+        CommandCode::SetLimits => {
+            let Some(slot) = slot else {
+                return invalid(format_args!("set-limits takes one joint, not all"));
+            };
+            let (lower, upper) = (req.args[0], req.args[1]);
+            for (field, v) in [("lower", lower), ("upper", upper)] {
+                if !(v.is_finite() && v.abs() <= MAX_FIRMWARE_ANGLE) {
+                    return invalid(format_args!(
+                        "set-limits {field} = {v}: must be within ±{MAX_FIRMWARE_ANGLE:.3} rad (one turn)"
+                    ));
+                }
+            }
+            if lower >= upper {
+                return invalid(format_args!(
+                    "set-limits lower = {lower}: must be below upper = {upper}"
+                ));
+            }
+            BoardCommand::SetLimits { slot, lower, upper }
+        }
+        CommandCode::SetHome => {
+            let Some(slot) = slot else {
+                return invalid(format_args!("set-home takes one joint, not all"));
+            };
+            let offset = req.args[0];
+            if !(offset.is_finite() && offset.abs() <= MAX_FIRMWARE_ANGLE) {
+                return invalid(format_args!(
+                    "set-home offset = {offset}: must be within ±{MAX_FIRMWARE_ANGLE:.3} rad (one turn)"
+                ));
+            }
+            let direction = req.args[1];
+            if direction != 0.0 && direction != 1.0 {
+                return invalid(format_args!(
+                    "set-home search direction = {direction}: must be 0 or 1 (the firmware's byte)"
+                ));
+            }
+            let limit = req.args[2];
+            if !(limit.fract() == 0.0 && (0.0..=255.0).contains(&limit)) {
+                return invalid(format_args!(
+                    "set-home search limit = {limit}: must be a whole number 0-255 (the board's byte)"
+                ));
+            }
+            BoardCommand::SetHome {
+                slot,
+                offset,
+                search_direction: direction as u8,
+                search_limit: limit as u8,
+            }
+        }
         CommandCode::NullTilt => match slot {
             Some(s) if s >= 2 => {
                 return invalid(format_args!(
@@ -421,6 +474,48 @@ fn board_request(req: &CommandRequest, code: CommandCode) -> Result<BoardRequest
     })
 }
 
+/// In e-stop every joint holds stiffly where it is: a joint that complies (its board's flags say
+/// so) returns to position control there. Compliance is a PD of at most a few percent of duty,
+/// which does not hold an arm against gravity, and an e-stop means "hold". Real-time; called
+/// every cycle of an e-stop (a board-mate's command ends the others' compliance too).
+pub fn end_compliance_in_estop<S: Copy + Eq>(
+    ctl: &mut Controller<S>,
+    backend: &mut dyn Backend,
+    measured: &hubo_drivers::Measured,
+) {
+    if !ctl.estopped() {
+        return;
+    }
+    for slot in 0..NUM_SLOTS {
+        if measured.board_flags[slot] & hubo_ipc::wire::joint_flags::COMPLIANT == 0 {
+            continue;
+        }
+        let off = BoardCommand::Comply {
+            slot,
+            on: false,
+            gains: None,
+        };
+        if let Ok(hold) = backend.board_command(off) {
+            apply_holds(ctl, &hold, &measured.position);
+        }
+    }
+}
+
+/// The references a board command asks hubod to hold.
+fn apply_holds<S: Copy + Eq>(
+    ctl: &mut Controller<S>,
+    hold: &hubo_drivers::HoldAt,
+    measured: &[f64; NUM_SLOTS],
+) {
+    for (s, h) in hold.iter().enumerate() {
+        match h {
+            Hold::Keep => {}
+            Hold::Measured => ctl.hold_at(s, measured[s]),
+            Hold::At(v) => ctl.hold_at(s, *v),
+        }
+    }
+}
+
 /// Sends a board command [`decide`] accepted, in the write stage; the holds the backend asks for
 /// shape the next cycle's command. An e-stop engaged after [`decide`] (later in the same cycle)
 /// still refuses what it refuses. Returns the reply.
@@ -437,13 +532,7 @@ pub fn send_board<S: Copy + Eq>(
     let name = |s: Option<usize>| s.map_or("all", |s| hubo_ipc::JOINT_NAMES[s]);
     match backend.board_command(b.cmd) {
         Ok(hold) => {
-            for (s, h) in hold.iter().enumerate() {
-                match h {
-                    Hold::Keep => {}
-                    Hold::Measured => ctl.hold_at(s, measured[s]),
-                    Hold::At(v) => ctl.hold_at(s, *v),
-                }
-            }
+            apply_holds(ctl, &hold, measured);
             if let BoardCommand::Push { impulse: [x, y, z] } = b.cmd {
                 return reply_with(
                     b.id,
@@ -664,6 +753,48 @@ mod tests {
                 &[1.0, 0.0, 0.0, 0.0, 3.0],
                 "comply gains flag = 3",
             ),
+            (
+                CommandCode::SetLimits,
+                lsp,
+                &[1.0, -1.0],
+                "set-limits lower = 1: must be below upper = -1",
+            ),
+            (
+                CommandCode::SetLimits,
+                lsp,
+                &[f64::NAN, 1.0],
+                "set-limits lower = NaN: must be within ±6.283 rad",
+            ),
+            (
+                CommandCode::SetLimits,
+                lsp,
+                &[-1.0, 7.0],
+                "set-limits upper = 7: must be within",
+            ),
+            (
+                CommandCode::SetLimits,
+                ALL_JOINTS,
+                &[-1.0, 1.0],
+                "set-limits takes one joint",
+            ),
+            (
+                CommandCode::SetHome,
+                lsp,
+                &[f64::INFINITY],
+                "set-home offset = inf",
+            ),
+            (
+                CommandCode::SetHome,
+                lsp,
+                &[0.0, 0.5],
+                "set-home search direction = 0.5: must be 0 or 1",
+            ),
+            (
+                CommandCode::SetHome,
+                lsp,
+                &[0.0, 1.0, 256.0],
+                "set-home search limit = 256: must be a whole number 0-255",
+            ),
         ] {
             let Decision::Reply(r) = ask(&mut ctl, code, joint, args) else {
                 panic!("{code:?} {args:?} was taken");
@@ -710,8 +841,30 @@ mod tests {
                 kd: 30
             }
         );
-        // In e-stop new gains are refused; a beep or an alarm still gets through.
+        let Decision::Board(b) = ask(&mut ctl, CommandCode::SetHome, lsp, &[0.5, 1.0, 20.0]) else {
+            panic!("set-home refused");
+        };
+        assert_eq!(
+            b.cmd,
+            BoardCommand::SetHome {
+                slot: lsp as usize,
+                offset: 0.5,
+                search_direction: 1,
+                search_limit: 20
+            }
+        );
+        // In e-stop new gains and firmware writes are refused; a beep or an alarm still gets
+        // through.
         ctl.estop(&[0.0; NUM_SLOTS]);
+        for (code, args) in [
+            (CommandCode::SetLimits, &[-1.0, 1.0][..]),
+            (CommandCode::SetHome, &[0.0, 0.0, 0.0][..]),
+        ] {
+            let Decision::Reply(r) = ask(&mut ctl, code, lsp, args) else {
+                panic!("{code:?} taken in e-stop");
+            };
+            assert_eq!(r.status(), Some(CommandStatus::Refused));
+        }
         let Decision::Reply(r) = ask(&mut ctl, CommandCode::Gains, lsp, &[1.0, 1.0, 1.0]) else {
             panic!("gains taken in e-stop");
         };

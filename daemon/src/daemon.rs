@@ -25,7 +25,7 @@ use crate::config::{ClockMode, Config};
 use crate::control::{ControlSettings, Controller};
 use crate::link::Params;
 use crate::logq::{LogQueue, LogRecord};
-use crate::publish::StateOutbox;
+use crate::publish::{BoardParamsOutbox, StateOutbox};
 use crate::supervisor::Supervisor;
 use crate::timing::{Schedule, monotonic_ns, sleep_until};
 use crate::update::{ControlCore, Inputs, RefInbox, Tick};
@@ -36,6 +36,7 @@ pub struct Daemon {
     inputs: Inputs,
     instance: Instance,
     state: StateOutbox,
+    board_params: BoardParamsOutbox,
     _traj_worker: Worker,
     _estop: crate::estop::Listener,
     // Dropped last: the channel process publishes what is still queued (the STOPPING frame)
@@ -97,6 +98,8 @@ impl Daemon {
         for w in backend.start_warnings() {
             tracing::warn!("{w}");
         }
+        let mut board_params = BoardParamsOutbox::new(link.clone(), started_ns);
+        board_params.update(backend.as_ref());
         for (slot, lim) in table.slots().iter().enumerate() {
             if let Some(l) = lim
                 && !l.contains(measured.position[slot])
@@ -146,6 +149,7 @@ impl Daemon {
         };
         Ok(Self {
             state: StateOutbox::new(link.clone()),
+            board_params,
             inputs: Inputs {
                 refs: RefInbox::new(link.clone()),
                 commands: CommandInbox::new(link),
@@ -298,6 +302,12 @@ impl Daemon {
             tick,
             &self.log,
         );
+        // Before the write: the e-stop's first command is already a stiff hold.
+        crate::commands::end_compliance_in_estop(
+            &mut self.core.ctl,
+            self.backend.as_mut(),
+            &self.measured,
+        );
         let t2 = monotonic_ns();
 
         self.command.position = *self.core.ctl.command();
@@ -310,6 +320,8 @@ impl Daemon {
             &self.measured.position,
             &self.inputs.commands,
         );
+        // After a write of firmware limits or home parameters.
+        self.board_params.update(self.backend.as_ref());
         let t3 = monotonic_ns();
 
         self.fill_frame(LoopTiming {

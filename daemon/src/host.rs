@@ -49,6 +49,8 @@ struct Ports {
     state: hubo_ipc::StatePublisher,
     /// Published once; connecting a new reader hands it the frame as history.
     scene: hubo_ipc::ScenePublisher,
+    /// The boards' parameters (CAN): published when the loop hands over a new generation.
+    board_params: hubo_ipc::BoardParamsPublisher,
     refs: hubo_ipc::RefReceiver,
     commands: RequestServer<CommandRequest>,
     trajs: hubo_ipc::TrajServer,
@@ -102,9 +104,13 @@ impl Ports {
         } else {
             tracing::error!("the scene in the link is damaged; the scene channel stays empty");
         }
+        let board_params = endpoint
+            .board_params_publisher(p.max_state_readers as usize)
+            .context("opening the board parameters channel")?;
         Ok(Self {
             state,
             scene,
+            board_params,
             refs: endpoint.ref_receiver(p.max_ref_senders as usize)?,
             commands: endpoint.command_server(p.max_command_clients as usize)?,
             trajs: endpoint.traj_server(p.max_traj_clients as usize)?,
@@ -123,13 +129,25 @@ impl Ports {
         let timeout = Duration::from_nanos(self.limits.request_timeout_ns);
         let mut commands = Relay::new(timeout, 2 * self.limits.max_command_clients as usize);
         let mut trajs = Relay::new(timeout, 2 * self.limits.max_traj_clients as usize);
+        let mut board_params_seq = 0;
         loop {
             let stopping = sh.stop.load(Ordering::Acquire) != 0;
             sh.heartbeat.fetch_add(1, Ordering::Relaxed);
+            if let Some((seq, frame)) = sh.board_params.read()
+                && seq != board_params_seq
+            {
+                board_params_seq = seq;
+                // It came through memory: published only if it still carries this build's header.
+                self.board_params.update_connections();
+                if frame.header.check().is_err() || self.board_params.publish(&frame).is_err() {
+                    tracing::error!("publishing the board parameters failed");
+                }
+            }
             while let Some(frame) = sh.state.pop(&link.corrupt) {
                 // Connect readers that appeared meanwhile, so they get the history frame.
                 self.state.update_connections();
                 self.scene.update_connections();
+                self.board_params.update_connections();
                 if self.state.publish(&frame).is_err() {
                     tracing::error!(cycle = frame.header.seq, "publishing state failed");
                 }

@@ -18,7 +18,9 @@ use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use anyhow::{Context, Result, bail};
 use bytemuck::{Pod, Zeroable};
 use hubo_ipc::Instance;
-use hubo_ipc::wire::{CommandReply, CommandRequest, RefFrame, SceneFrame, StateFrame, TrajRequest};
+use hubo_ipc::wire::{
+    BoardParamsFrame, CommandReply, CommandRequest, RefFrame, SceneFrame, StateFrame, TrajRequest,
+};
 
 /// One ring: the producer owns `head`, the consumer owns `tail`; slot `i % N` holds item `i`.
 #[repr(C)]
@@ -90,6 +92,43 @@ impl<T: Pod, const N: usize> Ring<T, N> {
     pub fn pop(&self, corrupt: &AtomicU64) -> Option<T> {
         let mut out = T::zeroed();
         self.pop_into(&mut out, corrupt).then_some(out)
+    }
+}
+
+/// A value one process writes now and then and another reads (a sequence lock): `seq` is odd
+/// while it is being written, and a reader keeps its copy only if `seq` was even and did not
+/// change meanwhile. 0: never written.
+#[repr(C)]
+pub struct SeqSlot<T: Pod> {
+    seq: AtomicU64,
+    value: UnsafeCell<T>,
+}
+
+// SAFETY: one writer (the loop process); a reader that races with it sees `seq` change and drops
+// its copy, and a torn copy of a `Pod` is still a value (validated like any other).
+unsafe impl<T: Pod> Sync for SeqSlot<T> {}
+
+impl<T: Pod> SeqSlot<T> {
+    /// Writes `value`. Real-time safe (a copy and three atomics); one writer only.
+    pub fn write(&self, value: &T) {
+        let s = self.seq.load(Ordering::Relaxed);
+        self.seq.store(s | 1, Ordering::Relaxed);
+        std::sync::atomic::fence(Ordering::Release);
+        // SAFETY: the writer is alone; readers drop what they copy while `seq` is odd.
+        unsafe { std::ptr::write_volatile(self.value.get(), *value) };
+        self.seq.store((s | 1) + 1, Ordering::Release);
+    }
+
+    /// The value and its sequence number, if one was written and none is being written.
+    pub fn read(&self) -> Option<(u64, T)> {
+        let s = self.seq.load(Ordering::Acquire);
+        if s == 0 || s & 1 == 1 {
+            return None;
+        }
+        // SAFETY: any bits are a `T`; a racing write is detected below.
+        let v = unsafe { std::ptr::read_volatile(self.value.get()) };
+        std::sync::atomic::fence(Ordering::Acquire);
+        (self.seq.load(Ordering::Relaxed) == s).then_some((s, v))
     }
 }
 
@@ -245,6 +284,8 @@ pub struct Shared {
     pub traj_replies: Ring<CommandReply, 4>,
     /// Channel process → loop process: why it could not start.
     pub errors: Ring<Text, 2>,
+    /// Loop → channel process: the boards' parameters (CAN), republished when they change.
+    pub board_params: SeqSlot<BoardParamsFrame>,
 }
 
 // SAFETY: `params` is written by the loop process only while no channel process runs; the rest is
@@ -446,6 +487,25 @@ mod tests {
         assert_eq!(corrupt.load(Ordering::Relaxed), 1);
         assert!(ring.push(&CommandReply::new(5, hubo_ipc::wire::CommandStatus::Ok, "")));
         assert_eq!(ring.pop(&corrupt).map(|r| r.id), Some(5));
+    }
+
+    #[test]
+    fn a_seq_slot_gives_nothing_until_written_and_never_a_value_being_written() {
+        let link = Link::create(Params::zeroed()).expect("link");
+        let slot = &link.shared().board_params;
+        assert!(slot.read().is_none(), "never written");
+        let mut f = BoardParamsFrame::zeroed();
+        f.asked = 1;
+        slot.write(&f);
+        let (s1, got) = slot.read().expect("written");
+        assert_eq!(got.asked, 1);
+        f.asked = 0;
+        slot.write(&f);
+        let (s2, got) = slot.read().expect("written again");
+        assert!(s2 > s1 && got.asked == 0);
+        // A writer caught in the middle (odd sequence): the reader takes nothing.
+        slot.seq.store(s2 + 1, Ordering::Relaxed);
+        assert!(slot.read().is_none());
     }
 
     #[test]

@@ -6,7 +6,8 @@
 
 use std::sync::Arc;
 
-use hubo_ipc::wire::StateFrame;
+use hubo_drivers::Backend;
+use hubo_ipc::wire::{BoardParamsFrame, Header, StateFrame};
 
 use crate::link::Link;
 
@@ -34,5 +35,42 @@ impl StateOutbox {
     /// Frames never published, since start.
     pub fn dropped(&self) -> u64 {
         self.dropped
+    }
+}
+
+/// The boards' parameters leave the loop through the link's sequence-locked slot, whenever the
+/// backend says they changed (read at start, limits or home written since); the channel
+/// process publishes them on `<instance>/board_params`.
+pub struct BoardParamsOutbox {
+    link: Arc<Link>,
+    generation: u64,
+    started_ns: u64,
+    /// Allocated once: filled in place by the backend.
+    frame: Box<BoardParamsFrame>,
+}
+
+impl BoardParamsOutbox {
+    /// The outbox of `link`, stamping frames with hubod's `started_ns`.
+    pub fn new(link: Arc<Link>, started_ns: u64) -> Self {
+        Self {
+            link,
+            generation: 0,
+            started_ns,
+            frame: Box::new(BoardParamsFrame::zeroed()),
+        }
+    }
+
+    /// Hands the parameters over if they changed since the last call. Real-time safe: a
+    /// comparison, and on a change a copy of a few kilobytes.
+    pub fn update(&mut self, backend: &dyn Backend) {
+        let g = backend.board_params_generation();
+        if g == self.generation {
+            return;
+        }
+        self.generation = g;
+        backend.board_params(&mut self.frame);
+        self.frame.header = Header::new(g, self.started_ns);
+        self.link.shared().board_params.write(&self.frame);
+        self.link.wake();
     }
 }

@@ -249,7 +249,24 @@ pub enum BoardCommand {
         on: bool,
         gains: Option<ComplyGains>,
     },
+    /// Write the joint's firmware position limits, rad (finite, `lower < upper`, checked by
+    /// the caller). The board keeps them; they are the last line behind hubod's.
+    SetLimits { slot: usize, lower: f64, upper: f64 },
+    /// Write the joint's home parameters: offset (rad, finite), search direction and limit (the
+    /// firmware's bytes).
+    SetHome {
+        slot: usize,
+        offset: f64,
+        search_direction: u8,
+        search_limit: u8,
+    },
 }
+
+/// The refusal of a board command by a backend without boards.
+pub const NO_BOARDS: Refusal = Refusal {
+    reason: "this backend has no boards: home, ctrl, zero, null, init, fet, beep, alarm, gains, comply and the board limits and home are for the can backend",
+    slot: None,
+};
 
 /// The refusal of a push by a backend that is not a simulator.
 pub const NOT_A_SIMULATOR: Refusal = Refusal {
@@ -298,11 +315,21 @@ pub trait Backend: Send {
     fn board_command(&mut self, cmd: BoardCommand) -> Result<HoldAt, Refusal> {
         Err(match cmd {
             BoardCommand::Push { .. } => NOT_A_SIMULATOR,
-            _ => Refusal {
-                reason: "this backend has no boards: home, ctrl, zero, null, init, fet, beep, alarm, gains and comply are for the can backend",
-                slot: None,
-            },
+            _ => NO_BOARDS,
         })
+    }
+
+    /// How often the boards' parameters changed: 0 for a backend without boards, then +1 when
+    /// they were read at start and at every write of limits or home parameters. hubod
+    /// publishes [`Self::board_params`] when it changes. Real-time.
+    fn board_params_generation(&self) -> u64 {
+        0
+    }
+
+    /// The boards' parameters, per joint slot (see [`Self::board_params_generation`]).
+    /// Real-time: fills `out` in place.
+    fn board_params(&self, out: &mut hubo_ipc::wire::BoardParamsFrame) {
+        let _ = out;
     }
 }
 

@@ -13,6 +13,6 @@ pub mod kinematic;
 
 pub use backend::{
     Backend, BackendError, BoardCommand, Command, CommandFault, ComplyGains, Hold, HoldAt,
-    Measured, Refusal, follow,
+    Measured, NO_BOARDS, Refusal, follow,
 };
 pub use kinematic::KinematicBackend;

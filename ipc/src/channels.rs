@@ -8,6 +8,7 @@
 //! | `<instance>/cmd`         | request-response, one reply per request | clients → hubod |
 //! | `<instance>/traj`        | request-response: trajectories to run, check or cancel | clients → hubod |
 //! | `<instance>/scene`       | publish-subscribe, latest value, one frame at start | hubod → many |
+//! | `<instance>/board_params` | publish-subscribe, latest value: the boards' parameters (CAN) | hubod → many |
 //! | `<instance>/stability`   | publish-subscribe, latest value | hubo-stability → many |
 //! | `<instance>/stability/event` | event: one notification per result | hubo-stability → many |
 //!
@@ -28,8 +29,8 @@ use iceoryx2::service::attribute::AttributeVerifier;
 use iceoryx2::service::port_factory::client::ClientCreateError;
 
 use crate::wire::{
-    CommandReply, CommandRequest, Header, RefFrame, SceneFrame, StabilityFrame, StateFrame,
-    TrajRequest, WIRE_VERSION, WireMismatch,
+    BoardParamsFrame, CommandReply, CommandRequest, Header, RefFrame, SceneFrame, StabilityFrame,
+    StateFrame, TrajRequest, WIRE_VERSION, WireMismatch,
 };
 
 /// The iceoryx2 service flavour every hubo-rs channel uses: inter-process shared memory, all of
@@ -547,6 +548,17 @@ impl Endpoint {
         })
     }
 
+    /// hubod's end of `<instance>/board_params`: the CAN boards' parameters, kept as the
+    /// channel's history for readers that come later.
+    pub fn board_params_publisher(
+        &self,
+        max_readers: usize,
+    ) -> Result<BoardParamsPublisher, IpcError> {
+        self.latest_publisher("board_params", max_readers, || {
+            IpcError::AlreadyRunning(self.instance.name().to_owned())
+        })
+    }
+
     /// hubod's end of `<instance>/ref`: receives masked frames from every client.
     pub fn ref_receiver(&self, max_senders: usize) -> Result<RefReceiver, IpcError> {
         let (full, name) = self.service_name("ref")?;
@@ -677,6 +689,11 @@ impl Endpoint {
         self.latest_reader("scene")
     }
 
+    /// A reader of `<instance>/board_params` (its frame arrives as the channel's history).
+    pub fn board_params_reader(&self) -> Result<BoardParamsReader, IpcError> {
+        self.latest_reader("board_params")
+    }
+
     /// A sender on `<instance>/ref`.
     pub fn ref_sender(&self) -> Result<RefSender, IpcError> {
         let (full, name) = self.service_name("ref")?;
@@ -803,6 +820,8 @@ pub type StatePublisher = LatestPublisher<StateFrame>;
 pub type StabilityPublisher = LatestPublisher<StabilityFrame>;
 /// hubod's end of the scene channel.
 pub type ScenePublisher = LatestPublisher<SceneFrame>;
+/// hubod's end of the board parameters channel.
+pub type BoardParamsPublisher = LatestPublisher<BoardParamsFrame>;
 
 impl<T: Framed> LatestPublisher<T> {
     /// Publishes `frame` as the latest value and wakes every waiting reader. Real-time safe:
@@ -920,6 +939,12 @@ impl Framed for SceneFrame {
     }
 }
 
+impl Framed for BoardParamsFrame {
+    fn header(&self) -> &Header {
+        &self.header
+    }
+}
+
 /// A reader of a latest-value channel (state, stability).
 pub struct LatestReader<T: Framed> {
     subscriber: iceoryx2::port::subscriber::Subscriber<Transport, T, ()>,
@@ -934,6 +959,8 @@ pub type StateReader = LatestReader<StateFrame>;
 pub type StabilityReader = LatestReader<StabilityFrame>;
 /// A reader of the scene channel.
 pub type SceneReader = LatestReader<SceneFrame>;
+/// A reader of the board parameters channel.
+pub type BoardParamsReader = LatestReader<BoardParamsFrame>;
 
 impl<T: Framed> LatestReader<T> {
     /// The newest frame that arrived since the last call, without waiting.

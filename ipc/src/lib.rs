@@ -27,10 +27,11 @@ pub mod wire;
 pub mod pose;
 
 pub use channels::{
-    CommandClient, CommandServer, Endpoint, Framed, Instance, IpcError, LatestPublisher,
-    LatestReader, Leftovers, RefReceiver, RefSender, Request, RequestClient, RequestServer,
-    ScenePublisher, SceneReader, SendFailed, SourceId, StabilityPublisher, StabilityReader,
-    StatePublisher, StateReader, TrajClient, TrajServer, monotonic_ns,
+    BoardParamsPublisher, BoardParamsReader, CommandClient, CommandServer, Endpoint, Framed,
+    Instance, IpcError, LatestPublisher, LatestReader, Leftovers, RefReceiver, RefSender, Request,
+    RequestClient, RequestServer, ScenePublisher, SceneReader, SendFailed, SourceId,
+    StabilityPublisher, StabilityReader, StatePublisher, StateReader, TrajClient, TrajServer,
+    monotonic_ns,
 };
 pub use pose::Pose;
 pub use slots::{JOINT_NAMES, NUM_SLOTS, UnknownJoint, joint_slot, slot_of};

@@ -15,7 +15,7 @@ pub use crate::slots::NUM_SLOTS;
 /// `"HUBO"` in ASCII; a frame without it was not written by a hubo-rs peer.
 pub const WIRE_MAGIC: u32 = 0x4855_424F;
 /// Version of the types in this file. Peers with another version are refused.
-pub const WIRE_VERSION: u32 = 10;
+pub const WIRE_VERSION: u32 = 11;
 
 /// Start of every frame.
 #[repr(C)]
@@ -969,6 +969,113 @@ impl SceneFrame {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Board parameters: hubod -> many, latest value, published after the CAN backend read them
+// ---------------------------------------------------------------------------------------------
+
+/// The names of a [`BoardParamsEntry`]'s `values`, in order: the JMC firmware's parameters as
+/// its frames A–I carry them (Hubo-ACH's `hubo_board_joint_param_t`), in the board's units.
+pub const BOARD_PARAM_NAMES: [&str; 32] = [
+    "kp",
+    "ki",
+    "kd",
+    "encoder_resolution",
+    "auto_scale",
+    "motor_direction",
+    "dead_zone",
+    "search_direction",
+    "search_mode",
+    "search_limit",
+    "home_offset",
+    "lower_limit",
+    "upper_limit",
+    "max_acc",
+    "max_vel",
+    "max_pwm",
+    "max_current",
+    "kpt",
+    "kdt",
+    "kft",
+    "can_rate",
+    "board_type",
+    "max_home_acc",
+    "home_limit_vel",
+    "home_offset_vel",
+    "jam_time",
+    "pwm_saturation_time",
+    "pwm_duty_limit",
+    "pwm_duty_jam",
+    "max_input_difference",
+    "max_error",
+    "max_encoder_error",
+];
+
+/// Indices into [`BoardParamsEntry::values`] that programs use by name.
+pub mod board_param {
+    /// Home search direction (the firmware's byte).
+    pub const SEARCH_DIRECTION: usize = 7;
+    /// Home search limit.
+    pub const SEARCH_LIMIT: usize = 9;
+    /// Home offset, counts.
+    pub const HOME_OFFSET: usize = 10;
+    /// Lower firmware limit, counts.
+    pub const LOWER_LIMIT: usize = 11;
+    /// Upper firmware limit, counts.
+    pub const UPPER_LIMIT: usize = 12;
+}
+
+/// One joint's board parameters.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
+pub struct BoardParamsEntry {
+    /// 1 if the robot has this joint (its CAN table marks it active).
+    pub present: u32,
+    /// 1 if every frame A–I of it came: `values` are the board's.
+    pub read: u32,
+    /// 1 if hubod wrote its limits or home parameters since: those values are what it sent, not
+    /// read back (they are read again at hubod's next start).
+    pub written: u32,
+    /// Its board's number.
+    pub board: u32,
+    /// Its channel on that board.
+    pub channel: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// The firmware's lower and upper limits and home offset in the joint's frame, rad (the CAN
+    /// table's scale and `dir` applied; lower ≤ upper).
+    pub lower_rad: f64,
+    /// See `lower_rad`.
+    pub upper_rad: f64,
+    /// See `lower_rad`.
+    pub home_offset_rad: f64,
+    /// The parameters, named by [`BOARD_PARAM_NAMES`] (counts and board units; flags 0/1).
+    pub values: [i32; 32],
+}
+
+/// The board parameters hubod's CAN backend read at start (Hubo-ACH's start-up read), one entry
+/// per joint slot. Published again when hubod writes firmware limits or home parameters.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend, Pod, Zeroable)]
+pub struct BoardParamsFrame {
+    /// Version check; `seq` +1 per publication, `stamp_ns` hubod's start (its state's `started_ns`).
+    pub header: Header,
+    /// 1 if hubod asked the boards for them (0: started with `--skip-board-params`).
+    pub asked: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// By joint slot.
+    pub joints: [BoardParamsEntry; NUM_SLOTS],
+}
+
+impl BoardParamsFrame {
+    /// An all-zero frame of this build's version.
+    pub fn zeroed() -> Self {
+        let mut f: Self = Zeroable::zeroed();
+        f.header = Header::new(0, 0);
+        f
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
 // Commands: clients -> hubod, one reply each
 // ---------------------------------------------------------------------------------------------
 
@@ -1016,6 +1123,13 @@ pub enum CommandCode {
     /// with `args[4]` = 1, `args[1..4]` = kp (%/rad), kd (%/(rad/s)), max PWM (%) instead of the
     /// CAN table's. Entering it is refused in e-stop.
     Comply = 18,
+    /// Board command: write `joint`'s firmware position limits, `args[0]` lower and `args[1]`
+    /// upper, rad. Refused in e-stop and when the joint is outside them.
+    SetLimits = 19,
+    /// Board command: write `joint`'s home parameters: offset `args[0]` rad, search direction
+    /// `args[1]` (0/1, the firmware's byte), search limit `args[2]` (0-255). Refused in e-stop
+    /// and while the joint is under position control (its zero would move).
+    SetHome = 20,
 }
 
 impl CommandCode {
@@ -1040,6 +1154,8 @@ impl CommandCode {
             16 => Self::Gains,
             17 => Self::NullTilt,
             18 => Self::Comply,
+            19 => Self::SetLimits,
+            20 => Self::SetHome,
             _ => return None,
         })
     }

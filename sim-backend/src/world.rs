@@ -870,10 +870,7 @@ impl Backend for SimBackend {
                 })?;
                 Ok([Hold::Keep; NUM_SLOTS])
             }
-            _ => Err(Refusal {
-                reason: "the simulator has no boards: home, ctrl, zero, null, init and fet are for the can backend",
-                slot: None,
-            }),
+            _ => Err(hubo_drivers::NO_BOARDS),
         }
     }
 }

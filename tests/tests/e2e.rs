@@ -614,6 +614,40 @@ fn board_commands_are_refused_by_a_backend_without_boards() {
         "{}",
         text(&out.stdout)
     );
+    // Board parameters exist on the can backend only; a write is not even sent.
+    for args in [
+        &["board", "params"][..],
+        &[
+            "board",
+            "set-limits",
+            "LSP",
+            "--lower",
+            "-1",
+            "--upper",
+            "1",
+            "--write",
+            "--yes",
+        ],
+    ] {
+        let out = hubo(&inst, args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(
+            text(&out.stderr).contains(
+                "runs the kinematic backend: board parameters exist only on the can backend"
+            ),
+            "{args:?}: {}",
+            text(&out.stderr)
+        );
+    }
+    let out = hubo(
+        &inst,
+        &["board", "set-limits", "LSP", "--lower", "-1", "--yes"],
+    );
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "--yes without --write, no --upper"
+    );
 }
 
 #[test]

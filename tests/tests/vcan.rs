@@ -1009,8 +1009,26 @@ fn a_compliant_arm_joint_yields_to_a_push_and_holds_without_a_jump_when_it_ends(
         after.position
     );
     assert!((after.command - after.position).abs() < 0.01, "{after:?}");
-    // In e-stop compliance is never entered.
+    // An e-stop ends compliance: the joint holds stiffly where it was, pushed or not.
+    let (code, text) = cmd(&["comply", "LSP", "on"]);
+    assert_eq!(code, Some(0), "{text}");
+    wait_for("compliance on again", &|j| j.flags & COMPLIANT != 0);
+    push(10.0);
+    let pushed = wait_for("yielding again", &|j| j.position > after.position + 0.03).position;
     assert_eq!(cmd(&["estop"]).0, Some(0));
+    let stopped = wait_for("compliance ended by the e-stop", &|j| {
+        j.flags & COMPLIANT == 0
+    });
+    std::thread::sleep(Duration::from_secs(2));
+    let held = wait_for("held in e-stop", &|_| true);
+    assert!(
+        (held.position - stopped.position).abs() < 0.01 && stopped.position >= pushed - 0.01,
+        "pushed to {pushed:.4}, e-stopped at {:.4}, then at {:.4}",
+        stopped.position,
+        held.position
+    );
+    push(0.0);
+    // In e-stop compliance is never entered.
     let (code, text) = cmd(&["comply", "LSP", "on"]);
     assert_eq!(code, Some(1), "{text}");
     assert!(text.contains("e-stop"), "{text}");
@@ -1039,7 +1057,7 @@ fn a_compliant_arm_joint_yields_to_a_push_and_holds_without_a_jump_when_it_ends(
 }
 
 #[test]
-fn board_parameters_are_asked_for_at_start_and_a_wider_firmware_limit_is_named() {
+fn board_parameters_are_read_at_start_shown_on_the_cli_and_limits_and_home_written() {
     vcan();
     let _boards = Boards::start(&["--firmware-limit", "LKN=-0.77:2.71"]);
     let dump = Candump::start("vcan0");
@@ -1054,14 +1072,187 @@ fn board_parameters_are_asked_for_at_start_and_a_wider_firmware_limit_is_named()
         "{log}"
     );
     assert!(!log.contains("did not all come"), "{log}");
+
+    // The values on the CLI: LKN's firmware limits as given to its board, marked wider.
+    let board_json = |inst: &str, joint: &str| -> serde_json::Value {
+        let out = hubo_tests::hubo(inst, &["board", "params", joint, "--json"]);
+        assert!(out.status.success(), "{out:?}");
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let table = CanTable::drchubo();
+    let lkn_slot = hubo_ipc::joint_slot("LKN").unwrap();
+    let lkn = *table.joint(lkn_slot).unwrap();
+    let v = board_json(&inst, "LKN");
+    let j = &v["joints"][0];
+    assert_eq!(
+        (j["joint"].as_str(), j["read"].as_bool()),
+        (Some("LKN"), Some(true)),
+        "{v}"
+    );
+    let close = |x: &serde_json::Value, want: f64| (x.as_f64().unwrap() - want).abs() < 1e-3;
+    assert!(
+        close(&j["lower_rad"], -0.77) && close(&j["upper_rad"], 2.71),
+        "{v}"
+    );
+    assert_eq!(j["wider_than_hubod"], true, "{v}");
+    assert_eq!(
+        j["params"]["encoder_resolution"], lkn.scale.encoder as i64,
+        "{v}"
+    );
+    let all = hubo_tests::hubo(&inst, &["board", "params"]);
+    let text = String::from_utf8_lossy(&all.stdout);
+    assert!(all.status.success() && text.contains("WIDER"), "{all:?}");
+    assert_eq!(
+        text.lines().count(),
+        1 + table.joints.iter().filter(|j| j.active).count(),
+        "{text}"
+    );
+
+    // Writing: a dry run sends nothing, no confirmation on a pipe refuses, a limit the joint is
+    // outside is refused by hubod, bad values are named; then limits and home go out.
+    let set = [
+        "board",
+        "set-limits",
+        "LKN",
+        "--lower",
+        "-0.5",
+        "--upper",
+        "2.6",
+    ];
+    let out = hubo_tests::hubo(&inst, &set);
+    assert!(
+        out.status.success() && String::from_utf8_lossy(&out.stdout).contains("dry run"),
+        "{out:?}"
+    );
+    let out = hubo_tests::hubo(&inst, &[&set[..], &["--write"]].concat());
+    assert!(
+        !out.status.success() && String::from_utf8_lossy(&out.stderr).contains("not a terminal"),
+        "{out:?}"
+    );
+    let refused = |args: &[&str], why: &str| {
+        let out = hubo_tests::hubo(&inst, &[args, &["--write", "--yes"]].concat());
+        let said = format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(
+            !out.status.success() && said.contains(why),
+            "{args:?}: {said}"
+        );
+    };
+    refused(
+        &[
+            "board",
+            "set-limits",
+            "LKN",
+            "--lower",
+            "0.5",
+            "--upper",
+            "2.6",
+        ],
+        "outside the limits",
+    );
+    refused(
+        &[
+            "board",
+            "set-limits",
+            "LKN",
+            "--lower",
+            "1",
+            "--upper",
+            "-1",
+        ],
+        "lower = 1: must be below upper = -1",
+    );
+    refused(
+        &[
+            "board",
+            "set-limits",
+            "LKN",
+            "--lower",
+            "-9",
+            "--upper",
+            "1",
+        ],
+        "lower = -9: must be within ±6.283",
+    );
+    refused(
+        &[
+            "board",
+            "set-home",
+            "LKN",
+            "--offset",
+            "0.1",
+            "--search-limit",
+            "300",
+        ],
+        "search limit = 300",
+    );
+    refused(
+        &[
+            "board",
+            "set-home",
+            "LKN",
+            "--offset",
+            "0.1",
+            "--search-direction",
+            "2",
+        ],
+        "search direction = 2",
+    );
+    refused(
+        &[
+            "board",
+            "set-limits",
+            "NKY",
+            "--lower",
+            "-1",
+            "--upper",
+            "1",
+        ],
+        "refused for NKY: its board keeps no firmware limits",
+    );
+    let out = hubo_tests::hubo(&inst, &[&set[..], &["--write", "--yes"]].concat());
+    assert!(out.status.success(), "{out:?}");
+    let home = ["board", "set-home", "LKN", "--offset", "0.25"];
+    refused(&home, "under position control");
+    let out = hubo_tests::hubo(&inst, &["cmd", "ctrl", "LKN", "off"]);
+    assert!(out.status.success(), "{out:?}");
+    // Its status (one board a cycle) shows ctrl off before hubod takes the home.
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    loop {
+        let out = hubo_tests::hubo(&inst, &[&home[..], &["--write", "--yes"]].concat());
+        if out.status.success() {
+            break;
+        }
+        assert!(
+            std::time::Instant::now() < deadline
+                && String::from_utf8_lossy(&out.stdout).contains("under position control"),
+            "{out:?}"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    // What hubod now says it sent, before any read-back.
+    let j = board_json(&inst, "LKN")["joints"][0].clone();
+    assert_eq!(j["written"], true);
+    assert!(
+        close(&j["lower_rad"], -0.5) && close(&j["upper_rad"], 2.6),
+        "{j}"
+    );
+    assert!(close(&j["home_offset_rad"], 0.25), "{j}");
     drop(d);
-    // The requests, decoded here: [BNO, 0x24, index]; JMC2 (RKN, channel 0): A-F are 1-6, G-I
-    // 20-22 (protocol reference §1.4).
-    let asked: Vec<u8> = dump
+
+    let frames: Vec<CanFrame> = dump
         .stop()
         .iter()
         .filter_map(|l| parse_candump(l))
         .map(|(_, f)| f)
+        .collect();
+    // The requests, decoded here: [BNO, 0x24, index]; JMC2 (RKN, channel 0): A-F are 1-6, G-I
+    // 20-22 (protocol reference §1.4).
+    let asked: Vec<u8> = frames
+        .iter()
         .filter(|f| f.id == 0x01 && f.len == 3 && f.data[0] == 0x02 && f.data[1] == 0x24)
         .map(|f| f.data[2])
         .collect();
@@ -1070,11 +1261,60 @@ fn board_parameters_are_asked_for_at_start_and_a_wider_firmware_limit_is_named()
         vec![1, 2, 3, 4, 5, 6, 20, 21, 22],
         "RKN's parameter requests"
     );
-    // Skipped by the flag: not one request.
+    // The writes, decoded here: [BNO, 0x50/0x56 + ch, (update << 1) | enable, i32 LE] and
+    // [BNO, 0x30 + ch, search limit, direction, i32 LE] (protocol reference §1.4).
+    let bno = table.boards[lkn.board].number;
+    let ch = lkn.channel;
+    let counts = |rad: f64| (lkn.dir * rad * lkn.scale.counts_per_rad()).round() as i32;
+    let (a, b) = (counts(-0.5), counts(2.6));
+    let i32_at = |d: &[u8; 8], i: usize| i32::from_le_bytes([d[i], d[i + 1], d[i + 2], d[i + 3]]);
+    let writes: Vec<(u8, u8, i32)> = frames
+        .iter()
+        .filter(|f| {
+            f.id == 0x01 && f.data[0] == bno && f.len == 7 && (0x50..=0x5B).contains(&f.data[1])
+        })
+        .map(|f| (f.data[1], f.data[2], i32_at(&f.data, 3)))
+        .collect();
+    assert_eq!(
+        writes,
+        vec![(0x50 + ch, 3, a.min(b)), (0x56 + ch, 3, a.max(b))],
+        "LKN's limit frames (dry run, refusals: none)"
+    );
+    let homes: Vec<(u8, i32)> = frames
+        .iter()
+        .filter(|f| f.id == 0x01 && f.data[0] == bno && f.len == 8 && f.data[1] == 0x30 + ch)
+        .map(|f| (f.data[2], i32_at(&f.data, 4)))
+        .collect();
+    assert_eq!(homes.len(), 1, "one home frame");
+    assert_eq!(homes[0].1, counts(0.25));
+
+    // The boards kept them: the next hubod reads them back.
+    let inst = hubo_tests::unique_instance("reparams");
+    let (d, _reader, config3) = can_daemon(&inst);
+    let j = board_json(&inst, "LKN")["joints"][0].clone();
+    assert_eq!(
+        (j["read"].as_bool(), j["written"].as_bool()),
+        (Some(true), Some(false)),
+        "{j}"
+    );
+    assert!(
+        close(&j["lower_rad"], -0.5) && close(&j["upper_rad"], 2.6),
+        "{j}"
+    );
+    assert!(close(&j["home_offset_rad"], 0.25), "{j}");
+    drop(d);
+
+    // Skipped by the flag: not one request, and the CLI says so.
     let dump = Candump::start("vcan0");
     let inst = hubo_tests::unique_instance("noparams");
     let (d, _reader, config2) = can_daemon_with(&inst, &["--skip-board-params"]);
     std::thread::sleep(Duration::from_millis(500));
+    let out = hubo_tests::hubo(&inst, &["board", "params"]);
+    assert!(
+        out.status.success()
+            && String::from_utf8_lossy(&out.stdout).contains("--skip-board-params"),
+        "{out:?}"
+    );
     drop(d);
     let asked = dump
         .stop()
@@ -1083,8 +1323,9 @@ fn board_parameters_are_asked_for_at_start_and_a_wider_firmware_limit_is_named()
         .filter(|(_, f)| f.id == 0x01 && f.len == 3 && f.data[1] == 0x24)
         .count();
     assert_eq!(asked, 0);
-    let _ = std::fs::remove_file(config);
-    let _ = std::fs::remove_file(config2);
+    for c in [config, config2, config3] {
+        let _ = std::fs::remove_file(c);
+    }
 }
 
 #[test]

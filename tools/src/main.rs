@@ -29,6 +29,8 @@ enum Command {
     Pose(command::pose::Args),
     /// Send a command to hubod: estop, release, board commands (home, ctrl, ...), status.
     Cmd(command::cmd::Args),
+    /// The CAN boards' parameters (read at start): `params [J|all]`; `set-limits`, `set-home` (--write).
+    Board(command::board::Args),
     /// Interactive board console (Hubo-ACH's): `hubo cmd` commands with history and completion.
     Console(command::console::Args),
     /// A short visible demo: moves the arms and shows them moving.
@@ -68,6 +70,7 @@ fn main() -> ExitCode {
             Command::Pose(a) => command::pose::run(&instance, a),
             Command::Cmd(a) => command::cmd::run(&instance, a),
             Command::Console(a) => command::console::run(&instance, a),
+            Command::Board(a) => command::board::run(&instance, a),
             Command::Demo(a) => command::demo::run(&instance, a),
             Command::Bench(a) => command::bench::run(&instance, a),
             Command::View(a) => command::view::run(&instance, a),

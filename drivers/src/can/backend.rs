@@ -278,6 +278,14 @@ impl Backend for CanBackend {
         self.warnings.clone()
     }
 
+    fn board_params_generation(&self) -> u64 {
+        self.cycle.params_generation()
+    }
+
+    fn board_params(&self, out: &mut hubo_ipc::wire::BoardParamsFrame) {
+        self.cycle.fill_board_params(out);
+    }
+
     fn start(&mut self, out: &mut Measured) -> Result<(), BackendError> {
         for b in 0..2 {
             let bus = CanBus::open(&self.settings.buses[b]).map_err(|error| BackendError::Bus {
@@ -305,6 +313,7 @@ impl Backend for CanBackend {
             self.read_board_params();
             self.warnings = self.cycle.param_warnings();
         }
+        self.cycle.params_read(self.settings.read_board_params);
         self.cycle.end_start(out);
         // The configured gains; a joint whose board cannot take them stops the start.
         for (current, table) in [

@@ -69,6 +69,8 @@ pub mod code {
     pub const CTRL_OFF: u8 = 0x0F;
     /// Go home.
     pub const HOME: u8 = 0x11;
+    /// Home search limit, direction and offset: `0x30 + channel`.
+    pub const SET_HOME_PARAM: u8 = 0x30;
     /// Max acceleration and velocity: `0x40 + channel`.
     pub const SET_MAX_ACC_VEL: u8 = 0x40;
     /// Lower position limit: `0x50 + channel`.
@@ -214,6 +216,15 @@ pub enum PcFrame {
         enable: bool,
         update: bool,
         counts: i32,
+    },
+    /// The home search's limit and direction and the home offset (counts), as the firmware
+    /// keeps them.
+    HomeParam {
+        board: u8,
+        channel: u8,
+        search_limit: u8,
+        search_direction: u8,
+        offset: i32,
     },
     /// Firmware acceleration and velocity limits (board units).
     MaxAccVel {
@@ -470,6 +481,26 @@ impl PcFrame {
                     c[1],
                     c[2],
                     c[3],
+                ])
+            }
+            HomeParam {
+                board,
+                channel,
+                search_limit,
+                search_direction,
+                offset,
+            } => {
+                fit("home parameter channel", i64::from(channel), 4)?;
+                let o = offset.to_le_bytes();
+                cmd(&[
+                    board,
+                    code::SET_HOME_PARAM + channel,
+                    search_limit,
+                    search_direction,
+                    o[0],
+                    o[1],
+                    o[2],
+                    o[3],
                 ])
             }
             MaxAccVel {
@@ -758,6 +789,16 @@ impl PcFrame {
                             enable: d[2] & 1 != 0,
                             update: d[2] & 2 != 0,
                             counts: i32_at(d, 3),
+                        }
+                    }
+                    c @ 0x30..=0x34 => {
+                        len(8)?;
+                        PcFrame::HomeParam {
+                            board,
+                            channel: c - code::SET_HOME_PARAM,
+                            search_limit: d[2],
+                            search_direction: d[3],
+                            offset: i32_at(d, 4),
                         }
                     }
                     c @ 0x40..=0x44 => {
@@ -1551,6 +1592,24 @@ mod tests {
                         counts,
                     }
                 }),
+            (
+                any_board.clone(),
+                0u8..=4,
+                any::<u8>(),
+                any::<u8>(),
+                any::<i32>()
+            )
+                .prop_map(
+                    |(board, channel, search_limit, search_direction, offset)| {
+                        PcFrame::HomeParam {
+                            board,
+                            channel,
+                            search_limit,
+                            search_direction,
+                            offset,
+                        }
+                    }
+                ),
             (any_board, 0u8..=4, any::<u16>(), any::<u16>()).prop_map(
                 |(board, channel, acc, vel)| PcFrame::MaxAccVel {
                     board,

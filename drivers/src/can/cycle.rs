@@ -158,6 +158,12 @@ pub struct Cycle {
     /// Per slot, the board's parameters as read at start, and which frames (bit per A–I) came.
     params: [BoardParams; NUM_SLOTS],
     params_got: [u16; NUM_SLOTS],
+    /// Per slot, whether hubod wrote its limits or home parameters since the read.
+    params_written: [bool; NUM_SLOTS],
+    /// Whether the boards were asked for their parameters at start.
+    params_asked: bool,
+    /// 0 before the start ended, then +1 per change of `params` (see `Backend`).
+    params_generation: u64,
 }
 
 /// A joint enters compliance only slower than this, rad/s: its PD starts from rest.
@@ -200,6 +206,9 @@ impl Cycle {
             velocity: [0.0; NUM_SLOTS],
             params: [BoardParams::default(); NUM_SLOTS],
             params_got: [0; NUM_SLOTS],
+            params_written: [false; NUM_SLOTS],
+            params_asked: false,
+            params_generation: 0,
             ft: [FtState::default(); 4],
             imu: [ImuState::default(); 3],
             counters: BusState {
@@ -905,6 +914,90 @@ impl Cycle {
                     },
                 );
             }
+            BoardCommand::SetLimits { slot, lower, upper } => {
+                let j = self.firmware_joint(slot)?;
+                let counts = |rad: f64| {
+                    let c = (j.dir * rad * j.scale.counts_per_rad()).round();
+                    (c.is_finite() && c.abs() <= f64::from(i32::MAX))
+                        .then_some(c as i32)
+                        .ok_or(Refusal {
+                            reason: "that limit does not fit the board's 32-bit counts",
+                            slot: Some(slot),
+                        })
+                };
+                let (a, z) = (counts(lower)?, counts(upper)?);
+                let position = self.position[slot];
+                if !(lower..=upper).contains(&position) {
+                    return Err(Refusal {
+                        reason: "is outside the limits it would be given (its board would fault at once)",
+                        slot: Some(slot),
+                    });
+                }
+                // `dir` -1 turns the joint's lower limit into the board's upper one.
+                let (lo, hi) = (a.min(z), a.max(z));
+                let (number, bus) = (
+                    self.table.boards[j.board].number,
+                    self.table.boards[j.board].bus,
+                );
+                for (upper, counts) in [(false, lo), (true, hi)] {
+                    self.send(
+                        bus,
+                        PcFrame::PosLimit {
+                            board: number,
+                            channel: j.channel,
+                            upper,
+                            enable: true,
+                            update: true,
+                            counts,
+                        },
+                    );
+                }
+                self.params[slot].lower_limit = lo;
+                self.params[slot].upper_limit = hi;
+                self.params_written[slot] = true;
+                self.params_generation += 1;
+            }
+            BoardCommand::SetHome {
+                slot,
+                offset,
+                search_direction,
+                search_limit,
+            } => {
+                let j = self.firmware_joint(slot)?;
+                if self.status[slot].ctrl_on {
+                    return Err(Refusal {
+                        reason: "is under position control: `hubo cmd ctrl J off` first (a new home offset moves its zero)",
+                        slot: Some(slot),
+                    });
+                }
+                let c = (j.dir * offset * j.scale.counts_per_rad()).round();
+                if !(c.is_finite() && c.abs() <= f64::from(i32::MAX)) {
+                    return Err(Refusal {
+                        reason: "that home offset does not fit the board's 32-bit counts",
+                        slot: Some(slot),
+                    });
+                }
+                let (number, bus) = (
+                    self.table.boards[j.board].number,
+                    self.table.boards[j.board].bus,
+                );
+                self.send(
+                    bus,
+                    PcFrame::HomeParam {
+                        board: number,
+                        channel: j.channel,
+                        search_limit,
+                        search_direction,
+                        offset: c as i32,
+                    },
+                );
+                let p = &mut self.params[slot];
+                p.home_offset = c as i32;
+                p.search_direction = search_direction;
+                p.search_limit = u16::from(search_limit);
+                self.params_written[slot] = true;
+                self.params_generation += 1;
+            }
             BoardCommand::NullTilt { foot } => {
                 // The feet's FT boards carry the tilt sensors: RFFT (1), LFFT (2).
                 for (k, number) in FOOT_TILT_SENSORS.into_iter().enumerate() {
@@ -1002,6 +1095,44 @@ impl Cycle {
         self.params_got[slot] |= 1 << frame as u16;
     }
 
+    /// The read of parameters at start is over (`asked`: it was made); they may be published.
+    pub fn params_read(&mut self, asked: bool) {
+        self.params_asked = asked;
+        self.params_generation += 1;
+    }
+
+    /// See `Backend::board_params_generation`.
+    pub fn params_generation(&self) -> u64 {
+        self.params_generation
+    }
+
+    /// Every joint's parameters as the wire carries them (see `Backend::board_params`).
+    pub fn fill_board_params(&self, out: &mut hubo_ipc::wire::BoardParamsFrame) {
+        out.asked = u32::from(self.params_asked);
+        for e in out.joints.iter_mut() {
+            *e = hubo_ipc::wire::BoardParamsEntry::default();
+        }
+        for j in self.table.joints.iter().filter(|j| j.active) {
+            let b = &self.table.boards[j.board];
+            if b.kind == BoardKind::Power {
+                continue;
+            }
+            let p = &self.params[j.slot];
+            let rad = |c: i32| j.dir * j.scale.to_rad(c);
+            let (a, z) = (rad(p.lower_limit), rad(p.upper_limit));
+            let e = &mut out.joints[j.slot];
+            e.present = 1;
+            e.read = u32::from(self.params(j.slot).is_some());
+            e.written = u32::from(self.params_written[j.slot]);
+            e.board = u32::from(b.number);
+            e.channel = u32::from(j.channel);
+            e.lower_rad = a.min(z);
+            e.upper_rad = a.max(z);
+            e.home_offset_rad = rad(p.home_offset);
+            e.values = p.values();
+        }
+    }
+
     /// The parameters of `slot`'s board, if every frame of them came.
     pub fn params(&self, slot: usize) -> Option<&BoardParams> {
         (self.params_got[slot] == (1 << ParamFrame::ALL.len()) - 1).then(|| &self.params[slot])
@@ -1073,6 +1204,26 @@ impl Cycle {
     }
 
     /// The board number and bus of an active joint.
+    /// The active joint `slot`, if its board keeps firmware limits and home parameters (a JMC).
+    fn firmware_joint(&self, slot: usize) -> Result<CanJoint, Refusal> {
+        let j = self
+            .table
+            .joint(slot)
+            .filter(|j| j.active)
+            .copied()
+            .ok_or(Refusal {
+                reason: "is not an active joint of this robot's CAN table",
+                slot: Some(slot),
+            })?;
+        if !matches!(self.table.boards[j.board].kind, BoardKind::Jmc { .. }) {
+            return Err(Refusal {
+                reason: "its board keeps no firmware limits or home parameters (only 1- and 2-channel JMCs)",
+                slot: Some(slot),
+            });
+        }
+        Ok(j)
+    }
+
     fn board_of(&self, slot: Option<usize>) -> Result<(u8, u8), Refusal> {
         let j = slot.and_then(|s| self.table.joint(s)).ok_or(Refusal {
             reason: "names no joint (one joint, not all)",
@@ -1747,6 +1898,103 @@ mod tests {
             w.contains("did not all come for 2 joint(s): RSY REB"),
             "{w}"
         );
+    }
+
+    #[test]
+    fn limits_and_home_written_reach_the_board_and_the_published_parameters() {
+        let mut r = Rig::new();
+        r.step();
+        r.cycle.params_read(true);
+        let g0 = r.cycle.params_generation();
+        let lkn = slot_of("LKN").unwrap();
+        let index = r
+            .cycle
+            .table
+            .joints
+            .iter()
+            .position(|j| j.slot == lkn)
+            .unwrap();
+        let per_rad = r.cycle.table.joints[index].scale.counts_per_rad();
+        r.cycle
+            .board_command(BoardCommand::SetLimits {
+                slot: lkn,
+                lower: -0.5,
+                upper: 2.6,
+            })
+            .unwrap();
+        // The virtual boards start under control, as a robot after homing: off for a home.
+        r.cycle.status[lkn].ctrl_on = false;
+        r.cycle
+            .board_command(BoardCommand::SetHome {
+                slot: lkn,
+                offset: 0.25,
+                search_direction: 1,
+                search_limit: 9,
+            })
+            .unwrap();
+        r.flush();
+        let p = r.boards.params[index];
+        assert_eq!(
+            (p.lower_limit, p.upper_limit),
+            (
+                (-0.5 * per_rad).round() as i32,
+                (2.6 * per_rad).round() as i32
+            )
+        );
+        assert_eq!(
+            (p.home_offset, p.search_direction, p.search_limit),
+            ((0.25 * per_rad).round() as i32, 1, 9)
+        );
+        assert_eq!(r.cycle.params_generation(), g0 + 2);
+        let mut f = hubo_ipc::wire::BoardParamsFrame::zeroed();
+        r.cycle.fill_board_params(&mut f);
+        let e = &f.joints[lkn];
+        assert_eq!((e.present, e.written, f.asked), (1, 1, 1));
+        assert!((e.lower_rad + 0.5).abs() < 1e-4 && (e.upper_rad - 2.6).abs() < 1e-4);
+        assert!((e.home_offset_rad - 0.25).abs() < 1e-4);
+
+        // Refused, nothing queued, nothing changed.
+        r.cycle.status[lkn].ctrl_on = true;
+        for (cmd, why) in [
+            (
+                BoardCommand::SetLimits {
+                    slot: lkn,
+                    lower: 0.5,
+                    upper: 2.6,
+                },
+                "outside the limits",
+            ),
+            (
+                BoardCommand::SetLimits {
+                    slot: slot_of("NKY").unwrap(),
+                    lower: -1.0,
+                    upper: 1.0,
+                },
+                "keeps no firmware limits",
+            ),
+            (
+                BoardCommand::SetLimits {
+                    slot: lkn,
+                    lower: -1e12,
+                    upper: 1.0,
+                },
+                "32-bit",
+            ),
+            (
+                BoardCommand::SetHome {
+                    slot: lkn,
+                    offset: 0.0,
+                    search_direction: 0,
+                    search_limit: 0,
+                },
+                "under position control",
+            ),
+        ] {
+            let e = r.cycle.board_command(cmd).unwrap_err();
+            assert!(e.reason.contains(why), "{}", e.reason);
+            assert!(r.cycle.outbox().frames().is_empty());
+        }
+        assert_eq!(r.cycle.params_generation(), g0 + 2);
     }
 
     #[test]

@@ -202,6 +202,45 @@ impl BoardParams {
         }
     }
 
+    /// The values in the order of [`hubo_ipc::wire::BOARD_PARAM_NAMES`].
+    pub fn values(&self) -> [i32; 32] {
+        let u = i32::from;
+        [
+            u(self.kp),
+            u(self.ki),
+            u(self.kd),
+            u(self.encoder_resolution),
+            i32::from(self.auto_scale),
+            i32::from(self.motor_direction),
+            u(self.dead_zone),
+            i32::from(self.search_direction),
+            i32::from(self.search_mode),
+            u(self.search_limit),
+            self.home_offset,
+            self.lower_limit,
+            self.upper_limit,
+            u(self.max_acc),
+            u(self.max_vel),
+            u(self.max_pwm),
+            u(self.max_current),
+            u(self.kpt),
+            u(self.kdt),
+            u(self.kft),
+            u(self.can_rate),
+            i32::from(self.board_type),
+            u(self.max_home_acc),
+            u(self.home_limit_vel),
+            u(self.home_offset_vel),
+            u(self.jam_time),
+            u(self.pwm_saturation_time),
+            i32::from(self.pwm_duty_limit),
+            i32::from(self.pwm_duty_jam),
+            u(self.max_input_difference),
+            u(self.max_error),
+            u(self.max_encoder_error),
+        ]
+    }
+
     /// The 8 data bytes of `frame` as a board sends them (the virtual boards' answer). The
     /// encoder resolution keeps its 14 bits.
     pub fn encode(&self, frame: ParamFrame) -> [u8; 8] {
@@ -310,6 +349,35 @@ mod tests {
             (back.lower_limit, back.upper_limit, back.home_offset),
             (-337_999, 45_001, -70_000)
         );
+    }
+
+    #[test]
+    fn values_are_in_the_order_of_their_names() {
+        use hubo_ipc::wire::{BOARD_PARAM_NAMES, board_param};
+        let p = BoardParams {
+            kp: 1,
+            encoder_resolution: 4000,
+            search_direction: 1,
+            search_limit: 7,
+            home_offset: -5,
+            lower_limit: -100,
+            upper_limit: 200,
+            max_pwm: 90,
+            max_encoder_error: 33,
+            ..BoardParams::default()
+        };
+        let v = p.values();
+        let at = |name: &str| v[BOARD_PARAM_NAMES.iter().position(|n| *n == name).unwrap()];
+        assert_eq!(
+            (at("kp"), at("encoder_resolution"), at("max_pwm")),
+            (1, 4000, 90)
+        );
+        assert_eq!(at("max_encoder_error"), 33);
+        assert_eq!(v[board_param::SEARCH_DIRECTION], 1);
+        assert_eq!(v[board_param::SEARCH_LIMIT], 7);
+        assert_eq!(v[board_param::HOME_OFFSET], -5);
+        assert_eq!(v[board_param::LOWER_LIMIT], -100);
+        assert_eq!(v[board_param::UPPER_LIMIT], 200);
     }
 
     proptest! {

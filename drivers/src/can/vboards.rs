@@ -430,6 +430,7 @@ impl VirtualBoards {
             | Beep { board, .. }
             | RequestParams { board, .. }
             | PosLimit { board, .. }
+            | HomeParam { board, .. }
             | MaxAccVel { board, .. } => board,
             _ => return,
         };
@@ -494,6 +495,35 @@ impl VirtualBoards {
                 self.alarm[b] = (sound != super::codec::ALARM_OFF).then_some(sound);
             }
             Beep { tenths, .. } => self.beeps.push((number, tenths)),
+            // The firmware keeps what it is sent (`update`: Hubo-ACH sets it to store the limit).
+            PosLimit {
+                channel,
+                upper,
+                counts,
+                ..
+            } => {
+                if let Some(j) = joint(usize::from(channel)) {
+                    if upper {
+                        self.params[j].upper_limit = counts;
+                    } else {
+                        self.params[j].lower_limit = counts;
+                    }
+                }
+            }
+            HomeParam {
+                channel,
+                search_limit,
+                search_direction,
+                offset,
+                ..
+            } => {
+                if let Some(j) = joint(usize::from(channel)) {
+                    let p = &mut self.params[j];
+                    p.search_limit = u16::from(search_limit);
+                    p.search_direction = search_direction;
+                    p.home_offset = offset;
+                }
+            }
             RequestParams { index, .. } => {
                 // Frames G–I are the board's: any of its joints answers them.
                 if let Some((frame, ch)) = super::params::ParamFrame::from_request_index(index)

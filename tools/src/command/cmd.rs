@@ -212,6 +212,12 @@ impl<'a> Session<'a> {
         }
     }
 
+    /// Sends `req` through the command channel, opening it on first use; whether hubod took
+    /// it, and its reply.
+    pub fn send(&mut self, req: CommandRequest, timeout: Duration) -> Result<(bool, String)> {
+        self.call(req, timeout)
+    }
+
     /// Sends `req` through the command channel, opening it on first use.
     fn call(&mut self, req: CommandRequest, timeout: Duration) -> Result<(bool, String)> {
         if self.client.is_none() {

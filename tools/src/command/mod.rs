@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod bench_ik;
+pub mod board;
 pub mod climb;
 pub mod cmd;
 pub mod console;
