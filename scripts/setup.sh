@@ -4,14 +4,16 @@
 #   scripts/setup.sh          # everything the tests need (scripts/test.sh runs this)
 #   scripts/setup.sh --build  # only what building hubo-rs needs (scripts/demo.sh runs this)
 #   scripts/setup.sh --viewer # that, and the Rerun viewer for hubo viz (scripts/viz.sh runs this)
+#   scripts/setup.sh --python # that, and what the Python package needs (scripts/python.sh runs this)
 #
 # To build: a C compiler, libclang (qhull's bindings, for the stability crate's hull methods) and
 # the mold linker (.cargo/config.toml: links the test binaries several times faster than ld).
 # The viewer: the PyPI wheel rerun-sdk (it carries Rerun's native and web viewer) in a venv,
 # .venv/ in this checkout, where `hubo viz` finds it. Its version must match the SDK hubo is built
-# with (tools/Cargo.toml). To test, also: Debian's chromium and the PyPI package playwright (the
-# screenshot test opens the web viewer in headless Chromium), urdfdom's check_urdf (our URDF
-# through the standard parser), rsvg-convert
+# with (tools/Cargo.toml). The Python package `hubo` (python/, built by scripts/python.sh): maturin
+# (PyO3's builder), numpy and pytest from PyPI in the same venv. To test, also: Debian's chromium
+# and the PyPI package playwright (the screenshot test opens the web viewer in headless
+# Chromium), urdfdom's check_urdf (our URDF through the standard parser), rsvg-convert
 # (hubo view --out x.png), can-utils, cyclictest (hubo jitter --vs-cyclictest), systemd-analyze
 # (the units' checks; systemd need not run), GNU parallel (the climbing sweep's command line for
 # other machines, run here on this one), QEMU with a Debian kernel and a static busybox when
@@ -19,11 +21,13 @@
 # and cargo-fuzz with nightly Rust (scripts/fuzz.sh).
 set -euo pipefail
 viewer=0
+python=0
 case "${1:-}" in
-  "") all=1; viewer=1 ;;
+  "") all=1; viewer=1; python=1 ;;
   --build) all=0 ;;
   --viewer) all=0; viewer=1 ;;
-  -h|--help) sed -n '2,18s/^# \{0,1\}//p' "$0"; exit 0 ;;
+  --python) all=0; python=1 ;;
+  -h|--help) sed -n '2,21s/^# \{0,1\}//p' "$0"; exit 0 ;;
   *) echo "setup.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
 esac
 need_apt=()
@@ -47,7 +51,7 @@ if [ "$all" = 1 ]; then
     command -v cpio >/dev/null 2>&1 || need_apt+=(cpio)
   fi
 fi
-if [ "$viewer" = 1 ]; then
+if [ "$viewer" = 1 ] || [ "$python" = 1 ]; then
   command -v python3 >/dev/null 2>&1 || need_apt+=(python3)
   python3 -c 'import ensurepip, venv' >/dev/null 2>&1 || need_apt+=(python3-venv)
 fi
@@ -75,6 +79,15 @@ if [ "$viewer" = 1 ]; then
   fi
   # The viewer asks nobody over the network here.
   "$venv/bin/rerun" analytics disable >/dev/null 2>&1 || true
+fi
+if [ "$python" = 1 ]; then
+  venv="$(cd "$(dirname "$0")/.." && pwd)/.venv"
+  [ -x "$venv/bin/pip" ] || python3 -m venv "$venv"
+  want=("maturin==1.16.0" "numpy>=1.21" "pytest>=7")
+  if ! "$venv/bin/pip" show -q maturin numpy pytest >/dev/null 2>&1; then
+    echo "setup: installing ${want[*]} into $venv (pip)"
+    "$venv/bin/pip" install -q --disable-pip-version-check "${want[@]}"
+  fi
 fi
 [ "$all" = 1 ] || exit 0
 if ! cargo nextest --version >/dev/null 2>&1; then

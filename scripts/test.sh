@@ -6,10 +6,12 @@
 #   3. the web viewer's test alone, the fuzz build paused meanwhile: Rerun's viewer in headless
 #      Chromium renders in software, and beside the CAN guest's emulated CPU or the fuzz build it
 #      fell minutes behind the stream (about 1 min alone);
-#   4. the CAN tests in the vcan guest (tests/vcan/run.sh) in the background, beside the doc
-#      tests and nextest (unit tests and the end-to-end tests that start real hubod / hubo
-#      processes over real iceoryx2 shared memory);
-#   5. every fuzz target for 20 s from its seeds, two at a time.
+#   4. the Python package's wheel (scripts/python.sh, into .venv/);
+#   5. the CAN tests in the vcan guest (tests/vcan/run.sh) in the background, beside the doc
+#      tests, nextest (unit tests and the end-to-end tests that start real hubod / hubo
+#      processes over real iceoryx2 shared memory) and pytest (python/tests: the package
+#      against real hubod processes);
+#   6. every fuzz target for 20 s from its seeds, two at a time.
 # Each stage's start is printed with the time so far: the README's breakdown comes from it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,6 +19,8 @@ start=$SECONDS
 stage() { printf '\ntest.sh: %s  [%d s]\n' "$*" $((SECONDS - start)); }
 
 bash scripts/setup.sh
+# PyO3's build script asks this interpreter, here and in scripts/python.sh: one build of it.
+export PYO3_PYTHON="$PWD/.venv/bin/python"
 
 stage "format and lints"
 cargo fmt --all --check
@@ -50,12 +54,16 @@ kill -STOP -- -"$fuzz_build" 2>/dev/null || true
 cargo nextest run --workspace --locked -E "$web_viewer" || failed+=("web viewer test")
 kill -CONT -- -"$fuzz_build" 2>/dev/null || true
 
-stage "CAN tests in the guest beside doc tests and nextest"
+stage "the Python package"
+bash scripts/python.sh --no-setup
+
+stage "CAN tests in the guest beside doc tests, nextest and pytest"
 bash tests/vcan/run.sh "$vcan_tests" --test-threads=1 >"$logs/vcan" 2>&1 &
 vcan=$!
 cargo test --doc --workspace --locked || failed+=("doc tests")
 cargo nextest run --workspace --locked --no-fail-fast -E "not binary(vcan) & not ($web_viewer)" ||
   failed+=(nextest)
+.venv/bin/pytest -q -p no:cacheprovider python/tests || failed+=(pytest)
 stage "waiting for the CAN tests"
 wait "$vcan" || failed+=("CAN tests")
 cat "$logs/vcan"

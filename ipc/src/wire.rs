@@ -593,6 +593,16 @@ pub struct TrajRequest {
     pub goal_time_tolerance: f64,
 }
 
+impl TrajRequest {
+    /// An all-zero request of this build's version asking `op` (boxed: it is large).
+    pub fn boxed(op: u32) -> Box<Self> {
+        let mut r: Box<Self> = bytemuck::zeroed_box();
+        r.header = Header::new(0, 0);
+        r.op = op;
+        r
+    }
+}
+
 /// The whole robot and loop, once per cycle.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, ZeroCopySend, Pod, Zeroable)]

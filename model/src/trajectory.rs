@@ -439,6 +439,47 @@ impl Trajectory {
         }
     }
 
+    /// The request that asks hubod to run it, its goal reachable up to `goal_time_s` after its
+    /// end; an error if it has more waypoints than a request carries.
+    pub fn to_request(
+        &self,
+        goal_time_s: f64,
+    ) -> Result<Box<hubo_ipc::wire::TrajRequest>, FileError> {
+        use hubo_ipc::wire::{MAX_TRAJ_POINTS, TrajRequest, traj_op};
+        if self.times.len() > MAX_TRAJ_POINTS {
+            return Err(FileError {
+                file: String::new(),
+                line: 0,
+                column: None,
+                field: None,
+                reason: format!(
+                    "{} waypoints: hubod takes at most {MAX_TRAJ_POINTS}",
+                    self.times.len()
+                ),
+            });
+        }
+        let mut r = TrajRequest::boxed(traj_op::RUN);
+        r.interpolation = match self.interpolation {
+            Interpolation::Linear => 0,
+            Interpolation::Cubic => 1,
+            Interpolation::Quintic => 2,
+        };
+        r.points = self.times.len() as u32;
+        r.joints = self.joints.len() as u32;
+        for (j, s) in self.joints.iter().enumerate() {
+            r.slots[j] = *s as u32;
+            r.path_tolerance[j] = self.path_tolerance[j];
+            r.goal_tolerance[j] = self.goal_tolerance[j];
+        }
+        for k in 0..self.times.len() {
+            r.times[k] = self.times[k];
+            r.positions[k][..self.joints.len()].copy_from_slice(&self.positions[k]);
+            r.velocities[k][..self.joints.len()].copy_from_slice(&self.velocities[k]);
+        }
+        r.goal_time_tolerance = goal_time_s;
+        Ok(r)
+    }
+
     /// Duration, s.
     pub fn duration(&self) -> f64 {
         *self.times.last().expect("finish() requires a waypoint")

@@ -229,48 +229,7 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
 }
 
 fn cancel_request() -> Box<TrajRequest> {
-    let mut r = empty_request();
-    r.op = traj_op::CANCEL;
-    r
-}
-
-/// An all-zero request (boxed: it is large).
-fn empty_request() -> Box<TrajRequest> {
-    // SAFETY: TrajRequest is plain numbers (repr(C), no references or niches): all-zero is valid.
-    let mut r: Box<TrajRequest> = unsafe { Box::new_zeroed().assume_init() };
-    r.header = hubo_ipc::wire::Header::new(0, 0);
-    r
-}
-
-/// The request for `t`.
-fn request_of(t: &Trajectory, goal_time: f64) -> Result<Box<TrajRequest>> {
-    use hubo_ipc::wire::MAX_TRAJ_POINTS;
-    anyhow::ensure!(
-        t.times.len() <= MAX_TRAJ_POINTS,
-        "{} waypoints: hubod takes at most {MAX_TRAJ_POINTS}",
-        t.times.len()
-    );
-    let mut r = empty_request();
-    r.op = traj_op::RUN;
-    r.interpolation = match t.interpolation {
-        hubo_model::Interpolation::Linear => 0,
-        hubo_model::Interpolation::Cubic => 1,
-        hubo_model::Interpolation::Quintic => 2,
-    };
-    r.points = t.times.len() as u32;
-    r.joints = t.joints.len() as u32;
-    for (j, s) in t.joints.iter().enumerate() {
-        r.slots[j] = *s as u32;
-        r.path_tolerance[j] = t.path_tolerance[j];
-        r.goal_tolerance[j] = t.goal_tolerance[j];
-    }
-    for k in 0..t.times.len() {
-        r.times[k] = t.times[k];
-        r.positions[k][..t.joints.len()].copy_from_slice(&t.positions[k]);
-        r.velocities[k][..t.joints.len()].copy_from_slice(&t.velocities[k]);
-    }
-    r.goal_time_tolerance = goal_time;
-    Ok(r)
+    TrajRequest::boxed(traj_op::CANCEL)
 }
 
 /// Sends `req`; (taken, hubod's message) and the id it went with.
@@ -356,7 +315,11 @@ fn run_trajectory(
         "--goal-time {goal_time}: must be 0-60 s"
     );
     let client = Client::connect(instance, "traj-run")?;
-    let (ok, msg, id) = send_with_id(instance, request_of(&t, goal_time)?)?;
+    let (ok, msg, id) = send_with_id(
+        instance,
+        t.to_request(goal_time)
+            .map_err(|e| anyhow::anyhow!(e.reason))?,
+    )?;
     if !ok {
         // hubod names the point; show the file's line for it.
         let point: Option<usize> = msg
