@@ -199,6 +199,11 @@ pub fn decide<S: Copy + Eq>(
             }
         }
         Some(CommandCode::WalkStop) => Decision::WalkStop,
+        // The channel process answers these itself (the loop may be waiting for its clients).
+        Some(CommandCode::Lockstep) => reply(
+            CommandStatus::Invalid,
+            "lock-step joins are taken by hubod's channel process, not its loop",
+        ),
         Some(code) => {
             // Compliance makes joints yield: never entered during an e-stop (left, it may be).
             let enters_compliance = code == CommandCode::Comply && req.args[0] != 0.0;
@@ -461,7 +466,11 @@ fn board_request(req: &CommandRequest, code: CommandCode) -> Result<BoardRequest
             }
             BoardCommand::Push { impulse }
         }
-        CommandCode::EStop | CommandCode::Release | CommandCode::Walk | CommandCode::WalkStop => {
+        CommandCode::EStop
+        | CommandCode::Release
+        | CommandCode::Walk
+        | CommandCode::WalkStop
+        | CommandCode::Lockstep => {
             unreachable!("not a board command")
         }
     };

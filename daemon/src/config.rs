@@ -70,6 +70,32 @@ pub struct Config {
     pub estimate: hubo_control::EstimatorSettings,
     /// The walking controller (`hubo walk`): posture, timing, preview.
     pub walk: hubo_control::walk::WalkerSettings,
+    /// Lock-step clients (`clock = "lockstep"`).
+    pub lockstep: LockstepConfig,
+}
+
+/// `[lockstep]`: external controllers that hubod waits for, one state at a time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LockstepConfig {
+    /// Clients to wait for before the first cycle (0: begin at once). A deterministic run of an
+    /// external controller sets 1: its first state is the first state of the run.
+    pub clients: u32,
+    /// How long the first cycle waits for them, s; then hubod falls back to real time.
+    pub join_timeout_s: f64,
+    /// How long a cycle waits for a joined client's answer, s; then the client is dropped, its
+    /// streams go stale and hold, and hubod falls back to real time until a client joins again.
+    pub answer_timeout_s: f64,
+}
+
+impl Default for LockstepConfig {
+    fn default() -> Self {
+        Self {
+            clients: 0,
+            join_timeout_s: 60.0,
+            answer_timeout_s: 2.0,
+        }
+    }
 }
 
 /// `[channels]`: ports per channel (iceoryx2 fixes them when hubod makes the services).
@@ -149,6 +175,7 @@ impl Default for Config {
             realtime: RealtimeConfig::default(),
             estimate: hubo_control::EstimatorSettings::default(),
             walk: hubo_control::walk::WalkerSettings::default(),
+            lockstep: LockstepConfig::default(),
         }
     }
 }
@@ -257,6 +284,27 @@ impl Config {
             0.01,
             60.0,
             "must be between 0.01 and 60 s",
+        )?;
+        range(
+            "lockstep.clients",
+            f64::from(self.lockstep.clients),
+            0.0,
+            hubo_ipc::wire::MAX_LOCKSTEP_CLIENTS as f64,
+            "must be between 0 and 8 (the lock-step clients hubod tracks)",
+        )?;
+        range(
+            "lockstep.join_timeout_s",
+            self.lockstep.join_timeout_s,
+            0.01,
+            3600.0,
+            "must be between 0.01 and 3600 s",
+        )?;
+        range(
+            "lockstep.answer_timeout_s",
+            self.lockstep.answer_timeout_s,
+            0.001,
+            60.0,
+            "must be between 0.001 and 60 s",
         )?;
         if self.command_timeout_s < 2.0 * self.period_s {
             return Err(ConfigError::Range(SettingError {

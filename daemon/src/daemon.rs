@@ -57,6 +57,8 @@ pub struct Daemon {
     robot_time_ns: u64,
     last_wake_ns: u64,
     backend_error: bool,
+    /// Lock-step clients (with `clock = "lockstep"`).
+    lockstep: crate::lockstep::Lockstep,
     /// For the systemd watchdog: when the loop last finished a cycle.
     health: Option<std::sync::Arc<crate::notify::Health>>,
 }
@@ -83,7 +85,8 @@ impl Daemon {
         let scene_text = toml::to_string(scene).context("writing the scene as TOML")?;
         let scene = SceneFrame::new(backend.kind(), &scene_text, &cfg.scene_file, started_ns)
             .with_context(|| format!("scene '{}'", cfg.scene_file))?;
-        let params = Params::new(&instance, &cfg.channels, cfg.command_timeout_s, scene);
+        let mut params = Params::new(&instance, &cfg.channels, cfg.command_timeout_s, scene);
+        params.lockstep = u32::from(cfg.clock == ClockMode::Lockstep);
         let channels = Supervisor::start(channel_process, params)?;
         let link = channels.link().clone();
         let (traj_worker, trajs) = crate::traj::start(link.clone(), *table.slots())?;
@@ -174,6 +177,7 @@ impl Daemon {
             robot_time_ns: 0,
             last_wake_ns: 0,
             backend_error: false,
+            lockstep: crate::lockstep::Lockstep::new(cfg.lockstep),
             health: None,
         })
     }
@@ -239,7 +243,23 @@ impl Daemon {
                     let dt = wake - self.last_wake_ns;
                     (wake, wake as i64 - deadline as i64, dt)
                 }
-                ClockMode::Lockstep => (monotonic_ns(), 0, self.period_ns),
+                ClockMode::Lockstep => {
+                    let was_held = self.lockstep.held();
+                    let link = self.channels.link().clone();
+                    self.lockstep.wait(link.shared(), self.seq, stop, &self.log);
+                    if self.lockstep.held() {
+                        // Fallen back: real-time deadlines, one period of robot time each.
+                        if !was_held {
+                            schedule = Schedule::new(self.period_ns, monotonic_ns());
+                        }
+                        let deadline = schedule.deadline();
+                        sleep_until(deadline);
+                        let wake = monotonic_ns();
+                        (wake, wake as i64 - deadline as i64, self.period_ns)
+                    } else {
+                        (monotonic_ns(), 0, self.period_ns)
+                    }
+                }
             };
             let cycle_period = if cycles == 0 {
                 0
@@ -255,7 +275,7 @@ impl Daemon {
             if let Some(h) = &self.health {
                 h.cycled(monotonic_ns());
             }
-            if self.clock == ClockMode::Realtime {
+            if self.clock == ClockMode::Realtime || self.lockstep.held() {
                 let skipped = schedule.advance(monotonic_ns());
                 if skipped > 0 && is_power_of_two(schedule.overruns) {
                     self.log.push(LogRecord::Overrun {
@@ -338,6 +358,8 @@ impl Daemon {
             log_dropped: self.log.dropped(),
             state_dropped: self.state.dropped(),
             channel_restarts: self.channels.restarts(),
+            lockstep_wait_ns: self.lockstep.wait_ns,
+            lockstep_timeouts: self.lockstep.timeouts,
         });
         self.state.send(&self.frame);
     }
@@ -354,6 +376,9 @@ impl Daemon {
         }
         if self.backend_error {
             f.daemon_flags |= daemon_flags::BACKEND_ERROR;
+        }
+        if self.lockstep.held() {
+            f.daemon_flags |= daemon_flags::LOCKSTEP_HELD;
         }
         let goal = self.core.ctl.goal();
         let cmd = self.core.ctl.command();

@@ -160,14 +160,119 @@ impl Ports {
             }
             self.refs.drain(sh.refs.space(), |source, frame| {
                 let _ = sh.refs.push(&SourcedRef::new(source.value(), *frame));
+                // After the push: when the loop sees the answer, the frame is in its ring.
+                if frame.lockstep_token != 0 {
+                    lockstep_answer(sh, frame.lockstep_token, frame.answers_seq);
+                }
             });
-            commands.poll(&self.commands, &sh.commands, &sh.replies, link, |r| {
-                r.code == CommandCode::EStop as u32
-            });
-            trajs.poll(&self.trajs, &sh.trajs, &sh.traj_replies, link, |_| false);
+            let lockstep = self.limits.lockstep != 0;
+            commands.poll(
+                &self.commands,
+                &sh.commands,
+                &sh.replies,
+                link,
+                |r| r.code == CommandCode::EStop as u32,
+                |r| {
+                    (r.code == CommandCode::Lockstep as u32).then(|| lockstep_join(sh, r, lockstep))
+                },
+            );
+            trajs.poll(
+                &self.trajs,
+                &sh.trajs,
+                &sh.traj_replies,
+                link,
+                |_| false,
+                |_| None,
+            );
             link.wait(1);
         }
     }
+}
+
+/// The largest token a lock-step client may choose (it travels as an f64 in a command).
+const MAX_LOCKSTEP_TOKEN: f64 = 9_007_199_254_740_992.0; // 2^53
+
+/// A lock-step join or leave, answered here: the loop may be waiting for its clients and take no
+/// commands meanwhile.
+fn lockstep_join(sh: &crate::link::Shared, r: &CommandRequest, lockstep: bool) -> CommandReply {
+    let reply = |status, msg: &str| CommandReply::new(r.id, status, msg);
+    let (join, token) = (r.args[0], r.args[1]);
+    if r.header.check().is_err() {
+        return reply(
+            CommandStatus::Invalid,
+            "wrong wire version: rebuild the client from hubod's source",
+        );
+    }
+    if !(token.fract() == 0.0 && (1.0..=MAX_LOCKSTEP_TOKEN).contains(&token)) {
+        return reply(
+            CommandStatus::Invalid,
+            &format!("lock-step token = {token}: must be a whole number 1-2^53"),
+        );
+    }
+    let token = token as u64;
+    let mine = sh
+        .lockstep
+        .iter()
+        .find(|s| s.token.load(Ordering::Acquire) == token);
+    let answer = match join {
+        1.0 if !lockstep => reply(
+            CommandStatus::Refused,
+            "hubod runs a real-time clock: lock-step clients need `hubod --clock lockstep`",
+        ),
+        1.0 if mine.is_some() => reply(CommandStatus::Ok, "lock-step client already joined"),
+        1.0 => match sh
+            .lockstep
+            .iter()
+            .find(|s| s.token.load(Ordering::Acquire) == 0)
+        {
+            Some(slot) => {
+                slot.answered.store(0, Ordering::Release);
+                slot.token.store(token, Ordering::Release);
+                reply(
+                    CommandStatus::Ok,
+                    "lock-step client joined: hubod begins each cycle when it answered the last state",
+                )
+            }
+            None => reply(
+                CommandStatus::Refused,
+                &format!(
+                    "every lock-step slot is taken (hubod waits for at most {} clients)",
+                    hubo_ipc::wire::MAX_LOCKSTEP_CLIENTS
+                ),
+            ),
+        },
+        0.0 => {
+            if let Some(slot) = mine {
+                slot.token.store(0, Ordering::Release);
+            }
+            reply(CommandStatus::Ok, "lock-step client left")
+        }
+        v => {
+            return reply(
+                CommandStatus::Invalid,
+                &format!("lock-step join = {v}: must be 1 (join) or 0 (leave)"),
+            );
+        }
+    };
+    ring_bell(sh);
+    answer
+}
+
+/// A joined client answered state `seq`.
+fn lockstep_answer(sh: &crate::link::Shared, token: u64, seq: u64) {
+    if let Some(slot) = sh
+        .lockstep
+        .iter()
+        .find(|s| s.token.load(Ordering::Acquire) == token)
+    {
+        slot.answered.fetch_max(seq, Ordering::AcqRel);
+        ring_bell(sh);
+    }
+}
+
+fn ring_bell(sh: &crate::link::Shared) {
+    sh.lockstep_bell.fetch_add(1, Ordering::AcqRel);
+    crate::link::futex_wake(&sh.lockstep_bell);
 }
 
 /// Requests taken from a server, waiting to be handed over or answered. Every waiting request is
@@ -204,13 +309,16 @@ impl<Q: Request + Pod> Relay<Q> {
         replies: &Ring<CommandReply, M>,
         link: &Link,
         urgent: impl Fn(&Q) -> bool,
+        mut here: impl FnMut(&Q) -> Option<CommandReply>,
     ) {
         let now = Instant::now();
         let room = self
             .max
             .saturating_sub(self.waiting.len() + self.open.len());
         for p in server.take(room) {
-            if urgent(p.request()) {
+            if let Some(reply) = here(p.request()) {
+                p.answer(reply);
+            } else if urgent(p.request()) {
                 self.waiting.push_front((now, p));
             } else {
                 self.waiting.push_back((now, p));

@@ -19,6 +19,7 @@ pub mod daemon;
 pub mod estop;
 pub mod host;
 pub mod link;
+pub mod lockstep;
 pub mod logq;
 pub mod notify;
 pub mod publish;

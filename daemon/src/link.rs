@@ -177,8 +177,8 @@ pub struct Params {
     pub max_command_clients: u32,
     /// Trajectory clients.
     pub max_traj_clients: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+    /// 1 if the loop runs a lock-step clock (the channel process then takes lock-step joins).
+    pub lockstep: u32,
     /// How long a command or trajectory request waits for the loop process, ns.
     pub request_timeout_ns: u64,
     /// The scene the channel process publishes (checked again there: it came through memory).
@@ -286,6 +286,56 @@ pub struct Shared {
     pub errors: Ring<Text, 2>,
     /// Loop → channel process: the boards' parameters (CAN), republished when they change.
     pub board_params: SeqSlot<BoardParamsFrame>,
+    /// Lock-step clients: written by the channel process (joins, leaves, answers), read by the
+    /// loop (which waits for them) and cleared by it (a client that timed out).
+    pub lockstep: [LockstepSlot; hubo_ipc::wire::MAX_LOCKSTEP_CLIENTS],
+    /// Bumped by the channel process after every change of `lockstep`; the loop sleeps on it
+    /// (a futex: the word lives in memory both processes map).
+    pub lockstep_bell: AtomicU32,
+}
+
+/// One lock-step client.
+#[repr(C)]
+#[derive(Default)]
+pub struct LockstepSlot {
+    /// Its token; 0 = a free slot.
+    pub token: AtomicU64,
+    /// The newest state it answered (0: none since it joined).
+    pub answered: AtomicU64,
+}
+
+/// Wakes every waiter on `word` (another process's too: the futex is not process-private).
+pub fn futex_wake(word: &AtomicU32) {
+    // SAFETY: FUTEX_WAKE on a valid, aligned u32 of a shared mapping; no memory is written.
+    unsafe {
+        libc::syscall(
+            libc::SYS_futex,
+            word.as_ptr(),
+            libc::FUTEX_WAKE,
+            i32::MAX,
+            std::ptr::null::<libc::timespec>(),
+        );
+    }
+}
+
+/// Sleeps while `word` still holds `seen`, at most `timeout` (a wake, a change or a signal
+/// ends it early; the caller checks again).
+pub fn futex_wait(word: &AtomicU32, seen: u32, timeout: std::time::Duration) {
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+    };
+    // SAFETY: FUTEX_WAIT on a valid, aligned u32 of a shared mapping with a relative timeout;
+    // the kernel only reads the word and the timespec.
+    unsafe {
+        libc::syscall(
+            libc::SYS_futex,
+            word.as_ptr(),
+            libc::FUTEX_WAIT,
+            seen,
+            &ts as *const libc::timespec,
+        );
+    }
 }
 
 // SAFETY: `params` is written by the loop process only while no channel process runs; the rest is

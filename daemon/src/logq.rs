@@ -44,6 +44,24 @@ pub enum LogRecord {
         /// Which.
         via: crate::estop::Via,
     },
+    /// A lock-step client did not answer a state in time: dropped, and the loop runs in real time.
+    LockstepTimeout {
+        /// Its token.
+        token: u64,
+        /// The state it did not answer.
+        seq: u64,
+        /// How long the loop waited, ms.
+        waited_ms: u64,
+    },
+    /// Fewer lock-step clients than `lockstep.clients` joined in time: the loop runs in real time.
+    LockstepNoClients {
+        /// `lockstep.clients`.
+        needed: u32,
+        /// How many joined.
+        joined: u32,
+    },
+    /// A lock-step client joined while the loop ran in real time: lock-step again.
+    LockstepResumed,
 }
 
 /// The loop's end of the log queue.
@@ -96,6 +114,21 @@ impl LogQueue {
                     tracing::warn!("e-stop engaged: holding position, references refused")
                 }
                 LogRecord::EStop { engaged: false } => tracing::info!("e-stop released"),
+                LogRecord::LockstepTimeout {
+                    token,
+                    seq,
+                    waited_ms,
+                } => tracing::error!(
+                    token,
+                    cycle = seq,
+                    "lock-step client {token} did not answer state {seq} within {waited_ms} ms (lockstep.answer_timeout_s): dropped; its streams hold, and the loop runs in real time until a client joins"
+                ),
+                LogRecord::LockstepNoClients { needed, joined } => tracing::error!(
+                    "{joined} of {needed} lock-step client(s) joined within lockstep.join_timeout_s: the loop runs in real time, holding, until one joins"
+                ),
+                LogRecord::LockstepResumed => {
+                    tracing::info!("a lock-step client joined: lock-step again")
+                }
                 LogRecord::EStopOutOfBand { via } => tracing::warn!(
                     "e-stop engaged (by {}): holding position, references refused",
                     match via {

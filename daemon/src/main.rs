@@ -36,6 +36,8 @@ CONFIGURATION
                huboplus_finger_gain_duty_per_rad, read_board_params, board_param_timeout_s,
                [can.gains.JOINT], [can.current_gains.JOINT]
     clock                 \"realtime\" (sleep to deadlines) or \"lockstep\" (no sleeping)
+    [lockstep] clients (0), join_timeout_s (60), answer_timeout_s (2): external controllers
+               hubod waits for, one state at a time (`hubo.connect().lockstep()` in Python)
     [filter]   time_constant_s   reference filter time constant, s (default 0.2)
     [safety]   ref_timeout_s     a silent stream is held after this, s (default 0.5)
     [realtime] sched_fifo, priority (49), lock_memory, cpu_dma_latency, required (false)
@@ -80,6 +82,9 @@ struct Args {
     /// Clock mode [config: clock].
     #[arg(long, value_enum)]
     clock: Option<ClockMode>,
+    /// Lock-step clients to wait for before the first cycle [config: lockstep.clients].
+    #[arg(long, value_name = "N")]
+    lockstep_clients: Option<u32>,
     /// Stop after this much robot time, s [config: duration_s].
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     duration: Option<f64>,
@@ -152,6 +157,9 @@ fn effective_config(args: &Args) -> Result<Config> {
     }
     if let Some(v) = args.clock {
         cfg.clock = v;
+    }
+    if let Some(v) = args.lockstep_clients {
+        cfg.lockstep.clients = v;
     }
     if let Some(v) = args.duration {
         cfg.duration_s = v;

@@ -15,7 +15,7 @@ pub use crate::slots::NUM_SLOTS;
 /// `"HUBO"` in ASCII; a frame without it was not written by a hubo-rs peer.
 pub const WIRE_MAGIC: u32 = 0x4855_424F;
 /// Version of the types in this file. Peers with another version are refused.
-pub const WIRE_VERSION: u32 = 11;
+pub const WIRE_VERSION: u32 = 12;
 
 /// Start of every frame.
 #[repr(C)]
@@ -133,6 +133,10 @@ pub struct RefFrame {
     pub pad: [u8; 6],
     /// Goal per slot: rad for revolute joints.
     pub value: [f64; NUM_SLOTS],
+    /// A lock-step client's token (see [`CommandCode::Lockstep`]); 0 for every other sender.
+    pub lockstep_token: u64,
+    /// With a token: the state (its `seq`) this frame answers. hubod's next cycle waits for it.
+    pub answers_seq: u64,
 }
 
 impl RefFrame {
@@ -146,6 +150,8 @@ impl RefFrame {
             mode: [RefMode::Filter as u8; NUM_SLOTS],
             pad: [0; 6],
             value: [0.0; NUM_SLOTS],
+            lockstep_token: 0,
+            answers_seq: 0,
         }
     }
 
@@ -306,8 +312,12 @@ pub mod daemon_flags {
     pub const DMA_LATENCY: u32 = 1 << 5;
     /// The backend reported an error this cycle.
     pub const BACKEND_ERROR: u32 = 1 << 6;
-    /// Lock-step clock: robot time advances one period per cycle, without sleeping.
+    /// Lock-step clock: robot time advances one period per cycle, without sleeping (and, with
+    /// lock-step clients, only when each answered the last state).
     pub const LOCKSTEP: u32 = 1 << 7;
+    /// Lock-step, fallen back to real time: a lock-step client did not answer in time (or none
+    /// joined), so the loop sleeps to its deadlines and silent streams hold, until one joins.
+    pub const LOCKSTEP_HELD: u32 = 1 << 8;
 }
 
 /// What the loop measured about itself in one cycle.
@@ -341,6 +351,10 @@ pub struct LoopTiming {
     /// Times hubod's channel process (every iceoryx2 port of hubod) was restarted after it
     /// crashed or hung, since start.
     pub channel_restarts: u64,
+    /// Lock-step: time this cycle waited for its clients' answers before it began, ns.
+    pub lockstep_wait_ns: u64,
+    /// Lock-step: clients dropped because they did not answer in time, since start.
+    pub lockstep_timeouts: u64,
 }
 
 /// A force/torque sensor reading (6 axes, sensor frame). Hubo's boards give Mx, My, Fz only.
@@ -1140,6 +1154,10 @@ pub enum CommandCode {
     /// `args[1]` (0/1, the firmware's byte), search limit `args[2]` (0-255). Refused in e-stop
     /// and while the joint is under position control (its zero would move).
     SetHome = 20,
+    /// Lock-step client: join (`args[0]` = 1) or leave (0) with token `args[1]` (a whole number
+    /// 1…2⁵³ the client chose). While joined, hubod (`--clock lockstep`) begins a cycle only when
+    /// the client's reference frame answering the last state (`RefFrame::answers_seq`) came.
+    Lockstep = 21,
 }
 
 impl CommandCode {
@@ -1166,10 +1184,14 @@ impl CommandCode {
             18 => Self::Comply,
             19 => Self::SetLimits,
             20 => Self::SetHome,
+            21 => Self::Lockstep,
             _ => return None,
         })
     }
 }
+
+/// Most lock-step clients hubod waits for at once.
+pub const MAX_LOCKSTEP_CLIENTS: usize = 8;
 
 /// Joint index meaning "all joints" in a command.
 pub const ALL_JOINTS: i32 = -1;

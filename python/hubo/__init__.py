@@ -9,6 +9,8 @@
     p["REP"] = -1.57                  # OpenHubo's name for REB
     p.send()
     robot.ctrl("RKN", True)           # board commands; hubod's refusal raises hubo.Refused
+    with robot.lockstep() as ls:      # hubod --clock lockstep waits for this controller:
+        s = ls.step()                 #   every state seen, each answer in the next cycle
 
 Every joint name is Hubo-ACH's (or OpenHubo's alias); every array of a State is indexed by joint
 slot, in the order of hubo.JOINT_NAMES. Errors: hubo.NoDaemon (nothing runs, or it stopped),
@@ -27,6 +29,7 @@ from ._hubo import (
     JOINT_NAMES,
     NUM_SLOTS,
     HuboError,
+    Lockstep,
     NoDaemon,
     Pose,
     Refused,
@@ -42,6 +45,7 @@ __all__ = [
     "JOINT_NAMES",
     "NUM_SLOTS",
     "HuboError",
+    "Lockstep",
     "NoDaemon",
     "Pose",
     "Refused",

@@ -279,6 +279,13 @@ impl Robot {
         Pose::open(self, py, RefKind::Stream)
     }
 
+    /// Joins hubod's lock-step (`hubod --clock lockstep`) as a controller hubod waits for; see
+    /// `Lockstep`. Raises `Refused` if hubod runs in real time or every lock-step slot is taken.
+    #[pyo3(signature = (timeout=2.0))]
+    fn lockstep(&mut self, py: Python<'_>, timeout: f64) -> PyResult<Lockstep> {
+        Lockstep::join(self, py, timeout)
+    }
+
     /// E-stop: every joint holds where it is; references are refused until `release()`.
     #[pyo3(signature = (timeout=2.0))]
     fn estop(&mut self, py: Python<'_>, timeout: f64) -> PyResult<String> {
@@ -635,12 +642,7 @@ pub struct Pose {
 impl Pose {
     fn open(robot: &mut Robot, py: Python<'_>, kind: RefKind) -> PyResult<Self> {
         let f = without_gil(py, || robot.current(1.0))?;
-        let mut limits = [None; NUM_SLOTS];
-        for (s, j) in f.joints.iter().enumerate() {
-            if j.flags & joint_flags::ACTIVE != 0 {
-                limits[s] = Some((j.lower, j.upper));
-            }
-        }
+        let limits = limits_of(&f);
         // A node of its own: a pose may outlive the robot object it came from.
         let endpoint = Endpoint::new(
             &robot.instance,
@@ -664,21 +666,7 @@ impl Pose {
     /// Sets `joint`'s goal, rad. Raises `KeyError` for an unknown joint, `ValueError` for a
     /// joint this robot lacks, a value that is not a finite number, or one outside its limits.
     fn __setitem__(&mut self, joint: &str, value: f64) -> PyResult<()> {
-        let s = slot(joint)?;
-        let name = JOINT_NAMES[s];
-        let Some((lo, hi)) = self.limits[s] else {
-            return Err(invalid(format!("joint {name}: not a joint of this robot")));
-        };
-        if !value.is_finite() {
-            return Err(invalid(format!(
-                "joint {name} = {value}: not a finite number"
-            )));
-        }
-        if !(lo..=hi).contains(&value) {
-            return Err(invalid(format!(
-                "joint {name} = {value}: outside its limits [{lo}, {hi}] rad"
-            )));
-        }
+        let s = checked_goal(&self.limits, joint, value)?;
         self.frame.set(s, value, self.mode);
         Ok(())
     }
@@ -731,6 +719,236 @@ impl Pose {
     /// Sends the goals set so far (a stream: call it every cycle or so).
     fn send(&mut self) -> PyResult<()> {
         self.sender.send(&self.frame).map_err(ipc_err)
+    }
+}
+
+/// The slot of `joint` if `value` may be its goal: a joint of this robot (`limits`), a finite
+/// number, inside its limits; otherwise the error that says which.
+fn checked_goal(
+    limits: &[Option<(f64, f64)>; NUM_SLOTS],
+    joint: &str,
+    value: f64,
+) -> PyResult<usize> {
+    let s = slot(joint)?;
+    let name = JOINT_NAMES[s];
+    let Some((lo, hi)) = limits[s] else {
+        return Err(invalid(format!("joint {name}: not a joint of this robot")));
+    };
+    if !value.is_finite() {
+        return Err(invalid(format!(
+            "joint {name} = {value}: not a finite number"
+        )));
+    }
+    if !(lo..=hi).contains(&value) {
+        return Err(invalid(format!(
+            "joint {name} = {value}: outside its limits [{lo}, {hi}] rad"
+        )));
+    }
+    Ok(s)
+}
+
+/// The joints a state says the robot has, with their limits.
+fn limits_of(f: &StateFrame) -> [Option<(f64, f64)>; NUM_SLOTS] {
+    let mut limits = [None; NUM_SLOTS];
+    for (s, j) in f.joints.iter().enumerate() {
+        if j.flags & joint_flags::ACTIVE != 0 {
+            limits[s] = Some((j.lower, j.upper));
+        }
+    }
+    limits
+}
+
+/// A controller in lock-step with hubod (`hubod --clock lockstep`): hubod begins each cycle only
+/// when this client answered the last state, so it sees every state, and the goals it sets before
+/// `step()` land in the next cycle, as they would in real time. A simulated run is deterministic.
+///
+/// ```python
+/// with robot.lockstep() as ls:
+///     s = ls.step()                      # the first state
+///     for _ in range(1000):
+///         ls["LAP"] = 0.001 * s.ft[3, 4] # goals from this state...
+///         s = ls.step()                  # ...answer it; the next state
+/// ```
+/// A state that does not follow the last one raises (hubod dropped this client: it did not
+/// answer within `lockstep.answer_timeout_s`); leaving (or the end of `with`) lets hubod run on
+/// without it.
+#[pyclass(unsendable, module = "hubo._hubo")]
+pub struct Lockstep {
+    sender: hubo_ipc::RefSender,
+    commands: hubo_ipc::CommandClient,
+    state: hubo_ipc::StateReader,
+    frame: RefFrame,
+    token: u64,
+    last: Option<u64>,
+    limits: [Option<(f64, f64)>; NUM_SLOTS],
+    mode: RefMode,
+    joined: bool,
+    _endpoint: Endpoint,
+}
+
+impl Lockstep {
+    fn join(robot: &mut Robot, py: Python<'_>, timeout: f64) -> PyResult<Self> {
+        let wait = seconds(timeout, "timeout")?;
+        robot.next_id += 1;
+        let endpoint = Endpoint::new(
+            &robot.instance,
+            &format!("py-lockstep-{}-{}", std::process::id(), robot.next_id),
+        )
+        .map_err(ipc_err)?;
+        let sender = endpoint.ref_sender().map_err(ipc_err)?;
+        let mut commands = endpoint.command_client().map_err(ipc_err)?;
+        let state = endpoint.state_reader().map_err(ipc_err)?;
+        // Unique among this hubod's clients: the process and the clock, within 2^53, never 0.
+        let token = (((u64::from(std::process::id()) << 32) ^ hubo_ipc::monotonic_ns())
+            & ((1 << 53) - 1))
+            | 1;
+        let mut req = CommandRequest::new(robot.next_id, CommandCode::Lockstep, ALL_JOINTS);
+        req.args[0] = 1.0;
+        req.args[1] = token as f64;
+        let reply = without_gil(py, || commands.call(req, wait)).map_err(ipc_err)?;
+        match reply.status() {
+            Some(CommandStatus::Ok) => {}
+            Some(CommandStatus::Invalid) => return Err(invalid(reply.message().to_owned())),
+            _ => return Err(Refused::new_err(reply.message().to_owned())),
+        }
+        let mut frame = RefFrame::empty(RefKind::Stream);
+        frame.lockstep_token = token;
+        Ok(Self {
+            sender,
+            commands,
+            state,
+            frame,
+            token,
+            last: None,
+            limits: [None; NUM_SLOTS],
+            mode: RefMode::Filter,
+            joined: true,
+            _endpoint: endpoint,
+        })
+    }
+
+    fn leave_now(&mut self, timeout: Duration) -> Result<(), IpcError> {
+        if !self.joined {
+            return Ok(());
+        }
+        self.joined = false;
+        let mut req = CommandRequest::new(0, CommandCode::Lockstep, ALL_JOINTS);
+        req.args[1] = self.token as f64;
+        self.commands.call(req, timeout).map(|_| ())
+    }
+}
+
+impl Drop for Lockstep {
+    /// A client that goes away leaves, so hubod does not wait for it.
+    fn drop(&mut self) {
+        let _ = self.leave_now(Duration::from_millis(500));
+    }
+}
+
+#[pymethods]
+impl Lockstep {
+    /// Sets `joint`'s goal for the next cycle, rad (checked as a pose's is). Goals stay set and
+    /// go with every answer.
+    fn __setitem__(&mut self, joint: &str, value: f64) -> PyResult<()> {
+        if self.last.is_none() {
+            return Err(invalid(
+                "no state yet: call step() first (its limits check the goals)",
+            ));
+        }
+        let s = checked_goal(&self.limits, joint, value)?;
+        self.frame.set(s, value, self.mode);
+        Ok(())
+    }
+
+    /// "filter" (default) or "direct", for joints set from now on.
+    #[getter]
+    fn mode(&self) -> &'static str {
+        match self.mode {
+            RefMode::Direct => "direct",
+            _ => "filter",
+        }
+    }
+
+    #[setter]
+    fn set_mode(&mut self, mode: &str) -> PyResult<()> {
+        self.mode = match mode {
+            "filter" => RefMode::Filter,
+            "direct" => RefMode::Direct,
+            m => return Err(invalid(format!("mode '{m}': must be 'filter' or 'direct'"))),
+        };
+        Ok(())
+    }
+
+    /// The last state's cycle number (None before the first step).
+    #[getter]
+    fn seq(&self) -> Option<u64> {
+        self.last
+    }
+
+    /// Answers the last state with the goals set so far, then waits for the next state (at the
+    /// first step: any new one). Raises `HuboError` if a state was skipped (hubod dropped this
+    /// client), `Timeout` if none came within `timeout` s.
+    #[pyo3(signature = (timeout=10.0))]
+    fn step(&mut self, py: Python<'_>, timeout: f64) -> PyResult<State> {
+        if !self.joined {
+            return Err(HuboError::new_err("this lock-step client has left"));
+        }
+        let wait = seconds(timeout, "timeout")?;
+        if let Some(seq) = self.last {
+            self.frame.answers_seq = seq;
+            self.sender.send(&self.frame).map_err(ipc_err)?;
+        }
+        let after = self.last.unwrap_or(0);
+        let deadline = Instant::now() + wait;
+        let f = loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let reader = &self.state;
+            match without_gil(py, || reader.wait(left.min(Duration::from_millis(200)))) {
+                Ok(Some(f)) if f.header.seq > after => break f,
+                Ok(_) if left.is_zero() => {
+                    return Err(Timeout::new_err(format!(
+                        "no state after cycle {after} within {timeout} s (is hubod running, in lock-step?)"
+                    )));
+                }
+                Ok(_) => {}
+                Err(e) => return Err(ipc_err(e)),
+            }
+            py.check_signals()?;
+        };
+        if let Some(seq) = self.last
+            && f.header.seq != seq + 1
+        {
+            return Err(HuboError::new_err(format!(
+                "state {} came after state {seq}: {} skipped, so hubod dropped this client (it did not answer within lockstep.answer_timeout_s)",
+                f.header.seq,
+                f.header.seq - seq - 1
+            )));
+        }
+        if self.last.is_none() {
+            self.limits = limits_of(&f);
+        }
+        self.last = Some(f.header.seq);
+        Ok(State::new(f))
+    }
+
+    /// Leaves lock-step: hubod runs on without waiting for this client.
+    fn leave(&mut self, py: Python<'_>) -> PyResult<()> {
+        without_gil(py, || self.leave_now(Duration::from_secs(2))).map_err(ipc_err)
+    }
+
+    fn __enter__(slf: PyRef<'_, Self>) -> PyRef<'_, Self> {
+        slf
+    }
+
+    fn __exit__(
+        &mut self,
+        py: Python<'_>,
+        _kind: Option<Py<PyAny>>,
+        _value: Option<Py<PyAny>>,
+        _traceback: Option<Py<PyAny>>,
+    ) -> PyResult<bool> {
+        self.leave(py)?;
+        Ok(false)
     }
 }
 
@@ -982,6 +1200,7 @@ fn _hubo(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Robot>()?;
     m.add_class::<Pose>()?;
     m.add_class::<State>()?;
+    m.add_class::<Lockstep>()?;
     m.add("HuboError", py.get_type::<HuboError>())?;
     m.add("NoDaemon", py.get_type::<NoDaemon>())?;
     m.add("Timeout", py.get_type::<Timeout>())?;

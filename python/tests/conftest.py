@@ -44,8 +44,11 @@ class Process:
                 self.proc.wait()
 
 
-def start_hubod(tmp_path: pathlib.Path, tag: str, *extra: str) -> tuple[str, Process]:
-    """hubod on a fresh instance, waited for until its state is readable."""
+def start_hubod(
+    tmp_path: pathlib.Path, tag: str, *extra: str, first_state: bool = True
+) -> tuple[str, Process]:
+    """hubod on a fresh instance, waited for until its state is readable (or, without
+    `first_state`, until its channels exist: a lock-step hubod waits for its clients first)."""
     inst = unique_instance(tag)
     d = Process(
         [str(BIN / "hubod"), "--instance", inst, "--no-rt", *extra], tmp_path / f"{inst}.log"
@@ -55,7 +58,9 @@ def start_hubod(tmp_path: pathlib.Path, tag: str, *extra: str) -> tuple[str, Pro
         if d.proc.poll() is not None:
             raise RuntimeError(f"hubod exited at start:\n{d.text()}")
         try:
-            hubo.connect(inst).state(timeout=0.5)
+            r = hubo.connect(inst)
+            if first_state:
+                r.state(timeout=0.5)
             return inst, d
         except hubo.HuboError:
             if time.monotonic() > deadline:

@@ -26,7 +26,7 @@ const JOINT_FLAG_NAMES: [(u32, &str); 13] = [
 ];
 
 /// Daemon flag bits and their names in JSON.
-const DAEMON_FLAG_NAMES: [(u32, &str); 8] = [
+const DAEMON_FLAG_NAMES: [(u32, &str); 9] = [
     (daemon_flags::RUNNING, "running"),
     (daemon_flags::STOPPING, "stopping"),
     (daemon_flags::ESTOP, "estop"),
@@ -35,6 +35,7 @@ const DAEMON_FLAG_NAMES: [(u32, &str); 8] = [
     (daemon_flags::DMA_LATENCY, "dma_latency"),
     (daemon_flags::BACKEND_ERROR, "backend_error"),
     (daemon_flags::LOCKSTEP, "lockstep"),
+    (daemon_flags::LOCKSTEP_HELD, "lockstep_held"),
 ];
 
 fn names_of(table: &[(u32, &'static str)], flags: u32) -> Vec<&'static str> {
@@ -113,7 +114,8 @@ pub fn json(f: &StateFrame, instance: &str, all: bool) -> Value {
         "timing": {"period_ns": t.period_ns, "wake_latency_ns": t.wake_latency_ns, "read_ns": t.read_ns,
             "estimate_ns": t.estimate_ns, "update_ns": t.update_ns, "control_ns": t.control_ns, "write_ns": t.write_ns, "cycle_period_ns": t.cycle_period_ns,
             "overruns": t.overruns, "missed_deadlines": t.missed_deadlines, "log_dropped": t.log_dropped,
-            "state_dropped": t.state_dropped, "channel_restarts": t.channel_restarts},
+            "state_dropped": t.state_dropped, "channel_restarts": t.channel_restarts,
+            "lockstep_wait_ns": t.lockstep_wait_ns, "lockstep_timeouts": t.lockstep_timeouts},
         "rejections": rejections,
         "joints": joints,
         "ft": ft,
