@@ -42,6 +42,8 @@ if [ "$all" = 1 ]; then
   command -v systemd-analyze >/dev/null 2>&1 || need_apt+=(systemd)
   command -v chromium >/dev/null 2>&1 || need_apt+=(chromium)
   command -v parallel >/dev/null 2>&1 || need_apt+=(parallel)
+  # The remote tests make network namespaces and a veth pair (ip netns, ip link).
+  command -v ip >/dev/null 2>&1 || need_apt+=(iproute2)
   # The CAN tests need the kernel's vcan. Without it here, tests/vcan/run.sh boots Debian's
   # kernel in QEMU instead: install that (and a static busybox for the guest's initramfs).
   if ! { ip link show vcan0 >/dev/null 2>&1 || modinfo vcan >/dev/null 2>&1; }; then
@@ -62,6 +64,14 @@ if [ ${#need_apt[@]} -gt 0 ]; then
   "${sudo[@]}" apt-get update -qq
   "${sudo[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${need_apt[@]}"
 fi
+# Whether every named PyPI package is in venv $1 (`pip show A B` succeeds when any one is).
+all_installed() {
+  local venv=$1 name
+  shift
+  for name in "$@"; do
+    "$venv/bin/pip" show -q "$name" >/dev/null 2>&1 || return 1
+  done
+}
 command -v cargo >/dev/null 2>&1 || { echo "setup: cargo not found; install Rust (rustup) first" >&2; exit 2; }
 if [ "$viewer" = 1 ]; then
   rerun_version=0.36.3   # = the rerun crate in tools/Cargo.toml
@@ -72,7 +82,7 @@ if [ "$viewer" = 1 ]; then
   [ "$all" = 1 ] && want=("rerun-sdk[datafusion]==$rerun_version" "playwright==1.66.0")
   names=("${want[@]%%==*}"); names=("${names[@]%%\[*}")
   [ "$all" = 1 ] && names+=(datafusion)
-  if ! "$venv/bin/pip" show -q "${names[@]}" >/dev/null 2>&1 \
+  if ! all_installed "$venv" "${names[@]}" \
       || [ "$("$venv/bin/rerun" --version 2>/dev/null | awk '{print $2}')" != "$rerun_version" ]; then
     echo "setup: installing ${want[*]} into $venv (pip)"
     "$venv/bin/pip" install -q --disable-pip-version-check "${want[@]}"
@@ -84,7 +94,7 @@ if [ "$python" = 1 ]; then
   venv="$(cd "$(dirname "$0")/.." && pwd)/.venv"
   [ -x "$venv/bin/pip" ] || python3 -m venv "$venv"
   want=("maturin==1.16.0" "numpy>=1.21" "pytest>=7")
-  if ! "$venv/bin/pip" show -q maturin numpy pytest >/dev/null 2>&1; then
+  if ! all_installed "$venv" maturin numpy pytest; then
     echo "setup: installing ${want[*]} into $venv (pip)"
     "$venv/bin/pip" install -q --disable-pip-version-check "${want[@]}"
   fi

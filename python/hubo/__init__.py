@@ -2,6 +2,7 @@
 
     import hubo
     robot = hubo.connect()            # $HUBO_INSTANCE, else "hubo"
+    # or hubo.connect(remote="tcp/robot:7447", user="operator", password_file="~/.hubo-pw")
     s = robot.state()                 # the latest state
     s.positions                       # numpy array, one entry per joint slot
     s.joint("REB")["position"]
@@ -58,9 +59,23 @@ __all__ = [
 ]
 
 
-def connect(instance: Optional[str] = None) -> Robot:
-    """A connection to hubod on `instance` (default: $HUBO_INSTANCE, else "hubo")."""
-    return Robot(instance)
+def connect(
+    instance: Optional[str] = None,
+    remote: Optional[str] = None,
+    user: Optional[str] = None,
+    password_file: Optional[Union[str, os.PathLike]] = None,
+    tls_ca: Optional[str] = None,
+) -> Robot:
+    """A connection to hubod on `instance` (default: $HUBO_INSTANCE, else "hubo").
+
+    On this machine by default; with `remote="tcp/HOST:7447"` through the hubo-bridge there, as
+    `user` (default: $HUBO_USER) with the password in `password_file`. Over the network a pose is
+    a stream (hubod holds its joints when the link drops); trajectories and lock-step raise
+    Refused there.
+    """
+    if remote is not None and user is None:
+        user = os.environ.get("HUBO_USER")
+    return Robot(instance, remote, user, password_file, tls_ca)
 
 
 def run_trajectory(

@@ -1,6 +1,7 @@
 """Type stubs of hubo._hubo, the Rust half of the hubo package."""
 
-from typing import Any, Callable, Optional
+import os
+from typing import Any, Callable, Optional, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -69,7 +70,16 @@ class Robot:
     """A connection to the hubod of one instance (one per thread)."""
 
     instance: str
-    def __init__(self, instance: Optional[str] = None) -> None: ...
+    remote: bool
+    def __init__(
+        self,
+        instance: Optional[str] = None,
+        remote: Optional[str] = None,
+        user: Optional[str] = None,
+        password_file: Optional[Union[str, os.PathLike[str]]] = None,
+        tls_ca: Optional[str] = None,
+    ) -> None: ...
+    def link_stats(self) -> Optional[dict[str, float]]: ...
     def state(self, timeout: float = 1.0) -> State: ...
     def next_state(self, after: Optional[int] = None, timeout: float = 1.0) -> State: ...
     def pose(self) -> Pose: ...

@@ -3,6 +3,8 @@
 //! crates: the state as typed objects and numpy arrays, poses and streams checked before they
 //! are sent, commands and trajectories with hubod's own refusals raised as exceptions.
 
+use std::cell::RefCell;
+use std::rc::Rc;
 use std::time::{Duration, Instant};
 
 use hubo_ipc::wire::{
@@ -72,31 +74,88 @@ fn slot(name: &str) -> PyResult<usize> {
 #[pyclass(unsendable, module = "hubo._hubo")]
 pub struct Robot {
     instance: Instance,
-    // Ports first: they drop before their node.
-    state: hubo_ipc::StateReader,
-    commands: Option<hubo_ipc::CommandClient>,
-    trajs: Option<hubo_ipc::TrajClient>,
-    stability: Option<hubo_ipc::StabilityReader>,
-    endpoint: Endpoint,
+    link: Link,
     /// The newest state seen, for `next_state`.
     last_seq: u64,
     /// Ids of requests sent by this connection.
     next_id: u64,
 }
 
+/// How a `Robot` reaches hubod.
+enum Link {
+    /// This machine's shared memory.
+    Local(Box<Local>),
+    /// A hubo-bridge over the network (shared with the poses made from it).
+    Remote(Rc<RefCell<hubo_remote::Remote>>),
+}
+
+/// The shared-memory ports, opened as they are first needed.
+struct Local {
+    // Ports first: they drop before their node.
+    state: hubo_ipc::StateReader,
+    commands: Option<hubo_ipc::CommandClient>,
+    trajs: Option<hubo_ipc::TrajClient>,
+    stability: Option<hubo_ipc::StabilityReader>,
+    endpoint: Endpoint,
+}
+
+/// A remote failure as a Python exception.
+fn remote_err(e: anyhow::Error) -> PyErr {
+    HuboError::new_err(format!("{e:#}"))
+}
+
 impl Robot {
+    /// The next state within `timeout` (`None`: none came); a local one must be fresh.
+    fn wait_frame(&mut self, timeout: Duration) -> PyResult<Option<StateFrame>> {
+        let f = match &mut self.link {
+            Link::Local(l) => l.state.wait(timeout).map_err(ipc_err)?,
+            Link::Remote(r) => r
+                .borrow_mut()
+                .next_state(timeout)
+                .map_err(remote_err)?
+                .map(|b| *b),
+        };
+        if let Some(f) = &f {
+            match &self.link {
+                Link::Local(_) => hubo_tools::connect::check_live(f, &self.instance)
+                    .map_err(|e| NoDaemon::new_err(e.to_string()))?,
+                // Another machine's clock: the bridge stops passing on a stale hubod's states.
+                Link::Remote(_) if f.daemon_flags & daemon_flags::STOPPING != 0 => {
+                    return Err(NoDaemon::new_err(format!(
+                        "hubod on instance '{}' has stopped",
+                        self.instance.name()
+                    )));
+                }
+                Link::Remote(_) => {}
+            }
+        }
+        Ok(f)
+    }
+
     fn current(&mut self, timeout: f64) -> PyResult<StateFrame> {
         let timeout = seconds(timeout, "timeout")?;
-        let f = self.state.wait(timeout).map_err(ipc_err)?.ok_or_else(|| {
-            NoDaemon::new_err(format!(
+        let f = self.wait_frame(timeout)?.ok_or_else(|| match &self.link {
+            Link::Local(_) => NoDaemon::new_err(format!(
                 "no hubod is running on instance '{}' (its channels exist, but no state came within {timeout:?}); start it with `hubod`",
                 self.instance.name()
-            ))
+            )),
+            Link::Remote(_) => NoDaemon::new_err(format!(
+                "no state through the bridge within {timeout:?}: is hubod running on instance '{}' beside it?",
+                self.instance.name()
+            )),
         })?;
-        hubo_tools::connect::check_live(&f, &self.instance)
-            .map_err(|e| NoDaemon::new_err(e.to_string()))?;
         self.last_seq = self.last_seq.max(f.header.seq);
         Ok(f)
+    }
+
+    /// The local ports, or the refusal of `what` over the network.
+    fn local(&mut self, what: &str) -> PyResult<&mut Local> {
+        match &mut self.link {
+            Link::Local(l) => Ok(l),
+            Link::Remote(_) => Err(Refused::new_err(format!(
+                "{what} works on hubod's machine only, not through hubo-bridge"
+            ))),
+        }
     }
 
     fn command(
@@ -106,13 +165,21 @@ impl Robot {
         timeout: f64,
     ) -> PyResult<String> {
         let timeout = seconds(timeout, "timeout")?;
-        if self.commands.is_none() {
-            self.commands = Some(self.endpoint.command_client().map_err(ipc_err)?);
-        }
         self.next_id += 1;
         req.id = self.next_id;
-        let client = self.commands.as_mut().expect("opened above");
-        let reply = without_gil(py, || client.call(req, timeout)).map_err(ipc_err)?;
+        let reply = match &mut self.link {
+            Link::Local(l) => {
+                if l.commands.is_none() {
+                    l.commands = Some(l.endpoint.command_client().map_err(ipc_err)?);
+                }
+                let client = l.commands.as_mut().expect("opened above");
+                without_gil(py, || client.call(req, timeout)).map_err(ipc_err)?
+            }
+            Link::Remote(r) => {
+                let r = r.borrow();
+                without_gil(py, || r.command(&req, timeout)).map_err(remote_err)?
+            }
+        };
         match reply.status() {
             Some(CommandStatus::Ok) => Ok(reply.message().to_owned()),
             Some(CommandStatus::Invalid) => Err(invalid(reply.message().to_owned())),
@@ -134,12 +201,13 @@ impl Robot {
     }
 
     fn traj_call(&mut self, py: Python<'_>, mut req: Box<TrajRequest>) -> PyResult<(u64, String)> {
-        if self.trajs.is_none() {
-            self.trajs = Some(self.endpoint.traj_client().map_err(ipc_err)?);
-        }
         self.next_id += 1;
         req.id = self.next_id;
-        let client = self.trajs.as_mut().expect("opened above");
+        let l = self.local("a trajectory")?;
+        if l.trajs.is_none() {
+            l.trajs = Some(l.endpoint.traj_client().map_err(ipc_err)?);
+        }
+        let client = l.trajs.as_mut().expect("opened above");
         let reply =
             without_gil(py, || client.call(*req, Duration::from_secs(3))).map_err(ipc_err)?;
         match reply.status() {
@@ -204,24 +272,93 @@ fn on_off(on: bool) -> f64 {
 
 #[pymethods]
 impl Robot {
-    /// Connects to hubod on `instance` (default: $HUBO_INSTANCE, else "hubo").
+    /// Connects to hubod on `instance` (default: $HUBO_INSTANCE, else "hubo"): on this machine,
+    /// or with `remote` ("tcp/HOST:7447", "tls/HOST:7447") through the hubo-bridge there, as
+    /// `user` with the password in `password_file` (`tls_ca`: the CA of a tls/ bridge). Over the
+    /// network every pose is a stream (held when the link drops); trajectories and lock-step
+    /// are refused there.
     #[new]
-    #[pyo3(signature = (instance=None))]
-    fn new(instance: Option<&str>) -> PyResult<Self> {
+    #[pyo3(signature = (instance=None, remote=None, user=None, password_file=None, tls_ca=None))]
+    fn new(
+        py: Python<'_>,
+        instance: Option<&str>,
+        remote: Option<&str>,
+        user: Option<&str>,
+        password_file: Option<std::path::PathBuf>,
+        tls_ca: Option<String>,
+    ) -> PyResult<Self> {
         let instance = Instance::resolve(instance).map_err(ipc_err)?;
-        let endpoint =
-            Endpoint::new(&instance, &format!("py-{}", std::process::id())).map_err(ipc_err)?;
-        let state = endpoint.state_reader().map_err(ipc_err)?;
+        let link = match remote {
+            None if user.is_some() || password_file.is_some() || tls_ca.is_some() => {
+                return Err(invalid(
+                    "user, password_file and tls_ca are for remote= (a hubo-bridge)",
+                ));
+            }
+            None => {
+                let endpoint = Endpoint::new(&instance, &format!("py-{}", std::process::id()))
+                    .map_err(ipc_err)?;
+                let state = endpoint.state_reader().map_err(ipc_err)?;
+                Link::Local(Box::new(Local {
+                    state,
+                    commands: None,
+                    trajs: None,
+                    stability: None,
+                    endpoint,
+                }))
+            }
+            Some(endpoint) => {
+                let credentials = match (user, password_file) {
+                    (Some(user), Some(file)) => Some(hubo_remote::Credentials {
+                        user: user.to_owned(),
+                        password: hubo_remote::Credentials::password_from(&file)
+                            .map_err(|e| invalid(format!("{e:#}")))?,
+                    }),
+                    (None, None) => None,
+                    (Some(_), None) => return Err(invalid("user needs password_file")),
+                    (None, Some(_)) => return Err(invalid("password_file needs user")),
+                };
+                let tls = hubo_remote::Tls {
+                    root_ca: tls_ca,
+                    ..hubo_remote::Tls::default()
+                };
+                let name = instance.name().to_owned();
+                let r = py
+                    .detach(|| {
+                        hubo_remote::Remote::connect(endpoint, &name, credentials.as_ref(), &tls)
+                    })
+                    .map_err(|e| NoDaemon::new_err(format!("{e:#}")))?;
+                Link::Remote(Rc::new(RefCell::new(r)))
+            }
+        };
         Ok(Self {
             instance,
-            state,
-            commands: None,
-            trajs: None,
-            stability: None,
-            endpoint,
+            link,
             last_seq: 0,
             next_id: 0,
         })
+    }
+
+    /// Whether this connection goes through a hubo-bridge (else: this machine's shared memory).
+    #[getter]
+    fn remote(&self) -> bool {
+        matches!(self.link, Link::Remote(_))
+    }
+
+    /// The link to a remote bridge: round trip (a fresh ping), states received and missed, drop
+    /// rate; None on this machine.
+    fn link_stats(&mut self, py: Python<'_>) -> PyResult<Option<Py<PyDict>>> {
+        let Link::Remote(r) = &self.link else {
+            return Ok(None);
+        };
+        let mut r = r.borrow_mut();
+        let _ = without_gil(py, || r.ping(Duration::from_secs(1)));
+        let l = r.link();
+        let d = PyDict::new(py);
+        d.set_item("rtt_s", l.rtt_s)?;
+        d.set_item("received", l.received)?;
+        d.set_item("missed", l.missed)?;
+        d.set_item("drop_rate", l.drop_rate())?;
+        Ok(Some(d.unbind()))
     }
 
     /// The instance's name.
@@ -247,11 +384,9 @@ impl Robot {
         let deadline = Instant::now() + wait;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
-            let got = without_gil(py, || self.state.wait(left)).map_err(ipc_err)?;
+            let got = without_gil(py, || self.wait_frame(left))?;
             match got {
                 Some(f) if f.header.seq > after || f.header.seq < after.saturating_sub(1 << 32) => {
-                    hubo_tools::connect::check_live(&f, &self.instance)
-                        .map_err(|e| NoDaemon::new_err(e.to_string()))?;
                     self.last_seq = f.header.seq;
                     return Ok(State::new(f));
                 }
@@ -540,7 +675,7 @@ impl Robot {
             without_gil(py, || {
                 let until = Instant::now() + Duration::from_secs(1);
                 while Instant::now() < until {
-                    match self.state.wait(Duration::from_millis(200)) {
+                    match self.wait_frame(Duration::from_millis(200)) {
                         Ok(Some(n)) if n.header.seq != seq => return,
                         Ok(_) => {}
                         Err(_) => return,
@@ -555,13 +690,21 @@ impl Robot {
     #[pyo3(signature = (timeout=1.0))]
     fn stability(&mut self, py: Python<'_>, timeout: f64) -> PyResult<Py<PyDict>> {
         let wait = seconds(timeout, "timeout")?;
-        if self.stability.is_none() {
-            self.stability = Some(self.endpoint.stability_reader().map_err(ipc_err)?);
-        }
-        let reader = self.stability.as_ref().expect("opened above");
-        let f = without_gil(py, || reader.wait(wait))
-            .map_err(ipc_err)?
-            .ok_or_else(|| Timeout::new_err(format!("no stability result within {timeout} s")))?;
+        let got = match &mut self.link {
+            Link::Local(l) => {
+                if l.stability.is_none() {
+                    l.stability = Some(l.endpoint.stability_reader().map_err(ipc_err)?);
+                }
+                let reader = l.stability.as_ref().expect("opened above");
+                without_gil(py, || reader.wait(wait)).map_err(ipc_err)?
+            }
+            Link::Remote(r) => {
+                let r = r.borrow();
+                without_gil(py, || r.stability(wait)).map_err(remote_err)?
+            }
+        };
+        let f =
+            got.ok_or_else(|| Timeout::new_err(format!("no stability result within {timeout} s")))?;
         stability_dict(py, &f)
     }
 }
@@ -631,32 +774,43 @@ fn stability_dict(py: Python<'_>, f: &StabilityFrame) -> PyResult<Py<PyDict>> {
 /// being dropped by hubod.
 #[pyclass(unsendable, module = "hubo._hubo")]
 pub struct Pose {
-    sender: hubo_ipc::RefSender,
+    sender: PoseSender,
     frame: RefFrame,
     /// The robot's joints and limits (from its state when the pose was made).
     limits: [Option<(f64, f64)>; NUM_SLOTS],
     mode: RefMode,
-    _endpoint: Endpoint,
+}
+
+/// Where a pose goes.
+enum PoseSender {
+    /// A sender of its own, on a node of its own: a pose may outlive the robot it came from.
+    Local(Box<(hubo_ipc::RefSender, Endpoint)>),
+    /// Through the robot's bridge (which makes it a stream).
+    Remote(Rc<RefCell<hubo_remote::Remote>>),
 }
 
 impl Pose {
     fn open(robot: &mut Robot, py: Python<'_>, kind: RefKind) -> PyResult<Self> {
         let f = without_gil(py, || robot.current(1.0))?;
         let limits = limits_of(&f);
-        // A node of its own: a pose may outlive the robot object it came from.
-        let endpoint = Endpoint::new(
-            &robot.instance,
-            &format!("py-pose-{}-{}", std::process::id(), robot.next_id),
-        )
-        .map_err(ipc_err)?;
         robot.next_id += 1;
-        let sender = endpoint.ref_sender().map_err(ipc_err)?;
+        let sender = match &robot.link {
+            Link::Local(_) => {
+                let endpoint = Endpoint::new(
+                    &robot.instance,
+                    &format!("py-pose-{}-{}", std::process::id(), robot.next_id),
+                )
+                .map_err(ipc_err)?;
+                let sender = endpoint.ref_sender().map_err(ipc_err)?;
+                PoseSender::Local(Box::new((sender, endpoint)))
+            }
+            Link::Remote(r) => PoseSender::Remote(r.clone()),
+        };
         Ok(Self {
             sender,
             frame: RefFrame::empty(kind),
             limits,
             mode: RefMode::Filter,
-            _endpoint: endpoint,
         })
     }
 }
@@ -718,7 +872,10 @@ impl Pose {
 
     /// Sends the goals set so far (a stream: call it every cycle or so).
     fn send(&mut self) -> PyResult<()> {
-        self.sender.send(&self.frame).map_err(ipc_err)
+        match &mut self.sender {
+            PoseSender::Local(port) => port.0.send(&self.frame).map_err(ipc_err),
+            PoseSender::Remote(r) => r.borrow_mut().send_ref(&self.frame).map_err(remote_err),
+        }
     }
 }
 
@@ -789,6 +946,7 @@ pub struct Lockstep {
 impl Lockstep {
     fn join(robot: &mut Robot, py: Python<'_>, timeout: f64) -> PyResult<Self> {
         let wait = seconds(timeout, "timeout")?;
+        robot.local("lock-step")?;
         robot.next_id += 1;
         let endpoint = Endpoint::new(
             &robot.instance,

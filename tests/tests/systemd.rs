@@ -26,7 +26,11 @@ fn unit_here(name: &str, dir: &std::path::Path) -> std::path::PathBuf {
 fn the_units_verify_cleanly_and_hubod_is_well_confined() {
     let dir = std::env::temp_dir().join(format!("units-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    for name in ["hubod.service", "hubo-stability.service"] {
+    for name in [
+        "hubod.service",
+        "hubo-stability.service",
+        "hubo-bridge.service",
+    ] {
         let path = unit_here(name, &dir);
         let out = Command::new("systemd-analyze")
             .arg("verify")
@@ -64,6 +68,25 @@ fn the_units_verify_cleanly_and_hubod_is_well_confined() {
 }
 
 #[test]
+fn only_the_bridge_may_use_the_network() {
+    let unit = |name: &str| {
+        std::fs::read_to_string(
+            concat!(env!("CARGO_MANIFEST_DIR"), "/../systemd/").to_owned() + name,
+        )
+        .unwrap()
+    };
+    for name in ["hubod.service", "hubo-stability.service"] {
+        let text = unit(name);
+        assert!(text.contains("\nIPAddressDeny=any\n"), "{name}");
+        assert!(!text.contains("AF_INET"), "{name}");
+    }
+    let bridge = unit("hubo-bridge.service");
+    assert!(!bridge.lines().any(|l| l.starts_with("IPAddressDeny")));
+    assert!(bridge.contains("\nRestrictAddressFamilies=AF_UNIX AF_INET AF_INET6 AF_NETLINK\n"));
+    assert!(bridge.contains("--users /etc/hubo/bridge-users"));
+}
+
+#[test]
 fn install_copies_units_and_config_and_never_overwrites_a_changed_config() {
     let root = std::env::temp_dir().join(format!("hubo-root-{}", std::process::id()));
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../systemd/install.sh");
@@ -92,12 +115,26 @@ fn install_copies_units_and_config_and_never_overwrites_a_changed_config() {
         "etc/systemd/system/hubod.service",
         "etc/systemd/system/hubo-stability.service",
         "usr/local/bin/hubod",
+        "usr/local/bin/hubo-bridge",
+        "etc/systemd/system/hubo-bridge.service",
         "etc/tmpfiles.d/hubo.conf",
     ] {
         assert!(root.join(f).exists(), "{f}");
     }
+    // The bridge's users: the owner's alone, one operator with a random password, kept after.
+    use std::os::unix::fs::PermissionsExt;
+    let users = root.join("etc/hubo/bridge-users");
+    let mode = std::fs::metadata(&users).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode, 0o600, "bridge-users mode {mode:o}");
+    let first = std::fs::read_to_string(&users).unwrap();
+    let password = first
+        .lines()
+        .find_map(|l| l.strip_prefix("operator:"))
+        .unwrap_or_else(|| panic!("no operator in {first}"));
+    assert!(password.len() >= 20, "password {password:?}");
     let conf = root.join("etc/hubo/hubod.toml");
     assert!(run().contains("unchanged"));
+    assert_eq!(std::fs::read_to_string(&users).unwrap(), first);
     std::fs::write(&conf, "period_s = 0.005\n").unwrap();
     assert!(run().contains("was changed: kept it"));
     assert_eq!(

@@ -17,6 +17,8 @@ struct Cli {
     /// Which hubod to talk to [default: $HUBO_INSTANCE, else "hubo"].
     #[arg(long, global = true, value_name = "NAME")]
     instance: Option<String>,
+    #[command(flatten)]
+    remote: command::remote::RemoteArgs,
     #[command(subcommand)]
     command: Command,
 }
@@ -65,7 +67,16 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = hubo_ipc::Instance::resolve(cli.instance.as_deref())
         .map_err(anyhow::Error::from)
-        .and_then(|instance| match cli.command {
+        .and_then(|instance| match (cli.command, cli.remote.remote.is_some()) {
+            (Command::Read(a), true) => command::read::run_remote(&instance, &cli.remote, a),
+            (Command::Pose(a), true) => command::pose::run_remote(&instance, &cli.remote, a),
+            (Command::Cmd(a), true) => command::remote::connect(&instance, &cli.remote)
+                .and_then(|r| command::cmd::run_remote(&instance, r, a)),
+            (Command::Bench(a), true) => command::bench::run_remote(&instance, &cli.remote, a),
+            (_, true) => Err(anyhow::anyhow!(
+                "--remote works with read, pose, cmd and bench remote (the others need this machine's shared memory)"
+            )),
+            (command, false) => match command {
             Command::Read(a) => command::read::run(&instance, a),
             Command::Pose(a) => command::pose::run(&instance, a),
             Command::Cmd(a) => command::cmd::run(&instance, a),
@@ -85,6 +96,7 @@ fn main() -> ExitCode {
             // In-process simulators: no hubod involved.
             Command::Experiment(a) => command::experiment::run(a),
             Command::Ladder(a) => command::ladder::run(a),
+            },
         });
     hubo_tools::exit::report(result)
 }

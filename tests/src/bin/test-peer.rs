@@ -35,6 +35,29 @@ enum Mode {
         #[arg(long, default_value_t = 3600.0)]
         duration: f64,
     },
+    /// [`Mode::Stream`] from another machine: through hubo-bridge at `endpoint` (Zenoh),
+    /// authenticated as `user` with the password in `password_file`; carries on through a link
+    /// that drops and comes back (Zenoh reconnects the session).
+    RemoteStream {
+        #[arg(long)]
+        endpoint: String,
+        #[arg(long)]
+        user: String,
+        #[arg(long)]
+        password_file: std::path::PathBuf,
+        #[arg(long)]
+        joint: String,
+        #[arg(long, allow_negative_numbers = true)]
+        center: f64,
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        amplitude: f64,
+        #[arg(long, default_value_t = 0.5)]
+        freq: f64,
+        #[arg(long, default_value_t = 100.0)]
+        rate: f64,
+        #[arg(long, default_value_t = 3600.0)]
+        duration: f64,
+    },
     /// Sends bad frames of every kind mixed with valid frames that jump between REB's limits.
     Rogue {
         #[arg(long, default_value_t = 2.0)]
@@ -130,6 +153,47 @@ fn scribble(instance: &Instance, duration: f64, seed: u64) {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     let instance = Instance::new(&cli.instance)?;
+    if let Mode::RemoteStream {
+        endpoint,
+        user,
+        password_file,
+        joint,
+        center,
+        amplitude,
+        freq,
+        rate,
+        duration,
+    } = &cli.mode
+    {
+        let password = hubo_remote::Credentials::password_from(password_file)?;
+        let credentials = hubo_remote::Credentials {
+            user: user.clone(),
+            password,
+        };
+        let mut remote = hubo_remote::Remote::connect(
+            endpoint,
+            instance.name(),
+            Some(&credentials),
+            &hubo_remote::Tls::default(),
+        )?;
+        let slot = slot_of(joint).context("joint")?;
+        let period = Duration::from_secs_f64(1.0 / rate);
+        let start = Instant::now();
+        println!("streaming");
+        while start.elapsed().as_secs_f64() < *duration {
+            let t = start.elapsed().as_secs_f64();
+            let mut f = RefFrame::empty(RefKind::Stream);
+            f.set(
+                slot,
+                center + amplitude * (2.0 * std::f64::consts::PI * freq * t).sin(),
+                RefMode::Direct,
+            );
+            // A dropped link is the point of some tests: keep sending.
+            let _ = remote.send_ref(&f);
+            std::thread::sleep(period);
+        }
+        return Ok(());
+    }
     if let Mode::Scribble { duration, seed } = cli.mode {
         scribble(&instance, duration, seed);
         return Ok(());
@@ -161,7 +225,9 @@ fn main() -> Result<()> {
             }
         }
         Mode::Hold { duration } => std::thread::sleep(Duration::from_secs_f64(duration)),
-        Mode::Scribble { .. } => unreachable!("handled above, without iceoryx2"),
+        Mode::Scribble { .. } | Mode::RemoteStream { .. } => {
+            unreachable!("handled above, without hubod's shared memory")
+        }
         Mode::Random { duration, seed } => {
             let mut rng = XorShift(seed.max(1));
             let mut i = 0u64;

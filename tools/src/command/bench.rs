@@ -12,7 +12,7 @@ use hubo_tools::connect::Client;
 use hubo_tools::stats::Summary;
 use serde_json::json;
 
-/// `hubo bench ipc|loop|ik`
+/// `hubo bench ipc|loop|ik|remote`
 #[derive(clap::Args, Debug)]
 pub struct Args {
     #[command(subcommand)]
@@ -59,6 +59,19 @@ enum What {
         #[arg(long)]
         json: bool,
     },
+    /// The latency of hubod's state through its hubo-bridge beside the same states read locally
+    /// through iceoryx2, in one run (with `hubo --remote ENDPOINT`; run where both reach hubod).
+    Remote {
+        /// States to time through the bridge.
+        #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+        samples: u64,
+        /// Ping round trips to time after.
+        #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u32).range(0..=100_000))]
+        pings: u32,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// (internal) the receiving process of `bench ipc`.
     #[command(hide = true)]
     IpcPeer {
@@ -87,12 +100,33 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
             sets,
             json,
         } => super::bench_ik::run(samples, sets, json),
+        What::Remote { .. } => {
+            bail!(
+                "hubo bench remote measures a bridge: give it with hubo --remote ENDPOINT bench remote"
+            )
+        }
         What::IpcPeer {
             transport,
             reader,
             samples,
             target,
         } => peer(&transport, &reader, samples, &target),
+    }
+}
+
+/// `hubo --remote E bench ...`: only `bench remote` goes through a bridge.
+pub fn run_remote(
+    instance: &Instance,
+    remote: &super::remote::RemoteArgs,
+    args: Args,
+) -> Result<ExitCode> {
+    match args.what {
+        What::Remote {
+            samples,
+            pings,
+            json,
+        } => super::bench_remote::run(instance, remote, samples, pings, json),
+        _ => bail!("--remote works with `bench remote` only (the other benchmarks are local)"),
     }
 }
 

@@ -3,7 +3,7 @@
 use std::process::ExitCode;
 use std::time::Duration;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use hubo_ipc::wire::{ALL_JOINTS, CommandCode, CommandRequest, CommandStatus};
 use hubo_ipc::{Endpoint, Instance};
 
@@ -183,7 +183,19 @@ fn sensor_arg(name: &str) -> Result<i32> {
 }
 
 pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
-    let mut session = Session::new(instance);
+    run_with(Session::new(instance), args)
+}
+
+/// `hubo --remote E cmd ...`
+pub fn run_remote(
+    instance: &Instance,
+    remote: hubo_remote::Remote,
+    args: Args,
+) -> Result<ExitCode> {
+    run_with(Session::through(instance, remote), args)
+}
+
+fn run_with(mut session: Session<'_>, args: Args) -> Result<ExitCode> {
     let (ok, text) = session.execute(&args.what, Duration::from_secs_f64(args.timeout))?;
     println!("{text}");
     Ok(if ok {
@@ -199,6 +211,8 @@ pub struct Session<'a> {
     // The port first: it must drop before its node.
     client: Option<hubo_ipc::CommandClient>,
     endpoint: Option<Endpoint>,
+    /// With `--remote`: every command goes through the bridge instead.
+    remote: Option<hubo_remote::Remote>,
 }
 
 impl<'a> Session<'a> {
@@ -209,6 +223,15 @@ impl<'a> Session<'a> {
             instance,
             client: None,
             endpoint: None,
+            remote: None,
+        }
+    }
+
+    /// Commands through a remote hubod's bridge (`hubo --remote`).
+    pub fn through(instance: &'a Instance, remote: hubo_remote::Remote) -> Self {
+        Self {
+            remote: Some(remote),
+            ..Self::new(instance)
         }
     }
 
@@ -220,6 +243,13 @@ impl<'a> Session<'a> {
 
     /// Sends `req` through the command channel, opening it on first use.
     fn call(&mut self, req: CommandRequest, timeout: Duration) -> Result<(bool, String)> {
+        if let Some(r) = &self.remote {
+            let reply = r.command(&req, timeout)?;
+            return Ok((
+                reply.status() == Some(CommandStatus::Ok),
+                reply.message().to_owned(),
+            ));
+        }
         if self.client.is_none() {
             let name = format!("cmd-{}", std::process::id());
             let endpoint = match &self.endpoint {
@@ -241,6 +271,10 @@ impl<'a> Session<'a> {
     fn estop(&mut self, timeout: Duration) -> Result<(bool, String)> {
         use hubo_ipc::estop::EStopError;
         let req = CommandRequest::new(0, CommandCode::EStop, ALL_JOINTS);
+        if self.remote.is_some() {
+            // The bridge falls back to hubod's out-of-band socket itself.
+            return self.call(req, timeout);
+        }
         let channel_error = match self.call(req, timeout) {
             Ok((true, text)) => return Ok((true, text)),
             Ok((false, text)) => text,
@@ -273,7 +307,18 @@ impl<'a> Session<'a> {
     /// or the status table).
     pub fn execute(&mut self, what: &What, timeout: Duration) -> Result<(bool, String)> {
         let mut req = match what {
-            What::Status { joint } => return status(self.instance, joint),
+            What::Status { joint } => {
+                let frame = match &mut self.remote {
+                    Some(r) => r
+                        .next_state(Duration::from_secs(3))?
+                        .context("no state through the bridge within 3 s")?,
+                    None => Box::new(
+                        hubo_tools::connect::Client::connect(self.instance, "status")?
+                            .current(Duration::from_secs(1))?,
+                    ),
+                };
+                return status(&frame, joint);
+            }
             What::Estop => return self.estop(timeout),
             What::Release => CommandRequest::new(0, CommandCode::Release, ALL_JOINTS),
             What::Home { joint } => CommandRequest::new(0, CommandCode::Home, joint_arg(joint)?),
@@ -358,11 +403,9 @@ impl<'a> Session<'a> {
 }
 
 /// The status lines of `joint` (or all active joints) from the current state.
-fn status(instance: &Instance, joint: &str) -> Result<(bool, String)> {
+fn status(frame: &hubo_ipc::wire::StateFrame, joint: &str) -> Result<(bool, String)> {
     use hubo_ipc::wire::joint_flags as f;
     let slot = joint_arg(joint)?;
-    let client = hubo_tools::connect::Client::connect(instance, "status")?;
-    let frame = client.current(Duration::from_secs(1))?;
     let mut out = format!(
         "{:<5} {:>9} {:>9} {:>7}  flags",
         "joint", "position", "goal", "amps"

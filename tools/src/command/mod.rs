@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod bench_ik;
+pub mod bench_remote;
 pub mod board;
 pub mod climb;
 pub mod cmd;
@@ -13,6 +14,7 @@ pub mod ladder;
 pub mod pose;
 pub mod read;
 pub mod record;
+pub mod remote;
 pub mod stability;
 pub mod top;
 pub mod traj;

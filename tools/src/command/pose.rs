@@ -27,11 +27,11 @@ pub struct Args {
     /// Return only when every joint is within --tolerance of its goal.
     #[arg(long)]
     wait: bool,
-    /// Position tolerance for --wait, rad.
-    #[arg(long, default_value_t = 0.01, value_name = "RAD", requires = "wait")]
+    /// Position tolerance for --wait (and over --remote, where a pose streams until reached), rad.
+    #[arg(long, default_value_t = 0.01, value_name = "RAD")]
     tolerance: f64,
-    /// Give up waiting after this long, s.
-    #[arg(long, default_value_t = 10.0, value_name = "S", requires = "wait", value_parser = hubo_tools::args::seconds(0.0, 86400.0))]
+    /// Give up waiting (or streaming, over --remote) after this long, s.
+    #[arg(long, default_value_t = 10.0, value_name = "S", value_parser = hubo_tools::args::seconds(0.0, 86400.0))]
     timeout: f64,
 }
 
@@ -113,6 +113,29 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     wait_until_reached(
         &client,
         &goals,
+        args.tolerance,
+        Duration::from_secs_f64(args.timeout),
+    )
+}
+
+/// `hubo --remote E pose`: a stream until the joints reach it (see `remote::pose`).
+pub fn run_remote(
+    instance: &Instance,
+    remote: &super::remote::RemoteArgs,
+    args: Args,
+) -> Result<ExitCode> {
+    let goals = parse_goals(&args.goals)?;
+    if !(args.tolerance > 0.0 && args.tolerance.is_finite()) {
+        bail!(
+            "--tolerance {} must be a positive number of radians",
+            args.tolerance
+        );
+    }
+    super::remote::pose(
+        instance,
+        remote,
+        &goals,
+        matches!(args.mode, Mode::Direct),
         args.tolerance,
         Duration::from_secs_f64(args.timeout),
     )

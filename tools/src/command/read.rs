@@ -52,6 +52,22 @@ pub fn run(instance: &Instance, args: Args) -> Result<ExitCode> {
     }
 }
 
+/// `hubo --remote E read`
+pub fn run_remote(
+    instance: &Instance,
+    remote: &super::remote::RemoteArgs,
+    args: Args,
+) -> Result<ExitCode> {
+    super::remote::read(
+        instance,
+        remote,
+        args.live.json,
+        args.live.watch,
+        args.all,
+        args.live.interval,
+    )
+}
+
 fn print(f: &hubo_ipc::wire::StateFrame, instance: &Instance, args: &Args) -> Result<()> {
     let mut out = std::io::stdout().lock();
     if args.live.json {

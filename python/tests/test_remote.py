@@ -1,0 +1,97 @@
+"""hubo.connect(remote=...): the same Robot through a real hubo-bridge (Zenoh, on loopback here;
+the network-namespace tests of the Rust suite cut a real link)."""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import pytest
+
+import hubo
+
+from conftest import BIN, Process
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def bridge(kinematic, tmp_path):
+    """(instance, endpoint, password file) of a bridge beside the kinematic hubod."""
+    users = tmp_path / "users"
+    users.write_text("operator:correct-horse\n", encoding="utf-8")
+    password = tmp_path / "password"
+    password.write_text("correct-horse\n", encoding="utf-8")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    b = Process(
+        [str(BIN / "hubo-bridge"), "--instance", kinematic, "--listen", endpoint, "--users", str(users)],
+        tmp_path / "bridge.log",
+    )
+    deadline = time.monotonic() + 30
+    while True:
+        try:
+            r = hubo.connect(kinematic, remote=endpoint, user="operator", password_file=password)
+            r.state(timeout=1.0)
+            break
+        except hubo.HuboError:
+            if time.monotonic() > deadline or b.proc.poll() is not None:
+                b.stop()
+                raise RuntimeError(f"no state through the bridge within 30 s:\n{b.text()}")
+            time.sleep(0.2)
+    yield kinematic, endpoint, password
+    b.stop()
+
+
+def test_a_remote_robot_reads_streams_and_commands_like_a_local_one(bridge):
+    inst, endpoint, password = bridge
+    robot = hubo.connect(inst, remote=endpoint, user="operator", password_file=password)
+    assert robot.remote and not hubo.connect(inst).remote
+    s = robot.state()
+    assert s.seq > 0 and s.positions.shape == (hubo.NUM_SLOTS,)
+    assert robot.next_state().seq > s.seq
+    stats = robot.link_stats()
+    assert stats["received"] >= 2 and stats["rtt_s"] > 0.0
+
+    # A stream through the bridge moves the joint; checked before it is sent, as locally.
+    p = robot.stream()
+    with pytest.raises(ValueError, match="outside its limits"):
+        p["REB"] = 9.0
+    p.mode = "direct"
+    p["REB"] = -0.4
+    local = hubo.connect(inst)
+    deadline = time.monotonic() + 20
+    while abs(local.state().joint("REB")["position"] + 0.4) > 0.01:
+        assert time.monotonic() < deadline, "REB did not reach -0.4 through the bridge"
+        p.send()
+        robot.next_state()
+
+    # Commands, with hubod's refusals; e-stop first.
+    robot.estop()
+    assert local.next_state().estop
+    with pytest.raises(hubo.Refused):
+        robot.home("REB")
+    robot.release()
+
+    # Local only.
+    with pytest.raises(hubo.Refused, match="not through hubo-bridge"):
+        robot.lockstep()
+    with pytest.raises(hubo.Refused, match="not through hubo-bridge"):
+        robot.cancel_trajectory()
+
+
+def test_a_wrong_password_or_none_is_refused(bridge, tmp_path):
+    inst, endpoint, _ = bridge
+    wrong = tmp_path / "wrong"
+    wrong.write_text("battery-staple\n", encoding="utf-8")
+    with pytest.raises(hubo.NoDaemon, match="could not reach hubo-bridge"):
+        hubo.connect(inst, remote=endpoint, user="operator", password_file=wrong)
+    with pytest.raises(hubo.NoDaemon, match="could not reach hubo-bridge"):
+        hubo.connect(inst, remote=endpoint)
+    with pytest.raises(ValueError, match="password_file"):
+        hubo.connect(inst, remote=endpoint, user="operator")
+    with pytest.raises(ValueError, match="remote="):
+        hubo.connect(inst, user="operator")
