@@ -44,6 +44,8 @@ if [ "$all" = 1 ]; then
   command -v parallel >/dev/null 2>&1 || need_apt+=(parallel)
   # The remote tests make network namespaces and a veth pair (ip netns, ip link).
   command -v ip >/dev/null 2>&1 || need_apt+=(iproute2)
+  # The TLS test of the bridge makes its certificates.
+  command -v openssl >/dev/null 2>&1 || need_apt+=(openssl)
   # The CAN tests need the kernel's vcan. Without it here, tests/vcan/run.sh boots Debian's
   # kernel in QEMU instead: install that (and a static busybox for the guest's initramfs).
   if ! { ip link show vcan0 >/dev/null 2>&1 || modinfo vcan >/dev/null 2>&1; }; then

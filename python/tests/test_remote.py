@@ -4,6 +4,7 @@ the network-namespace tests of the Rust suite cut a real link)."""
 from __future__ import annotations
 
 import socket
+import subprocess
 import time
 
 import pytest
@@ -24,6 +25,7 @@ def bridge(kinematic, tmp_path):
     """(instance, endpoint, password file) of a bridge beside the kinematic hubod."""
     users = tmp_path / "users"
     users.write_text("operator:correct-horse\n", encoding="utf-8")
+    users.chmod(0o600)
     password = tmp_path / "password"
     password.write_text("correct-horse\n", encoding="utf-8")
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -95,3 +97,67 @@ def test_a_wrong_password_or_none_is_refused(bridge, tmp_path):
         hubo.connect(inst, remote=endpoint, user="operator")
     with pytest.raises(ValueError, match="remote="):
         hubo.connect(inst, user="operator")
+
+
+def make_certificates(d) -> tuple[str, str, str]:
+    """(CA, certificate, key) for a bridge at 127.0.0.1, made by openssl for this test."""
+    ca, ca_key = d / "ca.pem", d / "ca.key"
+    cert, key, csr = d / "bridge.pem", d / "bridge.key", d / "bridge.csr"
+    ext = d / "ext.cnf"
+    ext.write_text("subjectAltName=IP:127.0.0.1,DNS:localhost\n", encoding="utf-8")
+    ec = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes"]
+    run = lambda *a: subprocess.run(["openssl", *a], check=True, capture_output=True)
+    run("req", "-x509", *ec, "-keyout", ca_key, "-out", ca, "-days", "2", "-subj", "/CN=hubo test CA")
+    run("req", *ec, "-keyout", key, "-out", csr, "-subj", "/CN=localhost")
+    run("x509", "-req", "-in", csr, "-CA", ca, "-CAkey", ca_key, "-CAcreateserial", "-out", cert,
+        "-days", "2", "-extfile", ext)
+    return str(ca), str(cert), str(key)
+
+
+def test_tls_with_the_bridge_s_ca_and_refused_without_it(kinematic, tmp_path):
+    ca, cert, key = make_certificates(tmp_path)
+    users = tmp_path / "users"
+    users.write_text("operator:correct-horse\n", encoding="utf-8")
+    users.chmod(0o600)
+    password = tmp_path / "password"
+    password.write_text("correct-horse\n", encoding="utf-8")
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    b = Process(
+        [str(BIN / "hubo-bridge"), "--instance", kinematic, "--listen", endpoint, "--users",
+         str(users), "--tls-cert", cert, "--tls-key", key],
+        tmp_path / "bridge.log",
+    )
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                r = hubo.connect(kinematic, remote=endpoint, user="operator",
+                                 password_file=password, tls_ca=ca)
+                assert r.state(timeout=1.0).seq > 0
+                break
+            except hubo.HuboError:
+                if time.monotonic() > deadline or b.proc.poll() is not None:
+                    raise RuntimeError(f"no state through the TLS bridge within 30 s:\n{b.text()}")
+                time.sleep(0.2)
+        # Without the CA the bridge's certificate is not trusted: no session at all.
+        with pytest.raises(hubo.NoDaemon, match="could not reach hubo-bridge"):
+            hubo.connect(kinematic, remote=endpoint, user="operator", password_file=password)
+    finally:
+        b.stop()
+
+
+def test_the_bridge_refuses_a_users_file_others_can_read_or_a_bad_line(kinematic, tmp_path):
+    users = tmp_path / "users"
+    for text, mode, reason in [
+        ("operator:correct-horse\n", 0o644, "lets others read the passwords"),
+        ("operator:correct-horse\noperator2\n", 0o600, "line 2: not `user:password`"),
+        ("# nobody yet\n", 0o600, "no `user:password` line"),
+    ]:
+        users.write_text(text, encoding="utf-8")
+        users.chmod(mode)
+        out = subprocess.run(
+            [str(BIN / "hubo-bridge"), "--instance", kinematic, "--listen",
+             f"tcp/127.0.0.1:{free_port()}", "--users", str(users)],
+            capture_output=True, text=True, timeout=30,
+        )
+        assert out.returncode == 2 and reason in out.stderr, out.stderr

@@ -128,6 +128,45 @@ impl Credentials {
     }
 }
 
+/// The user names of a bridge's users file: lines `user:password` (`#` comments, blank lines).
+/// Refused, naming the file and the line, when a line is not `user:password`, when there is no
+/// user, or when anyone but its owner may read it (passwords: like ssh, 0600 or stricter).
+pub fn users_of(path: &Path) -> Result<Vec<String>> {
+    use std::os::unix::fs::PermissionsExt;
+    let shown = path.display();
+    let mode = std::fs::metadata(path)
+        .with_context(|| format!("--users {shown}"))?
+        .permissions()
+        .mode();
+    if mode & 0o077 != 0 {
+        bail!(
+            "--users {shown}: mode {:o} lets others read the passwords; it must be 0600 (chmod 600 {shown})",
+            mode & 0o777
+        );
+    }
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading --users {shown}"))?;
+    let mut users = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        match line.split_once(':') {
+            Some((u, p)) if !u.is_empty() && !p.is_empty() => users.push(u.to_owned()),
+            _ => bail!(
+                "--users {shown} line {}: not `user:password` (both non-empty)",
+                n + 1
+            ),
+        }
+    }
+    if users.is_empty() {
+        bail!(
+            "--users {shown}: no `user:password` line; the bridge serves authenticated users only"
+        );
+    }
+    Ok(users)
+}
+
 /// TLS files (PEM): the bridge's certificate and key, and the CA a client trusts.
 #[derive(Debug, Clone, Default)]
 pub struct Tls {
@@ -516,6 +555,14 @@ mod tests {
         let users = dir.join("users.txt");
         std::fs::write(&users, "# the bridge's users\noperator:s3cret\n").unwrap();
         assert_eq!(Credentials::from_file(&users).unwrap().user, "operator");
+        use std::os::unix::fs::PermissionsExt;
+        let e = users_of(&users).unwrap_err().to_string();
+        assert!(
+            e.contains("lets others read") && e.contains("chmod 600"),
+            "{e}"
+        );
+        std::fs::set_permissions(&users, std::fs::Permissions::from_mode(0o600)).unwrap();
+        assert_eq!(users_of(&users).unwrap(), ["operator"]);
         bridge_config(
             "hubo",
             &["tcp/127.0.0.1:7447".into()],
@@ -525,6 +572,16 @@ mod tests {
         )
         .unwrap();
         client_config("tcp/127.0.0.1:7447", None, &Tls::default()).unwrap();
+        std::fs::write(&users, "operator:s3cret\nnocolon\n").unwrap();
+        let e = users_of(&users).unwrap_err().to_string();
+        assert!(e.contains("line 2: not `user:password`"), "{e}");
+        std::fs::write(&users, "# nobody\n").unwrap();
+        assert!(
+            users_of(&users)
+                .unwrap_err()
+                .to_string()
+                .contains("no `user:password` line")
+        );
         std::fs::write(&users, "nocolon\n").unwrap();
         assert!(Credentials::from_file(&users).is_err());
         let _ = std::fs::remove_dir_all(dir);

@@ -30,6 +30,7 @@ pids=()
 trap cleanup EXIT
 echo "bench:$(head -c 12 /dev/urandom | base64)" > "$dir/users"
 cut -d: -f2- "$dir/users" > "$dir/password"
+chmod 600 "$dir/users"
 "$bin/hubod" --instance "$inst" 2>"$dir/hubod.log" &
 pids+=($!)
 "$bin/hubo-bridge" --instance "$inst" --listen "tcp/127.0.0.1:$port" --users "$dir/users" --state-every "$every" 2>"$dir/bridge.log" &

@@ -126,6 +126,9 @@ impl Accounts {
         let dir = std::env::temp_dir().join(format!("hubo-remote-{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         std::fs::write(dir.join("users"), "operator:correct-horse\n").unwrap();
+        use std::os::unix::fs::PermissionsExt;
+        let private = std::fs::Permissions::from_mode(0o600);
+        std::fs::set_permissions(dir.join("users"), private).unwrap();
         std::fs::write(dir.join("password"), "correct-horse\n").unwrap();
         std::fs::write(dir.join("wrong"), "battery-staple\n").unwrap();
         Self { dir }

@@ -7,6 +7,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result};
+
 use clap::Parser;
 use zenoh::Wait;
 
@@ -22,7 +23,7 @@ instance's keys (hubo/<instance>/...) and nothing else. With --tls-cert and --tl
 tls/HOST:PORT endpoints too. Remote references are always streams: when the link drops, hubod holds\n\
 the joints after safety.ref_timeout_s. E-stops have a thread of their own. Clients:\n\
 `hubo --remote tcp/HOST:7447 --user NAME --password-file F read|pose|cmd ...`.\n\
-Example: hubo-bridge --listen tcp/0.0.0.0:7447 --users /etc/hubo/bridge-users.txt --state-every 2"
+Example: hubo-bridge --listen tcp/0.0.0.0:7447 --users /etc/hubo/bridge-users --state-every 2"
 )]
 struct Args {
     /// Which hubod [default: $HUBO_INSTANCE, else "hubo"].
@@ -64,18 +65,7 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<()> {
     let instance = hubo_ipc::Instance::resolve(args.instance.as_deref())?;
-    let users: Vec<String> = std::fs::read_to_string(&args.users)
-        .with_context(|| format!("reading --users {}", args.users.display()))?
-        .lines()
-        .map(str::trim)
-        .filter(|l| !l.is_empty() && !l.starts_with('#'))
-        .filter_map(|l| l.split_once(':').map(|(u, _)| u.to_owned()))
-        .collect();
-    anyhow::ensure!(
-        !users.is_empty(),
-        "--users {}: no `user:password` line; the bridge serves authenticated users only",
-        args.users.display()
-    );
+    let users = hubo_remote::users_of(&args.users)?;
     let tls = hubo_remote::Tls {
         certificate: args.tls_cert,
         private_key: args.tls_key,

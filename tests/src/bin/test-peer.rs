@@ -22,18 +22,8 @@ struct Cli {
 enum Mode {
     /// Streams center + amplitude·sin(2π·freq·t) to one joint, in direct mode, as a stream.
     Stream {
-        #[arg(long)]
-        joint: String,
-        #[arg(long, allow_negative_numbers = true)]
-        center: f64,
-        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-        amplitude: f64,
-        #[arg(long, default_value_t = 0.5)]
-        freq: f64,
-        #[arg(long, default_value_t = 100.0)]
-        rate: f64,
-        #[arg(long, default_value_t = 3600.0)]
-        duration: f64,
+        #[command(flatten)]
+        sine: Sine,
     },
     /// [`Mode::Stream`] from another machine: through hubo-bridge at `endpoint` (Zenoh),
     /// authenticated as `user` with the password in `password_file`; carries on through a link
@@ -45,18 +35,8 @@ enum Mode {
         user: String,
         #[arg(long)]
         password_file: std::path::PathBuf,
-        #[arg(long)]
-        joint: String,
-        #[arg(long, allow_negative_numbers = true)]
-        center: f64,
-        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-        amplitude: f64,
-        #[arg(long, default_value_t = 0.5)]
-        freq: f64,
-        #[arg(long, default_value_t = 100.0)]
-        rate: f64,
-        #[arg(long, default_value_t = 3600.0)]
-        duration: f64,
+        #[command(flatten)]
+        sine: Sine,
     },
     /// Sends bad frames of every kind mixed with valid frames that jump between REB's limits.
     Rogue {
@@ -92,6 +72,45 @@ enum Mode {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+}
+
+/// A sine on one joint: center + amplitude·sin(2π·freq·t), at `rate` frames a second.
+#[derive(clap::Args)]
+struct Sine {
+    #[arg(long)]
+    joint: String,
+    #[arg(long, allow_negative_numbers = true)]
+    center: f64,
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    amplitude: f64,
+    #[arg(long, default_value_t = 0.5)]
+    freq: f64,
+    #[arg(long, default_value_t = 100.0)]
+    rate: f64,
+    #[arg(long, default_value_t = 3600.0)]
+    duration: f64,
+}
+
+impl Sine {
+    /// Calls `send` with each frame of the sine until its duration is over.
+    fn run(&self, mut send: impl FnMut(&RefFrame) -> Result<()>) -> Result<()> {
+        let slot = slot_of(&self.joint).context("joint")?;
+        let period = Duration::from_secs_f64(1.0 / self.rate);
+        let start = Instant::now();
+        while start.elapsed().as_secs_f64() < self.duration {
+            let t = start.elapsed().as_secs_f64();
+            let mut f = RefFrame::empty(RefKind::Stream);
+            let phase = 2.0 * std::f64::consts::PI * self.freq * t;
+            f.set(
+                slot,
+                self.center + self.amplitude * phase.sin(),
+                RefMode::Direct,
+            );
+            send(&f)?;
+            std::thread::sleep(period);
+        }
+        Ok(())
+    }
 }
 
 /// Every regular file under `dir`.
@@ -157,12 +176,7 @@ fn main() -> Result<()> {
         endpoint,
         user,
         password_file,
-        joint,
-        center,
-        amplitude,
-        freq,
-        rate,
-        duration,
+        sine,
     } = &cli.mode
     {
         let password = hubo_remote::Credentials::password_from(password_file)?;
@@ -176,23 +190,12 @@ fn main() -> Result<()> {
             Some(&credentials),
             &hubo_remote::Tls::default(),
         )?;
-        let slot = slot_of(joint).context("joint")?;
-        let period = Duration::from_secs_f64(1.0 / rate);
-        let start = Instant::now();
         println!("streaming");
-        while start.elapsed().as_secs_f64() < *duration {
-            let t = start.elapsed().as_secs_f64();
-            let mut f = RefFrame::empty(RefKind::Stream);
-            f.set(
-                slot,
-                center + amplitude * (2.0 * std::f64::consts::PI * freq * t).sin(),
-                RefMode::Direct,
-            );
-            // A dropped link is the point of some tests: keep sending.
-            let _ = remote.send_ref(&f);
-            std::thread::sleep(period);
-        }
-        return Ok(());
+        // A dropped link is the point of some tests: keep sending.
+        return sine.run(|f| {
+            let _ = remote.send_ref(f);
+            Ok(())
+        });
     }
     if let Mode::Scribble { duration, seed } = cli.mode {
         scribble(&instance, duration, seed);
@@ -202,28 +205,7 @@ fn main() -> Result<()> {
     let mut tx = endpoint.ref_sender()?;
     let start = Instant::now();
     match cli.mode {
-        Mode::Stream {
-            joint,
-            center,
-            amplitude,
-            freq,
-            rate,
-            duration,
-        } => {
-            let slot = slot_of(&joint).context("joint")?;
-            let period = Duration::from_secs_f64(1.0 / rate);
-            while start.elapsed().as_secs_f64() < duration {
-                let t = start.elapsed().as_secs_f64();
-                let mut f = RefFrame::empty(RefKind::Stream);
-                f.set(
-                    slot,
-                    center + amplitude * (2.0 * std::f64::consts::PI * freq * t).sin(),
-                    RefMode::Direct,
-                );
-                tx.send(&f)?;
-                std::thread::sleep(period);
-            }
-        }
+        Mode::Stream { sine } => sine.run(|f| Ok(tx.send(f)?))?,
         Mode::Hold { duration } => std::thread::sleep(Duration::from_secs_f64(duration)),
         Mode::Scribble { .. } | Mode::RemoteStream { .. } => {
             unreachable!("handled above, without hubod's shared memory")

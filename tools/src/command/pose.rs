@@ -189,46 +189,83 @@ fn wait_until_reached(
     tol: f64,
     timeout: Duration,
 ) -> Result<ExitCode> {
-    let start = Instant::now();
-    let tty = std::io::stderr().is_terminal();
+    let mut progress = Progress::new("waiting", tol, timeout);
     let mut seq = 0;
     loop {
         let f = client.next(seq, Duration::from_secs(1))?;
         seq = f.header.seq;
+        if let Some(code) = progress.check(&f, goals) {
+            return Ok(code);
+        }
+    }
+}
+
+/// How far the joints are from a pose, state by state: a line on a terminal, and the verdict
+/// once every joint is within the tolerance or the time is up (`hubo pose --wait`, and a remote
+/// pose streamed until reached).
+pub struct Progress {
+    what: &'static str,
+    tol: f64,
+    timeout: Duration,
+    start: Instant,
+    tty: bool,
+}
+
+impl Progress {
+    /// From now; `what` the terminal line says it is doing.
+    pub fn new(what: &'static str, tol: f64, timeout: Duration) -> Self {
+        Self {
+            what,
+            tol,
+            timeout,
+            start: Instant::now(),
+            tty: std::io::stderr().is_terminal(),
+        }
+    }
+
+    /// Whether the time is up.
+    pub fn timed_out(&self) -> bool {
+        self.start.elapsed() >= self.timeout
+    }
+
+    /// `Some(exit code)` when done: success within the tolerance, 1 after the timeout (each far
+    /// joint listed on stderr).
+    pub fn check(&mut self, f: &StateFrame, goals: &[(usize, f64)]) -> Option<ExitCode> {
         let errors: Vec<(usize, f64)> = goals
             .iter()
             .map(|&(s, v)| (s, f.joints[s].position - v))
             .collect();
         let worst = errors.iter().map(|(_, e)| e.abs()).fold(0.0, f64::max);
-        if tty {
+        if self.tty {
             eprint!(
-                "\rwaiting: largest error {worst:.4} rad, {:.1} s   ",
-                start.elapsed().as_secs_f64()
+                "\r{}: largest error {worst:.4} rad, {:.1} s   ",
+                self.what,
+                self.start.elapsed().as_secs_f64()
             );
         }
-        if worst <= tol {
-            if tty {
-                eprintln!();
-            }
-            return Ok(ExitCode::SUCCESS);
+        let reached = worst <= self.tol;
+        if !reached && !self.timed_out() {
+            return None;
         }
-        if start.elapsed() >= timeout {
-            if tty {
-                eprintln!();
-            }
+        if self.tty {
+            eprintln!();
+        }
+        if reached {
+            return Some(ExitCode::SUCCESS);
+        }
+        eprintln!(
+            "hubo pose: joints not within {} rad after {:.1} s:",
+            self.tol,
+            self.timeout.as_secs_f64()
+        );
+        for (s, e) in errors.iter().filter(|(_, e)| e.abs() > self.tol) {
+            let j = &f.joints[*s];
             eprintln!(
-                "hubo pose: joints not within {tol} rad after {:.1} s:",
-                timeout.as_secs_f64()
+                "  {}: position {:.4}, goal {:.4}, error {:+.4} rad",
+                JOINT_NAMES[*s], j.position, j.goal, e
             );
-            for (s, e) in errors.iter().filter(|(_, e)| e.abs() > tol) {
-                let j = &f.joints[*s];
-                eprintln!(
-                    "  {}: position {:.4}, goal {:.4}, error {:+.4} rad",
-                    JOINT_NAMES[*s], j.position, j.goal, e
-                );
-            }
-            return Ok(ExitCode::from(1));
         }
+        Some(ExitCode::from(1))
     }
 }
 

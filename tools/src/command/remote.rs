@@ -1,14 +1,13 @@
 //! `hubo --remote ENDPOINT read|pose|cmd`: the same commands against a hubod on another machine,
 //! through its `hubo-bridge` (Zenoh), authenticated with a user and a password.
 
-use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
+use hubo_ipc::Instance;
 use hubo_ipc::wire::{RefFrame, RefKind, RefMode};
-use hubo_ipc::{Instance, JOINT_NAMES};
 use hubo_remote::{Credentials, Remote, Tls};
 
 /// Where the bridge is and who we are.
@@ -132,50 +131,17 @@ pub fn pose(
     for &(slot, v) in goals {
         frame.set(slot, v, mode);
     }
-    let start = Instant::now();
-    let tty = std::io::stderr().is_terminal();
+    let mut progress = super::pose::Progress::new("streaming", tolerance, timeout);
     loop {
         remote.send_ref(&frame)?;
         let Some(f) = remote.next_state(Duration::from_millis(500))? else {
-            if start.elapsed() > timeout {
+            if progress.timed_out() {
                 bail!("no state through the bridge for 0.5 s: the link is down");
             }
             continue;
         };
-        let worst = goals
-            .iter()
-            .map(|&(s, v)| (f.joints[s].position - v).abs())
-            .fold(0.0, f64::max);
-        if tty {
-            eprint!(
-                "\rstreaming: largest error {worst:.4} rad, {:.1} s   ",
-                start.elapsed().as_secs_f64()
-            );
-        }
-        if worst <= tolerance {
-            if tty {
-                eprintln!();
-            }
-            return Ok(ExitCode::SUCCESS);
-        }
-        if start.elapsed() >= timeout {
-            if tty {
-                eprintln!();
-            }
-            eprintln!(
-                "hubo pose: joints not within {tolerance} rad after {:.1} s:",
-                timeout.as_secs_f64()
-            );
-            for &(s, v) in goals {
-                let j = &f.joints[s];
-                if (j.position - v).abs() > tolerance {
-                    eprintln!(
-                        "  {}: position {:.4}, goal {v:.4}",
-                        JOINT_NAMES[s], j.position
-                    );
-                }
-            }
-            return Ok(ExitCode::from(1));
+        if let Some(code) = progress.check(&f, goals) {
+            return Ok(code);
         }
     }
 }
