@@ -4,6 +4,7 @@
 //! namespace or loopback); both ends then share CLOCK_MONOTONIC, so latency is the receive time
 //! minus the state's own stamp.
 
+use std::io::IsTerminal;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -84,6 +85,7 @@ pub fn run(
     let mut bridge = Stream::new();
     let started = Instant::now();
     let mut last_shown = Instant::now();
+    let tty = std::io::stderr().is_terminal();
     while bridge.len() < samples {
         let Some(f) = link.each_state(Duration::from_secs(2))? else {
             stop.store(true, Ordering::Relaxed);
@@ -93,7 +95,7 @@ pub fn run(
             );
         };
         bridge.add_ns(monotonic_ns().saturating_sub(f.header.stamp_ns));
-        if last_shown.elapsed() > Duration::from_secs(1) {
+        if tty && last_shown.elapsed() > Duration::from_secs(1) {
             last_shown = Instant::now();
             eprint!("\rbench remote: {} of {samples} states", bridge.len());
         }
