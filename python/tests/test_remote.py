@@ -3,8 +3,10 @@ the network-namespace tests of the Rust suite cut a real link)."""
 
 from __future__ import annotations
 
+import json
 import socket
 import subprocess
+import sys
 import time
 
 import pytest
@@ -83,6 +85,17 @@ def test_a_remote_robot_reads_streams_and_commands_like_a_local_one(bridge):
         robot.lockstep()
     with pytest.raises(hubo.Refused, match="not through hubo-bridge"):
         robot.cancel_trajectory()
+
+
+def test_python_m_hubo_read_through_the_bridge(bridge):
+    inst, endpoint, password = bridge
+    out = subprocess.run(
+        [sys.executable, "-m", "hubo", "--instance", inst, "--remote", endpoint, "--user",
+         "operator", "--password-file", str(password), "read", "--json"],
+        capture_output=True, text=True, timeout=60, cwd="/",
+    )
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["seq"] > 0
 
 
 def test_a_wrong_password_or_none_is_refused(bridge, tmp_path):
