@@ -13,6 +13,7 @@ use hubo_model::{JointTable, SettingError};
 
 use super::bus::{CanBus, Received, wait_readable};
 use super::cycle::Cycle;
+use super::params::ParamFrame;
 use super::table::CanTable;
 use crate::{Backend, BackendError, BoardCommand, Command, HoldAt, Measured, Refusal};
 
@@ -192,35 +193,56 @@ impl CanBackend {
 
     /// Every joint's parameter frames, one request and one reply at a time as Hubo-ACH read
     /// them (a board answers them on the ID of its current replies, so nothing else may be
-    /// asked meanwhile); each waits at most `board_param_timeout_s`. Start only.
+    /// asked meanwhile); each waits at most `board_param_timeout_s`. A request not answered in
+    /// time is asked once more (a reply late on a loaded bus is not a missing board); a joint
+    /// whose first frame is not answered either time is asked nothing further, so an absent
+    /// board costs two timeouts per joint, not two per frame. Start only.
     fn read_board_params(&mut self) {
         let timeout = Duration::from_secs_f64(self.settings.board_param_timeout_s);
+        // The joint being read, and whether to keep asking it.
+        let mut current: Option<(usize, bool)> = None;
         for (slot, bus, frame, request, reply_id) in self.cycle.param_requests() {
+            match current {
+                Some((s, false)) if s == slot => continue,
+                Some((s, _)) if s == slot => {}
+                _ => current = Some((slot, true)),
+            }
             let Some(handle) = &self.buses[usize::from(bus)] else {
                 continue;
             };
-            // What is still queued is a late answer to something else.
-            while let Ok(Some(_)) = handle.try_recv() {}
             let Ok(f) = request.encode() else { continue };
-            if handle.send(&f).is_err() {
-                continue;
-            }
-            let deadline = Instant::now() + timeout;
-            'wait: while let Some(left) = deadline.checked_duration_since(Instant::now()) {
-                let mut buses = [None, None];
-                buses[usize::from(bus)] = Some(handle);
-                if wait_readable(buses, left).is_err() {
+            let mut answered = false;
+            for _try in 0..2 {
+                // What is still queued is a late answer to something else.
+                while let Ok(Some(_)) = handle.try_recv() {}
+                if handle.send(&f).is_err() {
                     break;
                 }
-                while let Ok(Some(r)) = handle.try_recv() {
-                    if let Received::Frame(f) = r
-                        && f.id == reply_id
-                        && f.len == 8
-                    {
-                        self.cycle.param_reply(slot, frame, &f.data);
-                        break 'wait;
+                let deadline = Instant::now() + timeout;
+                'wait: while let Some(left) = deadline.checked_duration_since(Instant::now()) {
+                    let mut buses = [None, None];
+                    buses[usize::from(bus)] = Some(handle);
+                    if wait_readable(buses, left).is_err() {
+                        break;
+                    }
+                    while let Ok(Some(r)) = handle.try_recv() {
+                        if let Received::Frame(f) = r
+                            && f.id == reply_id
+                            && f.len == 8
+                        {
+                            self.cycle.param_reply(slot, frame, &f.data);
+                            answered = true;
+                            break 'wait;
+                        }
                     }
                 }
+                if answered {
+                    break;
+                }
+            }
+            if !answered && current == Some((slot, true)) && frame == ParamFrame::ALL[0] {
+                // Its first frame, twice unanswered: no board there.
+                current = Some((slot, false));
             }
         }
     }
