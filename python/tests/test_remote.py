@@ -22,30 +22,38 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture
-def bridge(kinematic, tmp_path):
-    """(instance, endpoint, password file) of a bridge beside the kinematic hubod."""
+def start_bridge(inst, tmp_path, scheme="tcp", extra=(), tls_ca=None):
+    """A bridge beside hubod `inst` for the user `operator`, waited for until a state comes
+    through it: (process, endpoint, password file)."""
     users = tmp_path / "users"
     users.write_text("operator:correct-horse\n", encoding="utf-8")
     users.chmod(0o600)
     password = tmp_path / "password"
     password.write_text("correct-horse\n", encoding="utf-8")
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = f"{scheme}/127.0.0.1:{free_port()}"
     b = Process(
-        [str(BIN / "hubo-bridge"), "--instance", kinematic, "--listen", endpoint, "--users", str(users)],
+        [str(BIN / "hubo-bridge"), "--instance", inst, "--listen", endpoint, "--users",
+         str(users), *extra],
         tmp_path / "bridge.log",
     )
     deadline = time.monotonic() + 30
     while True:
         try:
-            r = hubo.connect(kinematic, remote=endpoint, user="operator", password_file=password)
+            r = hubo.connect(inst, remote=endpoint, user="operator", password_file=password,
+                             tls_ca=tls_ca)
             r.state(timeout=1.0)
-            break
+            return b, endpoint, password
         except hubo.HuboError:
             if time.monotonic() > deadline or b.proc.poll() is not None:
                 b.stop()
                 raise RuntimeError(f"no state through the bridge within 30 s:\n{b.text()}")
             time.sleep(0.2)
+
+
+@pytest.fixture
+def bridge(kinematic, tmp_path):
+    """(instance, endpoint, password file) of a bridge beside the kinematic hubod."""
+    b, endpoint, password = start_bridge(kinematic, tmp_path)
     yield kinematic, endpoint, password
     b.stop()
 
@@ -129,29 +137,10 @@ def make_certificates(d) -> tuple[str, str, str]:
 
 def test_tls_with_the_bridge_s_ca_and_refused_without_it(kinematic, tmp_path):
     ca, cert, key = make_certificates(tmp_path)
-    users = tmp_path / "users"
-    users.write_text("operator:correct-horse\n", encoding="utf-8")
-    users.chmod(0o600)
-    password = tmp_path / "password"
-    password.write_text("correct-horse\n", encoding="utf-8")
-    endpoint = f"tls/127.0.0.1:{free_port()}"
-    b = Process(
-        [str(BIN / "hubo-bridge"), "--instance", kinematic, "--listen", endpoint, "--users",
-         str(users), "--tls-cert", cert, "--tls-key", key],
-        tmp_path / "bridge.log",
+    b, endpoint, password = start_bridge(
+        kinematic, tmp_path, "tls", ("--tls-cert", cert, "--tls-key", key), tls_ca=ca
     )
     try:
-        deadline = time.monotonic() + 30
-        while True:
-            try:
-                r = hubo.connect(kinematic, remote=endpoint, user="operator",
-                                 password_file=password, tls_ca=ca)
-                assert r.state(timeout=1.0).seq > 0
-                break
-            except hubo.HuboError:
-                if time.monotonic() > deadline or b.proc.poll() is not None:
-                    raise RuntimeError(f"no state through the TLS bridge within 30 s:\n{b.text()}")
-                time.sleep(0.2)
         # Without the CA the bridge's certificate is not trusted: no session at all.
         with pytest.raises(hubo.NoDaemon, match="could not reach hubo-bridge"):
             hubo.connect(kinematic, remote=endpoint, user="operator", password_file=password)
