@@ -203,6 +203,7 @@ pub fn bridge_config(
     ];
     let config = json!({
         "mode": "router",
+        "adminspace": {"enabled": false, "permissions": {"read": false, "write": false}},
         "listen": {"endpoints": listen},
         "scouting": {"multicast": {"enabled": false}, "gossip": {"enabled": false}},
         "transport": {
