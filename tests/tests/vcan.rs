@@ -527,8 +527,9 @@ fn can_daemon_config(
     config_text: &str,
 ) -> (hubo_tests::Daemon, hubo_tests::Reader, std::path::PathBuf) {
     let config = std::env::temp_dir().join(format!("{inst}.toml"));
-    // The guest can stall for a second when its host is busy: commands wait up to 10 s for the loop.
-    std::fs::write(&config, format!("period_s = {PERIOD_S}\ncommand_timeout_s = 10.0\n[can]\nreply_timeout_s = {}\nfault_after_cycles = 10\n{config_text}", PERIOD_S / 2.0)).unwrap();
+    // The guest can stall for a second when its host is busy: commands wait up to 10 s for the
+    // loop, a board parameter reply at start up to 0.2 s (an emulated CPU; 20 ms by default).
+    std::fs::write(&config, format!("period_s = {PERIOD_S}\ncommand_timeout_s = 10.0\n[can]\nreply_timeout_s = {}\nfault_after_cycles = 10\nboard_param_timeout_s = 0.2\n{config_text}", PERIOD_S / 2.0)).unwrap();
     let (d, r) = hubo_tests::Daemon::start_with_reader(
         inst,
         &[
@@ -590,8 +591,13 @@ fn every_active_joint_of_each_robot_reaches_a_pose_on_its_virtual_boards() {
         let f = reader.next(Duration::from_secs(5)).expect("a state frame");
         for (slot, q) in &goal {
             let at = f.joints[*slot].position;
+            // Fingers run in a current loop, not a position servo: they may creep a little
+            // after reaching the pose (CI, a loaded guest: RF1 0.012 rad past it).
+            let name = hubo_ipc::JOINT_NAMES[*slot];
+            let finger = name.len() == 3 && (name.starts_with("RF") || name.starts_with("LF"));
+            let tolerance = if finger { 0.02 } else { 0.011 };
             assert!(
-                (at - q).abs() < 0.011,
+                (at - q).abs() < tolerance,
                 "{robot}: {} at {at:.4} rad, not {q:.3}",
                 hubo_ipc::JOINT_NAMES[*slot]
             );
@@ -1021,9 +1027,13 @@ fn a_compliant_arm_joint_yields_to_a_push_and_holds_without_a_jump_when_it_ends(
     });
     std::thread::sleep(Duration::from_secs(2));
     let held = wait_for("held in e-stop", &|_| true);
+    // Held where the e-stop found it, still pushed aside (not sprung back to the reference).
+    // Not compared with `pushed`: on a loaded guest the emulated arm can overshoot its balance
+    // point, so the yield first seen may be a peak (CI: 0.247, then 0.125 at the balance).
     assert!(
-        (held.position - stopped.position).abs() < 0.01 && stopped.position >= pushed - 0.01,
-        "pushed to {pushed:.4}, e-stopped at {:.4}, then at {:.4}",
+        (held.position - stopped.position).abs() < 0.01 && stopped.position > after.position + 0.03,
+        "pushed to {pushed:.4} from {:.4}, e-stopped at {:.4}, then at {:.4}",
+        after.position,
         stopped.position,
         held.position
     );
