@@ -750,10 +750,7 @@ impl Cycle {
                 for i in 0..self.table.joints.len() {
                     let j = self.table.joints[i];
                     if picks(slot, &j) {
-                        let (number, bus) = (
-                            self.table.boards[j.board].number,
-                            self.table.boards[j.board].bus,
-                        );
+                        let (number, bus) = self.address_of(&j);
                         self.send(
                             bus,
                             PcFrame::Home {
@@ -802,10 +799,7 @@ impl Cycle {
                         slot: Some(slot),
                     });
                 }
-                let (number, bus) = (
-                    self.table.boards[j.board].number,
-                    self.table.boards[j.board].bus,
-                );
+                let (number, bus) = self.address_of(&j);
                 self.send(
                     bus,
                     PcFrame::ZeroEncoder {
@@ -935,10 +929,7 @@ impl Cycle {
                 }
                 // `dir` -1 turns the joint's lower limit into the board's upper one.
                 let (lo, hi) = (a.min(z), a.max(z));
-                let (number, bus) = (
-                    self.table.boards[j.board].number,
-                    self.table.boards[j.board].bus,
-                );
+                let (number, bus) = self.address_of(&j);
                 for (upper, counts) in [(false, lo), (true, hi)] {
                     self.send(
                         bus,
@@ -977,10 +968,7 @@ impl Cycle {
                         slot: Some(slot),
                     });
                 }
-                let (number, bus) = (
-                    self.table.boards[j.board].number,
-                    self.table.boards[j.board].bus,
-                );
+                let (number, bus) = self.address_of(&j);
                 self.send(
                     bus,
                     PcFrame::HomeParam {
@@ -1061,6 +1049,12 @@ impl Cycle {
             }
         }
         Ok(hold)
+    }
+
+    /// The number and bus of `j`'s board (what a frame to it is addressed with).
+    fn address_of(&self, j: &CanJoint) -> (u8, u8) {
+        let board = &self.table.boards[j.board];
+        (board.number, board.bus)
     }
 
     /// The parameter requests of every active joint (start only): slot, bus, the frame it
@@ -1229,8 +1223,7 @@ impl Cycle {
             reason: "names no joint (one joint, not all)",
             slot,
         })?;
-        let b = &self.table.boards[j.board];
-        Ok((b.number, b.bus))
+        Ok(self.address_of(j))
     }
 
     /// Queues one frame per board with a selected active joint (`slot` `None`: every one).
